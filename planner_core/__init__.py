@@ -1,0 +1,1 @@
+"""Multi-floor AGV planning: GVD exit selection and hierarchical minimum-time trajectories."""

@@ -1,0 +1,243 @@
+"""Building, floor, obstacle, connector and mission models (format ``agv-building/1``).
+
+These pydantic models are the planner's input and the service's request bodies. They check what
+can be checked without geometry: finite numbers, ordered bounds, unique ids and levels, stops on
+existing levels and inside their floor, simple non-degenerate polygons. Checks that need the
+vehicle's footprint (a pose inside an inflated obstacle) live in :mod:`planner_core.floor_map`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from pathlib import Path
+from typing import Literal, Self
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+from shapely.geometry import Polygon as ShapelyPolygon
+
+from planner_core.openness import OpennessParameters
+from planner_core.vehicle import VehicleProfile
+
+BUILDING_FORMAT = "agv-building/1"
+
+
+class StrictModel(BaseModel):
+    """Base for every input model: unknown keys and non-finite numbers are refused."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+
+class Bounds(StrictModel):
+    """The floor's rectangle [m]; its walls count as obstacles."""
+
+    x_min: float
+    y_min: float
+    x_max: float
+    y_max: float
+
+    @model_validator(mode="after")
+    def _check_order(self) -> Self:
+        if self.x_max <= self.x_min:
+            raise ValueError(f"x_max ({self.x_max}) must be greater than x_min ({self.x_min})")
+        if self.y_max <= self.y_min:
+            raise ValueError(f"y_max ({self.y_max}) must be greater than y_min ({self.y_min})")
+        return self
+
+    def contains(self, x_m: float, y_m: float) -> bool:
+        """Whether the point lies inside the rectangle or on its edge."""
+        return self.x_min <= x_m <= self.x_max and self.y_min <= y_m <= self.y_max
+
+
+def _drop_repeated_vertices(points: list[tuple[float, float]]) -> list[tuple[float, float]]:
+    """Remove consecutive repeated vertices (and a closing repeat of the first vertex)."""
+    cleaned: list[tuple[float, float]] = []
+    for point in points:
+        if not cleaned or math.dist(point, cleaned[-1]) > 1e-12:
+            cleaned.append(point)
+    if len(cleaned) > 1 and math.dist(cleaned[0], cleaned[-1]) <= 1e-12:
+        cleaned.pop()
+    return cleaned
+
+
+class Obstacle(StrictModel):
+    """An obstacle given either as an axis-aligned ``rect`` [x_min, y_min, x_max, y_max] or a simple ``polygon``."""
+
+    id: str = Field(min_length=1, max_length=200)
+    rect: tuple[float, float, float, float] | None = None
+    polygon: list[tuple[float, float]] | None = None
+
+    @model_validator(mode="after")
+    def _check_shape(self) -> Self:
+        if (self.rect is None) == (self.polygon is None):
+            raise ValueError(f"obstacle '{self.id}' needs exactly one of 'rect' or 'polygon'")
+        if self.rect is not None:
+            x_min, y_min, x_max, y_max = self.rect
+            if x_max <= x_min or y_max <= y_min:
+                raise ValueError(f"obstacle '{self.id}': rect must be [x_min, y_min, x_max, y_max] with positive size")
+            return self
+        vertices = _drop_repeated_vertices(list(self.polygon or []))
+        if len(vertices) < 3:
+            raise ValueError(f"obstacle '{self.id}': polygon needs at least 3 distinct vertices")
+        shape = ShapelyPolygon(vertices)
+        if not shape.is_valid:
+            raise ValueError(f"obstacle '{self.id}': polygon is self-intersecting")
+        if shape.area <= 1e-12:
+            raise ValueError(f"obstacle '{self.id}': polygon is degenerate (zero area)")
+        return self
+
+    def vertices(self) -> list[tuple[float, float]]:
+        """The outline as a counter-clockwise vertex list without repeats."""
+        if self.rect is not None:
+            x_min, y_min, x_max, y_max = self.rect
+            return [(x_min, y_min), (x_max, y_min), (x_max, y_max), (x_min, y_max)]
+        vertices = _drop_repeated_vertices(list(self.polygon or []))
+        if ShapelyPolygon(vertices).exterior.is_ccw:
+            return vertices
+        return vertices[::-1]
+
+
+class Floor(StrictModel):
+    """One level of the building: a rectangle with obstacles."""
+
+    level: int
+    name: str | None = None
+    bounds: Bounds
+    obstacles: list[Obstacle] = Field(default_factory=list)
+
+    @model_validator(mode="after")
+    def _check_unique_obstacles(self) -> Self:
+        seen: set[str] = set()
+        for obstacle in self.obstacles:
+            if obstacle.id in seen:
+                raise ValueError(f"level {self.level}: duplicate obstacle id '{obstacle.id}'")
+            seen.add(obstacle.id)
+        return self
+
+    def content_hash(self) -> str:
+        """A hash of the floor's geometry, the key under which its GVD is cached."""
+        payload = self.model_dump(mode="json", exclude={"name", "level"})
+        return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
+
+
+class Stop(StrictModel):
+    """Where a connector can be boarded on one level; ``heading`` [rad] is optional."""
+
+    level: int
+    x: float
+    y: float
+    heading: float | None = None
+
+
+class Connector(StrictModel):
+    """A lift, stair or ramp joining the levels it has stops on."""
+
+    id: str = Field(min_length=1, max_length=200)
+    kind: Literal["lift", "stairs", "ramp", "other"] = "lift"
+    stops: list[Stop] = Field(min_length=2)
+
+    @model_validator(mode="after")
+    def _check_stops(self) -> Self:
+        levels = [stop.level for stop in self.stops]
+        if len(set(levels)) != len(levels):
+            raise ValueError(f"connector '{self.id}' has two stops on one level")
+        return self
+
+    def stop_on(self, level: int) -> Stop | None:
+        """The stop on ``level``, or None when the connector does not serve it."""
+        return next((stop for stop in self.stops if stop.level == level), None)
+
+
+class Building(StrictModel):
+    """A multi-floor building in format ``agv-building/1``."""
+
+    format: Literal["agv-building/1"] = BUILDING_FORMAT
+    name: str = Field(default="building", max_length=200)
+    obstacles_inflated: bool = False
+    source: str | None = None
+    description: str | None = None
+    floors: list[Floor] = Field(min_length=1)
+    connectors: list[Connector] = Field(default_factory=list)
+
+    @model_validator(mode="after")
+    def _check_references(self) -> Self:
+        levels = [floor.level for floor in self.floors]
+        if len(set(levels)) != len(levels):
+            duplicate = next(level for level in levels if levels.count(level) > 1)
+            raise ValueError(f"duplicate floor level {duplicate}")
+        floors = {floor.level: floor for floor in self.floors}
+        connector_ids: set[str] = set()
+        for connector in self.connectors:
+            if connector.id in connector_ids:
+                raise ValueError(f"duplicate connector id '{connector.id}'")
+            connector_ids.add(connector.id)
+            for stop in connector.stops:
+                floor = floors.get(stop.level)
+                if floor is None:
+                    raise ValueError(f"connector '{connector.id}' has a stop on level {stop.level}, which does not exist")
+                if not floor.bounds.contains(stop.x, stop.y):
+                    raise ValueError(f"connector '{connector.id}': stop ({stop.x}, {stop.y}) is outside level {stop.level}")
+        return self
+
+    def floor(self, level: int) -> Floor:
+        """The floor at ``level``; KeyError when there is none."""
+        for floor in self.floors:
+            if floor.level == level:
+                return floor
+        raise KeyError(level)
+
+    def levels(self) -> list[int]:
+        """The building's levels in ascending order."""
+        return sorted(floor.level for floor in self.floors)
+
+    def connector(self, connector_id: str) -> Connector:
+        """The connector with ``connector_id``; KeyError when there is none."""
+        for connector in self.connectors:
+            if connector.id == connector_id:
+                return connector
+        raise KeyError(connector_id)
+
+
+class Pose(StrictModel):
+    """A position [m] on a level with an optional heading [rad]."""
+
+    level: int
+    x: float
+    y: float
+    heading: float | None = None
+
+
+class StartPose(Pose):
+    """The mission's start; it may carry the initial steering angle ``phi`` [rad] (the Monte Carlo perturbs it)."""
+
+    phi: float = 0.0
+
+
+class Mission(StrictModel):
+    """Drive from ``start`` to ``goal``, possibly on another level."""
+
+    start: StartPose
+    goal: Pose
+
+
+class Scenario(Building):
+    """A building file with an optional default mission, vehicle and openness parameters."""
+
+    mission: Mission | None = None
+    vehicle: VehicleProfile | None = None
+    openness: OpennessParameters | None = None
+
+    def building(self) -> Building:
+        """The building part alone, without the scenario's defaults."""
+        return Building.model_validate(self.model_dump(exclude={"mission", "vehicle", "openness"}))
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read a building or scenario JSON file."""
+    return Scenario.model_validate_json(Path(path).read_text())
+
+
+def load_mission(path: str | Path) -> Mission:
+    """Read a mission JSON file."""
+    return Mission.model_validate_json(Path(path).read_text())

@@ -1,0 +1,251 @@
+"""Planar geometry of floors: convex parts, inflation, distances and segment tests.
+
+Convex polygons are ``(n, 2)`` numpy arrays, counter-clockwise, without repeated vertices. The
+hot paths (GVD clearances, free-space tests for thousands of points and segments) are vectorised
+numpy over half-planes and edges; shapely is used where it is the right tool and not hot:
+validity checks and the constrained Delaunay triangulation behind the convex decomposition.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import shapely
+from shapely.geometry import Polygon as ShapelyPolygon
+
+_COLLINEAR_TOLERANCE = 1e-9
+# Inflating a corner by a sharp mitre overshoots the disc by r / cos(turn / 2); above this factor
+# the corner is bevelled instead, so needle-like obstacles do not grow needle-like spikes.
+_MAX_MITRE_FACTOR = 1.5
+
+
+def _cross(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    return float((a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]))
+
+
+def simplify_ring(vertices: np.ndarray) -> np.ndarray:
+    """Drop repeated and collinear vertices from a closed ring, keeping its orientation."""
+    points = [np.asarray(p, dtype=float) for p in vertices]
+    changed = True
+    while changed and len(points) > 3:
+        changed = False
+        for index in range(len(points)):
+            previous, current, following = points[index - 1], points[index], points[(index + 1) % len(points)]
+            scale = max(np.linalg.norm(following - previous), 1e-12)
+            is_repeat = np.linalg.norm(current - previous) <= 1e-12 * max(1.0, scale)
+            is_collinear = abs(_cross(previous, current, following)) <= _COLLINEAR_TOLERANCE * scale * scale
+            if is_repeat or is_collinear:
+                del points[index]
+                changed = True
+                break
+    return np.array(points)
+
+
+def signed_area(vertices: np.ndarray) -> float:
+    """Shoelace area, positive for counter-clockwise rings."""
+    x, y = vertices[:, 0], vertices[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+
+
+def is_convex(vertices: np.ndarray) -> bool:
+    """Whether a counter-clockwise ring turns left (or goes straight) at every vertex."""
+    count = len(vertices)
+    return all(
+        _cross(vertices[i - 1], vertices[i], vertices[(i + 1) % count]) >= -_COLLINEAR_TOLERANCE for i in range(count)
+    )
+
+
+def convex_decomposition(vertices: list[tuple[float, float]] | np.ndarray) -> list[np.ndarray]:
+    """Split a simple polygon into convex parts whose union is the polygon.
+
+    Hertel-Mehlhorn: a constrained Delaunay triangulation (shapely/GEOS), then triangles are
+    merged greedily across shared edges while the union stays convex. At most four times the
+    optimal number of parts; a convex input comes back whole.
+    """
+    ring = simplify_ring(np.asarray(vertices, dtype=float))
+    if signed_area(ring) < 0:
+        ring = ring[::-1]
+    if is_convex(ring):
+        return [ring]
+    triangles = shapely.constrained_delaunay_triangles(ShapelyPolygon(ring))
+    parts = [_ccw(np.asarray(t.exterior.coords)[:-1]) for t in shapely.get_parts(triangles) if t.area > 0]
+    merged = True
+    while merged:
+        merged = False
+        for i in range(len(parts)):
+            for j in range(i + 1, len(parts)):
+                union = _merge_if_convex(parts[i], parts[j])
+                if union is not None:
+                    parts[i] = union
+                    del parts[j]
+                    merged = True
+                    break
+            if merged:
+                break
+    return parts
+
+
+def _ccw(ring: np.ndarray) -> np.ndarray:
+    ring = simplify_ring(ring)
+    return ring if signed_area(ring) > 0 else ring[::-1]
+
+
+def _merge_if_convex(first: np.ndarray, second: np.ndarray) -> np.ndarray | None:
+    """The union of two convex parts sharing a full edge, or None when it is not convex."""
+    for i in range(len(first)):
+        a, b = first[i], first[(i + 1) % len(first)]
+        for j in range(len(second)):
+            c, d = second[j], second[(j + 1) % len(second)]
+            if np.allclose(a, d, atol=1e-9) and np.allclose(b, c, atol=1e-9):
+                # Walk first from b round to a, then second from a (= d) round to b (= c).
+                ring = [first[(i + 1 + k) % len(first)] for k in range(len(first))]
+                ring += [second[(j + 2 + k) % len(second)] for k in range(len(second) - 2)]
+                candidate = simplify_ring(np.array(ring))
+                return candidate if is_convex(candidate) else None
+    return None
+
+
+def outward_normals(polygon: np.ndarray) -> np.ndarray:
+    """Unit outward normals of a counter-clockwise convex polygon's edges, edge i from vertex i."""
+    edges = np.roll(polygon, -1, axis=0) - polygon
+    normals = np.column_stack([edges[:, 1], -edges[:, 0]])
+    return normals / np.linalg.norm(normals, axis=1, keepdims=True)
+
+
+def inflate_convex(polygon: np.ndarray, radius_m: float) -> np.ndarray:
+    """A convex polygon containing the Minkowski sum of ``polygon`` with a disc of ``radius_m``.
+
+    Every edge moves out by ``radius_m``; a corner keeps its sharp mitre unless the mitre would
+    overshoot by more than ``_MAX_MITRE_FACTOR``, then it is bevelled by the tangent line
+    perpendicular to the corner's bisector. Each half-plane contains the disc-swept polygon, so
+    their intersection does too (conservative, as the paper's point model needs).
+    """
+    if radius_m <= 0:
+        return polygon.copy()
+    normals = outward_normals(polygon)
+    result: list[np.ndarray] = []
+    count = len(polygon)
+    for index in range(count):
+        vertex = polygon[index]
+        n_in, n_out = normals[index - 1], normals[index]
+        bisector = n_in + n_out
+        bisector_norm = np.linalg.norm(bisector)
+        cos_half_turn = 0.5 * bisector_norm  # = cos of half the angle between the two normals
+        if cos_half_turn * _MAX_MITRE_FACTOR >= 1.0:
+            result.append(vertex + radius_m * bisector / (bisector_norm * cos_half_turn))
+            continue
+        bisector = bisector / bisector_norm if bisector_norm > 1e-12 else np.array([-n_in[1], n_in[0]])
+        tangent_point = vertex + radius_m * bisector
+        direction = np.array([-bisector[1], bisector[0]])
+        for normal in (n_in, n_out):
+            # Point on the bevel line whose offset-edge distance equals radius_m.
+            along = (radius_m - float(np.dot(normal, tangent_point - vertex))) / float(np.dot(normal, direction))
+            result.append(tangent_point + along * direction)
+    return simplify_ring(np.array(result))
+
+
+def clip_convex_to_box(polygon: np.ndarray, box: tuple[float, float, float, float]) -> np.ndarray | None:
+    """Sutherland-Hodgman clip of a convex polygon to an axis-aligned box; None when nothing is left."""
+    x_min, y_min, x_max, y_max = box
+    ring = [np.asarray(p, dtype=float) for p in polygon]
+    for axis, limit, keep_below in ((0, x_min, False), (0, x_max, True), (1, y_min, False), (1, y_max, True)):
+        if not ring:
+            return None
+
+        def inside(point: np.ndarray) -> bool:
+            return point[axis] <= limit if keep_below else point[axis] >= limit
+
+        clipped: list[np.ndarray] = []
+        for index, current in enumerate(ring):
+            previous = ring[index - 1]
+            if inside(current):
+                if not inside(previous):
+                    clipped.append(_axis_crossing(previous, current, axis, limit))
+                clipped.append(current)
+            elif inside(previous):
+                clipped.append(_axis_crossing(previous, current, axis, limit))
+        ring = clipped
+    if len(ring) < 3:
+        return None
+    result = simplify_ring(np.array(ring))
+    if len(result) < 3 or abs(signed_area(result)) <= 1e-12:
+        return None
+    return result
+
+
+def _axis_crossing(a: np.ndarray, b: np.ndarray, axis: int, limit: float) -> np.ndarray:
+    t = (limit - a[axis]) / (b[axis] - a[axis])
+    point = a + t * (b - a)
+    point[axis] = limit
+    return point
+
+
+def points_in_convex(points: np.ndarray, polygon: np.ndarray, margin_m: float = 0.0) -> np.ndarray:
+    """Boolean mask of points strictly inside ``polygon`` shrunk by ``margin_m`` (negative grows it)."""
+    normals = outward_normals(polygon)
+    offsets = np.einsum("ij,ij->i", normals, polygon)
+    signed = points @ normals.T - offsets  # (points, edges); all < 0 inside
+    return np.all(signed < -margin_m, axis=1)
+
+
+def segment_distances(points: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    """Distance from each point to each segment, shape ``(points, segments)``."""
+    direction = ends - starts
+    length_sq = np.maximum(np.einsum("ij,ij->i", direction, direction), 1e-300)
+    relative = points[:, None, :] - starts[None, :, :]
+    t = np.clip(np.einsum("pij,ij->pi", relative, direction) / length_sq, 0.0, 1.0)
+    nearest = starts[None, :, :] + t[..., None] * direction[None, :, :]
+    return np.linalg.norm(points[:, None, :] - nearest, axis=2)
+
+
+def segments_intersect_convex(starts: np.ndarray, ends: np.ndarray, polygon: np.ndarray) -> np.ndarray:
+    """Boolean mask of segments that pass through the interior of a convex polygon (Cyrus-Beck).
+
+    Touching an edge or a vertex does not count: free space is closed, obstacles are open.
+    """
+    normals = outward_normals(polygon)
+    offsets = np.einsum("ij,ij->i", normals, polygon)
+    direction = ends - starts
+    numerator = offsets[None, :] - starts @ normals.T  # >= 0 means start is inside that half-plane
+    denominator = direction @ normals.T
+    t_enter = np.zeros(len(starts))
+    t_exit = np.ones(len(starts))
+    eps = 1e-12
+    outside = np.zeros(len(starts), dtype=bool)
+    for edge in range(len(polygon)):
+        num, den = numerator[:, edge], denominator[:, edge]
+        parallel = np.abs(den) <= eps
+        outside |= parallel & (num <= eps)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.where(parallel, 0.0, num / np.where(parallel, 1.0, den))
+        entering = ~parallel & (den < 0)
+        leaving = ~parallel & (den > 0)
+        t_enter = np.where(entering, np.maximum(t_enter, t), t_enter)
+        t_exit = np.where(leaving, np.minimum(t_exit, t), t_exit)
+    lengths = np.linalg.norm(direction, axis=1)
+    # Overlap of positive length (in metres) inside every open half-plane.
+    overlap_m = (t_exit - t_enter) * np.maximum(lengths, eps)
+    return ~outside & (overlap_m > 1e-9)
+
+
+def polygon_edges(polygons: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """All edges of the polygons as start and end arrays."""
+    if not polygons:
+        return np.zeros((0, 2)), np.zeros((0, 2))
+    starts = np.vstack(polygons)
+    ends = np.vstack([np.roll(polygon, -1, axis=0) for polygon in polygons])
+    return starts, ends
+
+
+def sample_ring(polygon: np.ndarray, spacing_m: float, closed: bool = True) -> np.ndarray:
+    """Points along a ring (or open polyline) no further apart than ``spacing_m``, vertices included."""
+    vertices = polygon if not closed else np.vstack([polygon, polygon[:1]])
+    samples = []
+    for a, b in zip(vertices[:-1], vertices[1:]):
+        count = max(1, math.ceil(np.linalg.norm(b - a) / spacing_m))
+        t = np.arange(count)[:, None] / count
+        samples.append(a + t * (b - a))
+    if not closed:
+        samples.append(vertices[-1:])
+    return np.vstack(samples)
