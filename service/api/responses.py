@@ -1,0 +1,23 @@
+"""OpenAPI response documentation shared by the routers."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from service.models import ProblemDetails
+
+_PROBLEM_CONTENT = {"application/problem+json": {"schema": {"$ref": "#/components/schemas/ProblemDetails"}}}
+
+
+def problems(*statuses: int) -> dict[int | str, dict[str, Any]]:
+    """``responses=`` entries documenting problem+json answers."""
+    descriptions = {
+        404: "Unknown id (problem+json).",
+        409: "The job already finished (problem+json).",
+        422: "Invalid input: each field with its location, or the planner's refusal naming the object (problem+json).",
+        503: "The executor is unavailable (problem+json).",
+    }
+    return {
+        status: {"model": ProblemDetails, "description": descriptions.get(status, "Problem (problem+json)."), "content": _PROBLEM_CONTENT}
+        for status in statuses
+    }

@@ -1,0 +1,15 @@
+"""Liveness."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter
+
+from service.models import Health
+
+router = APIRouter(tags=["health"])
+
+
+@router.get("/healthz", response_model=Health, summary="Liveness check")
+def healthz() -> Health:
+    """Always `{"status": "ok"}` while the process serves requests."""
+    return Health()

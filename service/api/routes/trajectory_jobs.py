@@ -1,0 +1,93 @@
+"""``/v1/trajectory-jobs``: submit, poll, list and cancel trajectory jobs."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, Body, Header, Path, Query, Response, status
+
+from service.api.deps import PlannerDep, RunnerDep, SettingsDep, StoreDep
+from service.api.responses import problems
+from service.examples import trajectory_job_examples
+from service.jobs import service as jobs
+from service.jobs.store import JobRecord
+from service.models import Job, JobList, JobStatus, TrajectoryJobRequest
+
+router = APIRouter(prefix="/v1/trajectory-jobs", tags=["trajectory jobs"])
+
+JobId = Annotated[str, Path(description="The job id returned on submission.")]
+_UNFINISHED_HEADERS = {
+    "Retry-After": {"description": "Seconds to wait before polling again (while the job is unfinished).", "schema": {"type": "integer"}},
+}
+
+
+def _location(job: JobRecord) -> str:
+    return f"/v1/trajectory-jobs/{job.id}"
+
+
+def _poll_headers(response: Response, job: JobRecord, retry_after_s: int) -> None:
+    if not job.is_finished:
+        response.headers["Retry-After"] = str(retry_after_s)
+
+
+@router.post(
+    "",
+    status_code=status.HTTP_202_ACCEPTED,
+    response_model=Job,
+    summary="Submit a trajectory job",
+    responses={
+        202: {"description": "Queued (or the job an Idempotency-Key already made).", "headers": {"Location": {"description": "The job's URL.", "schema": {"type": "string"}}, **_UNFINISHED_HEADERS}},
+        **problems(404, 422),
+    },
+)
+def post_trajectory_job(
+    request: Annotated[TrajectoryJobRequest, Body(openapi_examples=trajectory_job_examples())],
+    store: StoreDep,
+    runner: RunnerDep,
+    planner: PlannerDep,
+    settings: SettingsDep,
+    response: Response,
+    idempotency_key: Annotated[str | None, Header(max_length=200, description="Retrying with the same key and body returns the same job; another body is 422.")] = None,
+) -> Job:
+    """Validate the request, choose the exits and queue one solve per driven floor."""
+    job, _created = jobs.submit_job(store=store, runner=runner, planner=planner, request=request, idempotency_key=idempotency_key)
+    response.headers["Location"] = _location(job)
+    _poll_headers(response, job, settings.retry_after_s)
+    return jobs.job_view(job)
+
+
+@router.get("", response_model=JobList, summary="List trajectory jobs", responses=problems(422))
+def list_trajectory_jobs(
+    store: StoreDep,
+    status_filter: Annotated[JobStatus | None, Query(alias="status", description="Only jobs with this status.")] = None,
+    limit: Annotated[int, Query(ge=1, le=500, description="Page size.")] = 50,
+    cursor: Annotated[str | None, Query(description="`next_cursor` of the previous page.")] = None,
+) -> JobList:
+    """Jobs newest first, without their results (GET a job for its result)."""
+    return jobs.list_jobs(store=store, status=status_filter, limit=limit, cursor=cursor)
+
+
+@router.get(
+    "/{job_id}",
+    response_model=Job,
+    summary="Read a trajectory job",
+    responses={200: {"description": "The job; `result` once it succeeded.", "headers": _UNFINISHED_HEADERS}, **problems(404)},
+)
+def get_trajectory_job(job_id: JobId, store: StoreDep, settings: SettingsDep, response: Response) -> Job:
+    """The job's status, progress and, when finished, its result or error."""
+    job = jobs.get_job(store=store, job_id=job_id)
+    _poll_headers(response, job, settings.retry_after_s)
+    return jobs.job_view(job)
+
+
+@router.post(
+    "/{job_id}/cancel",
+    response_model=Job,
+    summary="Cancel a trajectory job",
+    responses={200: {"description": "Cancelled, or cancelling once its running floors return.", "headers": _UNFINISHED_HEADERS}, **problems(404, 409)},
+)
+def cancel_trajectory_job(job_id: JobId, store: StoreDep, runner: RunnerDep, settings: SettingsDep, response: Response) -> Job:
+    """Floors not yet started are not solved; floors already running finish and are discarded."""
+    job = jobs.cancel_job(store=store, runner=runner, job_id=job_id)
+    _poll_headers(response, job, settings.retry_after_s)
+    return jobs.job_view(job)

@@ -1,0 +1,69 @@
+"""The application factory: store, executor and runner wired into a FastAPI app."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+
+from fastapi import FastAPI
+
+from service.api.routes import buildings, exit_selections, health, trajectory_jobs
+from service.jobs.executors import FloorExecutor, make_executor
+from service.jobs.planning import JobPlanner, mission_planner
+from service.jobs.runner import JobRunner, worker_lost_problem
+from service.jobs.store import JobStore
+from service.problems import install_problem_handlers
+from service.settings import Settings
+
+logger = logging.getLogger(__name__)
+
+API_VERSION = "1.0.0"
+DESCRIPTION = """
+Exit selection and minimum-time trajectories for AGVs in multi-floor buildings
+(GVD + A* + openness + Pareto choice of exits, then one optimal control problem per floor,
+solved in parallel). Errors are RFC 9457 `application/problem+json`.
+
+Try it: `PUT /v1/buildings/scenario-1` with the example body, then `POST /v1/exit-selections`
+and `POST /v1/trajectory-jobs` with their `stored-building` examples, and poll the job's `Location`.
+"""
+
+
+def create_app(settings: Settings | None = None, *, planner: JobPlanner | None = None, executor: FloorExecutor | None = None) -> FastAPI:
+    """A configured app; its store, executor and job runner start with the app's lifespan."""
+    settings = settings or Settings()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        store = JobStore(settings.db)
+        store.recover(
+            max_attempts=settings.max_job_attempts,
+            worker_lost_problem=worker_lost_problem("the worker running this job was lost (the server stopped while it ran)"),
+        )
+        job_planner = planner or mission_planner()
+        job_executor = executor or make_executor(
+            workers=settings.workers, dask_scheduler=settings.dask_scheduler, pool_context=settings.pool_context
+        )
+        runner = JobRunner(
+            store=store,
+            executor=job_executor,
+            task_function=job_planner.solve_floor,
+            assemble_function=job_planner.assemble,
+            max_floor_attempts=settings.max_floor_attempts,
+        )
+        app.state.store, app.state.runner, app.state.planner, app.state.executor = store, runner, job_planner, job_executor
+        runner.start()
+        logger.info("serving with db %s and backend %s", settings.db, job_executor.backend)
+        try:
+            yield
+        finally:
+            runner.stop()
+            job_executor.shutdown()
+            store.close()
+
+    app = FastAPI(title="AGV multi-floor planner", version=API_VERSION, description=DESCRIPTION.strip(), lifespan=lifespan)
+    app.state.settings = settings
+    install_problem_handlers(app)
+    for module in (health, buildings, exit_selections, trajectory_jobs):
+        app.include_router(module.router)
+    return app

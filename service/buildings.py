@@ -1,0 +1,133 @@
+"""Stored buildings: validate, compute their GVDs, keep them in the store; resolve a request's building."""
+
+from __future__ import annotations
+
+import base64
+import hashlib
+import json
+from typing import Any
+
+from planner_core.building import Scenario
+from service.jobs.store import BuildingRecord, JobStore
+from service.models import BuildingSource, StoredBuilding
+from service.problems import ProblemError
+
+
+def content_hash(scenario: Scenario) -> str:
+    """A hash of the stored body, to tell replaced buildings apart."""
+    payload = scenario.model_dump(mode="json", exclude_none=True)
+    return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
+
+
+def prepare_gvds(scenario: Scenario) -> None:
+    """Compute and cache every floor's GVD (raises the planner's errors for a building it refuses)."""
+    from planner_core.exits import prepare_building_gvds
+
+    prepare_building_gvds(scenario.building(), scenario.vehicle)
+
+
+def put_building(*, store: JobStore, building_id: str, scenario: Scenario) -> tuple[StoredBuilding, bool]:
+    """Validate and store a building; returns it and whether it was new."""
+    prepare_gvds(scenario)
+    record, created = store.put_building(building_id, scenario.model_dump(mode="json", exclude_none=True), content_hash(scenario))
+    return stored_view(record, with_body=True), created
+
+
+def get_building(*, store: JobStore, building_id: str) -> StoredBuilding:
+    """The stored building, or 404."""
+    return stored_view(_record_or_404(store, building_id), with_body=True)
+
+
+def list_buildings(*, store: JobStore, limit: int, cursor: str | None) -> tuple[list[StoredBuilding], str | None]:
+    """A page of buildings and the cursor of the next one."""
+    after_id = _decode_cursor(cursor) if cursor else None
+    records = store.list_buildings(limit=limit + 1, after_id=after_id)
+    page = records[:limit]
+    next_cursor = _encode_cursor(page[-1].id) if len(records) > limit else None
+    return [stored_view(record, with_body=False) for record in page], next_cursor
+
+
+def delete_building(*, store: JobStore, building_id: str) -> None:
+    """Remove a building, or 404."""
+    if not store.delete_building(building_id):
+        raise _not_found(building_id)
+
+
+def resolve_building(*, store: JobStore, source: BuildingSource) -> Scenario:
+    """The request's inline building, or the stored one it names (404 when unknown)."""
+    if source.building is not None:
+        return source.building
+    record = _record_or_404(store, source.building_id or "")
+    return Scenario.model_validate(record.body)
+
+
+def stored_view(record: BuildingRecord, *, with_body: bool) -> StoredBuilding:
+    """A stored building as the API shows it."""
+    floors = record.body.get("floors", [])
+    return StoredBuilding(
+        id=record.id,
+        name=record.body.get("name", "building"),
+        levels=sorted(floor["level"] for floor in floors),
+        content_hash=record.content_hash,
+        created_at=record.created_at,
+        updated_at=record.updated_at,
+        building=record.body if with_body else None,
+    )
+
+
+def _record_or_404(store: JobStore, building_id: str) -> BuildingRecord:
+    record = store.get_building(building_id)
+    if record is None:
+        raise _not_found(building_id)
+    return record
+
+
+def _not_found(building_id: str) -> ProblemError:
+    return ProblemError(404, "building-not-found", "Building not found", f"no building with id '{building_id}'", subject=building_id)
+
+
+def _encode_cursor(value: str) -> str:
+    return base64.urlsafe_b64encode(value.encode()).decode().rstrip("=")
+
+
+def _decode_cursor(cursor: str) -> str:
+    try:
+        return base64.urlsafe_b64decode(cursor + "=" * (-len(cursor) % 4)).decode()
+    except (ValueError, UnicodeDecodeError) as error:
+        raise invalid_cursor(cursor) from error
+
+
+def invalid_cursor(cursor: str) -> ProblemError:
+    """422 for a cursor this service did not hand out."""
+    return ProblemError(
+        422,
+        "validation-error",
+        "Request validation failed",
+        f"query.cursor: '{cursor}' is not a cursor this service returned",
+        errors=[{"location": "query.cursor", "loc": ["query", "cursor"], "message": "not a cursor this service returned", "type": "value_error"}],
+    )
+
+
+def missing_mission() -> ProblemError:
+    """422 when neither the request nor the building file carries a mission."""
+    return ProblemError(
+        422,
+        "validation-error",
+        "Request validation failed",
+        "body.mission: field required (the building file has no default mission)",
+        errors=[{"location": "body.mission", "loc": ["body", "mission"], "message": "Field required", "type": "missing"}],
+    )
+
+
+def request_defaults(*, store: JobStore, source: BuildingSource) -> dict[str, Any]:
+    """The building, mission, vehicle and openness of a request, with the building file's defaults filled in."""
+    scenario = resolve_building(store=store, source=source)
+    mission = source.mission or scenario.mission
+    if mission is None:
+        raise missing_mission()
+    return {
+        "building": scenario.building(),
+        "mission": mission,
+        "vehicle": source.vehicle or scenario.vehicle,
+        "openness": source.openness or scenario.openness,
+    }

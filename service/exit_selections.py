@@ -1,0 +1,25 @@
+"""Exit selection: the request's building and mission through ``planner_core``'s Pareto selection."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from service.buildings import request_defaults
+from service.jobs.store import JobStore
+from service.models import ExitSelectionRequest
+
+
+def select_exits(*, store: JobStore, request: ExitSelectionRequest) -> dict[str, Any]:
+    """Every exit plan, the Pareto front and the chosen plan (DESIGN.md body)."""
+    from planner_core.exits import select_exits as planner_select_exits
+
+    inputs = request_defaults(store=store, source=request)
+    selection = planner_select_exits(
+        inputs["building"],
+        inputs["mission"],
+        vehicle=inputs["vehicle"],
+        openness=inputs["openness"],
+        rule=request.rule,
+        weights=tuple(request.weights) if request.weights else None,
+    )
+    return selection.model_dump(mode="json", by_alias=True)

@@ -1,0 +1,1 @@
+"""Durable trajectory jobs: the SQLite store, the executor back-ends and the runner that joins them."""

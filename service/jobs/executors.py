@@ -1,0 +1,164 @@
+"""The executor seam: one small protocol, a process pool and a Dask cluster behind it.
+
+Floor tasks are plain data in and plain data out (DESIGN.md: CasADi objects are not picklable),
+so the same function runs in a local ``ProcessPoolExecutor`` or on Dask workers through
+``Client.get_executor(pure=False)``. Both return ``concurrent.futures.Future`` objects.
+
+A pool worker that dies (killed, out of memory, ``os._exit``) breaks the whole
+``ProcessPoolExecutor``: every in-flight future fails with ``BrokenProcessPool``. The pool is then
+rebuilt once per breakage (a generation number tells stale failures from fresh ones) and the
+runner re-queues the affected floors. Dask reschedules tasks of a lost worker by itself.
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing
+import threading
+import time
+from collections.abc import Callable
+from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from typing import Any, Protocol
+
+logger = logging.getLogger(__name__)
+
+TaskFunction = Callable[[dict[str, Any]], dict[str, Any]]
+
+
+class FloorExecutor(Protocol):
+    """Where floor tasks run."""
+
+    backend: str
+
+    @property
+    def capacity(self) -> int:
+        """How many tasks may usefully run at once."""
+        ...
+
+    def submit(self, function: TaskFunction, task: dict[str, Any]) -> tuple[Future[dict[str, Any]], int]:
+        """Start ``function(task)``; returns the future and the executor generation it runs in."""
+        ...
+
+    def is_worker_lost(self, error: BaseException) -> bool:
+        """Whether a task failed because its worker died rather than because the task raised."""
+        ...
+
+    def recover(self, generation: int) -> None:
+        """Replace broken machinery if ``generation`` is still the current one."""
+        ...
+
+    def shutdown(self) -> None:
+        """Stop accepting tasks and release workers."""
+        ...
+
+
+class ProcessPoolFloorExecutor:
+    """A ``ProcessPoolExecutor`` (spawn or forkserver context) rebuilt when a worker dies."""
+
+    backend = "process-pool"
+
+    def __init__(self, workers: int, *, context: str = "spawn") -> None:
+        self._workers = workers
+        self._context = multiprocessing.get_context(context)
+        self._lock = threading.Lock()
+        self._generation = 0
+        self._pool = self._new_pool()
+        self.rebuilds = 0
+
+    def _new_pool(self) -> ProcessPoolExecutor:
+        return ProcessPoolExecutor(max_workers=self._workers, mp_context=self._context)
+
+    @property
+    def capacity(self) -> int:
+        """One task per worker: floors not yet handed to a worker stay cancellable in the store."""
+        return self._workers
+
+    def submit(self, function: TaskFunction, task: dict[str, Any]) -> tuple[Future[dict[str, Any]], int]:
+        """Submit to the current pool, rebuilding it first if it is already known broken."""
+        with self._lock:
+            try:
+                return self._pool.submit(function, task), self._generation
+            except BrokenProcessPool:
+                self._rebuild_locked()
+                return self._pool.submit(function, task), self._generation
+
+    def is_worker_lost(self, error: BaseException) -> bool:
+        """A broken pool means a worker process died."""
+        return isinstance(error, BrokenProcessPool)
+
+    def recover(self, generation: int) -> None:
+        """Rebuild the pool once per breakage."""
+        with self._lock:
+            if generation == self._generation:
+                self._rebuild_locked()
+
+    def _rebuild_locked(self) -> None:
+        logger.warning("process pool broken (a worker died); rebuilding it")
+        old = self._pool
+        self._pool = self._new_pool()
+        self._generation += 1
+        self.rebuilds += 1
+        old.shutdown(wait=False, cancel_futures=True)
+
+    def worker_pids(self) -> list[int]:
+        """Process ids of the current pool's live workers (for diagnostics and tests)."""
+        processes = getattr(self._pool, "_processes", None) or {}
+        return [pid for pid, process in dict(processes).items() if process.is_alive()]
+
+    def shutdown(self) -> None:
+        """Stop the pool without waiting for running floors."""
+        with self._lock:
+            self._pool.shutdown(wait=False, cancel_futures=True)
+
+
+class DaskFloorExecutor:
+    """Floor tasks on a Dask distributed cluster through ``Client.get_executor(pure=False)``."""
+
+    backend = "dask"
+
+    def __init__(self, address: str, *, timeout_s: float = 30.0) -> None:
+        from distributed import Client
+
+        self._client = Client(address, timeout=timeout_s, set_as_default=False)
+        self._executor = self._client.get_executor(pure=False)
+        self._capacity = 1
+        self._capacity_checked_at = -float("inf")
+        logger.info("connected to Dask scheduler %s", address)
+
+    @property
+    def capacity(self) -> int:
+        """The cluster's total worker threads (at least one), asked of the scheduler every few seconds."""
+        now = time.monotonic()
+        if now - self._capacity_checked_at > 2.0:
+            self._capacity_checked_at = now
+            try:
+                self._capacity = max(1, sum(self._client.nthreads().values()))
+            except Exception:  # noqa: BLE001 - a scheduler hiccup must not stop dispatching
+                logger.warning("could not ask the Dask scheduler for its workers", exc_info=True)
+        return self._capacity
+
+    def submit(self, function: TaskFunction, task: dict[str, Any]) -> tuple[Future[dict[str, Any]], int]:
+        """Send the task to the cluster."""
+        return self._executor.submit(function, task), 0
+
+    def is_worker_lost(self, error: BaseException) -> bool:
+        """Dask retries lost workers itself; a ``KilledWorker`` means it gave up."""
+        return type(error).__name__ == "KilledWorker"
+
+    def recover(self, generation: int) -> None:
+        """Nothing to rebuild: the scheduler replaces lost workers' tasks."""
+
+    def shutdown(self) -> None:
+        """Close the client (the cluster keeps running)."""
+        try:
+            self._executor.shutdown(wait=False)
+        finally:
+            self._client.close()
+
+
+def make_executor(*, workers: int, dask_scheduler: str | None, pool_context: str = "spawn") -> FloorExecutor:
+    """The process pool, or Dask when a scheduler address is given."""
+    if dask_scheduler:
+        return DaskFloorExecutor(dask_scheduler)
+    return ProcessPoolFloorExecutor(workers, context=pool_context)

@@ -1,0 +1,194 @@
+"""The job runner: hands pending floors to the executor and records what comes back.
+
+One dispatcher thread in the API process. It keeps at most ``executor.capacity`` floors in
+flight, so floors not handed out stay ``pending`` in the store, where a cancel withdraws them
+before they start (DESIGN.md: floors not yet started are not solved). Each finished floor is
+written to the store at once (progress); when the last floor of a job is in, the job's result is
+assembled from the stored floor results. The runner holds nothing a restart would need: on
+start-up the store re-queues what was running (:meth:`JobStore.recover`).
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import threading
+from collections.abc import Callable
+from concurrent.futures import Future
+from dataclasses import dataclass
+from typing import Any
+
+from service.jobs.executors import FloorExecutor, TaskFunction
+from service.jobs.store import FloorClaim, JobStore
+from service.problems import problem
+
+logger = logging.getLogger(__name__)
+
+AssembleFunction = Callable[[dict[str, Any], list[dict[str, Any]], str], dict[str, Any]]
+
+
+def worker_lost_problem(detail: str) -> dict[str, Any]:
+    """The problem recorded when a job's worker died more often than allowed."""
+    return problem(500, "worker-lost", "Worker lost", detail)
+
+
+@dataclass
+class _InFlight:
+    claim: FloorClaim
+    generation: int
+
+
+class JobRunner:
+    """Dispatch floor tasks of queued jobs to an executor and collect their results."""
+
+    def __init__(
+        self,
+        *,
+        store: JobStore,
+        executor: FloorExecutor,
+        task_function: TaskFunction,
+        assemble_function: AssembleFunction,
+        max_floor_attempts: int = 3,
+        idle_wait_s: float = 0.5,
+    ) -> None:
+        self._store = store
+        self._executor = executor
+        self._task_function = task_function
+        self._assemble = assemble_function
+        self._max_floor_attempts = max_floor_attempts
+        self._idle_wait_s = idle_wait_s
+        self._in_flight: dict[Future[dict[str, Any]], _InFlight] = {}
+        self._completions: queue.SimpleQueue[Future[dict[str, Any]]] = queue.SimpleQueue()
+        self._wake = threading.Event()
+        self._stopping = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    @property
+    def backend(self) -> str:
+        """The executor's name as recorded in results."""
+        return self._executor.backend
+
+    def start(self) -> None:
+        """Start the dispatcher thread."""
+        self._thread = threading.Thread(target=self._run, name="job-runner", daemon=True)
+        self._thread.start()
+
+    def stop(self, timeout_s: float = 10.0) -> None:
+        """Stop dispatching; floors in flight stay ``running`` in the store and are re-queued on the next start."""
+        self._stopping.set()
+        self._wake.set()
+        if self._thread is not None:
+            self._thread.join(timeout_s)
+
+    def notify(self) -> None:
+        """Something changed in the store (a new job, a cancel): look again now."""
+        self._wake.set()
+
+    def _run(self) -> None:
+        while not self._stopping.is_set():
+            try:
+                self._step()
+            except Exception:  # noqa: BLE001 - the dispatcher must survive anything one job does
+                logger.exception("job runner step failed")
+                self._stopping.wait(1.0)
+            self._wake.wait(self._idle_wait_s)
+            self._wake.clear()
+
+    def _step(self) -> None:
+        self._collect_completions()
+        self._withdraw_cancelled()
+        while len(self._in_flight) < self._executor.capacity and not self._stopping.is_set():
+            claim = self._store.claim_next_floor()
+            if claim is None:
+                break
+            self._submit(claim)
+        self._finish_jobs_without_floors()
+
+    def _submit(self, claim: FloorClaim) -> None:
+        try:
+            future, generation = self._executor.submit(self._task_function, claim.task)
+        except Exception as error:  # noqa: BLE001 - e.g. the Dask scheduler is unreachable
+            logger.exception("could not submit floor %s of job %s", claim.index, claim.job_id)
+            self._store.fail_job(claim.job_id, problem(503, "executor-unavailable", "Executor unavailable", f"could not submit a floor task: {error}"))
+            return
+        self._in_flight[future] = _InFlight(claim, generation)
+        future.add_done_callback(self._on_done)
+
+    def _on_done(self, future: Future[dict[str, Any]]) -> None:
+        self._completions.put(future)
+        self._wake.set()
+
+    def _collect_completions(self) -> None:
+        while True:
+            try:
+                future = self._completions.get_nowait()
+            except queue.Empty:
+                return
+            entry = self._in_flight.pop(future, None)
+            if entry is not None:
+                self._handle_completion(future, entry)
+
+    def _handle_completion(self, future: Future[dict[str, Any]], entry: _InFlight) -> None:
+        claim = entry.claim
+        job = self._store.get_job(claim.job_id)
+        if job is None or job.is_finished or job.is_cancel_requested:
+            self._store.cancel_floor(claim.job_id, claim.index)
+            self._finish_cancelled(claim.job_id)
+            return
+        error = None if future.cancelled() else future.exception()
+        if future.cancelled() or (error is not None and self._executor.is_worker_lost(error)):
+            self._executor.recover(entry.generation)
+            if claim.attempts < self._max_floor_attempts:
+                logger.warning("worker lost on floor %s of job %s (attempt %s); re-queued", claim.index, claim.job_id, claim.attempts)
+                self._store.requeue_floor(claim.job_id, claim.index)
+            else:
+                self._fail(claim.job_id, worker_lost_problem(f"the worker solving floor {claim.index} died {claim.attempts} times"))
+            return
+        if error is not None:
+            logger.error("floor %s of job %s raised %r", claim.index, claim.job_id, error)
+            self._fail(claim.job_id, problem(500, "solve-failed", "Floor solve failed", f"floor {claim.index}: {type(error).__name__}: {error}"))
+            return
+        job = self._store.finish_floor(claim.job_id, claim.index, future.result())
+        if job.floors_done >= job.floors_total:
+            self._assemble_job(claim.job_id, job.plan)
+
+    def _assemble_job(self, job_id: str, plan: dict[str, Any]) -> None:
+        results = self._store.floor_results(job_id)
+        try:
+            result = self._assemble(plan, [r for r in results if r is not None], self._executor.backend)
+        except Exception as error:  # noqa: BLE001 - recorded as the job's problem
+            logger.exception("assembling job %s failed", job_id)
+            self._fail(job_id, problem(500, "assemble-failed", "Result assembly failed", f"{type(error).__name__}: {error}"))
+            return
+        self._store.succeed_job(job_id, result)
+        logger.info("job %s succeeded", job_id)
+
+    def _fail(self, job_id: str, error: dict[str, Any]) -> None:
+        self._store.fail_job(job_id, error)
+        self._withdraw(job_id)
+
+    def _withdraw(self, job_id: str) -> None:
+        """Cancel the job's floors still waiting in the executor; running ones finish and are discarded."""
+        for future, entry in list(self._in_flight.items()):
+            if entry.claim.job_id == job_id:
+                future.cancel()
+
+    def _withdraw_cancelled(self) -> None:
+        job_ids = {entry.claim.job_id for entry in self._in_flight.values()}
+        for job_id in job_ids:
+            job = self._store.get_job(job_id)
+            if job is not None and (job.is_cancel_requested or job.is_finished):
+                self._withdraw(job_id)
+
+    def _finish_cancelled(self, job_id: str) -> None:
+        if any(entry.claim.job_id == job_id for entry in self._in_flight.values()):
+            return
+        job = self._store.get_job(job_id)
+        if job is not None and job.is_cancel_requested and not job.is_finished:
+            self._store.mark_cancelled(job_id)
+            logger.info("job %s cancelled", job_id)
+
+    def _finish_jobs_without_floors(self) -> None:
+        for job in self._store.list_jobs(status="queued", limit=20):
+            if job.floors_total == 0 and not job.is_cancel_requested:
+                self._assemble_job(job.id, job.plan)

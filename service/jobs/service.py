@@ -1,0 +1,112 @@
+"""Trajectory jobs: submit (validated and prepared before queueing), read, list, cancel."""
+
+from __future__ import annotations
+
+import base64
+import binascii
+import hashlib
+import json
+import uuid
+
+from service.buildings import invalid_cursor, request_defaults
+from service.jobs.planning import JobPlanner
+from service.jobs.runner import JobRunner
+from service.jobs.store import IdempotencyConflict, JobRecord, JobStore
+from service.models import Job, JobList, JobStatus, Progress, TrajectoryJobRequest
+from service.problems import ProblemError
+
+
+def request_hash(request: TrajectoryJobRequest) -> str:
+    """A hash of the parsed body: key order and whitespace do not matter."""
+    payload = request.model_dump(mode="json", exclude_unset=True)
+    return hashlib.sha256(json.dumps(payload, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+
+
+def submit_job(
+    *, store: JobStore, runner: JobRunner, planner: JobPlanner, request: TrajectoryJobRequest, idempotency_key: str | None
+) -> tuple[JobRecord, bool]:
+    """Queue a job, or return the one an Idempotency-Key already made; returns it and whether it is new."""
+    body_hash = request_hash(request)
+    try:
+        if idempotency_key is not None:
+            existing = store.find_idempotent_job(idempotency_key, body_hash)
+            if existing is not None:
+                return existing, False
+        inputs = request_defaults(store=store, source=request)
+        plan, tasks = planner.prepare(**inputs, method=request.method, exits=request.exits, rule=request.rule, solver=request.solver)
+        job, created = store.create_job(
+            job_id=str(uuid.uuid4()),
+            request=request.model_dump(mode="json", exclude_unset=True),
+            plan=plan,
+            tasks=tasks,
+            idempotency_key=idempotency_key,
+            body_hash=body_hash,
+        )
+    except IdempotencyConflict as conflict:
+        raise ProblemError(
+            422, "idempotency-key-reused", "Idempotency-Key reused", str(conflict), subject=conflict.key, job_id=conflict.job_id
+        ) from conflict
+    if created:
+        runner.notify()
+    return job, created
+
+
+def get_job(*, store: JobStore, job_id: str) -> JobRecord:
+    """The job, or 404."""
+    job = store.get_job(job_id)
+    if job is None:
+        raise _not_found(job_id)
+    return job
+
+
+def list_jobs(*, store: JobStore, status: JobStatus | None, limit: int, cursor: str | None) -> JobList:
+    """A page of jobs newest first (without their results)."""
+    before_seq = _decode_cursor(cursor) if cursor else None
+    records = store.list_jobs(status=status, limit=limit + 1, before_seq=before_seq)
+    page = records[:limit]
+    next_cursor = _encode_cursor(page[-1].seq) if len(records) > limit else None
+    return JobList(items=[job_view(record, with_result=False) for record in page], next_cursor=next_cursor)
+
+
+def cancel_job(*, store: JobStore, runner: JobRunner, job_id: str) -> JobRecord:
+    """Cancel a queued or running job; 409 when it already succeeded or failed."""
+    job = store.request_cancel(job_id)
+    if job is None:
+        raise _not_found(job_id)
+    if job.status in ("succeeded", "failed"):
+        raise ProblemError(409, "job-finished", "Job already finished", f"job {job_id} already {job.status}", subject=job_id)
+    runner.notify()
+    return job
+
+
+def job_view(job: JobRecord, *, with_result: bool = True) -> Job:
+    """A job as the API shows it."""
+    return Job(
+        id=job.id,
+        status=job.status,  # type: ignore[arg-type]
+        created_at=job.created_at,
+        started_at=job.started_at,
+        finished_at=job.finished_at,
+        progress=Progress(floors_done=job.floors_done, floors_total=job.floors_total),
+        error=job.error,
+        result=job.result if with_result else None,
+    )
+
+
+def _not_found(job_id: str) -> ProblemError:
+    return ProblemError(404, "job-not-found", "Job not found", f"no trajectory job with id '{job_id}'", subject=job_id)
+
+
+def _encode_cursor(seq: int) -> str:
+    return base64.urlsafe_b64encode(f"seq:{seq}".encode()).decode().rstrip("=")
+
+
+def _decode_cursor(cursor: str) -> int:
+    try:
+        text = base64.urlsafe_b64decode(cursor + "=" * (-len(cursor) % 4)).decode()
+        prefix, _, number = text.partition(":")
+        if prefix != "seq":
+            raise ValueError(cursor)
+        return int(number)
+    except (ValueError, UnicodeDecodeError, binascii.Error) as error:
+        raise invalid_cursor(cursor) from error

@@ -1,0 +1,118 @@
+"""Request and response bodies of the HTTP API (the planner_core models inside them)."""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from planner_core.building import Mission, Scenario
+from planner_core.openness import OpennessParameters
+from planner_core.vehicle import VehicleProfile
+
+SelectionRule = Literal["utopia", "weighted", "shortest", "most-open"]
+Method = Literal["hierarchical", "direct", "two-stage"]
+JobStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]
+BUILDING_ID_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._-]{0,99}$"
+
+
+class _Request(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class BuildingSource(_Request):
+    """Exactly one of an inline ``building`` or a stored ``building_id``."""
+
+    building: Scenario | None = Field(None, description="The building inline (format agv-building/1; a scenario file's mission and vehicle are defaults).")
+    building_id: str | None = Field(None, pattern=BUILDING_ID_PATTERN, description="Id of a building stored with PUT /v1/buildings/{building_id}.")
+    mission: Mission | None = Field(None, description="Start and goal; default: the building file's mission.")
+    vehicle: VehicleProfile | None = Field(None, description="Vehicle profile; default: the building file's, else the paper's Table I.")
+    openness: OpennessParameters | None = Field(None, description="Openness parameters E_l, E_u, k, x0; default: documented defaults.")
+
+    @model_validator(mode="after")
+    def _one_building(self) -> "BuildingSource":
+        if (self.building is None) == (self.building_id is None):
+            raise ValueError("give exactly one of 'building' or 'building_id'")
+        return self
+
+
+class ExitSelectionRequest(BuildingSource):
+    """Body of ``POST /v1/exit-selections``."""
+
+    rule: SelectionRule = Field("utopia", description="How the chosen plan is picked from the Pareto front.")
+    weights: list[float] | None = Field(
+        None, min_length=2, max_length=2, description="For rule 'weighted': weights of (normalised length, normalised openness)."
+    )
+
+
+class TrajectoryJobRequest(ExitSelectionRequest):
+    """Body of ``POST /v1/trajectory-jobs``."""
+
+    method: Method = Field("hierarchical", description="hierarchical (the paper's), direct (M1) or two-stage (M2).")
+    exits: list[str] | None = Field(None, description="An explicit exit plan (connector ids, one per level left); default: the chosen one.")
+    solver: dict[str, Any] | None = Field(None, description="Solver options passed to the planner (e.g. node count, tolerances).")
+
+
+class Progress(BaseModel):
+    """How many of the job's floors are solved."""
+
+    floors_done: int
+    floors_total: int
+
+
+class Job(BaseModel):
+    """A trajectory job as the API shows it."""
+
+    id: str
+    status: JobStatus
+    created_at: str
+    started_at: str | None = None
+    finished_at: str | None = None
+    progress: Progress
+    error: dict[str, Any] | None = Field(None, description="A problem object (RFC 9457) when the job failed.")
+    result: dict[str, Any] | None = Field(None, description="The planned trajectories once the job succeeded.")
+
+
+class JobList(BaseModel):
+    """A page of jobs, newest first; pass ``next_cursor`` as ``cursor`` for the next page."""
+
+    items: list[Job]
+    next_cursor: str | None = None
+
+
+class StoredBuilding(BaseModel):
+    """A building as stored."""
+
+    id: str
+    name: str
+    levels: list[int]
+    content_hash: str
+    created_at: str
+    updated_at: str
+    building: dict[str, Any] | None = Field(None, description="The stored building (absent in lists).")
+
+
+class BuildingList(BaseModel):
+    """A page of stored buildings in id order."""
+
+    items: list[StoredBuilding]
+    next_cursor: str | None = None
+
+
+class Health(BaseModel):
+    """Liveness."""
+
+    status: Literal["ok"] = "ok"
+
+
+class ProblemDetails(BaseModel):
+    """RFC 9457 problem details (``application/problem+json``)."""
+
+    model_config = ConfigDict(extra="allow")
+
+    type: str = Field(examples=["urn:agv-planner:problem:validation-error"])
+    title: str
+    status: int
+    detail: str
+    errors: list[dict[str, Any]] | None = Field(None, description="Validation problems: one entry per field with its location.")
+    subject: str | None = Field(None, description="Planner refusals: the object named (level, obstacle, connector).")

@@ -1,0 +1,142 @@
+"""RFC 9457 problem details: one response shape for every 4xx and 5xx the service sends.
+
+The problem ``type`` is a URN naming the kind of problem (``urn:agv-planner:problem:<slug>``);
+clients switch on it, humans read ``title`` and ``detail``. Validation problems add ``errors``,
+one entry per offending field with its location; planner refusals add ``subject``, the object
+the planner named (a level, an obstacle id, a connector id).
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import Any
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from pydantic import ValidationError
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from planner_core.errors import (
+    InvalidBuildingError,
+    InvalidMissionError,
+    NoFeasiblePlanError,
+    NoPathError,
+    PlannerError,
+)
+
+logger = logging.getLogger(__name__)
+
+PROBLEM_MEDIA_TYPE = "application/problem+json"
+_TYPE_PREFIX = "urn:agv-planner:problem:"
+
+
+def problem_type(slug: str) -> str:
+    """The ``type`` URI of a problem kind."""
+    return _TYPE_PREFIX + slug
+
+
+def problem(status: int, slug: str, title: str, detail: str, **extra: Any) -> dict[str, Any]:
+    """A problem object as a plain dict (also stored in a failed job's ``error``)."""
+    body: dict[str, Any] = {"type": problem_type(slug), "title": title, "status": status, "detail": detail}
+    body.update({key: value for key, value in extra.items() if value is not None})
+    return body
+
+
+class ProblemError(Exception):
+    """Raised by service code to answer with a problem response."""
+
+    def __init__(self, status: int, slug: str, title: str, detail: str, *, headers: dict[str, str] | None = None, **extra: Any) -> None:
+        super().__init__(detail)
+        self.body = problem(status, slug, title, detail, **extra)
+        self.headers = headers
+
+
+def problem_response(body: dict[str, Any], headers: dict[str, str] | None = None) -> JSONResponse:
+    """Send a problem object with the problem media type."""
+    return JSONResponse(body, status_code=body["status"], media_type=PROBLEM_MEDIA_TYPE, headers=headers)
+
+
+def _location(loc: tuple[Any, ...] | list[Any]) -> str:
+    """``("body", "building", "floors", 0, "bounds")`` -> ``body.building.floors[0].bounds``."""
+    text = ""
+    for part in loc:
+        if isinstance(part, int):
+            text += f"[{part}]"
+        else:
+            text += ("." if text else "") + str(part)
+    return text
+
+
+def validation_errors(errors: list[dict[str, Any]], prefix: tuple[Any, ...] = ()) -> list[dict[str, Any]]:
+    """Pydantic error dicts as problem ``errors`` entries: location, message, error type."""
+    return [
+        {
+            "location": _location(prefix + tuple(error.get("loc", ()))),
+            "loc": list(prefix + tuple(error.get("loc", ()))),
+            "message": error.get("msg", ""),
+            "type": error.get("type", ""),
+        }
+        for error in errors
+    ]
+
+
+def validation_problem(errors: list[dict[str, Any]], prefix: tuple[Any, ...] = ()) -> dict[str, Any]:
+    """A 422 listing each invalid field."""
+    entries = validation_errors(errors, prefix)
+    detail = "; ".join(f"{entry['location'] or 'body'}: {entry['message']}" for entry in entries) or "invalid request"
+    return problem(422, "validation-error", "Request validation failed", detail, errors=entries)
+
+
+_PLANNER_PROBLEMS: list[tuple[type[PlannerError], int, str, str]] = [
+    (InvalidBuildingError, 422, "invalid-building", "Invalid building"),
+    (InvalidMissionError, 422, "invalid-mission", "Invalid mission"),
+    (NoPathError, 422, "no-path", "No path on the floor"),
+    (NoFeasiblePlanError, 422, "no-feasible-plan", "No feasible exit plan"),
+]
+
+
+def planner_problem(error: PlannerError) -> dict[str, Any]:
+    """A 4xx naming the object the planner refused."""
+    status, slug, title = 422, "planning-refused", "Planning request refused"
+    for error_type, error_status, error_slug, error_title in _PLANNER_PROBLEMS:
+        if isinstance(error, error_type):
+            status, slug, title = error_status, error_slug, error_title
+            break
+    reasons = getattr(error, "reasons", None) or None
+    return problem(status, slug, title, str(error), subject=error.subject, reasons=reasons)
+
+
+_HTTP_SLUGS = {404: "not-found", 405: "method-not-allowed", 409: "conflict", 413: "too-large", 415: "unsupported-media-type"}
+
+
+def install_problem_handlers(app: FastAPI) -> None:
+    """Route every error the app can raise to a problem+json response."""
+
+    @app.exception_handler(ProblemError)
+    async def _problem_error(_request: Request, exc: ProblemError) -> JSONResponse:
+        return problem_response(exc.body, exc.headers)
+
+    @app.exception_handler(RequestValidationError)
+    async def _request_validation(_request: Request, exc: RequestValidationError) -> JSONResponse:
+        return problem_response(validation_problem(list(exc.errors())))
+
+    @app.exception_handler(ValidationError)
+    async def _model_validation(_request: Request, exc: ValidationError) -> JSONResponse:
+        return problem_response(validation_problem(exc.errors(include_url=False), ("body",)))
+
+    @app.exception_handler(PlannerError)
+    async def _planner(_request: Request, exc: PlannerError) -> JSONResponse:
+        return problem_response(planner_problem(exc))
+
+    @app.exception_handler(StarletteHTTPException)
+    async def _http(_request: Request, exc: StarletteHTTPException) -> JSONResponse:
+        slug = _HTTP_SLUGS.get(exc.status_code, "http-error")
+        title = slug.replace("-", " ").capitalize()
+        detail = exc.detail if isinstance(exc.detail, str) else title
+        return problem_response(problem(exc.status_code, slug, title, detail), dict(exc.headers or {}) or None)
+
+    @app.exception_handler(Exception)
+    async def _unexpected(_request: Request, exc: Exception) -> JSONResponse:
+        logger.exception("unhandled error", exc_info=exc)
+        return problem_response(problem(500, "internal-error", "Internal server error", "the server failed to handle the request; see its log"))

@@ -1,0 +1,35 @@
+"""Service settings: defaults, then ``AGV_PLANNER_*`` environment variables, then command-line flags."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Literal
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+
+def default_worker_count() -> int:
+    """One pool worker per CPU the process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+class Settings(BaseSettings):
+    """Everything ``agv-planner serve`` can be told; each field is also ``AGV_PLANNER_<NAME>``."""
+
+    model_config = SettingsConfigDict(env_prefix="AGV_PLANNER_", extra="ignore")
+
+    host: str = Field("127.0.0.1", description="Address the HTTP server binds to.")
+    port: int = Field(8000, ge=0, le=65535, description="TCP port of the HTTP server.")
+    db: Path = Field(Path("var/agv-planner.sqlite3"), description="SQLite database file (WAL mode) for jobs and buildings.")
+    workers: int = Field(default_factory=default_worker_count, ge=1, description="Process-pool workers (ignored with Dask).")
+    dask_scheduler: str | None = Field(None, description="Dask scheduler address, e.g. tcp://host:8786; unset: process pool.")
+    pool_context: Literal["spawn", "forkserver"] = Field("spawn", description="multiprocessing start method of the pool.")
+    max_job_attempts: int = Field(3, ge=1, description="Starts a job may have; a job found running at start-up beyond it fails (worker lost).")
+    max_floor_attempts: int = Field(3, ge=1, description="Submissions a floor may have when pool workers die under it.")
+    retry_after_s: int = Field(1, ge=0, description="Retry-After [s] sent while a job is unfinished.")
+    log_level: str = Field("info", description="Python logging level name.")

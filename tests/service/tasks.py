@@ -1,0 +1,43 @@
+"""Small real task functions for the job machinery's tests (module level, so worker processes can import them)."""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+
+def cpu_task(task: dict[str, Any]) -> dict[str, Any]:
+    """Burn a little CPU (and optionally sleep), then say who did it."""
+    total = 0
+    for value in range(int(task.get("n", 10_000))):
+        total += value * value
+    time.sleep(float(task.get("sleep_s", 0.0)))
+    if task.get("started_dir"):
+        Path(task["started_dir"], f"{task['job_tag']}-{task['index']}").write_text(str(os.getpid()))
+    return {"index": task["index"], "total": total, "pid": os.getpid()}
+
+
+def crash_once_task(task: dict[str, Any]) -> dict[str, Any]:
+    """Kill the worker process the first time a task with this marker runs: it breaks the pool."""
+    marker = Path(task["marker"])
+    if not marker.exists():
+        marker.write_text("crashed")
+        os._exit(17)
+    return cpu_task(task)
+
+
+def always_crash_task(task: dict[str, Any]) -> dict[str, Any]:
+    """A worker that always dies."""
+    os._exit(18)
+
+
+def failing_task(task: dict[str, Any]) -> dict[str, Any]:
+    """A task that raises."""
+    raise ValueError(f"floor {task['index']} cannot be solved")
+
+
+def assemble(plan: dict[str, Any], floor_results: list[dict[str, Any]], backend: str) -> dict[str, Any]:
+    """Result of the test jobs: the floor results in order."""
+    return {"backend": backend, "plan": plan, "floors": floor_results}

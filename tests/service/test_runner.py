@@ -1,0 +1,138 @@
+"""The job runner over real executors: floors run in worker processes, a dead worker is survived."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+from service.jobs.executors import ProcessPoolFloorExecutor
+from service.jobs.runner import JobRunner
+from service.jobs.store import JobStore
+from tests.service import tasks
+
+
+def _wait_for(predicate, timeout_s=60.0):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.05)
+    raise AssertionError("condition not met in time")
+
+
+@pytest.fixture
+def store(tmp_path):
+    store = JobStore(tmp_path / "jobs.sqlite3")
+    yield store
+    store.close()
+
+
+@pytest.fixture(scope="module")
+def pool():
+    executor = ProcessPoolFloorExecutor(2, context="spawn")
+    yield executor
+    executor.shutdown()
+
+
+def _runner(store, pool, task_function, **kwargs):
+    runner = JobRunner(store=store, executor=pool, task_function=task_function, assemble_function=tasks.assemble, idle_wait_s=0.05, **kwargs)
+    runner.start()
+    return runner
+
+
+def _finished(store, job_id):
+    job = store.get_job(job_id)
+    return job if job.is_finished else None
+
+
+def test_floors_run_in_worker_processes_and_results_keep_floor_order(store, pool):
+    store.create_job(job_id="j", request={}, plan={"exits": ["e1"]}, tasks=[{"index": i, "n": 1000 * (3 - i)} for i in range(3)])
+    runner = _runner(store, pool, tasks.cpu_task)
+    try:
+        job = _wait_for(lambda: _finished(store, "j"))
+    finally:
+        runner.stop()
+    assert job.status == "succeeded"
+    assert job.floors_done == job.floors_total == 3
+    assert [floor["index"] for floor in job.result["floors"]] == [0, 1, 2]
+    assert job.result["backend"] == "process-pool"
+    assert job.result["plan"] == {"exits": ["e1"]}
+
+
+def test_a_worker_that_dies_breaks_the_pool_and_its_floor_is_requeued(store, tmp_path):
+    executor = ProcessPoolFloorExecutor(1, context="spawn")
+    marker = tmp_path / "crash-marker"
+    store.create_job(job_id="j", request={}, plan={}, tasks=[{"index": 0, "marker": str(marker)}, {"index": 1, "marker": str(marker)}])
+    runner = _runner(store, executor, tasks.crash_once_task)
+    try:
+        job = _wait_for(lambda: _finished(store, "j"))
+    finally:
+        runner.stop()
+        executor.shutdown()
+    assert marker.exists()
+    assert job.status == "succeeded", job.error
+    assert executor.rebuilds >= 1
+    assert max(attempts for _status, attempts in store.floor_statuses("j")) == 2
+
+
+def test_a_floor_whose_worker_always_dies_fails_the_job_as_worker_lost(store):
+    executor = ProcessPoolFloorExecutor(1, context="spawn")
+    store.create_job(job_id="j", request={}, plan={}, tasks=[{"index": 0}])
+    runner = _runner(store, executor, tasks.always_crash_task, max_floor_attempts=2)
+    try:
+        job = _wait_for(lambda: _finished(store, "j"))
+    finally:
+        runner.stop()
+        executor.shutdown()
+    assert job.status == "failed"
+    assert job.error["type"] == "urn:agv-planner:problem:worker-lost"
+    assert "2 times" in job.error["detail"]
+
+
+def test_a_task_that_raises_fails_the_job_with_the_reason(store, pool):
+    store.create_job(job_id="j", request={}, plan={}, tasks=[{"index": 0}])
+    runner = _runner(store, pool, tasks.failing_task)
+    try:
+        job = _wait_for(lambda: _finished(store, "j"))
+    finally:
+        runner.stop()
+    assert job.status == "failed"
+    assert job.error["type"].endswith("solve-failed")
+    assert "floor 0 cannot be solved" in job.error["detail"]
+
+
+def test_cancel_while_running_leaves_unstarted_floors_unsolved(store, pool, tmp_path):
+    started = tmp_path / "started"
+    started.mkdir()
+    floor_tasks = [{"index": i, "sleep_s": 0.6, "started_dir": str(started), "job_tag": "j"} for i in range(6)]
+    store.create_job(job_id="j", request={}, plan={}, tasks=floor_tasks)
+    runner = _runner(store, pool, tasks.cpu_task)
+    try:
+        _wait_for(lambda: store.get_job("j").status == "running")
+        store.request_cancel("j")
+        runner.notify()
+        job = _wait_for(lambda: _finished(store, "j"))
+        time.sleep(1.0)
+    finally:
+        runner.stop()
+    assert job.status == "cancelled"
+    assert job.result is None
+    solved = len(list(started.iterdir()))
+    assert solved <= 2, f"{solved} floors ran after cancel; at most the two in flight may"
+    assert [status for status, _ in store.floor_statuses("j")].count("done") == 0
+
+
+def test_twenty_jobs_all_finish_once(store, pool):
+    for number in range(20):
+        store.create_job(job_id=f"job-{number:02d}", request={}, plan={"n": number}, tasks=[{"index": i, "n": 2000} for i in range(3)])
+    runner = _runner(store, pool, tasks.cpu_task)
+    try:
+        _wait_for(lambda: all(job.is_finished for job in store.list_jobs(limit=100)), timeout_s=120)
+    finally:
+        runner.stop()
+    jobs = store.list_jobs(limit=100)
+    assert len(jobs) == 20 and len({job.id for job in jobs}) == 20
+    assert {job.status for job in jobs} == {"succeeded"}
+    assert all(job.result["plan"]["n"] == int(job.id[-2:]) and len(job.result["floors"]) == 3 for job in jobs)
