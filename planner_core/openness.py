@@ -18,10 +18,10 @@ class OpennessParameters(BaseModel):
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
-    e_lower_m: float = Field(0.5, ge=0, description="E_l: clearance at or below which a node counts as closed.")
+    e_lower_m: float = Field(0.25, ge=0, description="E_l: clearance at or below which a node counts as closed.")
     e_upper_m: float = Field(1.5, gt=0, description="E_u: clearance above which a node counts as fully open.")
-    k_per_m: float = Field(4.0, gt=0, description="k: steepness of the logistic.")
-    x0_m: float = Field(0.8, ge=0, description="x0: mean O_i that maps to openness 0.")
+    k_per_m: float = Field(5.0, gt=0, description="k: steepness of the logistic.")
+    x0_m: float = Field(0.5, ge=0, description="x0: mean O_i that maps to openness 0.")
 
     @model_validator(mode="after")
     def _check_thresholds(self) -> Self:
@@ -42,7 +42,8 @@ def openness_from_sum(openness_sum_m: float, node_count: int, parameters: Openne
     if node_count <= 0:
         raise ValueError("a path's openness needs at least one node")
     mean_m = openness_sum_m / node_count
-    return 2.0 / (1.0 + math.exp(-parameters.k_per_m * (mean_m - parameters.x0_m))) - 1.0
+    # 2 / (1 + exp(-z)) - 1 == tanh(z / 2); tanh does not overflow for a steep k or a large x0.
+    return math.tanh(0.5 * parameters.k_per_m * (mean_m - parameters.x0_m))
 
 
 def path_openness(clearance_m: np.ndarray, parameters: OpennessParameters) -> float:

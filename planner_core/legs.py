@@ -1,0 +1,168 @@
+"""Legs of a mission: the floors of its level chain and every drive on them, searched once.
+
+A leg is the drive on one level between two terminals: the start, the goal, or a connector's
+stop. Every plan is a sequence of legs, so :class:`LegTable` searches each (level, arrival,
+departure) once, reusing a leg's reverse, and plans are summed from the table.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, field
+
+from planner_core.building import Building, Connector, Mission, Pose
+from planner_core.errors import InvalidBuildingError, InvalidMissionError, NoFeasiblePlanError, NoPathError
+from planner_core.floor_map import FloorMap, check_point_free, inflation_radius_m, prepare_floor
+from planner_core.gvd import Gvd, floor_gvd
+from planner_core.openness import OpennessParameters, node_openness
+from planner_core.search import GvdPath, find_path
+from planner_core.vehicle import VehicleProfile
+
+# Terminal names that no connector id can take (ids are user strings, so plain words could clash).
+START, GOAL = "<start>", "<goal>"
+
+
+@dataclass(frozen=True)
+class LegCost:
+    """What a leg adds to a plan: its path and its share of the openness sum."""
+
+    path: GvdPath
+    openness_sum_m: float
+    node_count: int
+
+
+@dataclass
+class LegTable:
+    """The floors of a mission's level chain and their legs, each searched at most once."""
+
+    building: Building
+    mission: Mission
+    chain: list[int]
+    candidates: list[list[str]]
+    floor_maps: dict[int, FloorMap]
+    gvds: dict[int, Gvd]
+    openness: OpennessParameters
+    _legs: dict[tuple[int, str, str], LegCost | str] = field(default_factory=dict)
+
+    def pose(self, level: int, terminal: str) -> Pose:
+        """The start, the goal or a connector's stop on ``level`` as a pose."""
+        if terminal == START:
+            return self.mission.start
+        if terminal == GOAL:
+            return self.mission.goal
+        stop = self.building.connector(terminal).stop_on(level)
+        assert stop is not None, "candidates only hold connectors serving both levels"
+        return Pose(level=level, x=stop.x, y=stop.y, heading=stop.heading)
+
+    def leg(self, index: int, arrival: str, departure: str) -> LegCost | str:
+        """The leg on ``chain[index]`` from ``arrival`` to ``departure``, or why there is none."""
+        key = (index, arrival, departure)
+        reverse = self._legs.get((index, departure, arrival))
+        if key not in self._legs and isinstance(reverse, LegCost):
+            self._legs[key] = LegCost(reverse.path.reversed(), reverse.openness_sum_m, reverse.node_count)
+        elif key not in self._legs and reverse is not None:
+            self._legs[key] = reverse
+        if key not in self._legs:
+            level = self.chain[index]
+            a, b = self.pose(level, arrival), self.pose(level, departure)
+            try:
+                path = find_path(self.gvds[level], self.floor_maps[level], (a.x, a.y), (b.x, b.y))
+            except NoPathError as error:
+                self._legs[key] = str(error)
+            else:
+                values = node_openness(path.node_clearance_m, self.openness)
+                self._legs[key] = LegCost(path, float(values.sum()), int(values.size))
+        return self._legs[key]
+
+    def arrivals(self, index: int) -> list[str]:
+        """Where the vehicle can appear on ``chain[index]``."""
+        return [START] if index == 0 else self.candidates[index - 1]
+
+    def departures(self, index: int) -> list[str]:
+        """Where the vehicle can leave ``chain[index]``."""
+        return [GOAL] if index == len(self.chain) - 1 else self.candidates[index]
+
+
+def level_chain(building: Building, mission: Mission) -> list[int]:
+    """The levels driven through, from the start's level to the goal's, in travel order."""
+    levels = building.levels()
+    for name, pose in (("start", mission.start), ("goal", mission.goal)):
+        if pose.level not in levels:
+            raise InvalidMissionError(f"{name} is on level {pose.level}, which the building does not have", subject=name)
+    low, high = sorted((mission.start.level, mission.goal.level))
+    chain = [level for level in levels if low <= level <= high]
+    return chain if mission.start.level <= mission.goal.level else chain[::-1]
+
+
+def build_leg_table(
+    building: Building,
+    mission: Mission,
+    vehicle: VehicleProfile | None = None,
+    openness: OpennessParameters | None = None,
+) -> LegTable:
+    """Validate the mission against the building and prepare every floor of its level chain."""
+    vehicle = vehicle or VehicleProfile()
+    radius_m = inflation_radius_m(building, vehicle)
+    chain = level_chain(building, mission)
+    floor_maps = {level: prepare_floor(building.floor(level), radius_m) for level in chain}
+    check_point_free(floor_maps[mission.start.level], mission.start.x, mission.start.y, what="start")
+    check_point_free(floor_maps[mission.goal.level], mission.goal.x, mission.goal.y, what="goal")
+    candidates: list[list[str]] = []
+    for here, there in itertools.pairwise(chain):
+        serving = [c for c in building.connectors if c.stop_on(here) and c.stop_on(there)]
+        if not serving:
+            raise NoFeasiblePlanError(
+                f"no connector joins level {here} to level {there}", subject=f"level {here}", reasons=[]
+            )
+        for connector in serving:
+            for level in (here, there):
+                check_stop(floor_maps[level], connector, level)
+        candidates.append([c.id for c in serving])
+    gvds = {level: floor_gvd(floor_maps[level]) for level in chain}
+    return LegTable(building, mission, chain, candidates, floor_maps, gvds, openness or OpennessParameters())
+
+
+def check_stop(floor_map: FloorMap, connector: Connector, level: int) -> None:
+    stop = connector.stop_on(level)
+    assert stop is not None
+    try:
+        check_point_free(floor_map, stop.x, stop.y, what=f"connector '{connector.id}' stop on level {level}")
+    except InvalidMissionError as error:
+        raise InvalidBuildingError(str(error), subject=connector.id) from error
+
+
+@dataclass(frozen=True)
+class PlanValue:
+    """A plan's legs (driven ones only) and objectives, or the reason it is infeasible."""
+
+    exits: tuple[str, ...]
+    legs: tuple[tuple[int, str, str], ...] = ()
+    length_m: float = math.nan
+    openness_sum_m: float = 0.0
+    node_count: int = 0
+    reason: str | None = None
+
+
+def evaluate(table: LegTable, exits: tuple[str, ...]) -> PlanValue:
+    """Sum a plan's legs; a repeated connector drives nothing on the level in between."""
+    terminals = (START, *exits, GOAL)
+    driven: list[tuple[int, str, str]] = []
+    length_m, openness_sum_m, node_count = 0.0, 0.0, 0
+    for index in range(len(table.chain)):
+        arrival, departure = terminals[index], terminals[index + 1]
+        if arrival == departure:
+            continue
+        cost = table.leg(index, arrival, departure)
+        if isinstance(cost, str):
+            return PlanValue(exits, reason=cost)
+        driven.append((index, arrival, departure))
+        length_m += cost.path.length_m
+        openness_sum_m += cost.openness_sum_m
+        node_count += cost.node_count
+    return PlanValue(exits, tuple(driven), length_m, openness_sum_m, node_count)
+
+
+def plans_total(table: LegTable) -> int:
+    """How many plans the connectors allow, feasible or not."""
+    return math.prod(len(c) for c in table.candidates)
