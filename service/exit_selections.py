@@ -20,6 +20,6 @@ def select_exits(*, store: JobStore, request: ExitSelectionRequest) -> dict[str,
         vehicle=inputs["vehicle"],
         openness=inputs["openness"],
         rule=request.rule,
-        weights=tuple(request.weights) if request.weights else None,
+        weights=request.weights,
     )
     return selection.model_dump(mode="json", by_alias=True)

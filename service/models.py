@@ -8,9 +8,10 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from planner_core.building import Mission, Scenario
 from planner_core.openness import OpennessParameters
+from planner_core.pareto import Rule, RuleWeights
 from planner_core.vehicle import VehicleProfile
 
-SelectionRule = Literal["utopia", "weighted", "shortest", "most-open"]
+SelectionRule = Rule
 Method = Literal["hierarchical", "direct", "two-stage"]
 JobStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 BUILDING_ID_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._-]{0,99}$"
@@ -40,9 +41,7 @@ class ExitSelectionRequest(BuildingSource):
     """Body of ``POST /v1/exit-selections``."""
 
     rule: SelectionRule = Field("utopia", description="How the chosen plan is picked from the Pareto front.")
-    weights: list[float] | None = Field(
-        None, min_length=2, max_length=2, description="For rule 'weighted': weights of (normalised length, normalised openness)."
-    )
+    weights: RuleWeights | None = Field(None, description="For rule 'weighted': weights of the normalised length and openness.")
 
 
 class TrajectoryJobRequest(ExitSelectionRequest):

@@ -1,0 +1,300 @@
+"""``agv-planner``: serve the API, select exits, plan in-process, export the OpenAPI file, run benchmarks.
+
+Every subcommand prints its output on stdout; progress and errors go to stderr. Bad input ends
+with exit status 2 and one line on stderr naming the offending object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+import sys
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from pydantic import ValidationError
+
+from planner_core.errors import PlannerError
+
+EXIT_BAD_INPUT = 2
+DEFAULT_OPENAPI_PATH = Path("openapi/openapi.json")
+RULES = ("utopia", "weighted", "shortest", "most-open")
+METHODS = ("hierarchical", "direct", "two-stage")
+
+
+class CommandError(Exception):
+    """A failure the command reports as one line on stderr."""
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``agv-planner`` console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.handler(args) or 0)
+    except CommandError as error:
+        print(f"agv-planner: error: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        return 130
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of every subcommand."""
+    parser = argparse.ArgumentParser(prog="agv-planner", description="Multi-floor AGV exit selection and trajectory planning.")
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    serve = commands.add_parser("serve", help="run the HTTP API (settings also from AGV_PLANNER_* variables)")
+    serve.add_argument("--host", help="bind address (default 127.0.0.1)")
+    serve.add_argument("--port", type=int, help="TCP port (default 8000)")
+    serve.add_argument("--db", type=Path, help="SQLite database file (default ./var/agv-planner.sqlite3)")
+    serve.add_argument("--workers", type=int, help="process-pool workers (default: CPU count)")
+    serve.add_argument("--dask-scheduler", metavar="ADDRESS", help="send floor solves to this Dask scheduler, e.g. tcp://host:8786")
+    serve.add_argument("--log-level", help="logging level (default info)")
+    serve.set_defaults(handler=_serve)
+
+    select = commands.add_parser("select-exits", help="list exit plans, the Pareto front and the chosen plan (paper, Table II)")
+    select.add_argument("building", type=Path, metavar="BUILDING", help="building or scenario JSON file")
+    select.add_argument("--mission", type=Path, metavar="FILE", help="mission JSON file (default: the scenario's mission)")
+    select.add_argument("--rule", choices=RULES, default="utopia", help="selection rule (default utopia)")
+    select.add_argument("--json", action="store_true", help="print the POST /v1/exit-selections response body")
+    select.set_defaults(handler=_select_exits)
+
+    plan = commands.add_parser("plan", help="choose exits and solve every floor in this process (no server)")
+    plan.add_argument("building", type=Path, metavar="BUILDING", help="building or scenario JSON file")
+    plan.add_argument("--mission", type=Path, metavar="FILE", help="mission JSON file (default: the scenario's mission)")
+    plan.add_argument("--method", choices=METHODS, default="hierarchical", help="solve method (default hierarchical)")
+    plan.add_argument("--out", type=Path, metavar="FILE", help="write the full result JSON here")
+    plan.set_defaults(handler=_plan)
+
+    export = commands.add_parser("export-openapi", help="write the app's OpenAPI document")
+    export.add_argument("--out", type=Path, default=DEFAULT_OPENAPI_PATH, help=f"output file (default {DEFAULT_OPENAPI_PATH})")
+    export.set_defaults(handler=_export_openapi)
+
+    bench = commands.add_parser("bench", help="run a benchmark and print its rows")
+    bench.add_argument("suite", choices=("core", "ocp", "service"), help="core: GVD and exit selection; ocp: floor solves; service: HTTP API")
+    bench.add_argument("--json", action="store_true", help="print the rows as JSON")
+    bench.add_argument("--quick", action="store_true", help="service: a shorter run (fewer jobs, 3 s of load)")
+    bench.set_defaults(handler=_bench)
+    return parser
+
+
+# serve -----------------------------------------------------------------------------------------
+
+
+def _serve(args: argparse.Namespace) -> int:
+    import uvicorn
+
+    from service.app import create_app
+    from service.settings import Settings
+
+    overrides = {
+        "host": args.host,
+        "port": args.port,
+        "db": args.db,
+        "workers": args.workers,
+        "dask_scheduler": args.dask_scheduler,
+        "log_level": args.log_level,
+    }
+    try:
+        settings = Settings(**{key: value for key, value in overrides.items() if value is not None})
+    except ValidationError as error:
+        raise CommandError(_validation_line("settings", error)) from error
+    logging.basicConfig(level=settings.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level=settings.log_level.lower())
+    return 0
+
+
+# select-exits and plan -------------------------------------------------------------------------
+
+
+def _load_inputs(building_path: Path, mission_path: Path | None) -> tuple[Any, Any]:
+    """The scenario file and its mission (from ``--mission`` or the file)."""
+    from planner_core.building import load_mission, load_scenario
+
+    scenario = _read(building_path, load_scenario)
+    mission = _read(mission_path, load_mission) if mission_path is not None else scenario.mission
+    if mission is None:
+        raise CommandError(f"{building_path}: mission: the file has none; give --mission FILE")
+    return scenario, mission
+
+
+def _read(path: Path, loader: Callable[[Path], Any]) -> Any:
+    try:
+        return loader(path)
+    except OSError as error:
+        raise CommandError(f"{path}: cannot read: {error.strerror or error}") from error
+    except ValidationError as error:
+        raise CommandError(_validation_line(str(path), error)) from error
+
+
+def _validation_line(source: str, error: ValidationError) -> str:
+    """The first validation problem as ``source: location: message``."""
+    first = error.errors(include_url=False)[0]
+    location = "".join(f"[{part}]" if isinstance(part, int) else f".{part}" for part in first.get("loc", ())).lstrip(".")
+    more = f" (and {error.error_count() - 1} more)" if error.error_count() > 1 else ""
+    return f"{source}: {location or 'document'}: {first.get('msg', 'invalid')}{more}"
+
+
+def _planner_line(source: Path, error: PlannerError) -> str:
+    subject = f"{error.subject}: " if error.subject and error.subject not in str(error) else ""
+    return f"{source}: {subject}{error}"
+
+
+def _select_exits(args: argparse.Namespace) -> int:
+    from planner_core.exits import select_exits
+
+    scenario, mission = _load_inputs(args.building, args.mission)
+    try:
+        selection = select_exits(scenario.building(), mission, vehicle=scenario.vehicle, openness=scenario.openness, rule=args.rule)
+    except PlannerError as error:
+        raise CommandError(_planner_line(args.building, error)) from error
+    body = selection.model_dump(mode="json", by_alias=True)
+    if args.json:
+        print(json.dumps(body, indent=2))
+        return 0
+    start, goal = mission.start, mission.goal
+    rows = [
+        {
+            "case": option["case"],
+            "start": f"L{start.level} ({start.x:g},{start.y:g})",
+            "end": f"L{goal.level} ({goal.x:g},{goal.y:g})",
+            "length [m]": f"{option['length_m']:.4f}",
+            "openness": f"{option['openness']:.4f}",
+            "exits": "(" + ", ".join(option["exits"]) + ")",
+            "pareto": "*" if option["pareto_optimal"] else "",
+            "chosen": "<=" if option["case"] == body["chosen"] else "",
+        }
+        for option in body["options"]
+    ]
+    print(format_table(rows))
+    print(f"{body.get('plans_total', len(rows))} plans, Pareto front {body['pareto_front']}, chosen case {body['chosen']} by rule '{body['rule']}'")
+    for plan in body.get("infeasible", []):
+        print(f"infeasible ({', '.join(plan['exits'])}): {plan['reason']}")
+    return 0
+
+
+def _plan(args: argparse.Namespace) -> int:
+    from planner_core.mission import assemble_result, prepare_mission, solve_floor
+
+    scenario, mission = _load_inputs(args.building, args.mission)
+    try:
+        plan = prepare_mission(scenario.building(), mission, vehicle=scenario.vehicle, method=args.method, openness=scenario.openness)
+    except PlannerError as error:
+        raise CommandError(_planner_line(args.building, error)) from error
+    tasks = [task.model_dump(mode="json") if hasattr(task, "model_dump") else dict(task) for task in plan.floor_tasks]
+    print(f"exits {list(plan.exits)}, method {args.method}, {len(tasks)} floors to solve", file=sys.stderr)
+    floor_results = []
+    for number, task in enumerate(tasks, start=1):
+        started = time.monotonic()
+        floor = solve_floor(task)
+        floor_results.append(floor)
+        print(
+            f"[{number}/{len(tasks)}] level {floor.get('level')}: {floor.get('status')}, "
+            f"J* {_number(floor.get('j_star'))} s, {time.monotonic() - started:.2f} s wall",
+            file=sys.stderr,
+        )
+    result = assemble_result(plan, floor_results, "in-process")
+    rows = [
+        {
+            "level": floor.get("level"),
+            "J* [s]": _number(floor.get("j_star")),
+            "CPU time [s]": _number(floor.get("cpu_time_s")),
+            "iterations": _iterations(floor),
+            "status": floor.get("status"),
+        }
+        for floor in result.get("floors", [])
+    ]
+    print(format_table(rows))
+    print(f"total J* {_number(result.get('j_star_total'))} s, CPU time {_number(result.get('cpu_time_s_total'))} s")
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(result, indent=1))
+        print(f"result written to {args.out}", file=sys.stderr)
+    return 0
+
+
+def _iterations(floor: dict[str, Any]) -> str:
+    stages = floor.get("stages") or []
+    counts = [stage.get("iterations") for stage in stages if isinstance(stage, dict) and stage.get("iterations") is not None]
+    if counts:
+        return "+".join(str(count) for count in counts)
+    return str(floor.get("iterations", "-"))
+
+
+def _number(value: Any) -> str:
+    if isinstance(value, (int, float)) and math.isfinite(value):
+        return f"{value:.2f}"
+    return "-"
+
+
+# export-openapi and bench ----------------------------------------------------------------------
+
+
+def openapi_document() -> dict[str, Any]:
+    """The app's OpenAPI document (no database or workers are started)."""
+    from service.app import create_app
+    from service.settings import Settings
+
+    return create_app(Settings(workers=1)).openapi()
+
+
+def openapi_text() -> str:
+    """The OpenAPI document as the exported file holds it."""
+    return json.dumps(openapi_document(), indent=2, sort_keys=True) + "\n"
+
+
+def _export_openapi(args: argparse.Namespace) -> int:
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(openapi_text())
+    print(f"wrote {args.out}", file=sys.stderr)
+    return 0
+
+
+def _bench(args: argparse.Namespace) -> int:
+    rows = _bench_rows(args.suite, quick=args.quick)
+    print(json.dumps(rows, indent=2) if args.json else format_table(rows))
+    return 0
+
+
+def _bench_rows(suite: str, *, quick: bool) -> list[dict[str, Any]]:
+    if suite == "core":
+        from planner_core.bench_core import run_core_bench
+
+        return run_core_bench()
+    if suite == "ocp":
+        from planner_core.bench_ocp import run_ocp_bench
+
+        return run_ocp_bench()
+    from service.bench import run_service_bench
+
+    return run_service_bench(quick=quick)
+
+
+def format_table(rows: list[dict[str, Any]]) -> str:
+    """Rows of equal keys as an aligned text table."""
+    if not rows:
+        return "(no rows)"
+    columns = list(dict.fromkeys(key for row in rows for key in row))
+    cells = [[_cell(row.get(column)) for column in columns] for row in rows]
+    widths = [max(len(column), *(len(line[i]) for line in cells)) for i, column in enumerate(columns)]
+    lines = ["  ".join(column.ljust(width) for column, width in zip(columns, widths))]
+    lines.append("  ".join("-" * width for width in widths))
+    lines.extend("  ".join(cell.ljust(width) for cell, width in zip(line, widths)) for line in cells)
+    return "\n".join(line.rstrip() for line in lines)
+
+
+def _cell(value: Any) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    return str(value)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,59 @@
+"""Shared fixtures: scenario files, a TestClient over a real app on a temporary database."""
+
+from __future__ import annotations
+
+import json
+import warnings
+from pathlib import Path
+
+import pytest
+
+warnings.filterwarnings("ignore", message="Using `httpx` with `starlette.testclient` is deprecated")
+
+from fastapi.testclient import TestClient  # noqa: E402
+
+from service.app import create_app  # noqa: E402
+from service.settings import Settings  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[2]
+SCENARIOS = REPO / "scenarios"
+
+
+def load(name: str) -> dict:
+    """A scenario file as JSON."""
+    return json.loads((SCENARIOS / name).read_text())
+
+
+@pytest.fixture
+def scenario_1() -> dict:
+    return load("scenario-1.json")
+
+
+@pytest.fixture
+def building_1(scenario_1) -> dict:
+    return {key: value for key, value in scenario_1.items() if key not in ("mission", "vehicle", "openness")}
+
+
+@pytest.fixture
+def mission_1(scenario_1) -> dict:
+    return scenario_1["mission"]
+
+
+@pytest.fixture
+def settings(tmp_path) -> Settings:
+    return Settings(db=tmp_path / "var" / "agv-planner.sqlite3", workers=2, retry_after_s=1)
+
+
+@pytest.fixture
+def client(settings):
+    try:
+        from service.jobs.planning import mission_planner
+
+        planner = mission_planner()
+    except ImportError:  # TEMPORARY until planner_core.mission lands
+        from service.jobs.planning import JobPlanner
+        from tests.service import tasks
+
+        planner = JobPlanner(prepare=lambda **kw: ({}, [{"index": 0}]), solve_floor=tasks.cpu_task, assemble=tasks.assemble)
+    with TestClient(create_app(settings, planner=planner)) as test_client:
+        yield test_client

@@ -1,0 +1,151 @@
+"""The HTTP contract over TestClient: buildings, exit selection, health, docs and every error path."""
+
+from __future__ import annotations
+
+import copy
+
+import pytest
+
+PROBLEM = "application/problem+json"
+
+
+def assert_problem(response, status, type_suffix):
+    assert response.status_code == status, response.text
+    assert response.headers["content-type"].startswith(PROBLEM)
+    body = response.json()
+    assert body["status"] == status
+    assert body["type"] == f"urn:agv-planner:problem:{type_suffix}"
+    assert body["title"] and body["detail"]
+    return body
+
+
+def test_health(client):
+    response = client.get("/healthz")
+    assert response.status_code == 200 and response.json() == {"status": "ok"}
+
+
+def test_docs_page_and_openapi_are_served(client):
+    assert client.get("/docs").status_code == 200
+    paths = client.get("/openapi.json").json()["paths"]
+    assert {"/v1/buildings/{building_id}", "/v1/buildings", "/v1/exit-selections", "/v1/trajectory-jobs", "/v1/trajectory-jobs/{job_id}", "/v1/trajectory-jobs/{job_id}/cancel", "/healthz"} <= set(paths)
+
+
+def test_openapi_examples_come_from_scenario_1(client, scenario_1):
+    spec = client.get("/openapi.json").json()
+    put_examples = spec["paths"]["/v1/buildings/{building_id}"]["put"]["requestBody"]["content"]["application/json"]["examples"]
+    assert put_examples["scenario-1"]["value"] == scenario_1
+    job_examples = spec["paths"]["/v1/trajectory-jobs"]["post"]["requestBody"]["content"]["application/json"]["examples"]
+    assert job_examples["stored-building"]["value"]["mission"] == scenario_1["mission"]
+
+
+def test_building_put_get_list_delete(client, scenario_1):
+    created = client.put("/v1/buildings/scenario-1", json=scenario_1)
+    assert created.status_code == 201
+    assert created.json()["levels"] == [1, 2, 3]
+    assert client.put("/v1/buildings/scenario-1", json=scenario_1).status_code == 200
+    stored = client.get("/v1/buildings/scenario-1").json()
+    assert stored["building"]["floors"][0]["obstacles"][0]["id"] == scenario_1["floors"][0]["obstacles"][0]["id"]
+    assert stored["building"]["mission"]["start"]["level"] == scenario_1["mission"]["start"]["level"]
+    client.put("/v1/buildings/another", json=scenario_1)
+    listing = client.get("/v1/buildings", params={"limit": 1}).json()
+    assert [item["id"] for item in listing["items"]] == ["another"] and listing["items"][0]["building"] is None
+    second = client.get("/v1/buildings", params={"limit": 1, "cursor": listing["next_cursor"]}).json()
+    assert [item["id"] for item in second["items"]] == ["scenario-1"] and second["next_cursor"] is None
+    assert client.delete("/v1/buildings/scenario-1").status_code == 204
+    assert_problem(client.get("/v1/buildings/scenario-1"), 404, "building-not-found")
+    assert_problem(client.delete("/v1/buildings/scenario-1"), 404, "building-not-found")
+
+
+def test_invalid_building_lists_each_field_with_its_location(client, building_1):
+    building = copy.deepcopy(building_1)
+    building["floors"][0]["bounds"]["x_max"] = "wide"
+    building["floors"][1]["obstacles"][0]["colour"] = "red"
+    body = assert_problem(client.put("/v1/buildings/bad", json=building), 422, "validation-error")
+    entries = {error["location"]: error["message"] for error in body["errors"]}
+    assert any(location.startswith("body.floors[0]") and "x_max" in location + message for location, message in entries.items())
+    assert any(location.startswith("body.floors[1]") and "colour" in location + message for location, message in entries.items())
+
+
+def test_building_rule_violation_names_the_object(client, building_1):
+    building = copy.deepcopy(building_1)
+    building["connectors"][0]["stops"][0]["level"] = 42
+    body = assert_problem(client.put("/v1/buildings/bad", json=building), 422, "validation-error")
+    assert building["connectors"][0]["id"] in body["detail"] and "42" in body["detail"]
+
+
+def test_malformed_json_and_bad_ids_are_4xx(client):
+    response = client.put("/v1/buildings/x", content=b"{not json", headers={"content-type": "application/json"})
+    assert_problem(response, 422, "validation-error")
+    assert_problem(client.put("/v1/buildings/bad id!", json={}), 422, "validation-error")
+    assert_problem(client.get("/v1/nothing-here"), 404, "not-found")
+    assert_problem(client.patch("/v1/buildings/x", json={}), 405, "method-not-allowed")
+
+
+def test_exit_selection_with_stored_building_uses_its_mission(client, scenario_1):
+    client.put("/v1/buildings/scenario-1", json=scenario_1)
+    response = client.post("/v1/exit-selections", json={"building_id": "scenario-1"})
+    assert response.status_code == 200, response.text
+    body = response.json()
+    assert len(body["options"]) == 4 and body["rule"] == "utopia"
+    assert body["chosen"] in body["pareto_front"]
+    option = body["options"][0]
+    assert set(option) >= {"case", "exits", "length_m", "openness", "pareto_optimal", "legs"}
+    assert set(option["legs"][0]) >= {"level", "from", "to", "length_m", "path"}
+    assert [option["case"] for option in body["options"] if option["pareto_optimal"]] == body["pareto_front"]
+
+
+def test_exit_selection_inline_equals_stored(client, scenario_1, building_1, mission_1):
+    client.put("/v1/buildings/scenario-1", json=scenario_1)
+    stored = client.post("/v1/exit-selections", json={"building_id": "scenario-1", "mission": mission_1, "rule": "shortest"}).json()
+    inline = client.post("/v1/exit-selections", json={"building": building_1, "mission": mission_1, "rule": "shortest"}).json()
+    assert stored == inline
+    assert stored["rule"] == "shortest"
+    assert min(o["length_m"] for o in stored["options"]) == next(o for o in stored["options"] if o["case"] == stored["chosen"])["length_m"]
+
+
+def test_exit_selection_rules_and_weights(client, building_1, mission_1):
+    for rule in ("utopia", "weighted", "shortest", "most-open"):
+        response = client.post("/v1/exit-selections", json={"building": building_1, "mission": mission_1, "rule": rule, "weights": {"length": 1, "openness": 0}})
+        assert response.status_code == 200 and response.json()["rule"] == rule
+    body = assert_problem(client.post("/v1/exit-selections", json={"building": building_1, "mission": mission_1, "rule": "fastest"}), 422, "validation-error")
+    assert body["errors"][0]["location"] == "body.rule"
+
+
+@pytest.mark.parametrize(
+    ("change", "type_suffix", "named"),
+    [
+        (lambda m: m["goal"].update(level=9), "invalid-mission", "goal"),
+        (lambda m: m["start"].update(x=500.0), "invalid-mission", "start"),
+    ],
+)
+def test_domain_errors_are_4xx_naming_the_object(client, building_1, mission_1, change, type_suffix, named):
+    mission = copy.deepcopy(mission_1)
+    change(mission)
+    body = assert_problem(client.post("/v1/exit-selections", json={"building": building_1, "mission": mission}), 422, type_suffix)
+    assert body["subject"] == named or named in body["detail"]
+
+
+def test_start_inside_an_obstacle_is_named(client, building_1, mission_1):
+    floor = next(floor for floor in building_1["floors"] if floor["level"] == mission_1["start"]["level"])
+    obstacle = floor["obstacles"][0]
+    x_min, y_min, x_max, y_max = obstacle["rect"]
+    mission = copy.deepcopy(mission_1)
+    mission["start"].update(x=(x_min + x_max) / 2, y=(y_min + y_max) / 2)
+    body = assert_problem(client.post("/v1/exit-selections", json={"building": building_1, "mission": mission}), 422, "invalid-mission")
+    assert "start" in (body.get("subject") or "") + body["detail"]
+
+
+def test_no_feasible_plan_is_422_naming_the_level(client, building_1, mission_1):
+    building = copy.deepcopy(building_1)
+    for connector in building["connectors"]:
+        connector["stops"] = [stop for stop in connector["stops"] if stop["level"] != 2]
+    body = assert_problem(client.post("/v1/exit-selections", json={"building": building, "mission": mission_1}), 422, "no-feasible-plan")
+    assert body["subject"] and "level 2" in body["detail"]
+
+
+def test_exit_selection_needs_exactly_one_building_and_a_mission(client, scenario_1, building_1, mission_1):
+    assert_problem(client.post("/v1/exit-selections", json={"mission": mission_1}), 422, "validation-error")
+    assert_problem(client.post("/v1/exit-selections", json={"building": building_1, "building_id": "x", "mission": mission_1}), 422, "validation-error")
+    body = assert_problem(client.post("/v1/exit-selections", json={"building": building_1}), 422, "validation-error")
+    assert body["errors"][0]["location"] == "body.mission"
+    assert_problem(client.post("/v1/exit-selections", json={"building_id": "unknown", "mission": mission_1}), 404, "building-not-found")
