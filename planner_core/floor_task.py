@@ -1,0 +1,125 @@
+"""Plain-data input and output of one floor's solve (DESIGN.md step 9 and ``result.floors[*]``).
+
+A :class:`FloorTask` holds only numbers and lists, so it pickles and serialises freely: the
+service ships it to a process pool or a Dask worker, which builds (or reuses) its CasADi problem
+there. :class:`FloorResult` is exactly one entry of the HTTP result's ``floors`` list.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+Status = Literal["optimal", "infeasible", "iteration-limit", "time-limit", "error"]
+
+
+class _Plain(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, populate_by_name=True)
+
+
+class StageCaps(_Plain):
+    """IPOPT's tolerance and caps for one stage."""
+
+    tol: float = Field(gt=0)
+    max_iter: int = Field(gt=0)
+    max_cpu_time_s: float = Field(gt=0)
+    max_wall_time_s: float = Field(gt=0)
+
+
+class SolverOptions(_Plain):
+    """Solver options with documented defaults (chosen by the benchmark in docs/benchmarks.md)."""
+
+    n_intervals: int = Field(100, ge=10, le=400, description="Stage-2 intervals N.")
+    n_intervals_stage1: int = Field(50, ge=5, le=400, description="Stage-1 (coarse) intervals.")
+    m_points: int = Field(20, ge=2, le=500, description="Warm-start points sampled on the GVD path.")
+    obstacle_model: Literal["area", "lse"] = Field("area", description="Triangle-area (paper) or log-sum-exp.")
+    margin_m: float = Field(0.02, ge=0, le=0.5, description="Clearance kept from inflated obstacles.")
+    corridor_pad_m: float = Field(0.5, ge=0, description="Growth of the relevant-obstacle box.")
+    t_f_max_s: float = Field(300.0, gt=0, description="Upper bound of t_f (also bounded against tunnelling).")
+    stage1: StageCaps = StageCaps(tol=1e-3, max_iter=500, max_cpu_time_s=5.0, max_wall_time_s=10.0)
+    stage2: StageCaps = StageCaps(tol=1e-6, max_iter=1000, max_cpu_time_s=10.0, max_wall_time_s=20.0)
+
+
+class StartState(_Plain):
+    """The floor's start: rear-axle position [m], optional heading [rad], steering angle [rad]."""
+
+    x: float
+    y: float
+    heading: float | None = None
+    phi: float = 0.0
+
+
+class GoalState(_Plain):
+    """The floor's goal: rear-axle position [m] and optional heading [rad]."""
+
+    x: float
+    y: float
+    heading: float | None = None
+
+
+class FloorTask(_Plain):
+    """Everything one floor's solve needs, as plain data."""
+
+    level: int
+    bounds: tuple[float, float, float, float] = Field(description="x_min, y_min, x_max, y_max [m].")
+    raw_parts: list[list[tuple[float, float]]] = Field(description="Convex parts of the obstacles, CCW.")
+    inflated_parts: list[list[tuple[float, float]]] = Field(description="The same parts grown by the inflation radius.")
+    inflation_radius_m: float = Field(ge=0)
+    start: StartState
+    goal: GoalState
+    path: list[tuple[float, float]] = Field(min_length=2, description="The GVD path from start to goal.")
+    vehicle: dict = Field(description="A VehicleProfile dump.")
+    method: Literal["hierarchical", "direct", "two-stage"] = "hierarchical"
+    solver: SolverOptions = SolverOptions()
+
+
+class StageResult(_Plain):
+    """One optimisation stage."""
+
+    name: str
+    status: Status
+    ipopt_status: str
+    iterations: int
+    cpu_time_s: float
+    wall_time_s: float
+    build_time_s: float
+
+
+class ObstacleCount(_Plain):
+    """Convex obstacle parts on the floor and those constrained in the OCP."""
+
+    total: int
+    used: int
+
+
+class Trajectory(_Plain):
+    """States at the N + 1 nodes, controls held over the N intervals."""
+
+    t: list[float]
+    x: list[float]
+    y: list[float]
+    v: list[float]
+    a: list[float]
+    theta: list[float]
+    phi: list[float]
+    jerk: list[float]
+    omega: list[float]
+
+
+class FloorResult(_Plain):
+    """One entry of ``result.floors`` (DESIGN.md); ``message`` says why a floor is not optimal."""
+
+    level: int
+    from_pose: dict = Field(alias="from")
+    to: dict
+    status: Status
+    message: str | None = None
+    j_star: float | None
+    cpu_time_s: float
+    wall_time_s: float
+    build_time_s: float
+    stages: list[StageResult]
+    obstacles: ObstacleCount
+    trajectory: Trajectory | None
+    verification: dict | None

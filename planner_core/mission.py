@@ -1,0 +1,254 @@
+"""Whole missions in-process: exit selection, one floor task per driven leg, solves, the result.
+
+DESIGN.md steps 7-9. Floors are independent once the exits are chosen (paper, Remark 1), so
+:func:`solve_floor` is a pure function of plain data: the service maps it over a process pool or
+a Dask cluster, and :func:`plan_mission` simply runs it in a loop.
+
+Status of a floor: stage 2's IPOPT outcome (``optimal``, ``infeasible``, ``iteration-limit``,
+``time-limit``, ``error``), except that a trajectory failing :func:`verify_trajectory` is never
+``optimal``: it becomes ``error`` with the verifier's problems in ``message``. A start or goal
+whose footprint centre is not free (e.g. a heading facing a wall it is too close to) is
+``infeasible`` before any solve. ``cpu_time_s`` is the process CPU time of the optimisation
+(stages and warm starts, ``time.process_time``); the one-time NLP build is reported apart in
+``build_time_s`` and the verifier's own time in ``verification.cpu_time_s``.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict
+
+from planner_core.building import Building, Mission
+from planner_core.corridor import corridor_box, path_clearance_m, relevant_parts
+from planner_core.exits import evaluate_plan, select_exits
+from planner_core.floor_map import inflation_radius_m, prepare_floor
+from planner_core.floor_task import FloorResult, FloorTask, GoalState, SolverOptions, StartState
+from planner_core.hierarchical import solve_method
+from planner_core.ocp import IpoptCaps, OcpInstance
+from planner_core.openness import OpennessParameters
+from planner_core.verify import verify_trajectory
+from planner_core.vehicle import VehicleProfile
+
+logger = logging.getLogger(__name__)
+
+TUNNELLING_STEP_FACTOR = 1.5
+
+
+class MissionPlan(BaseModel):
+    """The chosen exits and one task per driven floor, ready to be solved anywhere."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    exits: list[str]
+    method: str
+    vehicle: dict
+    chosen_case: int | None
+    floor_tasks: list[FloorTask]
+
+
+def prepare_mission(
+    building: Building,
+    mission: Mission,
+    *,
+    vehicle: VehicleProfile | None = None,
+    method: str = "hierarchical",
+    exits: list[str] | None = None,
+    openness: OpennessParameters | None = None,
+    rule: str = "utopia",
+    solver: SolverOptions | None = None,
+) -> MissionPlan:
+    """Choose (or evaluate the given) exits and build one :class:`FloorTask` per driven leg."""
+    vehicle = vehicle or VehicleProfile()
+    if exits is None:
+        selection = select_exits(building, mission, vehicle=vehicle, openness=openness, rule=rule)
+        option, chosen_case = selection.chosen_option(), selection.chosen
+    else:
+        option, chosen_case = evaluate_plan(building, mission, exits, vehicle=vehicle, openness=openness), None
+    radius_m = inflation_radius_m(building, vehicle)
+    tasks = []
+    for leg in option.legs:
+        floor_map = prepare_floor(building.floor(leg.level), radius_m)
+        tasks.append(
+            FloorTask(
+                level=leg.level,
+                bounds=floor_map.bounds,
+                raw_parts=[part.vertices.tolist() for part in floor_map.raw_parts],
+                inflated_parts=[part.vertices.tolist() for part in floor_map.inflated_parts],
+                inflation_radius_m=radius_m,
+                start=StartState(
+                    x=leg.from_pose.x, y=leg.from_pose.y, heading=leg.from_pose.heading, phi=getattr(leg.from_pose, "phi", 0.0)
+                ),
+                goal=GoalState(x=leg.to.x, y=leg.to.y, heading=leg.to.heading),
+                path=[tuple(point) for point in leg.path],
+                vehicle=vehicle.model_dump(),
+                method=method,
+                solver=solver or SolverOptions(),
+            )
+        )
+    return MissionPlan(
+        exits=list(option.exits), method=method, vehicle=vehicle.model_dump(), chosen_case=chosen_case, floor_tasks=tasks
+    )
+
+
+def _min_width_m(parts: list[np.ndarray]) -> float:
+    """The thinnest extent of any part across its edge normals (its minimum width)."""
+    widths = []
+    for part in parts:
+        edges = np.roll(part, -1, axis=0) - part
+        normals = np.column_stack([edges[:, 1], -edges[:, 0]]) / np.linalg.norm(edges, axis=1, keepdims=True)
+        projections = part @ normals.T
+        widths.append(float(np.min(projections.max(axis=0) - projections.min(axis=0))))
+    return min(widths) if widths else math.inf
+
+
+def _centre_is_free(x_m: float, y_m: float, heading_rad: float | None, task: FloorTask, vehicle: VehicleProfile) -> bool:
+    if heading_rad is None:
+        return True
+    d = vehicle.center_offset_m
+    cx, cy = x_m + d * math.cos(heading_rad), y_m + d * math.sin(heading_rad)
+    x_min, y_min, x_max, y_max = task.bounds
+    r = task.inflation_radius_m
+    if not (x_min + r <= cx <= x_max - r and y_min + r <= cy <= y_max - r):
+        return False
+    return path_clearance_m(np.array([[cx, cy]]), [np.asarray(p) for p in task.inflated_parts], (x_min + r, y_min + r, x_max - r, y_max - r))[0] > 0
+
+
+def _pose(level: int, state: StartState | GoalState) -> dict:
+    return {"level": level, **state.model_dump()}
+
+
+def solve_floor(task: dict) -> dict:
+    """Solve one floor task (plain data in, a ``result.floors[*]`` dict out); never raises for a bad solve."""
+    task_model = FloorTask.model_validate(task)
+    wall_started = time.perf_counter()
+    cpu_started = time.process_time()
+    vehicle = VehicleProfile.model_validate(task_model.vehicle)
+    options = task_model.solver
+    x_min, y_min, x_max, y_max = task_model.bounds
+    r = task_model.inflation_radius_m
+    free_box = (x_min + r, y_min + r, x_max - r, y_max - r)
+    inflated = [np.asarray(part, dtype=float) for part in task_model.inflated_parts]
+    path_xy = np.asarray(task_model.path, dtype=float)
+    box = corridor_box(path_xy, path_clearance_m(path_xy, inflated, free_box), options.corridor_pad_m)
+    used = [inflated[i] for i in relevant_parts(inflated, box)]
+    base = {
+        "level": task_model.level,
+        "from": _pose(task_model.level, task_model.start),
+        "to": _pose(task_model.level, task_model.goal),
+        "obstacles": {"total": len(inflated), "used": len(used)},
+    }
+    start, goal = task_model.start, task_model.goal
+    for label, pose in (("start", start), ("goal", goal)):
+        if not _centre_is_free(pose.x, pose.y, pose.heading, task_model, vehicle):
+            message = f"the {label} pose puts the footprint centre inside an inflated obstacle or too close to a wall"
+            return FloorResult.model_validate(
+                {**base, "status": "infeasible", "message": message, "j_star": None, "cpu_time_s": time.process_time() - cpu_started,
+                 "wall_time_s": time.perf_counter() - wall_started, "build_time_s": 0.0, "stages": [],
+                 "trajectory": None, "verification": None}
+            ).model_dump(by_alias=True)
+    straight_m = math.hypot(goal.x - start.x, goal.y - start.y)
+    t_f_max_s = min(options.t_f_max_s, TUNNELLING_STEP_FACTOR * options.n_intervals * _min_width_m(used) / vehicle.v_max_m_s)
+    instance = OcpInstance(
+        bounds=task_model.bounds,
+        free_box=free_box,
+        vehicle=vehicle,
+        start_xy=(start.x, start.y),
+        start_heading_rad=start.heading,
+        start_phi_rad=start.phi,
+        goal_xy=(goal.x, goal.y),
+        goal_heading_rad=goal.heading,
+        obstacles=used,
+        t_f_min_s=max(0.1, straight_m / vehicle.v_max_m_s),
+        t_f_max_s=t_f_max_s,
+        margin_m=options.margin_m,
+    )
+    prep_cpu_s = time.process_time() - cpu_started
+    outcome = solve_method(
+        task_model.method,
+        instance,
+        path_xy,
+        n_intervals=options.n_intervals,
+        n_intervals_stage1=options.n_intervals_stage1,
+        m_points=options.m_points,
+        obstacle_model=options.obstacle_model,
+        stage1_caps=IpoptCaps(**options.stage1.model_dump()),
+        stage2_caps=IpoptCaps(**options.stage2.model_dump()),
+    )
+    solution = outcome.solution
+    n = options.n_intervals
+    states = solution.states
+    trajectory = {
+        "t": (np.arange(n + 1) * solution.t_f_s / n).tolist(),
+        **{name: states[row].tolist() for row, name in enumerate(("x", "y", "v", "a", "theta", "phi"))},
+        "jerk": solution.controls[0].tolist(),
+        "omega": solution.controls[1].tolist(),
+    }
+    verify_started = time.process_time()
+    verification = verify_trajectory(
+        trajectory,
+        vehicle=vehicle,
+        raw_parts=[np.asarray(part, dtype=float) for part in task_model.raw_parts],
+        bounds=task_model.bounds,
+        start=start.model_dump(),
+        goal=goal.model_dump(),
+    )
+    verification["cpu_time_s"] = time.process_time() - verify_started
+    status, message = solution.status, None
+    if status == "optimal" and not verification["passed"]:
+        status, message = "error", "IPOPT converged but the verifier refused the trajectory: " + "; ".join(verification["problems"])
+    elif status != "optimal":
+        message = f"stage 2 ended with IPOPT status {solution.ipopt_status}"
+    if message:
+        logger.info("level %s: %s", task_model.level, message)
+    result = FloorResult.model_validate(
+        {
+            **base,
+            "status": status,
+            "message": message,
+            "j_star": solution.t_f_s if status == "optimal" else None,
+            "cpu_time_s": prep_cpu_s + outcome.guess_cpu_time_s + sum(stage.cpu_time_s for stage in outcome.stages),
+            "wall_time_s": time.perf_counter() - wall_started,
+            "build_time_s": sum(stage.build_time_s for stage in outcome.stages),
+            "stages": [stage.__dict__ for stage in outcome.stages],
+            "trajectory": trajectory,
+            "verification": verification,
+        }
+    )
+    return result.model_dump(by_alias=True)
+
+
+def assemble_result(plan: MissionPlan, floor_results: list[dict], backend: str) -> dict:
+    """The DESIGN.md ``result``; ``j_star_total`` is null unless every floor is optimal."""
+    all_optimal = all(floor["status"] == "optimal" for floor in floor_results)
+    return {
+        "exits": plan.exits,
+        "method": plan.method,
+        "backend": backend,
+        "j_star_total": sum(floor["j_star"] for floor in floor_results) if all_optimal else None,
+        "cpu_time_s_total": sum(floor["cpu_time_s"] for floor in floor_results),
+        "vehicle": plan.vehicle,
+        "floors": floor_results,
+    }
+
+
+def plan_mission(
+    building: Building,
+    mission: Mission,
+    method: str = "hierarchical",
+    vehicle: VehicleProfile | None = None,
+    *,
+    exits: list[str] | None = None,
+    openness: OpennessParameters | None = None,
+    rule: str = "utopia",
+    solver: SolverOptions | None = None,
+) -> dict:
+    """Prepare, solve every floor in this process, and assemble the result (backend ``in-process``)."""
+    plan = prepare_mission(
+        building, mission, vehicle=vehicle, method=method, exits=exits, openness=openness, rule=rule, solver=solver
+    )
+    results = [solve_floor(task.model_dump()) for task in plan.floor_tasks]
+    return assemble_result(plan, results, "in-process")

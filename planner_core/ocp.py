@@ -1,0 +1,426 @@
+"""The per-floor optimal control problem (paper, Eq. 8) transcribed for IPOPT with CasADi.
+
+Transcription: ``N`` intervals of equal length ``dt = t_f / N`` with free ``t_f``; controls held
+constant over each interval; RK4 multiple shooting (one RK4 step per interval, the nodes' states
+are decision variables and the step defects are equality constraints). Two models share the
+machinery: the full bicycle model (stage 2, Eq. 1) and the simplified stage-1 model of
+:mod:`planner_core.dynamics`.
+
+Constraints:
+* boundary conditions (Eq. 2) as variable bounds: rest (``v = a = 0``) at both ends, ``phi`` the
+  start's steering angle at the start (the paper fixes 0; a perturbed start may carry one) and 0
+  at the goal; a heading is fixed only when the pose gives one;
+* state and control bounds (Eqs. 3-4), the rear axle inside the floor, and the footprint centre
+  ``(x + d cos(theta), y + d sin(theta))`` inside the free box (the floor shrunk by the inflation
+  radius; the walls are obstacles too);
+* obstacles for the footprint centre against the inflated convex parts, at every node and at the
+  chord midpoint of every interval (nodes alone let the chord cut corners: 2 cm at N = 100 and
+  7 cm at N = 50 in the feasibility study). Two models:
+  - ``"area"``, the paper's triangle-area condition (Eqs. 6/20). ``|c|`` is smoothed as
+    ``sqrt(c^2 + eps^2)`` so IPOPT sees a differentiable function; as that over-estimates each
+    term by at most ``eps``, the right-hand side adds ``V * eps``, which keeps the condition
+    conservative. The paper's strict ``>`` becomes ``>= area + margin_m * l_max``: the excess
+    area of a point at distance ``h`` outside edge ``e`` is ``l_e * h``, so scaling the margin by
+    the longest edge guarantees a distance of at least ``margin_m`` from every edge (more near
+    short edges).
+  - ``"lse"``, a smooth maximum of the half-plane distances ``n_i . p - b_i``,
+    ``logsumexp(kappa * s) / kappa >= margin_m + log(V) / kappa``; the log term makes it
+    conservative as well (log-sum-exp exceeds the max by at most ``log(V) / kappa``).
+* ``t_f`` in ``[t_f_min, t_f_max]``; the caller sizes ``t_f_max`` so that no step is longer than
+  the thinnest obstacle (against tunnelling through a thin wall).
+
+Objectives: stage 2 ``t_f`` (Eq. 8); stage 1 ``integral sqrt(v^2 + eps_v^2) dt + w_time * t_f``
+(the paper's ``integral |v| dt``, smoothed; departure: the small time term, because the path
+length alone does not determine ``t_f`` with a steering-rate bound: a slower vehicle turns
+tighter). Both add ``w_reg / N * sum((u_1 / u_1max)^2 + (u_2 / u_2max)^2)``: the minimum-time
+problem leaves the controls undetermined on arcs where a bound is not active.
+
+Speed by construction: each NLP is built once per :class:`OcpStructure` (stage, N, number of
+obstacles, vertices per obstacle, model) as MX over mapped SX functions and expanded to SX for
+IPOPT (an unexpanded MX Hessian was 4x slower per iteration); each IPOPT instance is created once
+per option set and cached in-process; poses, limits and obstacles are parameters or bounds of the
+call. IPOPT runs the monotone barrier strategy, which needed fewer iterations from warm starts.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from planner_core.dynamics import (
+    FULL_CONTROLS,
+    FULL_STATES,
+    SIMPLE_CONTROLS,
+    SIMPLE_STATES,
+    full_rhs_casadi,
+    rk4_step_casadi,
+    simple_rhs_casadi,
+)
+from planner_core.vehicle import VehicleProfile
+
+logger = logging.getLogger(__name__)
+
+OBSTACLE_MODELS = ("area", "lse")
+STAGES = ("simplified", "full")
+_GLOBAL_PARAMETERS = ("wheelbase_m", "center_offset_m", "w_reg", "w_time", "eps_v", "eps_area", "kappa", "u1_max", "u2_max")
+_FAR_AWAY_M = 1.0e3
+
+
+@dataclass(frozen=True)
+class OcpStructure:
+    """Everything that changes the NLP's symbols; one compiled NLP per value."""
+
+    stage: str
+    n_intervals: int
+    n_obstacles: int
+    n_vertices: int
+    obstacle_model: str
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        return FULL_STATES if self.stage == "full" else SIMPLE_STATES
+
+    @property
+    def control_names(self) -> tuple[str, ...]:
+        return FULL_CONTROLS if self.stage == "full" else SIMPLE_CONTROLS
+
+
+@dataclass(frozen=True)
+class IpoptCaps:
+    """IPOPT tolerance and the caps of one stage."""
+
+    tol: float
+    max_iter: int
+    max_cpu_time_s: float
+    max_wall_time_s: float
+
+
+@dataclass
+class OcpInstance:
+    """The numbers of one solve: poses, limits, obstacles (inflated convex parts) and weights."""
+
+    bounds: tuple[float, float, float, float]
+    free_box: tuple[float, float, float, float]
+    vehicle: VehicleProfile
+    start_xy: tuple[float, float]
+    start_heading_rad: float | None
+    start_phi_rad: float
+    goal_xy: tuple[float, float]
+    goal_heading_rad: float | None
+    obstacles: list[np.ndarray]
+    t_f_min_s: float
+    t_f_max_s: float
+    margin_m: float = 0.02
+    eps_area: float = 1e-3
+    kappa_per_m: float = 20.0
+    w_reg: float = 1e-2
+    w_time: float = 0.5
+    eps_v_m_s: float = 0.02
+
+
+@dataclass
+class OcpGuess:
+    """A warm start: states (n_states, N + 1), controls (n_controls, N), final time [s]."""
+
+    states: np.ndarray
+    controls: np.ndarray
+    t_f_s: float
+
+
+@dataclass
+class OcpSolution:
+    """IPOPT's answer with honest statistics."""
+
+    states: np.ndarray
+    controls: np.ndarray
+    t_f_s: float
+    status: str
+    ipopt_status: str
+    iterations: int
+    cpu_time_s: float
+    wall_time_s: float
+    build_time_s: float
+
+
+@dataclass
+class _CompiledNlp:
+    structure: OcpStructure
+    nlp: dict
+    n_w: int
+    g_defects: int
+    g_box: int
+    g_obstacles: int
+    build_time_s: float
+    solvers: dict = field(default_factory=dict)
+
+
+_NLP_CACHE: dict[OcpStructure, _CompiledNlp] = {}
+
+
+def n_vertices_bucket(obstacles: list[np.ndarray]) -> int:
+    """Vertices per obstacle in the structure: the largest part's count (at least 3)."""
+    return max([3] + [len(part) for part in obstacles])
+
+
+def n_obstacles_bucket(count: int) -> int:
+    """Obstacle slots in the structure: rounded up to a multiple of 4 so floors can share an NLP."""
+    return 0 if count == 0 else 4 * math.ceil(count / 4)
+
+
+def _obstacle_width(structure: OcpStructure) -> int:
+    v = structure.n_vertices
+    return 2 * v + 1 if structure.obstacle_model == "area" else 3 * v + 1
+
+
+def _obstacle_function(structure: OcpStructure) -> ca.Function:
+    """``(point (2), obstacle data, eps_area, kappa) -> value``, >= 0 when the point is clear."""
+    v = structure.n_vertices
+    point = ca.SX.sym("point", 2)
+    data = ca.SX.sym("obstacle", _obstacle_width(structure))
+    eps_area, kappa = ca.SX.sym("eps_area"), ca.SX.sym("kappa")
+    if structure.obstacle_model == "area":
+        total = 0
+        for i in range(v):
+            j = (i + 1) % v
+            ax, ay = data[2 * i] - point[0], data[2 * i + 1] - point[1]
+            bx, by = data[2 * j] - point[0], data[2 * j + 1] - point[1]
+            c = 0.5 * (ax * by - ay * bx)
+            total = total + ca.sqrt(c * c + eps_area**2)
+        value = total - data[2 * v]
+    else:
+        scaled = ca.vertcat(*[kappa * (data[2 * i] * point[0] + data[2 * i + 1] * point[1] - data[2 * v + i]) for i in range(v)])
+        value = ca.logsumexp(scaled) / kappa - data[3 * v]
+    return ca.Function("obstacle", [point, data, eps_area, kappa], [value])
+
+
+def _build_nlp(structure: OcpStructure) -> _CompiledNlp:
+    """The NLP on MX over mapped SX functions, expanded to SX when its IPOPT instance is created."""
+    started = time.perf_counter()
+    n = structure.n_intervals
+    nx, nu = len(structure.state_names), len(structure.control_names)
+    states = ca.MX.sym("X", nx, n + 1)
+    controls = ca.MX.sym("U", nu, n)
+    t_f = ca.MX.sym("tf")
+    global_sym = ca.MX.sym("p_global", len(_GLOBAL_PARAMETERS))
+    global_p = {name: global_sym[i] for i, name in enumerate(_GLOBAL_PARAMETERS)}
+    width = _obstacle_width(structure)
+    obstacle_sym = ca.MX.sym("p_obstacles", width * structure.n_obstacles)
+    dt = t_f / n
+    rhs = full_rhs_casadi if structure.stage == "full" else simple_rhs_casadi
+    theta_index = structure.state_names.index("theta")
+
+    x_sym, u_sym, dt_sym, wheelbase_sym = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("dt"), ca.SX.sym("L")
+    step = ca.Function("rk4", [x_sym, u_sym, dt_sym, wheelbase_sym], [rk4_step_casadi(rhs, x_sym, u_sym, dt_sym, wheelbase_sym)])
+    defects = ca.vec(states[:, 1:] - step.map(n)(states[:, :-1], controls, dt, global_p["wheelbase_m"]))
+    d = global_p["center_offset_m"]
+    centres = ca.vertcat(
+        states[0, :] + d * ca.cos(states[theta_index, :]),
+        states[1, :] + d * ca.sin(states[theta_index, :]),
+    )
+    check_points = ca.horzcat(centres, 0.5 * (centres[:, :-1] + centres[:, 1:]))
+    obstacle = _obstacle_function(structure).map(2 * n + 1)
+    obstacle_terms = [
+        ca.vec(obstacle(check_points, obstacle_sym[o * width : (o + 1) * width], global_p["eps_area"], global_p["kappa"]))
+        for o in range(structure.n_obstacles)
+    ]
+
+    regularisation = (
+        global_p["w_reg"]
+        / n
+        * (ca.sumsqr(controls[0, :] / global_p["u1_max"]) + ca.sumsqr(controls[1, :] / global_p["u2_max"]))
+    )
+    if structure.stage == "full":
+        objective = t_f + regularisation
+    else:
+        v_index = structure.state_names.index("v")
+        speed = ca.sqrt(states[v_index, :] ** 2 + global_p["eps_v"] ** 2)
+        # Trapezoidal integral of the smoothed |v| over the nodes.
+        objective = dt * (ca.sum2(speed) - 0.5 * (speed[0] + speed[n])) + global_p["w_time"] * t_f + regularisation
+
+    w = ca.vertcat(ca.vec(states), ca.vec(controls), t_f)
+    g = ca.vertcat(defects, ca.vec(centres), *obstacle_terms)
+    nlp = {"x": w, "p": ca.vertcat(global_sym, obstacle_sym), "f": objective, "g": g}
+    return _CompiledNlp(
+        structure,
+        nlp,
+        n_w=int(w.numel()),
+        g_defects=nx * n,
+        g_box=2 * (n + 1),
+        g_obstacles=structure.n_obstacles * (2 * n + 1),
+        build_time_s=time.perf_counter() - started,
+    )
+
+
+def _solver_for(compiled: _CompiledNlp, caps: IpoptCaps) -> tuple[ca.Function, float]:
+    """The IPOPT instance for these caps and the time spent creating it now (0 when cached)."""
+    key = (caps.tol, caps.max_iter, caps.max_cpu_time_s, caps.max_wall_time_s)
+    if key in compiled.solvers:
+        return compiled.solvers[key], 0.0
+    started = time.perf_counter()
+    options = {
+        "expand": True,
+        "print_time": False,
+        "ipopt": {
+            "print_level": 0,
+            "sb": "yes",
+            "linear_solver": "mumps",
+            "tol": caps.tol,
+            "acceptable_tol": max(caps.tol, 1e-3) * 10,
+            "constr_viol_tol": min(1e-4, caps.tol * 10),
+            "max_iter": caps.max_iter,
+            "max_cpu_time": caps.max_cpu_time_s,
+            "max_wall_time": caps.max_wall_time_s,
+            "mu_strategy": "monotone",
+        },
+    }
+    solver = ca.nlpsol(f"ocp_{compiled.structure.stage}", "ipopt", compiled.nlp, options)
+    compiled.solvers[key] = solver
+    return solver, time.perf_counter() - started
+
+
+def compiled_nlp(structure: OcpStructure) -> tuple[_CompiledNlp, float]:
+    """The cached NLP for ``structure`` and the build time spent now (0 when cached)."""
+    cached = _NLP_CACHE.get(structure)
+    if cached is not None:
+        return cached, 0.0
+    compiled = _build_nlp(structure)
+    _NLP_CACHE[structure] = compiled
+    logger.debug("built %s in %.3f s", structure, compiled.build_time_s)
+    return compiled, compiled.build_time_s
+
+
+def _obstacle_parameters(structure: OcpStructure, instance: OcpInstance) -> np.ndarray:
+    v = structure.n_vertices
+    far = instance.bounds[2] + _FAR_AWAY_M
+    dummy = np.array([[far, far], [far + 1.0, far], [far + 1.0, far + 1.0], [far, far + 1.0]])
+    parts = list(instance.obstacles) + [dummy] * (structure.n_obstacles - len(instance.obstacles))
+    rows = []
+    for part in parts:
+        part = np.asarray(part, dtype=float)
+        if structure.obstacle_model == "area":
+            edges = np.roll(part, -1, axis=0) - part
+            longest_m = float(np.max(np.linalg.norm(edges, axis=1)))
+            area = 0.5 * float(np.sum(part[:, 0] * np.roll(part[:, 1], -1) - np.roll(part[:, 0], -1) * part[:, 1]))
+            padded = np.vstack([part, np.repeat(part[-1:], v - len(part), axis=0)])
+            rhs = abs(area) + instance.margin_m * longest_m + v * instance.eps_area
+            rows.append(np.concatenate([padded.ravel(), [rhs]]))
+        else:
+            edges = np.roll(part, -1, axis=0) - part
+            normals = np.column_stack([edges[:, 1], -edges[:, 0]])
+            normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+            offsets = np.einsum("ij,ij->i", normals, part)
+            extra = v - len(part)
+            normals = np.vstack([normals, np.repeat(normals[-1:], extra, axis=0)])
+            offsets = np.concatenate([offsets, np.repeat(offsets[-1:], extra)])
+            threshold = instance.margin_m + math.log(v) / instance.kappa_per_m
+            rows.append(np.concatenate([normals.ravel(), offsets, [threshold]]))
+    return np.concatenate(rows) if rows else np.zeros(0)
+
+
+def _variable_bounds(structure: OcpStructure, instance: OcpInstance) -> tuple[np.ndarray, np.ndarray]:
+    n = structure.n_intervals
+    vehicle = instance.vehicle
+    x_min, y_min, x_max, y_max = instance.bounds
+    limits = {
+        "x": (x_min, x_max),
+        "y": (y_min, y_max),
+        "v": (vehicle.v_min_m_s, vehicle.v_max_m_s),
+        "a": (-vehicle.a_max_m_s2, vehicle.a_max_m_s2),
+        "theta": (-np.inf, np.inf),
+        "phi": (-vehicle.phi_max_rad, vehicle.phi_max_rad),
+        "jerk": (-vehicle.jerk_max_m_s3, vehicle.jerk_max_m_s3),
+        "omega": (-vehicle.omega_max_rad_s, vehicle.omega_max_rad_s),
+    }
+    start = {"x": instance.start_xy[0], "y": instance.start_xy[1], "v": 0.0, "a": 0.0, "phi": instance.start_phi_rad}
+    goal = {"x": instance.goal_xy[0], "y": instance.goal_xy[1], "v": 0.0, "a": 0.0, "phi": 0.0}
+    if instance.start_heading_rad is not None:
+        start["theta"] = instance.start_heading_rad
+    if instance.goal_heading_rad is not None:
+        goal["theta"] = instance.goal_heading_rad
+    state_lower = np.empty((len(structure.state_names), n + 1))
+    state_upper = np.empty_like(state_lower)
+    for row, name in enumerate(structure.state_names):
+        state_lower[row, :], state_upper[row, :] = limits[name]
+        for node, fixed in ((0, start), (n, goal)):
+            if name in fixed:
+                state_lower[row, node] = state_upper[row, node] = fixed[name]
+    control_lower = np.empty((len(structure.control_names), n))
+    control_upper = np.empty_like(control_lower)
+    for row, name in enumerate(structure.control_names):
+        control_lower[row, :], control_upper[row, :] = limits[name]
+    lower = np.concatenate([state_lower.ravel(order="F"), control_lower.ravel(order="F"), [instance.t_f_min_s]])
+    upper = np.concatenate([state_upper.ravel(order="F"), control_upper.ravel(order="F"), [instance.t_f_max_s]])
+    return lower, upper
+
+
+def ipopt_status_to_status(ipopt_status: str) -> str:
+    """Map IPOPT's return status onto the result's status vocabulary."""
+    if ipopt_status in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
+        return "optimal"
+    if ipopt_status in ("Infeasible_Problem_Detected", "Restoration_Failed", "Not_Enough_Degrees_Of_Freedom"):
+        return "infeasible"
+    if ipopt_status == "Maximum_Iterations_Exceeded":
+        return "iteration-limit"
+    if ipopt_status in ("Maximum_CpuTime_Exceeded", "Maximum_WallTime_Exceeded"):
+        return "time-limit"
+    return "error"
+
+
+def solve_ocp(structure: OcpStructure, instance: OcpInstance, guess: OcpGuess, caps: IpoptCaps) -> OcpSolution:
+    """Solve one OCP from ``guess``; build (or reuse) the NLP and its IPOPT instance first."""
+    compiled, build_nlp_s = compiled_nlp(structure)
+    solver, build_solver_s = _solver_for(compiled, caps)
+    n, nx = structure.n_intervals, len(structure.state_names)
+    vehicle = instance.vehicle
+    u_max = (
+        (vehicle.jerk_max_m_s3, vehicle.omega_max_rad_s)
+        if structure.stage == "full"
+        else (vehicle.a_max_m_s2, vehicle.omega_max_rad_s)
+    )
+    global_values = {
+        "wheelbase_m": vehicle.wheelbase_m,
+        "center_offset_m": vehicle.center_offset_m,
+        "w_reg": instance.w_reg,
+        "w_time": instance.w_time,
+        "eps_v": instance.eps_v_m_s,
+        "eps_area": instance.eps_area,
+        "kappa": instance.kappa_per_m,
+        "u1_max": u_max[0],
+        "u2_max": u_max[1],
+    }
+    parameters = np.concatenate([[global_values[name] for name in _GLOBAL_PARAMETERS], _obstacle_parameters(structure, instance)])
+    lbx, ubx = _variable_bounds(structure, instance)
+    fx_min, fy_min, fx_max, fy_max = instance.free_box
+    lbg = np.concatenate(
+        [np.zeros(compiled.g_defects), np.tile([fx_min, fy_min], n + 1), np.zeros(compiled.g_obstacles)]
+    )
+    ubg = np.concatenate(
+        [np.zeros(compiled.g_defects), np.tile([fx_max, fy_max], n + 1), np.full(compiled.g_obstacles, np.inf)]
+    )
+    w0 = np.concatenate([guess.states.ravel(order="F"), guess.controls.ravel(order="F"), [guess.t_f_s]])
+    w0 = np.clip(w0, lbx, ubx)
+    cpu_started, wall_started = time.process_time(), time.perf_counter()
+    result = solver(x0=w0, p=parameters, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+    cpu_time_s, wall_time_s = time.process_time() - cpu_started, time.perf_counter() - wall_started
+    stats = solver.stats()
+    ipopt_status = str(stats.get("return_status", "unknown"))
+    w = np.asarray(result["x"]).ravel()
+    n_state_values = nx * (n + 1)
+    states = w[:n_state_values].reshape((nx, n + 1), order="F")
+    controls = w[n_state_values:-1].reshape((len(structure.control_names), n), order="F")
+    return OcpSolution(
+        states=states,
+        controls=controls,
+        t_f_s=float(w[-1]),
+        status=ipopt_status_to_status(ipopt_status),
+        ipopt_status=ipopt_status,
+        iterations=int(stats.get("iter_count", 0)),
+        cpu_time_s=cpu_time_s,
+        wall_time_s=wall_time_s,
+        build_time_s=build_nlp_s + build_solver_s,
+    )

@@ -1,0 +1,175 @@
+"""Independent check of a trajectory: dynamics replay, bounds, rest, and the real footprint.
+
+Independent of the optimiser on purpose: it imports no OCP code and knows nothing of inflation,
+margins or smoothing. It checks what a user relies on:
+
+* **dynamics**: from every node, the interval's controls are integrated with a fine RK4 (the
+  numpy model of Eq. 1, ``substeps`` steps per interval); ``max_defect`` is the largest gap to
+  the next node over all states;
+* **bounds** of Eqs. (3)-(4) with a small tolerance, rest at both ends (``v = a = 0``, ``phi = 0``
+  at the goal) and the poses when given (heading modulo 2*pi);
+* **collision**: the true footprint rectangle (:meth:`VehicleProfile.footprint_corners`) at dense
+  samples of the replayed motion (no more than ``spacing_m`` apart along the path and
+  ``heading_step_rad`` in heading), against the *raw* convex obstacles and the floor's bounds.
+  Consecutive footprints are joined by their convex hull, so the swept area between samples is
+  covered too (exact for translation, very nearly so for the small heading steps).
+
+When a building says ``obstacles_inflated`` its obstacles are already grown; they are then both
+the planner's and the verifier's obstacles, and checking the footprint against them is stricter
+than the paper's point model (a trajectory can be planned but refused). We report that honestly.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import shapely
+from shapely.geometry import Polygon
+
+from planner_core.dynamics import rk4_step_numpy
+from planner_core.vehicle import VehicleProfile
+
+DEFECT_TOLERANCE = 1e-3
+BOUND_TOLERANCE = 1e-5
+POSE_TOLERANCE_M = 1e-3
+HEADING_TOLERANCE_RAD = 1e-3
+
+
+def _replay(states: np.ndarray, controls: np.ndarray, dt_s: float, wheelbase_m: float, substeps: int) -> np.ndarray:
+    """Integrate every interval from its node with ``substeps`` RK4 steps; shape (N, substeps + 1, 6)."""
+    current = states[:-1].copy()
+    path = [current]
+    h = dt_s / substeps
+    for _ in range(substeps):
+        current = rk4_step_numpy(current, controls, h, wheelbase_m)
+        path.append(current)
+    return np.stack(path, axis=1)
+
+
+def _footprints(vehicle: VehicleProfile, samples: np.ndarray) -> np.ndarray:
+    """Corner arrays (M, 4, 2) of the footprint at rear-axle samples ``[x, y, theta]``."""
+    cos_h, sin_h = np.cos(samples[:, 2]), np.sin(samples[:, 2])
+    front = vehicle.wheelbase_m + vehicle.front_overhang_m
+    rear = -vehicle.rear_overhang_m
+    half = 0.5 * vehicle.width_m
+    local = np.array([(rear, -half), (front, -half), (front, half), (rear, half)])
+    xs = samples[:, 0, None] + cos_h[:, None] * local[:, 0] - sin_h[:, None] * local[:, 1]
+    ys = samples[:, 1, None] + sin_h[:, None] * local[:, 0] + cos_h[:, None] * local[:, 1]
+    return np.stack([xs, ys], axis=2)
+
+
+def verify_trajectory(
+    trajectory: dict,
+    *,
+    vehicle: VehicleProfile,
+    raw_parts: list[np.ndarray],
+    bounds: tuple[float, float, float, float],
+    start: dict | None = None,
+    goal: dict | None = None,
+    spacing_m: float = 0.05,
+    heading_step_rad: float = 0.02,
+    substeps: int = 20,
+) -> dict:
+    """Check a trajectory in the result format (``t, x, y, v, a, theta, phi`` at nodes, ``jerk, omega`` per interval).
+
+    ``start``/``goal`` are optional poses ``{"x", "y", "heading"?, "phi"?}``. Returns
+    ``collision_free, max_defect, bounds_ok, at_rest, poses_ok, min_clearance_m, samples, problems``;
+    ``passed`` is the conjunction (with ``max_defect <= 1e-3``).
+    """
+    t = np.asarray(trajectory["t"], dtype=float)
+    states = np.column_stack([np.asarray(trajectory[name], dtype=float) for name in ("x", "y", "v", "a", "theta", "phi")])
+    controls = np.column_stack([np.asarray(trajectory[name], dtype=float) for name in ("jerk", "omega")])
+    problems: list[str] = []
+    n_intervals = len(controls)
+    dt_s = float(t[-1] - t[0]) / n_intervals
+    if np.max(np.abs(np.diff(t) - dt_s)) > 1e-6 * max(1.0, t[-1]):
+        problems.append("node times are not evenly spaced")
+
+    # Dynamics: a coarse replay sizes the dense one so that samples are close enough.
+    coarse = _replay(states, controls, dt_s, vehicle.wheelbase_m, substeps)
+    max_defect = float(np.max(np.abs(coarse[:, -1, :] - states[1:])))
+    if max_defect > DEFECT_TOLERANCE:
+        problems.append(f"dynamics defect {max_defect:.2e} exceeds {DEFECT_TOLERANCE:g}")
+    step_m = np.max(np.abs(coarse[:, :, 2]), axis=1) * dt_s
+    turn_rad = np.max(np.abs(coarse[:, :, 4] - coarse[:, :1, 4]), axis=1)
+    dense_steps = int(max(substeps, math.ceil(max(np.max(step_m) / spacing_m, np.max(turn_rad) / heading_step_rad, 1.0))))
+    dense = _replay(states, controls, dt_s, vehicle.wheelbase_m, dense_steps) if dense_steps > substeps else coarse
+
+    tol = BOUND_TOLERANCE
+    limits = {
+        2: (vehicle.v_min_m_s, vehicle.v_max_m_s),
+        3: (-vehicle.a_max_m_s2, vehicle.a_max_m_s2),
+        5: (-vehicle.phi_max_rad, vehicle.phi_max_rad),
+    }
+    bounds_ok = True
+    for column, (low, high) in limits.items():
+        values = dense[:, :, column]
+        if values.min() < low - tol or values.max() > high + tol:
+            bounds_ok = False
+            problems.append(f"state {('x', 'y', 'v', 'a', 'theta', 'phi')[column]} leaves [{low:g}, {high:g}]")
+    for column, name, high in ((0, "jerk", vehicle.jerk_max_m_s3), (1, "omega", vehicle.omega_max_rad_s)):
+        if np.max(np.abs(controls[:, column])) > high + tol:
+            bounds_ok = False
+            problems.append(f"control {name} exceeds {high:g}")
+    if t[-1] <= 0:
+        bounds_ok = False
+        problems.append("final time is not positive")
+
+    at_rest = bool(
+        max(abs(states[0, 2]), abs(states[0, 3]), abs(states[-1, 2]), abs(states[-1, 3]), abs(states[-1, 5])) <= tol
+    )
+    if not at_rest:
+        problems.append("the vehicle is not at rest at both ends")
+    poses_ok = True
+    for node, pose, label in ((0, start, "start"), (-1, goal, "goal")):
+        if pose is None:
+            continue
+        if math.hypot(states[node, 0] - pose["x"], states[node, 1] - pose["y"]) > POSE_TOLERANCE_M:
+            poses_ok = False
+            problems.append(f"trajectory does not reach the {label} position")
+        heading = pose.get("heading")
+        if heading is not None:
+            gap = (states[node, 4] - heading + math.pi) % (2 * math.pi) - math.pi
+            if abs(gap) > HEADING_TOLERANCE_RAD:
+                poses_ok = False
+                problems.append(f"trajectory does not match the {label} heading")
+        if node == 0 and abs(states[0, 5] - pose.get("phi", 0.0)) > tol:
+            poses_ok = False
+            problems.append("trajectory does not start with the start's steering angle")
+
+    samples = dense[:, :, [0, 1, 4]].reshape(-1, 3)
+    corners = _footprints(vehicle, samples)
+    x_min, y_min, x_max, y_max = bounds
+    wall_clearance = np.min(
+        np.stack([corners[..., 0] - x_min, x_max - corners[..., 0], corners[..., 1] - y_min, y_max - corners[..., 1]]), axis=(0, 2)
+    )
+    min_clearance_m = float(np.min(wall_clearance))
+    collision_free = min_clearance_m >= 0.0
+    if raw_parts:
+        hull_points = np.concatenate([corners[:-1], corners[1:]], axis=1)
+        hulls = shapely.convex_hull(shapely.multipoints(hull_points))
+        obstacles = shapely.union_all([Polygon(np.asarray(part, dtype=float)) for part in raw_parts])
+        distances = shapely.distance(hulls, obstacles)
+        hits = shapely.intersects(hulls, obstacles) & ~shapely.touches(hulls, obstacles)
+        min_clearance_m = min(min_clearance_m, float(np.min(distances)))
+        if np.any(hits):
+            collision_free = False
+            first = int(np.argmax(hits)) // (dense.shape[1])
+            problems.append(f"footprint meets an obstacle near interval {first}")
+    if min_clearance_m < 0.0:
+        problems.append("footprint leaves the floor")
+    passed = collision_free and bounds_ok and at_rest and poses_ok and max_defect <= DEFECT_TOLERANCE and not any(
+        "evenly" in problem for problem in problems
+    )
+    return {
+        "passed": bool(passed),
+        "collision_free": bool(collision_free),
+        "max_defect": max_defect,
+        "bounds_ok": bool(bounds_ok),
+        "at_rest": at_rest,
+        "poses_ok": poses_ok,
+        "min_clearance_m": min_clearance_m,
+        "samples": int(len(samples)),
+        "problems": problems,
+    }
