@@ -151,7 +151,11 @@ def solve_floor(task: dict) -> dict:
                  "trajectory": None, "verification": None}
             ).model_dump(by_alias=True)
     straight_m = math.hypot(goal.x - start.x, goal.y - start.y)
-    t_f_max_s = min(options.t_f_max_s, TUNNELLING_STEP_FACTOR * options.n_intervals * _min_width_m(used) / vehicle.v_max_m_s)
+    t_f_max_s = min(
+        options.t_f_max_s,
+        options.n_intervals * options.dt_max_s,
+        TUNNELLING_STEP_FACTOR * options.n_intervals * _min_width_m(used) / vehicle.v_max_m_s,
+    )
     instance = OcpInstance(
         bounds=task_model.bounds,
         free_box=free_box,
@@ -165,6 +169,7 @@ def solve_floor(task: dict) -> dict:
         t_f_min_s=max(0.1, straight_m / vehicle.v_max_m_s),
         t_f_max_s=t_f_max_s,
         margin_m=options.margin_m,
+        w_time=options.stage1_time_weight,
     )
     prep_cpu_s = time.process_time() - cpu_started
     outcome = solve_method(

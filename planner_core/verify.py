@@ -6,7 +6,8 @@ margins or smoothing. It checks what a user relies on:
 * **dynamics**: from every node, the interval's controls are integrated with a fine RK4 (the
   numpy model of Eq. 1, ``substeps`` steps per interval); ``max_defect`` is the largest gap to
   the next node over all states;
-* **bounds** of Eqs. (3)-(4) with a small tolerance, rest at both ends (``v = a = 0``, ``phi = 0``
+* **bounds** of Eqs. (3)-(4) with a small tolerance at the nodes (and 1 % of the range between
+  nodes, where the optimiser does not constrain the states), rest at both ends (``v = a = 0``, ``phi = 0``
   at the goal) and the poses when given (heading modulo 2*pi);
 * **collision**: the true footprint rectangle (:meth:`VehicleProfile.footprint_corners`) at dense
   samples of the replayed motion (no more than ``spacing_m`` apart along the path and
@@ -32,6 +33,7 @@ from planner_core.vehicle import VehicleProfile
 
 DEFECT_TOLERANCE = 1e-3
 BOUND_TOLERANCE = 1e-5
+INTERVAL_BOUND_FRACTION = 0.01
 POSE_TOLERANCE_M = 1e-3
 HEADING_TOLERANCE_RAD = 1e-3
 
@@ -104,8 +106,10 @@ def verify_trajectory(
     }
     bounds_ok = True
     for column, (low, high) in limits.items():
-        values = dense[:, :, column]
-        if values.min() < low - tol or values.max() > high + tol:
+        # Nodes must meet the bound; between nodes the held jerk may overshoot v by jerk*dt^2/8.
+        slack = max(tol, INTERVAL_BOUND_FRACTION * (high - low))
+        nodes, between = states[:, column], dense[:, :, column]
+        if nodes.min() < low - tol or nodes.max() > high + tol or between.min() < low - slack or between.max() > high + slack:
             bounds_ok = False
             problems.append(f"state {('x', 'y', 'v', 'a', 'theta', 'phi')[column]} leaves [{low:g}, {high:g}]")
     for column, name, high in ((0, "jerk", vehicle.jerk_max_m_s3), (1, "omega", vehicle.omega_max_rad_s)):

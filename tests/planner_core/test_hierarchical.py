@@ -1,0 +1,41 @@
+import math
+
+import numpy as np
+import pytest
+
+from planner_core.hierarchical import path_guess, sample_path, unwrap_from
+from planner_core.mission import solve_floor
+from planner_core.vehicle import VehicleProfile
+from tests.planner_core.trajectory_cases import HARD_OBSTACLES, HARD_PATH, floor_task
+
+VEHICLE = VehicleProfile()
+
+
+def test_samples_are_uniform_in_arc_length_and_keep_both_ends():
+    samples = sample_path(np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0]]), 5)
+    assert np.allclose(samples, [[0, 0], [1, 0], [2, 0], [2, 1], [2, 2]])
+
+
+def test_headings_are_unwrapped_from_the_start_heading():
+    headings = unwrap_from(np.array([3.0, -3.0, -2.5]), 3.0 + 2 * math.pi)
+    assert headings[0] == pytest.approx(3.0 + 2 * math.pi)
+    assert np.all(np.abs(np.diff(headings)) < math.pi)
+
+
+def test_the_path_warm_start_respects_the_steering_rate_and_the_start_steering_angle():
+    guess = path_guess(np.array(HARD_PATH), start_heading_rad=0.0, start_phi_rad=0.3, vehicle=VEHICLE, n_intervals=50, m_points=20)
+    phi = guess.states[4]
+    dt_s = guess.t_f_s / 50
+    assert phi[0] == 0.3 and phi[-1] == 0.0
+    assert np.max(np.abs(np.diff(phi))) <= VEHICLE.omega_max_rad_s * dt_s + 1e-12
+
+
+def test_hierarchical_is_no_worse_than_direct_on_a_hard_floor():
+    hierarchical = solve_floor(floor_task(HARD_OBSTACLES, HARD_PATH, method="hierarchical"))
+    direct = solve_floor(floor_task(HARD_OBSTACLES, HARD_PATH, method="direct"))
+    assert hierarchical["status"] == "optimal", hierarchical["message"]
+    assert hierarchical["verification"]["passed"]
+    if direct["status"] == "optimal":
+        assert hierarchical["j_star"] <= direct["j_star"] + 0.05
+    assert [stage["name"] for stage in hierarchical["stages"]] == ["stage-1", "stage-2"]
+    assert [stage["name"] for stage in direct["stages"]] == ["stage-2"]

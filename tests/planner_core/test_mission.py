@@ -1,0 +1,80 @@
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from planner_core.building import load_scenario
+from planner_core.floor_task import SolverOptions, StageCaps
+from planner_core.mission import plan_mission, prepare_mission, solve_floor
+from planner_core.verify import verify_trajectory
+from planner_core.vehicle import VehicleProfile
+from tests.planner_core.trajectory_cases import EASY_OBSTACLES, EASY_PATH, floor_task
+
+SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
+
+
+def test_an_easy_floor_is_optimal_verified_and_consistent():
+    task = floor_task(EASY_OBSTACLES, EASY_PATH)
+    result = solve_floor(task)
+    assert result["status"] == "optimal", result["message"]
+    assert result["verification"]["passed"] and result["verification"]["collision_free"]
+    assert result["j_star"] == result["trajectory"]["t"][-1]
+    assert result["verification"]["max_defect"] <= 1e-3
+    n = task["solver"]["n_intervals"]
+    assert len(result["trajectory"]["x"]) == n + 1 and len(result["trajectory"]["jerk"]) == n
+    assert result["obstacles"] == {"total": 1, "used": 1}
+    assert result["from"]["x"] == EASY_PATH[0][0] and result["to"]["level"] == 1
+    # The verifier is independent: re-running it on the returned data agrees.
+    again = verify_trajectory(
+        result["trajectory"], vehicle=VehicleProfile(), raw_parts=[np.array(p) for p in task["raw_parts"]], bounds=task["bounds"]
+    )
+    assert again["passed"]
+
+
+def test_a_start_heading_facing_a_wall_it_is_too_close_to_is_infeasible_not_a_crash():
+    result = solve_floor(floor_task(EASY_OBSTACLES, [(0.45, 1.5), (5.5, 1.5), (10.0, 1.5)], start_heading=math.pi))
+    assert result["status"] == "infeasible" and "start" in result["message"]
+    assert result["j_star"] is None and result["trajectory"] is None
+
+
+def test_a_stage_time_cap_gives_time_limit():
+    caps = StageCaps(tol=1e-6, max_iter=1000, max_cpu_time_s=1e-3, max_wall_time_s=1e-3)
+    result = solve_floor(floor_task(EASY_OBSTACLES, EASY_PATH, solver=SolverOptions(stage1=caps, stage2=caps)))
+    assert result["status"] == "time-limit"
+    assert result["j_star"] is None
+    assert result["stages"][-1]["ipopt_status"].startswith("Maximum_")
+
+
+def test_the_floor_task_is_plain_data():
+    plan = prepare_mission(*_scenario("scenario-1"))
+    assert plan.exits and len(plan.floor_tasks) == 3
+    task = plan.floor_tasks[0].model_dump()
+    assert task["start"]["x"] == 1.0 and task["method"] == "hierarchical"
+
+
+def _scenario(name: str):
+    scenario = load_scenario(SCENARIOS / f"{name}.json")
+    return scenario.building(), scenario.mission
+
+
+def test_every_driven_floor_of_scenario_1_is_optimal_and_verified():
+    building, mission = _scenario("scenario-1")
+    result = plan_mission(building, mission)
+    assert result["backend"] == "in-process" and result["method"] == "hierarchical"
+    assert [floor["level"] for floor in result["floors"]] == [3, 2, 1]
+    for floor in result["floors"]:
+        assert floor["status"] == "optimal", floor["message"]
+        assert floor["verification"]["passed"]
+        assert floor["j_star"] == floor["trajectory"]["t"][-1]
+    assert result["j_star_total"] == pytest.approx(sum(floor["j_star"] for floor in result["floors"]))
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(reason="scenario-2 level 3 (U-turn out of the bay through a 0.17 m gap) is not yet solved", strict=False)
+def test_every_driven_floor_of_scenario_2_is_optimal_and_verified():
+    building, mission = _scenario("scenario-2")
+    result = plan_mission(building, mission)
+    for floor in result["floors"]:
+        assert floor["status"] == "optimal", floor["message"]
+        assert floor["verification"]["passed"]

@@ -1,0 +1,69 @@
+import math
+
+import numpy as np
+
+from planner_core.dynamics import rk4_step_numpy
+from planner_core.verify import verify_trajectory
+from planner_core.vehicle import VehicleProfile
+
+VEHICLE = VehicleProfile()
+BOUNDS = (0.0, 0.0, 12.0, 8.0)
+
+
+def straight_trajectory(x_m: float, y_m: float, heading_rad: float, *, jerk_m_s3: float = 0.06, n: int = 48, dt_s: float = 0.25) -> dict:
+    """A rest-to-rest straight drive: jerk +j, -j, -j, +j over four quarters (consistent with RK4)."""
+    quarter = n // 4
+    jerk = np.concatenate([np.full(quarter, jerk_m_s3), np.full(2 * quarter, -jerk_m_s3), np.full(quarter, jerk_m_s3)])
+    states = [np.array([x_m, y_m, 0.0, 0.0, heading_rad, 0.0])]
+    for value in jerk:
+        states.append(rk4_step_numpy(states[-1], np.array([value, 0.0]), dt_s, VEHICLE.wheelbase_m))
+    states = np.array(states)
+    names = ("x", "y", "v", "a", "theta", "phi")
+    return {
+        "t": (np.arange(n + 1) * dt_s).tolist(),
+        **{name: states[:, i].tolist() for i, name in enumerate(names)},
+        "jerk": jerk.tolist(),
+        "omega": [0.0] * n,
+    }
+
+
+def test_a_consistent_trajectory_in_free_space_passes():
+    report = verify_trajectory(straight_trajectory(1.0, 1.0, 0.0), vehicle=VEHICLE, raw_parts=[], bounds=BOUNDS)
+    assert report["passed"], report["problems"]
+    assert report["max_defect"] < 1e-9
+    assert math.isclose(report["min_clearance_m"], 1.0 - 0.15, abs_tol=1e-9)
+
+
+def test_a_corner_cut_is_caught():
+    trajectory = straight_trajectory(1.0, 1.0, 0.0)
+    end_x = trajectory["x"][-1]
+    corner = np.array([[3.0, 1.12], [4.0, 1.12], [4.0, 3.0], [3.0, 3.0]])  # 3 cm into the footprint's side
+    assert end_x > 4.0
+    report = verify_trajectory(trajectory, vehicle=VEHICLE, raw_parts=[corner], bounds=BOUNDS)
+    assert not report["collision_free"] and not report["passed"]
+
+
+def test_a_broken_bound_is_caught():
+    trajectory = straight_trajectory(1.0, 1.0, 0.0, jerk_m_s3=VEHICLE.jerk_max_m_s3 * 1.5)
+    report = verify_trajectory(trajectory, vehicle=VEHICLE, raw_parts=[], bounds=BOUNDS)
+    assert not report["bounds_ok"] and not report["passed"]
+
+
+def test_a_dynamics_defect_is_caught():
+    trajectory = straight_trajectory(1.0, 1.0, 0.0)
+    trajectory["x"][24] += 0.01
+    report = verify_trajectory(trajectory, vehicle=VEHICLE, raw_parts=[], bounds=BOUNDS)
+    assert report["max_defect"] > 1e-3 and not report["passed"]
+
+
+def test_leaving_the_floor_is_caught():
+    report = verify_trajectory(straight_trajectory(1.0, 0.1, 0.0), vehicle=VEHICLE, raw_parts=[], bounds=BOUNDS)
+    assert not report["collision_free"] and report["min_clearance_m"] < 0
+
+
+def test_a_wrong_goal_pose_is_caught():
+    trajectory = straight_trajectory(1.0, 1.0, 0.0)
+    report = verify_trajectory(
+        trajectory, vehicle=VEHICLE, raw_parts=[], bounds=BOUNDS, goal={"x": trajectory["x"][-1] + 0.1, "y": 1.0, "heading": 0.0}
+    )
+    assert not report["poses_ok"] and not report["passed"]
