@@ -7,6 +7,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from planner_core.building import Mission, Scenario
+from planner_core.floor_task import SolverOptions
 from planner_core.openness import OpennessParameters
 from planner_core.pareto import Rule, RuleWeights
 from planner_core.vehicle import VehicleProfile
@@ -49,7 +50,7 @@ class TrajectoryJobRequest(ExitSelectionRequest):
 
     method: Method = Field("hierarchical", description="hierarchical (the paper's), direct (M1) or two-stage (M2).")
     exits: list[str] | None = Field(None, description="An explicit exit plan (connector ids, one per level left); default: the chosen one.")
-    solver: dict[str, Any] | None = Field(None, description="Solver options passed to the planner (e.g. node count, tolerances).")
+    solver: SolverOptions | None = Field(None, description="Solver options (intervals N, warm-start points m, IPOPT caps); default: documented defaults.")
 
 
 class Progress(BaseModel):

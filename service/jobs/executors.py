@@ -107,9 +107,13 @@ class ProcessPoolFloorExecutor:
         return [pid for pid, process in dict(processes).items() if process.is_alive()]
 
     def shutdown(self) -> None:
-        """Stop the pool without waiting for running floors."""
+        """Stop the pool and its workers without waiting: their floors stay ``running`` in the store and are re-queued on the next start."""
         with self._lock:
+            processes = list((getattr(self._pool, "_processes", None) or {}).values())
             self._pool.shutdown(wait=False, cancel_futures=True)
+            for process in processes:
+                if process.is_alive():
+                    process.terminate()
 
 
 class DaskFloorExecutor:

@@ -31,7 +31,7 @@ def _as_dict(task: Any) -> dict[str, Any]:
 
 
 def prepare_mission_tasks(
-    *, building: Any, mission: Any, vehicle: Any, openness: Any, method: str, exits: list[str] | None, rule: str, solver: dict[str, Any] | None
+    *, building: Any, mission: Any, vehicle: Any, openness: Any, method: str, exits: list[str] | None, rule: str, solver: Any
 ) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     """Choose exits and build the floor tasks with ``planner_core.mission.prepare_mission``."""
     from planner_core.mission import prepare_mission

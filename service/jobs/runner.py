@@ -131,9 +131,8 @@ class JobRunner:
     def _handle_completion(self, future: Future[dict[str, Any]], entry: _InFlight) -> None:
         claim = entry.claim
         job = self._store.get_job(claim.job_id)
-        if job is None or job.is_finished or job.is_cancel_requested:
+        if job is None or job.is_finished:
             self._store.cancel_floor(claim.job_id, claim.index)
-            self._finish_cancelled(claim.job_id)
             return
         error = None if future.cancelled() else future.exception()
         if future.cancelled() or (error is not None and self._executor.is_worker_lost(error)):
@@ -177,18 +176,10 @@ class JobRunner:
         job_ids = {entry.claim.job_id for entry in self._in_flight.values()}
         for job_id in job_ids:
             job = self._store.get_job(job_id)
-            if job is not None and (job.is_cancel_requested or job.is_finished):
+            if job is not None and job.is_finished:
                 self._withdraw(job_id)
-
-    def _finish_cancelled(self, job_id: str) -> None:
-        if any(entry.claim.job_id == job_id for entry in self._in_flight.values()):
-            return
-        job = self._store.get_job(job_id)
-        if job is not None and job.is_cancel_requested and not job.is_finished:
-            self._store.mark_cancelled(job_id)
-            logger.info("job %s cancelled", job_id)
 
     def _finish_jobs_without_floors(self) -> None:
         for job in self._store.list_jobs(status="queued", limit=20):
-            if job.floors_total == 0 and not job.is_cancel_requested:
+            if job.floors_total == 0:
                 self._assemble_job(job.id, job.plan)

@@ -5,7 +5,8 @@ Every state a restart must see lives here: a job's request, its prepared plan, e
 and result, attempts and cancellation. The schema carries a version number; opening a database
 with a newer version than this code knows is refused instead of guessed at.
 
-Job life cycle: ``queued -> running -> succeeded | failed | cancelled``.
+Job life cycle: ``queued -> running -> succeeded | failed | cancelled`` (a cancel is final at once;
+floors already running are discarded when they return).
 Floor life cycle: ``pending -> running -> done``, or ``cancelled``; a floor whose worker died goes
 back to ``pending`` (bounded by its attempts).
 """
@@ -387,10 +388,6 @@ class JobStore:
         """Mark a job failed with a problem object; its unstarted floors are not solved."""
         self._finish(job_id, "failed", error=error)
 
-    def mark_cancelled(self, job_id: str) -> None:
-        """Mark a job whose cancellation was requested as cancelled."""
-        self._finish(job_id, "cancelled")
-
     def _finish(self, job_id: str, status: str, *, result: dict[str, Any] | None = None, error: dict[str, Any] | None = None) -> None:
         with self._transaction() as db:
             db.execute(
@@ -400,17 +397,16 @@ class JobStore:
             db.execute("UPDATE job_floors SET status = 'cancelled' WHERE job_id = ? AND status = 'pending'", (job_id,))
 
     def request_cancel(self, job_id: str) -> JobRecord | None:
-        """Ask to cancel a job: a queued job is cancelled at once, a running one once its running floors return."""
+        """Cancel a queued or running job at once: pending floors are withdrawn, running ones are discarded when they return."""
         with self._transaction() as db:
             row = db.execute("SELECT * FROM jobs WHERE id = ?", (job_id,)).fetchone()
             if row is None:
                 return None
             if row["status"] in ("queued", "running"):
-                db.execute("UPDATE jobs SET cancel_requested = 1 WHERE id = ?", (job_id,))
+                db.execute(
+                    "UPDATE jobs SET cancel_requested = 1, status = 'cancelled', finished_at = ? WHERE id = ?", (utc_now(), job_id)
+                )
                 db.execute("UPDATE job_floors SET status = 'cancelled' WHERE job_id = ? AND status = 'pending'", (job_id,))
-                running = db.execute("SELECT COUNT(*) FROM job_floors WHERE job_id = ? AND status = 'running'", (job_id,)).fetchone()[0]
-                if running == 0:
-                    db.execute("UPDATE jobs SET status = 'cancelled', finished_at = ? WHERE id = ?", (utc_now(), job_id))
             return _job(db.execute("SELECT * FROM jobs WHERE id = ?", (job_id,)).fetchone())
 
     def cancel_floor(self, job_id: str, index: int) -> None:
@@ -425,14 +421,11 @@ class JobStore:
         """
         requeued, failed = [], []
         with self._transaction() as db:
-            rows = db.execute("SELECT id, attempts, cancel_requested FROM jobs WHERE status = 'running' ORDER BY seq").fetchall()
+            rows = db.execute("SELECT id, attempts FROM jobs WHERE status = 'running' ORDER BY seq").fetchall()
             now = utc_now()
             for row in rows:
                 db.execute("UPDATE job_floors SET status = 'pending' WHERE job_id = ? AND status = 'running'", (row["id"],))
-                if row["cancel_requested"]:
-                    db.execute("UPDATE jobs SET status = 'cancelled', finished_at = ? WHERE id = ?", (now, row["id"]))
-                    db.execute("UPDATE job_floors SET status = 'cancelled' WHERE job_id = ? AND status = 'pending'", (row["id"],))
-                elif row["attempts"] >= max_attempts:
+                if row["attempts"] >= max_attempts:
                     problem = dict(worker_lost_problem)
                     problem["detail"] = f"{problem['detail']} (the job was started {row['attempts']} times)"
                     db.execute("UPDATE jobs SET status = 'failed', finished_at = ?, error = ? WHERE id = ?", (now, _encode(problem), row["id"]))
@@ -441,9 +434,10 @@ class JobStore:
                 else:
                     db.execute("UPDATE jobs SET status = 'queued' WHERE id = ?", (row["id"],))
                     requeued.append(row["id"])
-            # A cancel requested while queued leaves nothing running; finish those too.
+            # Floors that were running for jobs finished meanwhile (cancelled, failed) will never return.
             db.execute(
-                "UPDATE jobs SET status = 'cancelled', finished_at = ? WHERE status = 'queued' AND cancel_requested = 1", (now,)
+                "UPDATE job_floors SET status = 'cancelled' WHERE status = 'running' "
+                "AND job_id IN (SELECT id FROM jobs WHERE status IN ('succeeded', 'failed', 'cancelled'))"
             )
         if requeued or failed:
             logger.warning("start-up recovery: re-queued %s, failed %s", requeued, failed)

@@ -46,14 +46,5 @@ def settings(tmp_path) -> Settings:
 
 @pytest.fixture
 def client(settings):
-    try:
-        from service.jobs.planning import mission_planner
-
-        planner = mission_planner()
-    except ImportError:  # TEMPORARY until planner_core.mission lands
-        from service.jobs.planning import JobPlanner
-        from tests.service import tasks
-
-        planner = JobPlanner(prepare=lambda **kw: ({}, [{"index": 0}]), solve_floor=tasks.cpu_task, assemble=tasks.assemble)
-    with TestClient(create_app(settings, planner=planner)) as test_client:
+    with TestClient(create_app(settings)) as test_client:
         yield test_client

@@ -77,7 +77,7 @@ def test_cancel_of_a_running_job_withdraws_pending_floors(store):
     store.create_job(job_id="j", request={}, plan={}, tasks=_tasks(3))
     store.claim_next_floor()
     job = store.request_cancel("j")
-    assert job.status == "running" and job.is_cancel_requested
+    assert job.status == "cancelled" and job.finished_at
     assert [status for status, _ in store.floor_statuses("j")] == ["running", "cancelled", "cancelled"]
     assert store.claim_next_floor() is None
 

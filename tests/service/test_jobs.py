@@ -1,0 +1,128 @@
+"""Trajectory jobs over TestClient with the real planner: submit, poll, list, cancel, idempotency, errors."""
+
+from __future__ import annotations
+
+import copy
+import time
+
+from tests.service.test_api import assert_problem
+
+def job_body(building, mission, **extra):
+    return {"building": building, "mission": mission, **extra}
+
+
+def wait_finished(client, job_id, timeout_s=120.0):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        response = client.get(f"/v1/trajectory-jobs/{job_id}")
+        assert response.status_code == 200
+        job = response.json()
+        if job["status"] in ("succeeded", "failed", "cancelled"):
+            assert "Retry-After" not in response.headers
+            return job
+        assert int(response.headers["Retry-After"]) >= 0
+        time.sleep(0.2)
+    raise AssertionError(f"job {job_id} did not finish in {timeout_s} s")
+
+
+def test_submitted_job_is_202_with_location_and_runs_to_a_result(client, building_1, mission_1):
+    response = client.post("/v1/trajectory-jobs", json=job_body(building_1, mission_1))
+    assert response.status_code == 202, response.text
+    job = response.json()
+    assert response.headers["Location"] == f"/v1/trajectory-jobs/{job['id']}"
+    assert "Retry-After" in response.headers
+    assert job["status"] in ("queued", "running")
+    assert job["progress"]["floors_total"] == 3 and job["result"] is None and job["error"] is None
+    finished = wait_finished(client, job["id"])
+    assert finished["status"] == "succeeded", finished["error"]
+    assert finished["progress"] == {"floors_done": 3, "floors_total": 3}
+    assert finished["started_at"] and finished["finished_at"] >= finished["started_at"] >= finished["created_at"]
+    result = finished["result"]
+    assert result["backend"] == "process-pool" and result["method"] == "hierarchical"
+    assert result["exits"] == ["exit-1", "exit-2"]
+    assert [floor["level"] for floor in result["floors"]] == [3, 2, 1]
+    for floor in result["floors"]:
+        assert {"level", "from", "to", "status", "j_star", "cpu_time_s", "wall_time_s", "stages", "obstacles", "trajectory", "verification"} <= set(floor)
+    assert_problem(client.post(f"/v1/trajectory-jobs/{job['id']}/cancel"), 409, "job-finished")
+
+
+def test_explicit_exits_and_method_are_what_the_job_plans(client, building_1, mission_1):
+    client.app.state.runner.stop()
+    response = client.post("/v1/trajectory-jobs", json=job_body(building_1, mission_1, exits=["exit-2", "exit-2"], method="direct"))
+    assert response.status_code == 202, response.text
+    plan = client.app.state.store.get_job(response.json()["id"]).plan
+    assert plan["exits"] == ["exit-2", "exit-2"] and plan["method"] == "direct"
+    # Staying in exit-2 from level 3 to level 1 drives nothing on level 2.
+    assert [task["level"] for task in plan["floor_tasks"]] == [3, 1]
+    assert {task["method"] for task in plan["floor_tasks"]} == {"direct"}
+    assert response.json()["progress"] == {"floors_done": 0, "floors_total": 2}
+
+
+def test_domain_errors_are_refused_before_queueing(client, building_1, mission_1):
+    assert_problem(client.post("/v1/trajectory-jobs", json=job_body(building_1, mission_1, exits=["exit-9", "exit-2"])), 422, "no-feasible-plan")
+    mission = copy.deepcopy(mission_1)
+    mission["goal"]["level"] = 7
+    assert_problem(client.post("/v1/trajectory-jobs", json=job_body(building_1, mission)), 422, "invalid-mission")
+    body = assert_problem(client.post("/v1/trajectory-jobs", json=job_body(building_1, mission_1, method="fastest")), 422, "validation-error")
+    assert body["errors"][0]["location"] == "body.method"
+    body = assert_problem(client.post("/v1/trajectory-jobs", json=job_body(building_1, mission_1, solver={"n_intervals": 1})), 422, "validation-error")
+    assert body["errors"][0]["location"] == "body.solver.n_intervals"
+    assert_problem(client.post("/v1/trajectory-jobs", json={"building_id": "missing", "mission": mission_1}), 404, "building-not-found")
+    assert client.get("/v1/trajectory-jobs").json()["items"] == []
+
+
+def test_idempotency_key_returns_the_same_job_and_refuses_another_body(client, building_1, mission_1):
+    client.app.state.runner.stop()
+    body = job_body(building_1, mission_1)
+    first = client.post("/v1/trajectory-jobs", json=body, headers={"Idempotency-Key": "order-17"})
+    again = client.post("/v1/trajectory-jobs", json=dict(reversed(list(body.items()))), headers={"Idempotency-Key": "order-17"})
+    assert first.status_code == again.status_code == 202
+    assert first.json()["id"] == again.json()["id"]
+    assert again.headers["Location"] == first.headers["Location"]
+    other = client.post("/v1/trajectory-jobs", json=job_body(building_1, mission_1, method="direct"), headers={"Idempotency-Key": "order-17"})
+    problem = assert_problem(other, 422, "idempotency-key-reused")
+    assert problem["job_id"] == first.json()["id"]
+    assert len(client.get("/v1/trajectory-jobs").json()["items"]) == 1
+
+
+def test_cancel_stops_floors_that_have_not_started(client, building_1, mission_1):
+    client.app.state.runner.stop()  # hold dispatching so the job is surely queued when cancelled
+    job = client.post("/v1/trajectory-jobs", json=job_body(building_1, mission_1)).json()
+    cancelled = client.post(f"/v1/trajectory-jobs/{job['id']}/cancel")
+    assert cancelled.status_code == 200
+    assert cancelled.json()["status"] == "cancelled" and cancelled.json()["result"] is None
+    assert client.app.state.store.floor_statuses(job["id"]) == [("cancelled", 0)] * 3
+    assert client.post(f"/v1/trajectory-jobs/{job['id']}/cancel").json()["status"] == "cancelled"
+    assert_problem(client.post("/v1/trajectory-jobs/no-such-job/cancel"), 404, "job-not-found")
+
+
+def test_cancel_of_a_running_job_discards_running_floors_and_skips_the_rest(client, building_1, mission_1):
+    job = client.post("/v1/trajectory-jobs", json=job_body(building_1, mission_1)).json()
+    deadline = time.monotonic() + 60
+    while client.get(f"/v1/trajectory-jobs/{job['id']}").json()["status"] != "running" and time.monotonic() < deadline:
+        time.sleep(0.05)
+    response = client.post(f"/v1/trajectory-jobs/{job['id']}/cancel")
+    assert response.status_code == 200 and response.json()["status"] == "cancelled"
+    assert "Retry-After" not in response.headers
+    finished = wait_finished(client, job["id"])
+    assert finished["status"] == "cancelled" and finished["result"] is None
+    # Two workers: floors 0 and 1 were handed out, floor 2 never starts.
+    assert client.app.state.store.floor_statuses(job["id"])[-1] == ("cancelled", 0)
+    time.sleep(0.5)
+    assert client.get(f"/v1/trajectory-jobs/{job['id']}").json()["status"] == "cancelled"
+
+
+def test_job_list_filters_by_status_and_pages_with_a_cursor(client, building_1, mission_1):
+    client.app.state.runner.stop()
+    ids = [client.post("/v1/trajectory-jobs", json=job_body(building_1, mission_1)).json()["id"] for _ in range(3)]
+    client.post(f"/v1/trajectory-jobs/{ids[1]}/cancel")
+    page = client.get("/v1/trajectory-jobs", params={"limit": 2}).json()
+    assert [job["id"] for job in page["items"]] == [ids[2], ids[1]]
+    rest = client.get("/v1/trajectory-jobs", params={"limit": 2, "cursor": page["next_cursor"]}).json()
+    assert [job["id"] for job in rest["items"]] == [ids[0]] and rest["next_cursor"] is None
+    assert [job["id"] for job in client.get("/v1/trajectory-jobs", params={"status": "cancelled"}).json()["items"]] == [ids[1]]
+    assert [job["id"] for job in client.get("/v1/trajectory-jobs", params={"status": "queued"}).json()["items"]] == [ids[2], ids[0]]
+    assert_problem(client.get("/v1/trajectory-jobs", params={"status": "done"}), 422, "validation-error")
+    assert_problem(client.get("/v1/trajectory-jobs", params={"cursor": "garbage!"}), 422, "validation-error")
+    assert_problem(client.get("/v1/trajectory-jobs", params={"limit": 0}), 422, "validation-error")
+    assert_problem(client.get("/v1/trajectory-jobs/unknown"), 404, "job-not-found")
