@@ -12,15 +12,31 @@ import hashlib
 import json
 import math
 from pathlib import Path
-from typing import Literal, Self
+from typing import Any, Callable, Literal, Self
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError, model_validator
 from shapely.geometry import Polygon as ShapelyPolygon
 
 from planner_core.openness import OpennessParameters
 from planner_core.vehicle import VehicleProfile
 
 BUILDING_FORMAT = "agv-building/1"
+
+
+def _validate_naming_owner(owner: str, field: str, validate: Callable[[Any], Any], value: Any) -> None:
+    """Validate a part of a model's raw input; on failure, refuse it with a message naming ``owner``.
+
+    Pydantic's own messages locate a bad number by list index (``floors.0.bounds.x_max``); the
+    building format promises messages that name the object by id or level.
+    """
+    try:
+        validate(value)
+    except ValidationError as error:
+        details = []
+        for item in error.errors():
+            where = field + "".join(f"[{part}]" if isinstance(part, int) else f".{part}" for part in item["loc"])
+            details.append(f"{where}: {item['msg'].removeprefix('Value error, ')}")
+        raise ValueError(f"{owner}: {'; '.join(details)}") from None
 
 
 class StrictModel(BaseModel):
@@ -61,12 +77,27 @@ def _drop_repeated_vertices(points: list[tuple[float, float]]) -> list[tuple[flo
     return cleaned
 
 
+_FINITE = ConfigDict(allow_inf_nan=False)
+_RECT = TypeAdapter(tuple[float, float, float, float], config=_FINITE)
+_POLYGON = TypeAdapter(list[tuple[float, float]], config=_FINITE)
+
+
 class Obstacle(StrictModel):
     """An obstacle given either as an axis-aligned ``rect`` [x_min, y_min, x_max, y_max] or a simple ``polygon``."""
 
     id: str = Field(min_length=1, max_length=200)
     rect: tuple[float, float, float, float] | None = None
     polygon: list[tuple[float, float]] | None = None
+
+    @model_validator(mode="before")
+    @classmethod
+    def _name_bad_coordinates(cls, data: Any) -> Any:
+        if isinstance(data, dict):
+            owner = f"obstacle '{data.get('id')}'"
+            for field, adapter in (("rect", _RECT), ("polygon", _POLYGON)):
+                if data.get(field) is not None:
+                    _validate_naming_owner(owner, field, adapter.validate_python, data[field])
+        return data
 
     @model_validator(mode="after")
     def _check_shape(self) -> Self:
@@ -81,6 +112,10 @@ class Obstacle(StrictModel):
         if len(vertices) < 3:
             raise ValueError(f"obstacle '{self.id}': polygon needs at least 3 distinct vertices")
         shape = ShapelyPolygon(vertices)
+        # GEOS calls a zero-area ring invalid too: test collinear outlines first, so they are
+        # reported as degenerate rather than as self-intersecting.
+        if shape.convex_hull.area <= 1e-12:
+            raise ValueError(f"obstacle '{self.id}': polygon is degenerate (zero area)")
         if not shape.is_valid:
             raise ValueError(f"obstacle '{self.id}': polygon is self-intersecting")
         if shape.area <= 1e-12:
@@ -105,6 +140,13 @@ class Floor(StrictModel):
     name: str | None = None
     bounds: Bounds
     obstacles: list[Obstacle] = Field(default_factory=list)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _name_bad_bounds(cls, data: Any) -> Any:
+        if isinstance(data, dict) and "bounds" in data:
+            _validate_naming_owner(f"level {data.get('level')}", "bounds", Bounds.model_validate, data["bounds"])
+        return data
 
     @model_validator(mode="after")
     def _check_unique_obstacles(self) -> Self:
@@ -136,6 +178,14 @@ class Connector(StrictModel):
     id: str = Field(min_length=1, max_length=200)
     kind: Literal["lift", "stairs", "ramp", "other"] = "lift"
     stops: list[Stop] = Field(min_length=2)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _name_bad_stops(cls, data: Any) -> Any:
+        if isinstance(data, dict) and isinstance(data.get("stops"), list):
+            for index, stop in enumerate(data["stops"]):
+                _validate_naming_owner(f"connector '{data.get('id')}'", f"stops[{index}]", Stop.model_validate, stop)
+        return data
 
     @model_validator(mode="after")
     def _check_stops(self) -> Self:

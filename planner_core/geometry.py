@@ -44,7 +44,9 @@ def simplify_ring(vertices: np.ndarray) -> np.ndarray:
 
 def signed_area(vertices: np.ndarray) -> float:
     """Shoelace area, positive for counter-clockwise rings."""
-    x, y = vertices[:, 0], vertices[:, 1]
+    # Relative to the first vertex: with raw coordinates of ~1e9 m (TPCAP cases 13-15) the
+    # products cancel catastrophically and even the sign is lost.
+    x, y = vertices[:, 0] - vertices[0, 0], vertices[:, 1] - vertices[0, 1]
     return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
 
 
@@ -97,7 +99,7 @@ def _merge_if_convex(first: np.ndarray, second: np.ndarray) -> np.ndarray | None
         a, b = first[i], first[(i + 1) % len(first)]
         for j in range(len(second)):
             c, d = second[j], second[(j + 1) % len(second)]
-            if np.allclose(a, d, atol=1e-9) and np.allclose(b, c, atol=1e-9):
+            if np.allclose(a, d, rtol=0.0, atol=1e-9) and np.allclose(b, c, rtol=0.0, atol=1e-9):
                 # Walk first from b round to a, then second from a (= d) round to b (= c).
                 ring = [first[(i + 1 + k) % len(first)] for k in range(len(first))]
                 ring += [second[(j + 2 + k) % len(second)] for k in range(len(second) - 2)]
