@@ -16,13 +16,16 @@ Constraints:
 * obstacles for the footprint centre against the inflated convex parts, at every node and at the
   chord midpoint of every interval (nodes alone let the chord cut corners: 2 cm at N = 100 and
   7 cm at N = 50 in the feasibility study). Two models:
-  - ``"area"``, the paper's triangle-area condition (Eqs. 6/20). ``|c|`` is smoothed as
-    ``sqrt(c^2 + eps^2)`` so IPOPT sees a differentiable function; as that over-estimates each
-    term by at most ``eps``, the right-hand side adds ``V * eps``, which keeps the condition
-    conservative. The paper's strict ``>`` becomes ``>= area + margin_m * l_max``: the excess
-    area of a point at distance ``h`` outside edge ``e`` is ``l_e * h``, so scaling the margin by
-    the longest edge guarantees a distance of at least ``margin_m`` from every edge (more near
-    short edges).
+  - ``"area"``, the paper's triangle-area condition (Eqs. 6/20) with each triangle's area
+    divided by its base (the obstacle edge): ``sum_i |S_i| / l_i >= H + margin_m``, ``H`` the
+    largest value of the sum inside the polygon (at a vertex; for a rectangle it is constant
+    inside, ``(width + height) / 2``). Departure, and why: with raw areas the excess of a point at
+    distance ``h`` outside edge ``e`` is ``l_e * h``, so a margin in area units means a different
+    distance at every edge (scaled by the longest edge it cost 9 cm at the short end of a thin
+    wall and closed narrow gaps); per unit base the excess is ``h`` itself, so ``margin_m`` is a
+    distance. ``|.|`` is smoothed as ``sqrt(.^2 + eps^2)`` so IPOPT sees a differentiable
+    function; that over-estimates each term by at most ``eps``, and the right-hand side adds
+    ``V * eps``, keeping the condition conservative.
   - ``"lse"``, a smooth maximum of the half-plane distances ``n_i . p - b_i``,
     ``logsumexp(kappa * s) / kappa >= margin_m + log(V) / kappa``; the log term makes it
     conservative as well (log-sum-exp exceeds the max by at most ``log(V) / kappa``).
@@ -116,7 +119,7 @@ class OcpInstance:
     t_f_min_s: float
     t_f_max_s: float
     margin_m: float = 0.02
-    eps_area: float = 1e-3
+    eps_area: float = 2e-3
     kappa_per_m: float = 20.0
     w_reg: float = 1e-2
     w_time: float = 0.5
@@ -174,7 +177,7 @@ def n_obstacles_bucket(count: int) -> int:
 
 def _obstacle_width(structure: OcpStructure) -> int:
     v = structure.n_vertices
-    return 2 * v + 1 if structure.obstacle_model == "area" else 3 * v + 1
+    return 3 * v + 1
 
 
 def _obstacle_function(structure: OcpStructure) -> ca.Function:
@@ -189,9 +192,10 @@ def _obstacle_function(structure: OcpStructure) -> ca.Function:
             j = (i + 1) % v
             ax, ay = data[2 * i] - point[0], data[2 * i + 1] - point[1]
             bx, by = data[2 * j] - point[0], data[2 * j + 1] - point[1]
-            c = 0.5 * (ax * by - ay * bx)
-            total = total + ca.sqrt(c * c + eps_area**2)
-        value = total - data[2 * v]
+            # Half the signed height of P over edge i: the triangle's area divided by its base.
+            half_height = 0.5 * (ax * by - ay * bx) * data[2 * v + i]
+            total = total + ca.sqrt(half_height * half_height + eps_area**2)
+        value = total - data[3 * v]
     else:
         scaled = ca.vertcat(*[kappa * (data[2 * i] * point[0] + data[2 * i + 1] * point[1] - data[2 * v + i]) for i in range(v)])
         value = ca.logsumexp(scaled) / kappa - data[3 * v]
@@ -304,11 +308,15 @@ def _obstacle_parameters(structure: OcpStructure, instance: OcpInstance) -> np.n
         part = np.asarray(part, dtype=float)
         if structure.obstacle_model == "area":
             edges = np.roll(part, -1, axis=0) - part
-            longest_m = float(np.max(np.linalg.norm(edges, axis=1)))
-            area = 0.5 * float(np.sum(part[:, 0] * np.roll(part[:, 1], -1) - np.roll(part[:, 0], -1) * part[:, 1]))
+            lengths = np.linalg.norm(edges, axis=1)
+            normals = np.column_stack([edges[:, 1], -edges[:, 0]]) / lengths[:, None]
+            # Inside, the sum of half heights is linear, so its largest value is at a vertex.
+            heights = np.einsum("ij,ij->i", normals, part)[None, :] - part @ normals.T
+            inside_max = 0.5 * float(np.max(heights.sum(axis=1)))
             padded = np.vstack([part, np.repeat(part[-1:], v - len(part), axis=0)])
-            rhs = abs(area) + instance.margin_m * longest_m + v * instance.eps_area
-            rows.append(np.concatenate([padded.ravel(), [rhs]]))
+            inverse_lengths = np.concatenate([1.0 / lengths, np.zeros(v - len(part))])
+            rhs = inside_max + instance.margin_m + v * instance.eps_area
+            rows.append(np.concatenate([padded.ravel(), inverse_lengths, [rhs]]))
         else:
             edges = np.roll(part, -1, axis=0) - part
             normals = np.column_stack([edges[:, 1], -edges[:, 0]])
