@@ -192,7 +192,7 @@ def _legs(table: LegTable, value: PlanValue) -> list[Leg]:
                 from_pose=table.pose(level, arrival),
                 to=table.pose(level, departure),
                 length_m=cost.path.length_m,
-                path=[(float(x), float(y)) for x, y in cost.path.points],
+                path=cost.path.points.tolist(),
             )
         )
     return legs

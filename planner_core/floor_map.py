@@ -17,13 +17,12 @@ import numpy as np
 from planner_core.building import Building, Floor
 from planner_core.errors import InvalidBuildingError, InvalidMissionError
 from planner_core.geometry import (
+    ConvexSet,
     clip_convex_to_box,
     convex_decomposition,
     inflate_convex,
-    points_in_convex,
     polygon_edges,
     segment_distances,
-    segments_intersect_convex,
 )
 from planner_core.vehicle import VehicleProfile
 
@@ -50,6 +49,7 @@ class FloorMap:
     content_hash: str
     edge_starts: np.ndarray = field(repr=False)
     edge_ends: np.ndarray = field(repr=False)
+    inflated_set: ConvexSet = field(repr=False)
 
     @property
     def free_box(self) -> tuple[float, float, float, float]:
@@ -91,30 +91,23 @@ class FloorMap:
             & (points[:, 1] >= y_min - tol)
             & (points[:, 1] <= y_max + tol)
         )
-        for part in self.inflated_parts:
-            free &= ~points_in_convex(points, part.vertices, margin_m=tol)
-        return free
+        return free & ~np.any(self.inflated_set.inside(points, margin_m=tol), axis=1)
 
     def segments_free(self, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
         """Mask of segments whose points all lie in free space (both ends free, no obstacle crossed)."""
         starts = np.atleast_2d(np.asarray(starts, dtype=float))
         ends = np.atleast_2d(np.asarray(ends, dtype=float))
         free = self.is_free(starts) & self.is_free(ends)  # the box is convex: free ends keep the segment in it
-        for part in self.inflated_parts:
-            candidates = np.flatnonzero(free)
-            if candidates.size == 0:
-                break
-            hit = segments_intersect_convex(starts[candidates], ends[candidates], part.vertices)
-            free[candidates[hit]] = False
+        candidates = np.flatnonzero(free)
+        if candidates.size:
+            crossed = np.any(self.inflated_set.crossed(starts[candidates], ends[candidates]), axis=1)
+            free[candidates[crossed]] = False
         return free
 
     def obstacle_id_at(self, x_m: float, y_m: float) -> str | None:
         """The id of an inflated obstacle containing the point, or None."""
-        point = np.array([[x_m, y_m]])
-        for part in self.inflated_parts:
-            if points_in_convex(point, part.vertices, margin_m=_FREE_TOLERANCE_M)[0]:
-                return part.obstacle_id
-        return None
+        inside = np.flatnonzero(self.inflated_set.inside(np.array([[x_m, y_m]]), margin_m=_FREE_TOLERANCE_M)[0])
+        return self.inflated_parts[inside[0]].obstacle_id if inside.size else None
 
 
 def inflation_radius_m(building: Building, vehicle: VehicleProfile) -> float:
@@ -148,7 +141,17 @@ def _prepare_floor_cached(content_hash: str, radius_m: float, floor_json: str) -
             f"level {floor.level}: the floor is narrower than the vehicle ({2 * radius_m:.3f} m)", subject=f"level {floor.level}"
         )
     starts, ends = polygon_edges([part.vertices for part in inflated])
-    return FloorMap(floor.level, bounds, radius_m, tuple(raw_parts), tuple(inflated), content_hash, starts, ends)
+    return FloorMap(
+        floor.level,
+        bounds,
+        radius_m,
+        tuple(raw_parts),
+        tuple(inflated),
+        content_hash,
+        starts,
+        ends,
+        ConvexSet([part.vertices for part in inflated]),
+    )
 
 
 def check_point_free(floor_map: FloorMap, x_m: float, y_m: float, *, what: str) -> None:

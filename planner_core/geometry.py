@@ -183,12 +183,60 @@ def _axis_crossing(a: np.ndarray, b: np.ndarray, axis: int, limit: float) -> np.
     return point
 
 
+class ConvexSet:
+    """Half-plane form of several convex polygons, for vectorised queries against all at once.
+
+    Each edge ``e`` of part ``p`` is the half-plane ``normals[e] . x <= offsets[e]``; a part's edges
+    are contiguous from ``part_starts[p]``, so one matrix product and a ``reduceat`` per query
+    answer for every part together.
+    """
+
+    def __init__(self, polygons: list[np.ndarray]) -> None:
+        self.part_count = len(polygons)
+        if polygons:
+            self.normals = np.vstack([outward_normals(polygon) for polygon in polygons])
+            self.offsets = np.concatenate(
+                [np.einsum("ij,ij->i", outward_normals(polygon), polygon) for polygon in polygons]
+            )
+            self.part_starts = np.cumsum([0] + [len(polygon) for polygon in polygons[:-1]])
+        else:
+            self.normals, self.offsets, self.part_starts = np.zeros((0, 2)), np.zeros(0), np.zeros(0, dtype=int)
+
+    def inside(self, points: np.ndarray, margin_m: float = 0.0) -> np.ndarray:
+        """Mask ``(points, parts)``: strictly inside the part shrunk by ``margin_m`` (negative grows it)."""
+        if self.part_count == 0:
+            return np.zeros((len(points), 0), dtype=bool)
+        signed = points @ self.normals.T - self.offsets  # all < 0 inside a part
+        return np.maximum.reduceat(signed, self.part_starts, axis=1) < -margin_m
+
+    def crossed(self, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+        """Mask ``(segments, parts)``: the segment passes through the part's interior (Cyrus-Beck).
+
+        Touching an edge or a vertex does not count: free space is closed, obstacles are open.
+        """
+        if self.part_count == 0:
+            return np.zeros((len(starts), 0), dtype=bool)
+        eps = 1e-12
+        direction = ends - starts
+        numerator = self.offsets[None, :] - starts @ self.normals.T  # > 0: start inside that half-plane
+        denominator = direction @ self.normals.T
+        parallel = np.abs(denominator) <= eps
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = numerator / np.where(parallel, 1.0, denominator)
+        t_enter = np.where(~parallel & (denominator < 0), t, 0.0)
+        t_exit = np.where(~parallel & (denominator > 0), t, 1.0)
+        # A segment parallel to an edge and on or outside its line never enters the open part.
+        t_exit = np.where(parallel & (numerator <= eps), -1.0, t_exit)
+        t_enter = np.maximum(np.maximum.reduceat(t_enter, self.part_starts, axis=1), 0.0)
+        t_exit = np.minimum(np.minimum.reduceat(t_exit, self.part_starts, axis=1), 1.0)
+        lengths = np.maximum(np.linalg.norm(direction, axis=1), eps)
+        # Overlap of positive length (in metres) inside every open half-plane.
+        return (t_exit - t_enter) * lengths[:, None] > 1e-9
+
+
 def points_in_convex(points: np.ndarray, polygon: np.ndarray, margin_m: float = 0.0) -> np.ndarray:
     """Boolean mask of points strictly inside ``polygon`` shrunk by ``margin_m`` (negative grows it)."""
-    normals = outward_normals(polygon)
-    offsets = np.einsum("ij,ij->i", normals, polygon)
-    signed = points @ normals.T - offsets  # (points, edges); all < 0 inside
-    return np.all(signed < -margin_m, axis=1)
+    return ConvexSet([polygon]).inside(points, margin_m)[:, 0]
 
 
 def segment_distances(points: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
@@ -206,29 +254,7 @@ def segments_intersect_convex(starts: np.ndarray, ends: np.ndarray, polygon: np.
 
     Touching an edge or a vertex does not count: free space is closed, obstacles are open.
     """
-    normals = outward_normals(polygon)
-    offsets = np.einsum("ij,ij->i", normals, polygon)
-    direction = ends - starts
-    numerator = offsets[None, :] - starts @ normals.T  # >= 0 means start is inside that half-plane
-    denominator = direction @ normals.T
-    t_enter = np.zeros(len(starts))
-    t_exit = np.ones(len(starts))
-    eps = 1e-12
-    outside = np.zeros(len(starts), dtype=bool)
-    for edge in range(len(polygon)):
-        num, den = numerator[:, edge], denominator[:, edge]
-        parallel = np.abs(den) <= eps
-        outside |= parallel & (num <= eps)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = np.where(parallel, 0.0, num / np.where(parallel, 1.0, den))
-        entering = ~parallel & (den < 0)
-        leaving = ~parallel & (den > 0)
-        t_enter = np.where(entering, np.maximum(t_enter, t), t_enter)
-        t_exit = np.where(leaving, np.minimum(t_exit, t), t_exit)
-    lengths = np.linalg.norm(direction, axis=1)
-    # Overlap of positive length (in metres) inside every open half-plane.
-    overlap_m = (t_exit - t_enter) * np.maximum(lengths, eps)
-    return ~outside & (overlap_m > 1e-9)
+    return ConvexSet([polygon]).crossed(starts, ends)[:, 0]
 
 
 def polygon_edges(polygons: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:

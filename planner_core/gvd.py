@@ -41,13 +41,15 @@ _CACHE_SIZE = 512
 class Gvd:
     """A floor's GVD: a networkx graph whose node ``i`` sits at ``positions[i]`` with clearance ``clearance_m[i]``.
 
-    Edges carry ``length_m``. Node attributes ``xy`` and ``clearance_m`` repeat the arrays for
-    users of the graph alone.
+    Edges carry ``length_m``. Node attributes ``xy`` and ``clearance_m``, and the edge arrays
+    ``edges``/``edge_length_m``, repeat the graph as arrays for the vectorised searches.
     """
 
     graph: nx.Graph
     positions: np.ndarray
     clearance_m: np.ndarray
+    edges: np.ndarray
+    edge_length_m: np.ndarray
     resolution_m: float
 
 
@@ -85,7 +87,7 @@ def build_gvd(
         for index, ((x, y), r) in enumerate(zip(positions, node_clearance))
     )
     graph.add_edges_from((int(a), int(b), {"length_m": float(length)}) for (a, b), length in zip(edges, lengths))
-    return Gvd(graph=graph, positions=positions, clearance_m=node_clearance, resolution_m=resolution_m)
+    return Gvd(graph, positions, node_clearance, edges, lengths, resolution_m)
 
 
 def _boundary_samples(floor_map: FloorMap, resolution_m: float) -> tuple[np.ndarray, np.ndarray]:

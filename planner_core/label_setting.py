@@ -1,23 +1,40 @@
 """Exact Pareto search over exit plans for tall buildings, where enumeration is impossible.
 
-A plan is a path through states ``(transition index, connector)``: 30 levels with 6 lifts allow
-6^29 plans. Each state keeps the labels ``(length, sum of O_i, node count)`` of the partial plans
-reaching it that no other label there dominates (no longer, no smaller openness sum, no more
-nodes). Pruning by dominance is safe because every ``O_i >= 0``: if ``S1 >= S2`` and ``n1 <= n2``
-then ``(S1 + s) / (n1 + c) >= (S2 + s) / (n2 + c)`` for any completion ``(s, c)``, so a dominated
-label can never end better in length or mean openness. The surviving complete labels are
-filtered to the (length, P_O) front. Of plans with identical labels one is kept.
+A plan is a path through states ``(stage, connector)``: 30 levels with 6 lifts allow 6^29 plans.
+Stage ``i`` is the drive on ``chain[i]``; the state after it is the connector taken there (the goal
+after the last stage).
+
+Labels. Each state keeps the labels ``(length L, sum S of O_i, node count n)`` of the partial
+plans reaching it that no other label there dominates (no longer, no smaller sum, no more
+nodes). Pruning by this dominance is safe because every ``O_i >= 0``: if ``S1 >= S2`` and
+``n1 <= n2`` then ``(S1 + s) / (n1 + c) >= (S2 + s) / (n2 + c)`` for any completion ``(s, c)``,
+so a dominated label can never end better in length or mean openness. Sums of the same legs in
+another order differ in the last bits; :data:`_SUM_TOLERANCE` lets such twins prune each other.
+
+Bounds. Three-way dominance alone lets the labels grow without end (longer partial plans collect
+more openness), so each label is also checked against completed plans: a backward pass gives,
+for every state, the shortest completion ``h`` and, on a grid of ``mu``, the best completion
+value ``G(mu) = max(s - mu * c)``. The final mean of a label can reach ``mu`` only if
+``S - mu * n + G(mu) >= 0``, so the first grid ``mu`` where that fails bounds it from above, and
+``L + h`` bounds the final length from below. A label is dropped when a completed plan (an
+incumbent: some label finished along a stored completion) is strictly better than both bounds;
+every plan it could become is then dominated. What survives to the goal is filtered to the
+(length, P_O) front.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from planner_core.legs import GOAL, START, LegTable, PlanValue, evaluate
+from planner_core.legs import GOAL, START, LegCost, LegTable, PlanValue, evaluate
 from planner_core.openness import openness_from_sum
 from planner_core.pareto import pareto_mask
+
+_SUM_TOLERANCE = 1e-9
+_GRID_SIZE = 65
 
 
 @dataclass(frozen=True)
@@ -30,28 +47,84 @@ class Label:
     exits: tuple[str, ...]
 
     def dominates(self, other: Label) -> bool:
-        """Weak dominance: no worse in any of the three components."""
+        """Weak dominance: no worse in any of the three components (up to rounding of the sums)."""
         return (
-            self.length_m <= other.length_m
-            and self.openness_sum_m >= other.openness_sum_m
+            self.length_m <= other.length_m + _SUM_TOLERANCE
+            and self.openness_sum_m >= other.openness_sum_m - _SUM_TOLERANCE
             and self.node_count <= other.node_count
         )
 
 
-def _extend(label: Label, table: LegTable, index: int, arrival: str, departure: str) -> Label | None:
-    """The label after driving leg ``index`` (nothing when staying in the same connector)."""
-    exits = label.exits if departure == GOAL else (*label.exits, departure)
-    if arrival == departure:
-        return Label(label.length_m, label.openness_sum_m, label.node_count, exits)
-    cost = table.leg(index, arrival, departure)
-    if isinstance(cost, str):
-        return None
-    return Label(
-        label.length_m + cost.path.length_m,
-        label.openness_sum_m + cost.openness_sum_m,
-        label.node_count + cost.node_count,
-        exits,
-    )
+@dataclass(frozen=True)
+class Completions:
+    """For one state: the shortest completion and, per grid ``mu``, the completion maximising ``s - mu c``."""
+
+    shortest: tuple[float, float, int] | None  # (length, s, c) or None when the goal is unreachable
+    best_value: np.ndarray  # G(mu) on the grid; -inf when unreachable
+    best: list[tuple[float, float, int]]  # (length, s, c) of the maximiser at each mu
+
+
+def _leg_or_stay(table: LegTable, index: int, arrival: str, departure: str) -> LegCost | str | None:
+    """The leg's cost, its failure reason, or None for staying in the same connector."""
+    return None if arrival == departure else table.leg(index, arrival, departure)
+
+
+def _backward_completions(table: LegTable, grid: np.ndarray) -> list[dict[str, Completions]]:
+    """``result[i][state]``: completions from the state reached after stage ``i`` to the goal."""
+    last = len(table.chain) - 1
+    after: list[dict[str, Completions]] = [{} for _ in table.chain]
+    after[last][GOAL] = Completions((0.0, 0.0, 0), np.zeros_like(grid), [(0.0, 0.0, 0)] * len(grid))
+    for index in range(last - 1, -1, -1):
+        for state in table.departures(index):
+            shortest: tuple[float, float, int] | None = None
+            best_value = np.full_like(grid, -np.inf)
+            best: list[tuple[float, float, int]] = [(math.inf, 0.0, 0)] * len(grid)
+            for following, completion in after[index + 1].items():
+                cost = _leg_or_stay(table, index + 1, state, following)
+                if isinstance(cost, str) or completion.shortest is None:
+                    continue
+                leg = (0.0, 0.0, 0) if cost is None else (cost.path.length_m, cost.openness_sum_m, cost.node_count)
+                length = leg[0] + completion.shortest[0]
+                if shortest is None or length < shortest[0]:
+                    shortest = (length, leg[1] + completion.shortest[1], leg[2] + completion.shortest[2])
+                value = leg[1] - grid * leg[2] + completion.best_value
+                better = np.flatnonzero(value > best_value)
+                best_value[better] = value[better]
+                for k in better:
+                    length_k, s_k, c_k = completion.best[k]
+                    best[k] = (leg[0] + length_k, leg[1] + s_k, leg[2] + c_k)
+            after[index][state] = Completions(shortest, best_value, best)
+    return after
+
+
+class _Incumbents:
+    """The (length, mean O_i) front of the completed plans found so far, to prune labels against."""
+
+    def __init__(self) -> None:
+        self.front: list[tuple[float, float]] = []
+
+    def add(self, length_m: float, openness_sum_m: float, node_count: int) -> None:
+        if node_count == 0 or not math.isfinite(length_m):
+            return
+        mean = openness_sum_m / node_count
+        if any(length <= length_m and other >= mean for length, other in self.front):
+            return
+        self.front = [(length, other) for length, other in self.front if not (length_m <= length and mean >= other)]
+        self.front.append((length_m, mean))
+
+    def beats(self, length_lower_m: float, mean_upper: float) -> bool:
+        """Whether a completed plan is at least as good as both bounds and strictly better in one."""
+        return any(
+            length <= length_lower_m and mean >= mean_upper and (length < length_lower_m or mean > mean_upper)
+            for length, mean in self.front
+        )
+
+
+def _mean_upper_bound(label: Label, completion: Completions, grid: np.ndarray) -> float:
+    """The first grid ``mu`` that no completion of ``label`` can reach as its final mean."""
+    reachable = label.openness_sum_m - grid * label.node_count + completion.best_value >= 0
+    failing = np.flatnonzero(~reachable)
+    return float(grid[failing[0]]) if failing.size else math.inf
 
 
 def _insert(labels: list[Label], candidate: Label) -> None:
@@ -63,21 +136,48 @@ def _insert(labels: list[Label], candidate: Label) -> None:
 
 
 def pareto_labels(table: LegTable) -> list[Label]:
-    """The non-dominated complete plans' labels, before the final (length, P_O) filter."""
+    """The complete plans' labels that survive dominance and the bounds (a superset of the front)."""
+    grid = np.linspace(0.0, table.openness.e_upper_m, _GRID_SIZE)
+    completions = _backward_completions(table, grid)
+    incumbents = _Incumbents()
     frontier: dict[str, list[Label]] = {START: [Label(0.0, 0.0, 0, ())]}
     for index in range(len(table.chain)):
         following: dict[str, list[Label]] = {}
         for departure in table.departures(index):
+            completion = completions[index].get(departure)
+            if completion is None or completion.shortest is None:
+                continue
             bucket: list[Label] = []
             for arrival, labels in frontier.items():
+                cost = _leg_or_stay(table, index, arrival, departure)
+                if isinstance(cost, str):
+                    continue
                 for label in labels:
-                    extended = _extend(label, table, index, arrival, departure)
-                    if extended is not None:
-                        _insert(bucket, extended)
+                    candidate = _extended(label, cost, departure)
+                    length_lower_m = candidate.length_m + completion.shortest[0]
+                    if incumbents.beats(length_lower_m, _mean_upper_bound(candidate, completion, grid)):
+                        continue
+                    _insert(bucket, candidate)
+            for label in bucket:
+                for length_m, s, c in (completion.shortest, *completion.best[:: _GRID_SIZE // 8]):
+                    incumbents.add(label.length_m + length_m, label.openness_sum_m + s, label.node_count + c)
             if bucket:
                 following[departure] = bucket
         frontier = following
     return frontier.get(GOAL, [])
+
+
+def _extended(label: Label, cost: LegCost | None, departure: str) -> Label:
+    """The label after driving ``cost`` (nothing when staying in the connector) and leaving by ``departure``."""
+    exits = label.exits if departure == GOAL else (*label.exits, departure)
+    if cost is None:
+        return Label(label.length_m, label.openness_sum_m, label.node_count, exits)
+    return Label(
+        label.length_m + cost.path.length_m,
+        label.openness_sum_m + cost.openness_sum_m,
+        label.node_count + cost.node_count,
+        exits,
+    )
 
 
 def pareto_plans(table: LegTable) -> list[PlanValue]:

@@ -11,12 +11,14 @@ import itertools
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from planner_core.building import Building, Connector, Mission, Pose
-from planner_core.errors import InvalidBuildingError, InvalidMissionError, NoFeasiblePlanError, NoPathError
+from planner_core.errors import InvalidBuildingError, InvalidMissionError, NoFeasiblePlanError
 from planner_core.floor_map import FloorMap, check_point_free, inflation_radius_m, prepare_floor
 from planner_core.gvd import Gvd, floor_gvd
 from planner_core.openness import OpennessParameters, node_openness
-from planner_core.search import GvdPath, find_path
+from planner_core.search import GvdPath, connect_point, shortest_paths
 from planner_core.vehicle import VehicleProfile
 
 # Terminal names that no connector id can take (ids are user strings, so plain words could clash).
@@ -44,6 +46,8 @@ class LegTable:
     gvds: dict[int, Gvd]
     openness: OpennessParameters
     _legs: dict[tuple[int, str, str], LegCost | str] = field(default_factory=dict)
+    _searches: dict[tuple, list[LegCost | str]] = field(default_factory=dict)
+    _link_cache: dict[tuple, list[tuple[int, float]]] = field(default_factory=dict)
 
     def pose(self, level: int, terminal: str) -> Pose:
         """The start, the goal or a connector's stop on ``level`` as a pose."""
@@ -58,22 +62,41 @@ class LegTable:
     def leg(self, index: int, arrival: str, departure: str) -> LegCost | str:
         """The leg on ``chain[index]`` from ``arrival`` to ``departure``, or why there is none."""
         key = (index, arrival, departure)
-        reverse = self._legs.get((index, departure, arrival))
-        if key not in self._legs and isinstance(reverse, LegCost):
-            self._legs[key] = LegCost(reverse.path.reversed(), reverse.openness_sum_m, reverse.node_count)
-        elif key not in self._legs and reverse is not None:
-            self._legs[key] = reverse
         if key not in self._legs:
-            level = self.chain[index]
-            a, b = self.pose(level, arrival), self.pose(level, departure)
-            try:
-                path = find_path(self.gvds[level], self.floor_maps[level], (a.x, a.y), (b.x, b.y))
-            except NoPathError as error:
-                self._legs[key] = str(error)
-            else:
-                values = node_openness(path.node_clearance_m, self.openness)
-                self._legs[key] = LegCost(path, float(values.sum()), int(values.size))
+            self._search_from(index, arrival)
         return self._legs[key]
+
+    def _search_from(self, index: int, arrival: str) -> None:
+        """Search every leg leaving ``arrival`` on ``chain[index]`` at once (one search per source).
+
+        Floors with the same content share their searches: tall buildings repeat a few layouts.
+        """
+        level = self.chain[index]
+        floor_map = self.floor_maps[level]
+        departures = [d for d in self.departures(index) if d != arrival]
+        source = self.pose(level, arrival)
+        targets = [(pose.x, pose.y) for pose in (self.pose(level, d) for d in departures)]
+        memo_key = (floor_map.content_hash, (source.x, source.y), tuple(targets))
+        if memo_key not in self._searches:
+            links = [self._links(level, point) for point in [(source.x, source.y), *targets]]
+            paths = shortest_paths(self.gvds[level], level, (source.x, source.y), links[0], targets, links[1:])
+            costs: list[LegCost | str] = []
+            for path in paths:
+                if isinstance(path, str):
+                    costs.append(path)
+                else:
+                    values = node_openness(path.node_clearance_m, self.openness)
+                    costs.append(LegCost(path, float(values.sum()), int(values.size)))
+            self._searches[memo_key] = costs
+        for departure, cost in zip(departures, self._searches[memo_key]):
+            self._legs[(index, arrival, departure)] = cost
+
+    def _links(self, level: int, point: tuple[float, float]) -> list[tuple[int, float]]:
+        """A terminal's links onto the GVD, computed once per floor layout and point."""
+        key = (self.floor_maps[level].content_hash, point)
+        if key not in self._link_cache:
+            self._link_cache[key] = connect_point(self.gvds[level], self.floor_maps[level], np.asarray(point))
+        return self._link_cache[key]
 
     def arrivals(self, index: int) -> list[str]:
         """Where the vehicle can appear on ``chain[index]``."""

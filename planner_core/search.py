@@ -1,27 +1,29 @@
-"""A* on a floor's GVD between two points (paper, Algorithm 1, ``AstarFind``).
+"""Shortest paths on a floor's GVD between poses (paper, Algorithm 1, ``AstarFind``).
 
 A point is joined to the GVD by straight collision-free segments to every visible node among
-its ``LINK_CANDIDATES`` nearest (further ones only when none of those is visible), so the path
-leaves and reaches the poses exactly and A* picks the best way onto the graph. The search runs over
-the cached GVD graph with the two points as virtual nodes: the shared graph is never copied or
-changed, which keeps a query cheap and safe under concurrent requests.
+its ``LINK_CANDIDATES`` nearest (further ones only when none of those is visible), so a path
+leaves and reaches its poses exactly and the search picks the best way onto the graph.
+
+Where we depart from the paper: it runs A* once per (pose, exit) pair. A leg table needs every
+path from one terminal to several, so we run one Dijkstra search (scipy's compiled csgraph) per
+source terminal instead. The paths are the same shortest paths A* finds; there are fewer
+searches, and the cached GVD is never copied or changed, which keeps queries safe under
+concurrent requests.
 """
 
 from __future__ import annotations
 
-import heapq
-import itertools
-import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
 
 from planner_core.errors import NoPathError
 from planner_core.floor_map import FloorMap
 from planner_core.gvd import Gvd
 
 LINK_CANDIDATES = 64
-_START, _GOAL = -1, -2
 
 
 @dataclass(frozen=True)
@@ -32,10 +34,6 @@ class GvdPath:
     node_ids: tuple[int, ...]
     node_clearance_m: np.ndarray
     length_m: float
-
-    def reversed(self) -> GvdPath:
-        """The same path travelled the other way."""
-        return GvdPath(self.points[::-1].copy(), self.node_ids[::-1], self.node_clearance_m[::-1].copy(), self.length_m)
 
 
 def connect_point(gvd: Gvd, floor_map: FloorMap, point: np.ndarray) -> list[tuple[int, float]]:
@@ -51,66 +49,66 @@ def connect_point(gvd: Gvd, floor_map: FloorMap, point: np.ndarray) -> list[tupl
     return []
 
 
+def shortest_paths(
+    gvd: Gvd,
+    level: int,
+    source: tuple[float, float],
+    source_links: list[tuple[int, float]],
+    targets: list[tuple[float, float]],
+    target_links: list[list[tuple[int, float]]],
+) -> list[GvdPath | str]:
+    """The shortest GVD path from ``source`` to each target, or the reason there is none.
+
+    The links are :func:`connect_point`'s, passed in so that callers can reuse a terminal's.
+    """
+    if not source_links:
+        return [f"({source[0]}, {source[1]}) on level {level} cannot reach the GVD"] * len(targets)
+    node_count = len(gvd.positions)
+    # Directed: GVD edges both ways, links only out of the source and into a target, so no
+    # path can pass through another pose.
+    rows = [gvd.edges[:, 0], gvd.edges[:, 1]]
+    cols = [gvd.edges[:, 1], gvd.edges[:, 0]]
+    weights = [gvd.edge_length_m, gvd.edge_length_m]
+    for offset, links in enumerate([source_links, *target_links]):
+        if links:
+            nodes, lengths = zip(*links)
+            terminal = np.full(len(nodes), node_count + offset)
+            rows.append(terminal if offset == 0 else np.array(nodes))
+            cols.append(np.array(nodes) if offset == 0 else terminal)
+            # A zero weight would read as "no edge" in a sparse matrix; a pose on a node is 1e-12 m away.
+            weights.append(np.maximum(np.array(lengths), 1e-12))
+    size = node_count + 1 + len(targets)
+    graph = coo_matrix((np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))), shape=(size, size))
+    distances, predecessors = dijkstra(graph.tocsr(), directed=True, indices=node_count, return_predecessors=True)
+
+    source_point = np.asarray(source, dtype=float)
+    results: list[GvdPath | str] = []
+    for offset, (target, links) in enumerate(zip(targets, target_links), start=1):
+        terminal = node_count + offset
+        if not links:
+            results.append(f"({target[0]}, {target[1]}) on level {level} cannot reach the GVD")
+        elif not np.isfinite(distances[terminal]):
+            results.append(
+                f"no path on level {level} from ({source[0]}, {source[1]}) to ({target[0]}, {target[1]}): "
+                "they lie in separate free regions"
+            )
+        else:
+            nodes = []
+            node = predecessors[terminal]
+            while node != node_count:
+                nodes.append(int(node))
+                node = predecessors[node]
+            nodes.reverse()
+            points = np.vstack([source_point, gvd.positions[nodes], np.asarray(target, dtype=float)])
+            length_m = float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
+            results.append(GvdPath(points, tuple(nodes), gvd.clearance_m[nodes], length_m))
+    return results
+
+
 def find_path(gvd: Gvd, floor_map: FloorMap, start: tuple[float, float], goal: tuple[float, float]) -> GvdPath:
     """The shortest GVD path between two points; :class:`NoPathError` when there is none."""
-    start_point, goal_point = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
-    start_links = connect_point(gvd, floor_map, start_point)
-    if not start_links:
-        raise NoPathError(f"({start[0]}, {start[1]}) on level {floor_map.level} cannot reach the GVD", subject="start")
-    goal_links = connect_point(gvd, floor_map, goal_point)
-    if not goal_links:
-        raise NoPathError(f"({goal[0]}, {goal[1]}) on level {floor_map.level} cannot reach the GVD", subject="goal")
-    node_ids = _astar(gvd, start_links, dict(goal_links), goal_point)
-    if node_ids is None:
-        raise NoPathError(
-            f"no path on level {floor_map.level} from ({start[0]}, {start[1]}) to ({goal[0]}, {goal[1]}): "
-            "they lie in separate free regions",
-            subject=f"level {floor_map.level}",
-        )
-    points = np.vstack([start_point, gvd.positions[list(node_ids)], goal_point])
-    length_m = float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
-    return GvdPath(points, tuple(node_ids), gvd.clearance_m[list(node_ids)], length_m)
-
-
-def _astar(
-    gvd: Gvd, start_links: list[tuple[int, float]], goal_links: dict[int, float], goal_point: np.ndarray
-) -> tuple[int, ...] | None:
-    """A* from a virtual start node to a virtual goal node; returns the GVD nodes in between."""
-    adjacency = gvd.graph.adj
-    positions = gvd.positions
-
-    def heuristic(node: int) -> float:
-        return math.dist(positions[node], goal_point)
-
-    tie = itertools.count()
-    best_cost: dict[int, float] = {}
-    parent: dict[int, int] = {}
-    frontier: list[tuple[float, int, float, int, int]] = []
-    for node, distance in start_links:
-        if distance < best_cost.get(node, math.inf):
-            best_cost[node] = distance
-            parent[node] = _START
-            heapq.heappush(frontier, (distance + heuristic(node), next(tie), distance, node, _START))
-    closed: set[int] = set()
-    best_goal_cost, best_goal_node = math.inf, None
-    while frontier:
-        estimate, _, cost, node, _ = heapq.heappop(frontier)
-        if estimate >= best_goal_cost:
-            break
-        if node in closed:
-            continue
-        closed.add(node)
-        if node in goal_links and cost + goal_links[node] < best_goal_cost:
-            best_goal_cost, best_goal_node = cost + goal_links[node], node
-        for neighbour, edge in adjacency[node].items():
-            new_cost = cost + edge["length_m"]
-            if new_cost < best_cost.get(neighbour, math.inf):
-                best_cost[neighbour] = new_cost
-                parent[neighbour] = node
-                heapq.heappush(frontier, (new_cost + heuristic(neighbour), next(tie), new_cost, neighbour, node))
-    if best_goal_node is None:
-        return None
-    path = [best_goal_node]
-    while parent[path[-1]] != _START:
-        path.append(parent[path[-1]])
-    return tuple(reversed(path))
+    links = [connect_point(gvd, floor_map, np.asarray(point, dtype=float)) for point in (start, goal)]
+    (result,) = shortest_paths(gvd, floor_map.level, start, links[0], [goal], [links[1]])
+    if isinstance(result, str):
+        raise NoPathError(result, subject=f"level {floor_map.level}")
+    return result
