@@ -1,0 +1,89 @@
+"""The label-setting search equals enumeration where both run, and handles the 30-level tower."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from planner_core.building import Building, Mission, load_scenario
+from planner_core.exits import evaluate_plan, select_exits
+
+SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
+LIFT_SPOTS = [(1.0, 7.0), (1.0, 1.0), (11.0, 1.0), (11.0, 7.0), (6.0, 7.2), (6.0, 0.8)]
+
+
+def _front(selection) -> list[float]:
+    """The front's objectives, flattened (length, openness, length, ...) in order of length."""
+    pairs = sorted((o.length_m, o.openness) for o in selection.options if o.pareto_optimal)
+    return [value for pair in pairs for value in pair]
+
+
+@st.composite
+def small_buildings(draw):
+    """3-4 levels, 2-4 lifts (some skipping levels), a few random crates per level."""
+    level_count = draw(st.integers(3, 4))
+    levels = list(range(1, level_count + 1))
+    floors = []
+    for level in levels:
+        obstacles = []
+        for index in range(draw(st.integers(0, 3))):
+            x, y = draw(st.floats(2.5, 8.5)), draw(st.floats(2.0, 5.0))
+            w, h = draw(st.floats(0.3, 1.5)), draw(st.floats(0.3, 1.5))
+            obstacles.append({"id": f"crate-{index}", "rect": [x, y, x + w, y + h]})
+        floors.append({"level": level, "bounds": {"x_min": 0, "y_min": 0, "x_max": 12, "y_max": 8}, "obstacles": obstacles})
+    connectors = []
+    for index in range(draw(st.integers(2, 4))):
+        x, y = LIFT_SPOTS[index]
+        served = levels if index < 2 else draw(st.lists(st.sampled_from(levels), min_size=2, unique=True))
+        connectors.append({"id": f"lift-{index}", "stops": [{"level": lv, "x": x, "y": y} for lv in sorted(served)]})
+    building = Building.model_validate({"floors": floors, "connectors": connectors})
+    mission = Mission.model_validate(
+        {"start": {"level": level_count, "x": 6.0, "y": 1.5}, "goal": {"level": 1, "x": 6.0, "y": 6.5}}
+    )
+    return building, mission
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(case=small_buildings())
+def test_label_setting_front_equals_enumeration(case):
+    building, mission = case
+    enumerated = select_exits(building, mission)
+    labelled = select_exits(building, mission, enumeration_limit=0)
+    assert labelled.search == "label-setting" and enumerated.search == "enumeration"
+    assert labelled.plans_total == enumerated.plans_total
+    assert _front(labelled) == pytest.approx(_front(enumerated), abs=1e-9)
+    assert all(option.pareto_optimal for option in labelled.options)
+
+
+@pytest.mark.parametrize("name", ["scenario-1", "scenario-2", "hospital-upward"])
+def test_label_setting_matches_enumeration_on_the_scenarios(name):
+    scenario = load_scenario(SCENARIOS / f"{name}.json")
+    building = scenario.building()
+    enumerated = select_exits(building, scenario.mission)
+    labelled = select_exits(building, scenario.mission, enumeration_limit=0)
+    assert _front(labelled) == pytest.approx(_front(enumerated), abs=1e-9)
+    chosen = enumerated.chosen_option()
+    assert labelled.chosen_option().length_m == pytest.approx(chosen.length_m)
+
+
+def test_thirty_level_tower_returns_its_front_and_plan_count():
+    scenario = load_scenario(SCENARIOS / "tower-30.json")
+    building = scenario.building()
+    selection = select_exits(building, scenario.mission)
+    transitions = [
+        sum(1 for c in building.connectors if c.stop_on(level) and c.stop_on(level - 1)) for level in range(30, 1, -1)
+    ]
+    assert selection.search == "label-setting"
+    assert selection.plans_total == math.prod(transitions) > 10**20
+    assert selection.options and all(option.pareto_optimal for option in selection.options)
+    lengths = [option.length_m for option in selection.options]
+    opennesses = [option.openness for option in selection.options]
+    assert lengths == sorted(lengths) and opennesses == sorted(opennesses)  # a front: longer only if more open
+    for option in selection.options[:3]:
+        explicit = evaluate_plan(building, scenario.mission, option.exits)
+        assert explicit.length_m == pytest.approx(option.length_m)
+        assert explicit.openness == pytest.approx(option.openness)
