@@ -10,7 +10,7 @@ The raw parts are kept: they are what the verifier checks the real footprint aga
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import numpy as np
 
@@ -58,6 +58,7 @@ class FloorMap:
         r = self.inflation_radius_m
         return (x_min + r, y_min + r, x_max - r, y_max - r)
 
+    @cached_property
     def clipped_inflated_parts(self) -> list[ConvexPart]:
         """Inflated parts clipped to the free box (parts wholly outside it are dropped)."""
         clipped = []

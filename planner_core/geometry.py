@@ -241,12 +241,12 @@ def points_in_convex(points: np.ndarray, polygon: np.ndarray, margin_m: float = 
 
 def segment_distances(points: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
     """Distance from each point to each segment, shape ``(points, segments)``."""
-    direction = ends - starts
-    length_sq = np.maximum(np.einsum("ij,ij->i", direction, direction), 1e-300)
-    relative = points[:, None, :] - starts[None, :, :]
-    t = np.clip(np.einsum("pij,ij->pi", relative, direction) / length_sq, 0.0, 1.0)
-    nearest = starts[None, :, :] + t[..., None] * direction[None, :, :]
-    return np.linalg.norm(points[:, None, :] - nearest, axis=2)
+    dx, dy = ends[:, 0] - starts[:, 0], ends[:, 1] - starts[:, 1]
+    length_sq = np.maximum(dx * dx + dy * dy, 1e-300)
+    rel_x = points[:, :1] - starts[None, :, 0]
+    rel_y = points[:, 1:] - starts[None, :, 1]
+    t = np.clip((rel_x * dx + rel_y * dy) / length_sq, 0.0, 1.0)
+    return np.hypot(rel_x - t * dx, rel_y - t * dy)
 
 
 def segments_intersect_convex(starts: np.ndarray, ends: np.ndarray, polygon: np.ndarray) -> np.ndarray:

@@ -24,13 +24,14 @@ from __future__ import annotations
 import threading
 from collections import OrderedDict
 from dataclasses import dataclass
+from functools import cached_property
 
 import networkx as nx
 import numpy as np
 from scipy.spatial import Voronoi
 
 from planner_core.floor_map import FloorMap
-from planner_core.geometry import points_in_convex, sample_ring
+from planner_core.geometry import ConvexSet, sample_ring
 
 DEFAULT_RESOLUTION_M = 0.1
 DEFAULT_MIN_CLEARANCE_M = 0.01
@@ -41,16 +42,29 @@ _CACHE_SIZE = 512
 class Gvd:
     """A floor's GVD: a networkx graph whose node ``i`` sits at ``positions[i]`` with clearance ``clearance_m[i]``.
 
-    Edges carry ``length_m``. Node attributes ``xy`` and ``clearance_m``, and the edge arrays
-    ``edges``/``edge_length_m``, repeat the graph as arrays for the vectorised searches.
+    The searches use the arrays; ``graph`` is built from them on first use (networkx is the
+    slowest part of the construction and most callers never need it): edges carry
+    ``length_m``, nodes ``xy`` and ``clearance_m``.
     """
 
-    graph: nx.Graph
     positions: np.ndarray
     clearance_m: np.ndarray
     edges: np.ndarray
     edge_length_m: np.ndarray
     resolution_m: float
+
+    @cached_property
+    def graph(self) -> nx.Graph:
+        """The GVD as a networkx graph."""
+        graph = nx.Graph()
+        graph.add_nodes_from(
+            (index, {"xy": (float(x), float(y)), "clearance_m": float(r)})
+            for index, ((x, y), r) in enumerate(zip(self.positions, self.clearance_m))
+        )
+        graph.add_edges_from(
+            (int(a), int(b), {"length_m": float(length)}) for (a, b), length in zip(self.edges, self.edge_length_m)
+        )
+        return graph
 
 
 def build_gvd(
@@ -81,18 +95,12 @@ def build_gvd(
     node_clearance = clearance[node_ids]
     lengths = np.linalg.norm(positions[edges[:, 0]] - positions[edges[:, 1]], axis=1)
 
-    graph = nx.Graph()
-    graph.add_nodes_from(
-        (index, {"xy": (float(x), float(y)), "clearance_m": float(r)})
-        for index, ((x, y), r) in enumerate(zip(positions, node_clearance))
-    )
-    graph.add_edges_from((int(a), int(b), {"length_m": float(length)}) for (a, b), length in zip(edges, lengths))
-    return Gvd(graph, positions, node_clearance, edges, lengths, resolution_m)
+    return Gvd(positions, node_clearance, edges, lengths, resolution_m)
 
 
 def _boundary_samples(floor_map: FloorMap, resolution_m: float) -> tuple[np.ndarray, np.ndarray]:
     """Sorted boundary samples of every object with the object's label (parts 0.., walls -1..-4)."""
-    parts = [part.vertices for part in floor_map.clipped_inflated_parts()]
+    parts = [part.vertices for part in floor_map.clipped_inflated_parts]
     x_min, y_min, x_max, y_max = floor_map.free_box
     corners = np.array([[x_min, y_min], [x_max, y_min], [x_max, y_max], [x_min, y_max]])
     chunks: list[np.ndarray] = []
@@ -108,20 +116,21 @@ def _boundary_samples(floor_map: FloorMap, resolution_m: float) -> tuple[np.ndar
     samples = np.vstack(chunks)
     labels = np.concatenate(chunk_labels)
 
-    on_free_boundary = np.ones(len(samples), dtype=bool)
-    for index, part in enumerate(parts):
-        # Walls lose the samples an obstacle covers or touches; parts lose those strictly inside another.
-        inside = points_in_convex(samples, part, margin_m=-1e-9) & (labels < 0)
-        inside |= points_in_convex(samples, part, margin_m=1e-9) & (labels >= 0) & (labels != index)
-        on_free_boundary &= ~inside
+    parts_set = ConvexSet(parts)
+    covering = parts_set.inside(samples, margin_m=-1e-9)  # inside or on the part
+    strictly_inside = parts_set.inside(samples, margin_m=1e-9)
+    own = labels[:, None] == np.arange(len(parts))[None, :]
+    # Walls lose the samples an obstacle covers or touches; parts lose those strictly inside another.
+    dropped = np.where(labels[:, None] < 0, covering, strictly_inside & ~own)
+    on_free_boundary = ~np.any(dropped, axis=1)
     samples, labels = samples[on_free_boundary], labels[on_free_boundary]
 
     rounded = np.round(samples, 9)
     order = np.lexsort((labels, rounded[:, 1], rounded[:, 0]))
     rounded, labels = rounded[order], labels[order]
-    _, first = np.unique(rounded, axis=0, return_index=True)
-    first.sort()
-    return rounded[first], labels[first]
+    repeated = np.zeros(len(rounded), dtype=bool)
+    repeated[1:] = np.all(rounded[1:] == rounded[:-1], axis=1)  # touching parts share boundary points
+    return rounded[~repeated], labels[~repeated]
 
 
 _cache: OrderedDict[tuple[str, float, float, float], Gvd] = OrderedDict()
@@ -145,3 +154,9 @@ def floor_gvd(
         while len(_cache) > _CACHE_SIZE:
             _cache.popitem(last=False)
     return gvd
+
+
+def clear_gvd_cache() -> None:
+    """Forget every cached GVD (benchmarks use it to time cold starts)."""
+    with _cache_lock:
+        _cache.clear()

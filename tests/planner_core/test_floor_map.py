@@ -68,7 +68,7 @@ def test_clipped_inflated_parts_are_the_inflated_parts_inside_the_free_box(floor
     floor_map = prepare_floor(floor, radius_m)
     free_box = box(*floor_map.free_box)
     expected = inflated_union(floor_map).intersection(free_box)
-    clipped = shapely.union_all([ShapelyPolygon(p.vertices) for p in floor_map.clipped_inflated_parts()] + [ShapelyPolygon()])
+    clipped = shapely.union_all([ShapelyPolygon(p.vertices) for p in floor_map.clipped_inflated_parts] + [ShapelyPolygon()])
     assert clipped.symmetric_difference(expected).area <= 1e-9 * max(expected.area, 1.0)
 
 

@@ -56,7 +56,7 @@ def test_nodes_are_equidistant_from_two_objects_within_the_resolution(floor):
     floor_map = prepare_floor(floor, RADIUS_M)
     gvd = build_gvd(floor_map)
     x_min, y_min, x_max, y_max = floor_map.free_box
-    objects = [shapely.Polygon(part.vertices) for part in floor_map.clipped_inflated_parts()]
+    objects = [shapely.Polygon(part.vertices) for part in floor_map.clipped_inflated_parts]
     objects += [
         LineString([(x_min, y_min), (x_max, y_min)]),
         LineString([(x_max, y_min), (x_max, y_max)]),
