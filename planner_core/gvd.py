@@ -13,6 +13,9 @@ Construction, for the point robot of the inflated map (:mod:`planner_core.floor_
 4. Ridge endpoints become nodes carrying their true clearance ``r_i`` (exact distance to the
    inflated obstacles and walls, not the distance to the samples). Nodes below
    ``min_clearance_m`` and edges whose segment is not in free space are pruned.
+5. Chains of degree-2 nodes are thinned to about one node per ``node_spacing_m`` (junctions and
+   ends stay), joined by chords that are checked to lie in free space. The dense Voronoi chain
+   adds nothing but cost to the searches, the paths and the openness mean.
 
 The equidistance error is of the order of the sampling: a node is equidistant from its two
 nearest objects to within ``resolution_m``. GVDs are cached by the floor's content hash, the
@@ -35,6 +38,7 @@ from planner_core.geometry import ConvexSet, sample_ring
 
 DEFAULT_RESOLUTION_M = 0.1
 DEFAULT_MIN_CLEARANCE_M = 0.01
+DEFAULT_NODE_SPACING_M = 0.25
 _CACHE_SIZE = 512
 
 
@@ -71,6 +75,7 @@ def build_gvd(
     floor_map: FloorMap,
     resolution_m: float = DEFAULT_RESOLUTION_M,
     min_clearance_m: float = DEFAULT_MIN_CLEARANCE_M,
+    node_spacing_m: float = DEFAULT_NODE_SPACING_M,
 ) -> Gvd:
     """Compute the GVD of one floor from its sampled object boundaries (see the module docstring)."""
     samples, labels = _boundary_samples(floor_map, resolution_m)
@@ -90,12 +95,63 @@ def build_gvd(
     ridge_vertices = ridge_vertices[free]
 
     node_ids, edges = np.unique(ridge_vertices, return_inverse=True)
-    edges = edges.reshape(-1, 2)
     positions = voronoi.vertices[node_ids]
-    node_clearance = clearance[node_ids]
+    kept, edges = _thin_chains(positions, edges.reshape(-1, 2), floor_map, node_spacing_m)
+    positions = positions[kept]
+    node_clearance = clearance[node_ids][kept]
     lengths = np.linalg.norm(positions[edges[:, 0]] - positions[edges[:, 1]], axis=1)
 
     return Gvd(positions, node_clearance, edges, lengths, resolution_m)
+
+
+def _thin_chains(
+    positions: np.ndarray, edges: np.ndarray, floor_map: FloorMap, spacing_m: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Keep junctions, ends and one node per ``spacing_m`` along each chain of degree-2 nodes.
+
+    Returns the kept node indices and the edges between them (renumbered). A chord that would
+    leave free space keeps the chain's nodes between its ends instead.
+    """
+    node_count = len(positions)
+    neighbours: list[list[int]] = [[] for _ in range(node_count)]
+    for a, b in edges:
+        neighbours[a].append(int(b))
+        neighbours[b].append(int(a))
+    is_key = np.array([len(n) != 2 for n in neighbours], dtype=bool)
+    seen_edges: set[tuple[int, int]] = set()
+    chains: list[list[int]] = []
+    starts = list(np.flatnonzero(is_key))
+    for start in starts + list(range(node_count)):  # then pure cycles, from any of their nodes
+        for first in neighbours[start]:
+            if (min(start, first), max(start, first)) in seen_edges:
+                continue
+            chain = [start, first]
+            seen_edges.add((min(start, first), max(start, first)))
+            while not is_key[chain[-1]] and chain[-1] != start:
+                previous, current = chain[-2], chain[-1]
+                following = neighbours[current][0] if neighbours[current][0] != previous else neighbours[current][1]
+                seen_edges.add((min(current, following), max(current, following)))
+                chain.append(following)
+            chains.append(chain)
+
+    chords: list[tuple[int, int]] = []
+    pieces: list[list[int]] = []
+    for chain in chains:
+        step_m = np.linalg.norm(np.diff(positions[chain], axis=0), axis=1)
+        arc_m = np.concatenate([[0.0], np.cumsum(step_m)])
+        marks = np.floor(arc_m / spacing_m)
+        keep = [0] + [i for i in range(1, len(chain) - 1) if marks[i] != marks[i - 1]] + [len(chain) - 1]
+        for i, j in zip(keep[:-1], keep[1:]):
+            chords.append((chain[i], chain[j]))
+            pieces.append(chain[i : j + 1])
+    chord_array = np.array(chords, dtype=int).reshape(-1, 2)
+    free = floor_map.segments_free(positions[chord_array[:, 0]], positions[chord_array[:, 1]])
+    kept_edges = [chord for chord, ok in zip(chords, free) if ok and chord[0] != chord[1]]
+    for piece, ok in zip(pieces, free):
+        if not ok:
+            kept_edges.extend(zip(piece[:-1], piece[1:]))
+    kept_nodes, renumbered = np.unique(np.array(kept_edges, dtype=int).reshape(-1, 2), return_inverse=True)
+    return kept_nodes, renumbered.reshape(-1, 2)
 
 
 def _boundary_samples(floor_map: FloorMap, resolution_m: float) -> tuple[np.ndarray, np.ndarray]:

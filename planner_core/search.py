@@ -23,7 +23,7 @@ from planner_core.errors import NoPathError
 from planner_core.floor_map import FloorMap
 from planner_core.gvd import Gvd
 
-LINK_CANDIDATES = 64
+LINK_CANDIDATES = 12
 
 
 @dataclass(frozen=True)

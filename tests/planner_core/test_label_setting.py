@@ -17,8 +17,12 @@ LIFT_SPOTS = [(1.0, 7.0), (1.0, 1.0), (11.0, 1.0), (11.0, 7.0), (6.0, 7.2), (6.0
 
 
 def _front(selection) -> list[float]:
-    """The front's objectives, flattened (length, openness, length, ...) in order of length."""
-    pairs = sorted((o.length_m, o.openness) for o in selection.options if o.pareto_optimal)
+    """The front's distinct objectives, flattened (length, openness, length, ...) in order of length.
+
+    Plans with equal objectives (switching lifts on one of two identical floors or the other) are
+    one point of the front; the label-setting search keeps one plan per point.
+    """
+    pairs = sorted({(round(o.length_m, 9), round(o.openness, 9)) for o in selection.options if o.pareto_optimal})
     return [value for pair in pairs for value in pair]
 
 
