@@ -35,8 +35,8 @@ def small_buildings(draw):
     for level in levels:
         obstacles = []
         for index in range(draw(st.integers(0, 3))):
-            x, y = draw(st.floats(2.5, 8.5)), draw(st.floats(2.0, 5.0))
-            w, h = draw(st.floats(0.3, 1.5)), draw(st.floats(0.3, 1.5))
+            x, y = draw(st.floats(2.5, 8.5)), draw(st.floats(2.2, 4.0))  # clear of the start and goal
+            w, h = draw(st.floats(0.3, 1.5)), draw(st.floats(0.3, 1.2))
             obstacles.append({"id": f"crate-{index}", "rect": [x, y, x + w, y + h]})
         floors.append({"level": level, "bounds": {"x_min": 0, "y_min": 0, "x_max": 12, "y_max": 8}, "obstacles": obstacles})
     connectors = []
