@@ -42,7 +42,10 @@ def create_app(settings: Settings | None = None, *, planner: JobPlanner | None =
         )
         job_planner = planner or mission_planner()
         job_executor = executor or make_executor(
-            workers=settings.workers, dask_scheduler=settings.dask_scheduler, pool_context=settings.pool_context
+            workers=settings.workers,
+            dask_scheduler=settings.dask_scheduler,
+            pool_context=settings.pool_context,
+            worker_niceness=settings.worker_niceness,
         )
         runner = JobRunner(
             store=store,

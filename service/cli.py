@@ -86,10 +86,8 @@ def build_parser() -> argparse.ArgumentParser:
 # serve -----------------------------------------------------------------------------------------
 
 
-def _serve(args: argparse.Namespace) -> int:
-    import uvicorn
-
-    from service.app import create_app
+def settings_from_args(args: argparse.Namespace) -> Any:
+    """Settings from ``AGV_PLANNER_*`` variables, overridden by the flags given."""
     from service.settings import Settings
 
     overrides = {
@@ -101,9 +99,17 @@ def _serve(args: argparse.Namespace) -> int:
         "log_level": args.log_level,
     }
     try:
-        settings = Settings(**{key: value for key, value in overrides.items() if value is not None})
+        return Settings(**{key: value for key, value in overrides.items() if value is not None})
     except ValidationError as error:
         raise CommandError(_validation_line("settings", error)) from error
+
+
+def _serve(args: argparse.Namespace) -> int:
+    import uvicorn
+
+    from service.app import create_app
+
+    settings = settings_from_args(args)
     logging.basicConfig(level=settings.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level=settings.log_level.lower())
     return 0
@@ -261,15 +267,21 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
+SCENARIOS_DIR = Path(__file__).resolve().parent.parent / "scenarios"
+
+
 def _bench_rows(suite: str, *, quick: bool) -> list[dict[str, Any]]:
-    if suite == "core":
-        from planner_core.bench_core import run_core_bench
+    try:
+        if suite == "core":
+            from planner_core.bench_core import run_core_bench
 
-        return run_core_bench()
-    if suite == "ocp":
-        from planner_core.bench_ocp import run_ocp_bench
+            return run_core_bench()
+        if suite == "ocp":
+            from planner_core.bench_ocp import benchmark_floors
 
-        return run_ocp_bench()
+            return benchmark_floors([SCENARIOS_DIR / "scenario-1.json", SCENARIOS_DIR / "scenario-2.json"])
+    except ImportError as error:
+        raise CommandError(f"bench {suite}: not available in this build ({error})") from error
     from service.bench import run_service_bench
 
     return run_service_bench(quick=quick)

@@ -29,6 +29,7 @@ class Settings(BaseSettings):
     workers: int = Field(default_factory=default_worker_count, ge=1, description="Process-pool workers (ignored with Dask).")
     dask_scheduler: str | None = Field(None, description="Dask scheduler address, e.g. tcp://host:8786; unset: process pool.")
     pool_context: Literal["spawn", "forkserver"] = Field("spawn", description="multiprocessing start method of the pool.")
+    worker_niceness: int = Field(10, ge=0, le=19, description="Nice increment of pool workers, so the API stays responsive while they solve.")
     max_job_attempts: int = Field(3, ge=1, description="Starts a job may have; a job found running at start-up beyond it fails (worker lost).")
     max_floor_attempts: int = Field(3, ge=1, description="Submissions a floor may have when pool workers die under it.")
     retry_after_s: int = Field(1, ge=0, description="Retry-After [s] sent while a job is unfinished.")

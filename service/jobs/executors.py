@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import logging
 import multiprocessing
+import os
 import threading
 import time
 from collections.abc import Callable
@@ -53,13 +54,20 @@ class FloorExecutor(Protocol):
         ...
 
 
+def _lower_priority(niceness: int) -> None:
+    """Pool worker initializer: solves yield the CPU to the API process, so polling stays fast under load."""
+    if niceness > 0:
+        os.nice(niceness)
+
+
 class ProcessPoolFloorExecutor:
     """A ``ProcessPoolExecutor`` (spawn or forkserver context) rebuilt when a worker dies."""
 
     backend = "process-pool"
 
-    def __init__(self, workers: int, *, context: str = "spawn") -> None:
+    def __init__(self, workers: int, *, context: str = "spawn", niceness: int = 10) -> None:
         self._workers = workers
+        self._niceness = niceness
         self._context = multiprocessing.get_context(context)
         self._lock = threading.Lock()
         self._generation = 0
@@ -67,7 +75,9 @@ class ProcessPoolFloorExecutor:
         self.rebuilds = 0
 
     def _new_pool(self) -> ProcessPoolExecutor:
-        return ProcessPoolExecutor(max_workers=self._workers, mp_context=self._context)
+        return ProcessPoolExecutor(
+            max_workers=self._workers, mp_context=self._context, initializer=_lower_priority, initargs=(self._niceness,)
+        )
 
     @property
     def capacity(self) -> int:
@@ -161,8 +171,8 @@ class DaskFloorExecutor:
             self._client.close()
 
 
-def make_executor(*, workers: int, dask_scheduler: str | None, pool_context: str = "spawn") -> FloorExecutor:
+def make_executor(*, workers: int, dask_scheduler: str | None, pool_context: str = "spawn", worker_niceness: int = 10) -> FloorExecutor:
     """The process pool, or Dask when a scheduler address is given."""
     if dask_scheduler:
         return DaskFloorExecutor(dask_scheduler)
-    return ProcessPoolFloorExecutor(workers, context=pool_context)
+    return ProcessPoolFloorExecutor(workers, context=pool_context, niceness=worker_niceness)

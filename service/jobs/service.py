@@ -93,6 +93,12 @@ def job_view(job: JobRecord, *, with_result: bool = True) -> Job:
     )
 
 
+def job_json(job: JobRecord) -> bytes:
+    """The job as JSON bytes, its stored result spliced in unparsed (a result is tens of kB: GET stays cheap)."""
+    head = job_view(job, with_result=False).model_dump_json(exclude={"result"})
+    return (head[:-1] + ',"result":' + (job.result_text or "null") + "}").encode()
+
+
 def _not_found(job_id: str) -> ProblemError:
     return ProblemError(404, "job-not-found", "Job not found", f"no trajectory job with id '{job_id}'", subject=job_id)
 

@@ -110,7 +110,12 @@ class JobRecord:
     attempts: int
     is_cancel_requested: bool
     error: dict[str, Any] | None
-    result: dict[str, Any] | None
+    result_text: str | None
+
+    @property
+    def result(self) -> dict[str, Any] | None:
+        """The result decoded (``result_text`` is the stored JSON, sent as is by GET)."""
+        return _decode(self.result_text)
 
     @property
     def is_finished(self) -> bool:
@@ -162,7 +167,7 @@ def _job(row: sqlite3.Row) -> JobRecord:
         attempts=row["attempts"],
         is_cancel_requested=bool(row["cancel_requested"]),
         error=_decode(row["error"]),
-        result=_decode(row["result"]),
+        result_text=row["result"],
     )
 
 

@@ -73,11 +73,12 @@ def list_trajectory_jobs(
     summary="Read a trajectory job",
     responses={200: {"description": "The job; `result` once it succeeded.", "headers": _UNFINISHED_HEADERS}, **problems(404)},
 )
-def get_trajectory_job(job_id: JobId, store: StoreDep, settings: SettingsDep, response: Response) -> Job:
+def get_trajectory_job(job_id: JobId, store: StoreDep, settings: SettingsDep) -> Response:
     """The job's status, progress and, when finished, its result or error."""
     job = jobs.get_job(store=store, job_id=job_id)
+    response = Response(content=jobs.job_json(job), media_type="application/json")
     _poll_headers(response, job, settings.retry_after_s)
-    return jobs.job_view(job)
+    return response
 
 
 @router.post(

@@ -1,0 +1,113 @@
+"""The ``agv-planner`` command line as a user runs it (a real subprocess where output matters)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from service.cli import build_parser, format_table, settings_from_args
+from tests.service.conftest import REPO, SCENARIOS
+
+
+def run_cli(*args: str, timeout_s: float = 120.0, env: dict | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "service.cli", *args], capture_output=True, text=True, cwd=REPO, timeout=timeout_s, env=env)
+
+
+def test_select_exits_prints_a_table_ii_with_the_chosen_case():
+    done = run_cli("select-exits", str(SCENARIOS / "scenario-1.json"))
+    assert done.returncode == 0, done.stderr
+    lines = done.stdout.splitlines()
+    assert lines[0].split()[:4] == ["case", "start", "end", "length"]
+    rows = [line for line in lines[2:] if line[:1].isdigit() and " plans, " not in line]
+    assert len(rows) == 4
+    chosen = [row for row in rows if row.rstrip().endswith("<=")]
+    assert len(chosen) == 1 and "*" in chosen[0] and "(exit-1, exit-2)" in chosen[0]
+
+
+def test_select_exits_json_is_the_http_body(client):
+    done = run_cli("select-exits", str(SCENARIOS / "scenario-2.json"), "--json", "--rule", "shortest")
+    assert done.returncode == 0, done.stderr
+    body = json.loads(done.stdout)
+    scenario = json.loads((SCENARIOS / "scenario-2.json").read_text())
+    over_http = client.post("/v1/exit-selections", json={"building": scenario, "rule": "shortest"}).json()
+    assert body == over_http
+    assert len(body["options"]) == 16
+
+
+def test_select_exits_with_a_separate_mission_file(tmp_path):
+    mission = tmp_path / "mission.json"
+    mission.write_text(json.dumps({"start": {"level": 2, "x": 2.0, "y": 4.4, "heading": 0.0}, "goal": {"level": 2, "x": 5.0, "y": 4.6}}))
+    done = run_cli("select-exits", str(SCENARIOS / "scenario-1.json"), "--mission", str(mission), "--json")
+    assert done.returncode == 0, done.stderr
+    assert [option["exits"] for option in json.loads(done.stdout)["options"]] == [[]]
+
+
+@pytest.mark.parametrize(
+    ("content", "named"),
+    [
+        (None, "cannot read"),
+        ("{not json", "Invalid JSON"),
+        (json.dumps({"floors": [{"level": 1, "bounds": {"x_min": 0, "y_min": 0, "x_max": -1, "y_max": 1}}]}), "x_max"),
+        ("MISSION_ON_LEVEL_9", "level 9"),
+    ],
+)
+def test_bad_input_exits_non_zero_with_one_line_naming_the_object(tmp_path, content, named):
+    path = tmp_path / "building.json"
+    if content == "MISSION_ON_LEVEL_9":
+        scenario = json.loads((SCENARIOS / "scenario-1.json").read_text())
+        scenario["mission"]["goal"]["level"] = 9
+        content = json.dumps(scenario)
+    if content is not None:
+        path.write_text(content)
+    done = run_cli("select-exits", str(path))
+    assert done.returncode == 2
+    assert done.stdout == ""
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and str(path) in lines[0] and named in lines[0], done.stderr
+
+
+def test_plan_solves_in_process_with_progress_and_a_summary(tmp_path):
+    mission = tmp_path / "mission.json"
+    mission.write_text(json.dumps({"start": {"level": 2, "x": 2.0, "y": 4.4, "heading": 0.0}, "goal": {"level": 2, "x": 5.0, "y": 4.6, "heading": 0.0}}))
+    out = tmp_path / "result.json"
+    done = run_cli("plan", str(SCENARIOS / "scenario-1.json"), "--mission", str(mission), "--out", str(out), timeout_s=300)
+    assert done.returncode == 0, done.stderr
+    assert "[1/1] level 2: optimal" in done.stderr
+    assert done.stdout.splitlines()[0].split() == ["level", "J*", "[s]", "CPU", "time", "[s]", "iterations", "status"]
+    result = json.loads(out.read_text())
+    assert result["backend"] == "in-process" and result["floors"][0]["status"] == "optimal"
+
+
+def test_export_openapi_writes_the_app_document(tmp_path):
+    out = tmp_path / "openapi.json"
+    done = run_cli("export-openapi", "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    assert json.loads(out.read_text()) == json.loads((REPO / "openapi" / "openapi.json").read_text())
+
+
+def test_serve_flags_override_environment_variables(monkeypatch, tmp_path):
+    monkeypatch.setenv("AGV_PLANNER_PORT", "9001")
+    monkeypatch.setenv("AGV_PLANNER_WORKERS", "3")
+    monkeypatch.setenv("AGV_PLANNER_DASK_SCHEDULER", "tcp://127.0.0.1:8786")
+    settings = settings_from_args(build_parser().parse_args(["serve", "--port", "9002", "--db", str(tmp_path / "x.sqlite3")]))
+    assert (settings.port, settings.workers, settings.dask_scheduler) == (9002, 3, "tcp://127.0.0.1:8786")
+    assert settings.db == tmp_path / "x.sqlite3" and settings.host == "127.0.0.1"
+
+
+def test_serve_refuses_bad_settings_with_one_line():
+    done = run_cli("serve", "--workers", "0")
+    assert done.returncode == 2 and "workers" in done.stderr and len(done.stderr.strip().splitlines()) == 1
+
+
+def test_default_database_is_under_var():
+    settings = settings_from_args(build_parser().parse_args(["serve"]))
+    assert str(settings.db) == "var/agv-planner.sqlite3" and settings.port == 8000
+
+
+def test_bench_rows_print_as_an_aligned_table():
+    table = format_table([{"case": "a", "p50_ms": 1.234567}, {"case": "bb", "extra": 3}])
+    assert table.splitlines()[0].split() == ["case", "p50_ms", "extra"]
+    assert "1.235" in table
