@@ -1,1 +1,41 @@
-"""Multi-floor AGV planning: GVD exit selection and hierarchical minimum-time trajectories."""
+"""Multi-floor AGV planning: GVD exit selection and hierarchical minimum-time trajectories.
+
+The public face is the names below; everything else lives in modules named for the step of the
+paper's method they implement (``gvd``, ``search``, ``exits``, ``pareto``, ``ocp``, ...).
+"""
+
+from planner_core.building import Building, Mission, Pose, Scenario, StartPose, load_mission, load_scenario
+from planner_core.errors import (
+    InvalidBuildingError,
+    InvalidMissionError,
+    NoFeasiblePlanError,
+    NoPathError,
+    PlannerError,
+)
+from planner_core.exits import ExitSelection, evaluate_plan, select_exits
+from planner_core.mission import plan_mission
+from planner_core.openness import OpennessParameters
+from planner_core.vehicle import VehicleProfile
+from planner_core.verify import verify_trajectory
+
+__all__ = [
+    "Building",
+    "ExitSelection",
+    "InvalidBuildingError",
+    "InvalidMissionError",
+    "Mission",
+    "NoFeasiblePlanError",
+    "NoPathError",
+    "OpennessParameters",
+    "PlannerError",
+    "Pose",
+    "Scenario",
+    "StartPose",
+    "VehicleProfile",
+    "evaluate_plan",
+    "load_mission",
+    "load_scenario",
+    "plan_mission",
+    "select_exits",
+    "verify_trajectory",
+]

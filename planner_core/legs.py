@@ -1,8 +1,8 @@
 """Legs of a mission: the floors of its level chain and every drive on them, searched once.
 
 A leg is the drive on one level between two terminals: the start, the goal, or a connector's
-stop. Every plan is a sequence of legs, so :class:`LegTable` searches each (level, arrival,
-departure) once, reusing a leg's reverse, and plans are summed from the table.
+stop. Every plan is a sequence of legs, so :class:`LegTable` searches the legs leaving each
+(level, arrival) once, all departures in one search, and plans are summed from the table.
 """
 
 from __future__ import annotations
