@@ -8,7 +8,10 @@ Status of a floor: stage 2's IPOPT outcome (``optimal``, ``infeasible``, ``itera
 ``time-limit``, ``error``), except that a trajectory failing :func:`verify_trajectory` is never
 ``optimal``: it becomes ``error`` with the verifier's problems in ``message``. A start or goal
 whose footprint centre is not free (e.g. a heading facing a wall it is too close to) is
-``infeasible`` before any solve. ``cpu_time_s`` is the process CPU time of the optimisation
+``infeasible`` before any solve. Only the obstacles near the path are constrained (see
+:mod:`planner_core.corridor`); when the verifier finds the footprint on one left out, the floor
+is solved once more with every obstacle (its stages are reported with the suffix
+"(all obstacles)"). ``cpu_time_s`` is the process CPU time of the optimisation
 (stages and warm starts, ``time.process_time``); the one-time NLP build is reported apart in
 ``build_time_s`` and the verifier's own time in ``verification.cpu_time_s``.
 """
@@ -18,6 +21,7 @@ from __future__ import annotations
 import logging
 import math
 import time
+from dataclasses import asdict, replace
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict
@@ -27,7 +31,7 @@ from planner_core.corridor import corridor_box, path_clearance_m, relevant_parts
 from planner_core.exits import evaluate_plan, select_exits
 from planner_core.floor_map import inflation_radius_m, prepare_floor
 from planner_core.floor_task import FloorResult, FloorTask, GoalState, SolverOptions, StartState
-from planner_core.hierarchical import solve_method
+from planner_core.hierarchical import MethodOutcome, solve_method
 from planner_core.ocp import IpoptCaps, OcpInstance
 from planner_core.openness import OpennessParameters
 from planner_core.verify import verify_trajectory
@@ -121,6 +125,62 @@ def _pose(level: int, state: StartState | GoalState) -> dict:
     return {"level": level, **state.model_dump()}
 
 
+def _solve_and_verify(
+    task: FloorTask, vehicle: VehicleProfile, free_box: tuple[float, float, float, float], obstacles: list[np.ndarray], path_xy: np.ndarray
+) -> tuple[MethodOutcome, dict, dict]:
+    """Run the task's method with these (inflated) obstacles, then verify against the raw ones."""
+    options, start, goal = task.solver, task.start, task.goal
+    t_f_max_s = min(
+        options.t_f_max_s,
+        options.n_intervals * options.dt_max_s,
+        TUNNELLING_STEP_FACTOR * options.n_intervals * _min_width_m(obstacles) / vehicle.v_max_m_s,
+    )
+    instance = OcpInstance(
+        bounds=task.bounds,
+        free_box=free_box,
+        vehicle=vehicle,
+        start_xy=(start.x, start.y),
+        start_heading_rad=start.heading,
+        start_phi_rad=start.phi,
+        goal_xy=(goal.x, goal.y),
+        goal_heading_rad=goal.heading,
+        obstacles=obstacles,
+        t_f_min_s=max(0.1, math.hypot(goal.x - start.x, goal.y - start.y) / vehicle.v_max_m_s),
+        t_f_max_s=t_f_max_s,
+        margin_m=options.margin_m,
+        w_time=options.stage1_time_weight,
+    )
+    outcome = solve_method(
+        task.method,
+        instance,
+        path_xy,
+        n_intervals=options.n_intervals,
+        n_intervals_stage1=options.n_intervals_stage1,
+        m_points=options.m_points,
+        obstacle_model=options.obstacle_model,
+        stage1_caps=IpoptCaps(**options.stage1.model_dump()),
+        stage2_caps=IpoptCaps(**options.stage2.model_dump()),
+    )
+    solution, n = outcome.solution, options.n_intervals
+    trajectory = {
+        "t": (np.arange(n + 1) * solution.t_f_s / n).tolist(),
+        **{name: solution.states[row].tolist() for row, name in enumerate(("x", "y", "v", "a", "theta", "phi"))},
+        "jerk": solution.controls[0].tolist(),
+        "omega": solution.controls[1].tolist(),
+    }
+    verify_started = time.process_time()
+    verification = verify_trajectory(
+        trajectory,
+        vehicle=vehicle,
+        raw_parts=[np.asarray(part, dtype=float) for part in task.raw_parts],
+        bounds=task.bounds,
+        start=start.model_dump(),
+        goal=goal.model_dump(),
+    )
+    verification["cpu_time_s"] = time.process_time() - verify_started
+    return outcome, trajectory, verification
+
+
 def solve_floor(task: dict) -> dict:
     """Solve one floor task (plain data in, a ``result.floors[*]`` dict out); never raises for a bad solve."""
     task_model = FloorTask.model_validate(task)
@@ -145,63 +205,30 @@ def solve_floor(task: dict) -> dict:
     for label, pose in (("start", start), ("goal", goal)):
         if not _centre_is_free(pose.x, pose.y, pose.heading, task_model, vehicle):
             message = f"the {label} pose puts the footprint centre inside an inflated obstacle or too close to a wall"
-            return FloorResult.model_validate(
-                {**base, "status": "infeasible", "message": message, "j_star": None, "cpu_time_s": time.process_time() - cpu_started,
-                 "wall_time_s": time.perf_counter() - wall_started, "build_time_s": 0.0, "stages": [],
-                 "trajectory": None, "verification": None}
-            ).model_dump(by_alias=True)
-    straight_m = math.hypot(goal.x - start.x, goal.y - start.y)
-    t_f_max_s = min(
-        options.t_f_max_s,
-        options.n_intervals * options.dt_max_s,
-        TUNNELLING_STEP_FACTOR * options.n_intervals * _min_width_m(used) / vehicle.v_max_m_s,
-    )
-    instance = OcpInstance(
-        bounds=task_model.bounds,
-        free_box=free_box,
-        vehicle=vehicle,
-        start_xy=(start.x, start.y),
-        start_heading_rad=start.heading,
-        start_phi_rad=start.phi,
-        goal_xy=(goal.x, goal.y),
-        goal_heading_rad=goal.heading,
-        obstacles=used,
-        t_f_min_s=max(0.1, straight_m / vehicle.v_max_m_s),
-        t_f_max_s=t_f_max_s,
-        margin_m=options.margin_m,
-        w_time=options.stage1_time_weight,
-    )
+            refused = {
+                **base,
+                "status": "infeasible",
+                "message": message,
+                "j_star": None,
+                "cpu_time_s": time.process_time() - cpu_started,
+                "wall_time_s": time.perf_counter() - wall_started,
+                "build_time_s": 0.0,
+                "stages": [],
+                "trajectory": None,
+                "verification": None,
+            }
+            return FloorResult.model_validate(refused).model_dump(by_alias=True)
     prep_cpu_s = time.process_time() - cpu_started
-    outcome = solve_method(
-        task_model.method,
-        instance,
-        path_xy,
-        n_intervals=options.n_intervals,
-        n_intervals_stage1=options.n_intervals_stage1,
-        m_points=options.m_points,
-        obstacle_model=options.obstacle_model,
-        stage1_caps=IpoptCaps(**options.stage1.model_dump()),
-        stage2_caps=IpoptCaps(**options.stage2.model_dump()),
-    )
+    outcome, trajectory, verification = _solve_and_verify(task_model, vehicle, free_box, used, path_xy)
+    stages, guess_cpu_s = list(outcome.stages), outcome.guess_cpu_time_s
+    if outcome.solution.status == "optimal" and not verification["collision_free"] and len(used) < len(inflated):
+        # An obstacle the corridor left out was hit: solve again with every obstacle constrained.
+        logger.info("level %s: collision outside the corridor; solving again with all obstacles", task_model.level)
+        outcome, trajectory, verification = _solve_and_verify(task_model, vehicle, free_box, inflated, path_xy)
+        stages += [replace(stage, name=f"{stage.name} (all obstacles)") for stage in outcome.stages]
+        guess_cpu_s += outcome.guess_cpu_time_s
+        base["obstacles"]["used"] = len(inflated)
     solution = outcome.solution
-    n = options.n_intervals
-    states = solution.states
-    trajectory = {
-        "t": (np.arange(n + 1) * solution.t_f_s / n).tolist(),
-        **{name: states[row].tolist() for row, name in enumerate(("x", "y", "v", "a", "theta", "phi"))},
-        "jerk": solution.controls[0].tolist(),
-        "omega": solution.controls[1].tolist(),
-    }
-    verify_started = time.process_time()
-    verification = verify_trajectory(
-        trajectory,
-        vehicle=vehicle,
-        raw_parts=[np.asarray(part, dtype=float) for part in task_model.raw_parts],
-        bounds=task_model.bounds,
-        start=start.model_dump(),
-        goal=goal.model_dump(),
-    )
-    verification["cpu_time_s"] = time.process_time() - verify_started
     status, message = solution.status, None
     if status == "optimal" and not verification["passed"]:
         status, message = "error", "IPOPT converged but the verifier refused the trajectory: " + "; ".join(verification["problems"])
@@ -215,10 +242,10 @@ def solve_floor(task: dict) -> dict:
             "status": status,
             "message": message,
             "j_star": solution.t_f_s if status == "optimal" else None,
-            "cpu_time_s": prep_cpu_s + outcome.guess_cpu_time_s + sum(stage.cpu_time_s for stage in outcome.stages),
+            "cpu_time_s": prep_cpu_s + guess_cpu_s + sum(stage.cpu_time_s for stage in stages),
             "wall_time_s": time.perf_counter() - wall_started,
-            "build_time_s": sum(stage.build_time_s for stage in outcome.stages),
-            "stages": [stage.__dict__ for stage in outcome.stages],
+            "build_time_s": sum(stage.build_time_s for stage in stages),
+            "stages": [asdict(stage) for stage in stages],
             "trajectory": trajectory,
             "verification": verification,
         }

@@ -171,8 +171,12 @@ def n_vertices_bucket(obstacles: list[np.ndarray]) -> int:
 
 
 def n_obstacles_bucket(count: int) -> int:
-    """Obstacle slots in the structure: rounded up to a multiple of 4 so floors can share an NLP."""
-    return 0 if count == 0 else 4 * math.ceil(count / 4)
+    """Obstacle slots in the structure: the exact count.
+
+    Padding to a multiple of 4 (so floors share NLPs) cost 40-100 % more time per IPOPT iteration
+    for the dummy constraints; after the corridor, counts are small, so structures stay few.
+    """
+    return count
 
 
 def _obstacle_width(structure: OcpStructure) -> int:

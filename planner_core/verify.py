@@ -6,8 +6,9 @@ margins or smoothing. It checks what a user relies on:
 * **dynamics**: from every node, the interval's controls are integrated with a fine RK4 (the
   numpy model of Eq. 1, ``substeps`` steps per interval); ``max_defect`` is the largest gap to
   the next node over all states;
-* **bounds** of Eqs. (3)-(4) with a small tolerance at the nodes (and 1 % of the range between
-  nodes, where the optimiser does not constrain the states), rest at both ends (``v = a = 0``, ``phi = 0``
+* **bounds** of Eqs. (3)-(4) with a small tolerance at the nodes, where the optimiser imposes
+  them; between nodes ``a`` and ``phi`` are linear and stay within, ``v`` may pass its bound by
+  at most ``jerk_max * dt^2 / 8`` (1.6 cm/s at dt = 0.5 s), which is allowed; rest at both ends (``v = a = 0``, ``phi = 0``
   at the goal) and the poses when given (heading modulo 2*pi);
 * **collision**: the true footprint rectangle (:meth:`VehicleProfile.footprint_corners`) at dense
   samples of the replayed motion (no more than ``spacing_m`` apart along the path and
@@ -33,7 +34,6 @@ from planner_core.vehicle import VehicleProfile
 
 DEFECT_TOLERANCE = 1e-3
 BOUND_TOLERANCE = 1e-5
-INTERVAL_BOUND_FRACTION = 0.01
 POSE_TOLERANCE_M = 1e-3
 HEADING_TOLERANCE_RAD = 1e-3
 
@@ -106,8 +106,9 @@ def verify_trajectory(
     }
     bounds_ok = True
     for column, (low, high) in limits.items():
-        # Nodes must meet the bound; between nodes the held jerk may overshoot v by jerk*dt^2/8.
-        slack = max(tol, INTERVAL_BOUND_FRACTION * (high - low))
+        # Nodes must meet the bound. Between nodes a and phi are linear (controls are held), so
+        # only v, quadratic, can pass its bound there: by at most jerk_max * dt^2 / 8.
+        slack = tol + (vehicle.jerk_max_m_s3 * dt_s**2 / 8.0 if column == 2 else 0.0)
         nodes, between = states[:, column], dense[:, :, column]
         if nodes.min() < low - tol or nodes.max() > high + tol or between.min() < low - slack or between.max() > high + slack:
             bounds_ok = False
