@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import json
 
 import pytest
 
@@ -149,3 +150,48 @@ def test_exit_selection_needs_exactly_one_building_and_a_mission(client, scenari
     body = assert_problem(client.post("/v1/exit-selections", json={"building": building_1}), 422, "validation-error")
     assert body["errors"][0]["location"] == "body.mission"
     assert_problem(client.post("/v1/exit-selections", json={"building_id": "unknown", "mission": mission_1}), 404, "building-not-found")
+
+
+def _odd_bodies(building, mission):
+    def with_mission(**changes):
+        odd = copy.deepcopy(mission)
+        for path, value in changes.items():
+            part, key = path.split("__")
+            odd[part][key] = value
+        return {"building": building, "mission": odd}
+
+    return [
+        with_mission(start__x=float("nan")) | {},
+        with_mission(start__heading="north"),
+        with_mission(goal__level=mission["start"]["level"]),
+        with_mission(start__x=-3.0),
+        {"building": building, "mission": mission, "vehicle": {"width_m": 9.0}},
+        {"building": building, "mission": mission, "vehicle": {"width_m": 0}},
+        {"building": building, "mission": mission, "openness": {"e_lower_m": 2.0, "e_upper_m": 1.0}},
+        {"building": building, "mission": mission, "rule": "weighted", "weights": {"length": -1}},
+        {"building": building, "mission": mission, "exits": []},
+        {"building": building, "mission": mission, "exits": ["exit-1", "exit-1", "exit-1"]},
+        {"building": building, "mission": mission, "exits": "exit-1"},
+        {"building": building, "mission": mission, "method": None},
+        {"building": {**building, "floors": building["floors"][:1]}, "mission": mission},
+        {"building": {**building, "connectors": []}, "mission": mission},
+        {"building": building, "mission": mission, "unknown": 1},
+        [],
+        "text",
+    ]
+
+
+def test_odd_requests_are_4xx_never_500(client, building_1, mission_1):
+    client.app.state.runner.stop()
+    for index, body in enumerate(_odd_bodies(building_1, mission_1)):
+        for path in ("/v1/exit-selections", "/v1/trajectory-jobs"):
+            if path == "/v1/exit-selections" and isinstance(body, dict) and ("exits" in body or "method" in body):
+                continue
+            content = body if not isinstance(body, dict) or "nan" not in str(body) else None
+            response = client.post(path, json=content) if content is not None else client.post(
+                path, content=json.dumps(body).encode(), headers={"content-type": "application/json"}
+            )
+            assert 400 <= response.status_code < 500 or response.status_code in (200, 202), (index, path, response.text)
+            if response.status_code >= 400:
+                assert response.headers["content-type"].startswith(PROBLEM)
+                assert response.json()["detail"]
