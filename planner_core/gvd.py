@@ -113,26 +113,32 @@ def _thin_chains(
     leave free space keeps the chain's nodes between its ends instead.
     """
     node_count = len(positions)
-    neighbours: list[list[int]] = [[] for _ in range(node_count)]
-    for a, b in edges:
-        neighbours[a].append(int(b))
-        neighbours[b].append(int(a))
-    is_key = np.array([len(n) != 2 for n in neighbours], dtype=bool)
-    seen_edges: set[tuple[int, int]] = set()
+    neighbours: list[list[tuple[int, int]]] = [[] for _ in range(node_count)]  # (node, edge id)
+    for edge_id, (a, b) in enumerate(edges.tolist()):
+        neighbours[a].append((b, edge_id))
+        neighbours[b].append((a, edge_id))
+    is_key = [len(n) != 2 for n in neighbours]
+    seen = bytearray(len(edges))
     chains: list[list[int]] = []
-    starts = list(np.flatnonzero(is_key))
-    for start in starts + list(range(node_count)):  # then pure cycles, from any of their nodes
-        for first in neighbours[start]:
-            if (min(start, first), max(start, first)) in seen_edges:
-                continue
-            chain = [start, first]
-            seen_edges.add((min(start, first), max(start, first)))
-            while not is_key[chain[-1]] and chain[-1] != start:
-                previous, current = chain[-2], chain[-1]
-                following = neighbours[current][0] if neighbours[current][0] != previous else neighbours[current][1]
-                seen_edges.add((min(current, following), max(current, following)))
-                chain.append(following)
-            chains.append(chain)
+
+    def walk(start: int, first: int, edge_id: int) -> list[int]:
+        seen[edge_id] = 1
+        chain = [start, first]
+        while not is_key[chain[-1]] and chain[-1] != start:
+            (n0, e0), (n1, e1) = neighbours[chain[-1]]
+            following, edge = (n1, e1) if seen[e0] else (n0, e0)
+            seen[edge] = 1
+            chain.append(following)
+        return chain
+
+    for start in (node for node in range(node_count) if is_key[node]):
+        for first, edge_id in neighbours[start]:
+            if not seen[edge_id]:
+                chains.append(walk(start, first, edge_id))
+    for edge_id in range(len(edges)):  # what is left are pure cycles
+        if not seen[edge_id]:
+            start, first = edges[edge_id]
+            chains.append(walk(int(start), int(first), edge_id))
 
     chords: list[tuple[int, int]] = []
     pieces: list[list[int]] = []
