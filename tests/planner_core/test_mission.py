@@ -67,14 +67,15 @@ def test_every_driven_floor_of_scenario_1_is_optimal_and_verified():
         assert floor["status"] == "optimal", floor["message"]
         assert floor["verification"]["passed"]
         assert floor["j_star"] == floor["trajectory"]["t"][-1]
+        assert floor["j_star"] == floor["trajectory"]["t"][-1]
     assert result["j_star_total"] == pytest.approx(sum(floor["j_star"] for floor in result["floors"]))
 
 
-@pytest.mark.slow
-@pytest.mark.xfail(reason="scenario-2 level 3 (U-turn out of the bay through a 0.17 m gap) is not yet solved", strict=False)
 def test_every_driven_floor_of_scenario_2_is_optimal_and_verified():
     building, mission = _scenario("scenario-2")
     result = plan_mission(building, mission)
+    assert result["floors"]
     for floor in result["floors"]:
         assert floor["status"] == "optimal", floor["message"]
         assert floor["verification"]["passed"]
+        assert floor["j_star"] == floor["trajectory"]["t"][-1]
