@@ -18,7 +18,7 @@ from planner_core.floor_map import inflation_radius_m, prepare_floor
 from planner_core.vehicle import VehicleProfile
 from planner_core.verify import verify_trajectory
 from service.server_process import ServerProcess
-from tests.service.conftest import SCENARIOS, load
+from tests.service.conftest import load
 
 FINISHED = ("succeeded", "failed", "cancelled")
 # A short drive on level 2 of Scenario 1: one cheap floor per job.

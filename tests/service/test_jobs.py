@@ -126,3 +126,23 @@ def test_job_list_filters_by_status_and_pages_with_a_cursor(client, building_1, 
     assert_problem(client.get("/v1/trajectory-jobs", params={"cursor": "garbage!"}), 422, "validation-error")
     assert_problem(client.get("/v1/trajectory-jobs", params={"limit": 0}), 422, "validation-error")
     assert_problem(client.get("/v1/trajectory-jobs/unknown"), 404, "job-not-found")
+
+
+def test_a_job_left_running_beyond_its_attempts_fails_as_worker_lost_at_start_up(settings, building_1, mission_1):
+    from fastapi.testclient import TestClient
+
+    from service.app import create_app
+    from service.jobs.store import JobStore
+
+    seed = JobStore(settings.db)
+    seed.create_job(job_id="lost-job", request={}, plan={}, tasks=[{"index": 0}])
+    for _ in range(settings.max_job_attempts):
+        seed.claim_next_floor()  # a start that the (imagined) crashed server never finished
+        seed.recover(max_attempts=10, worker_lost_problem={"detail": "x"})
+    seed.claim_next_floor()
+    seed.close()
+    with TestClient(create_app(settings)) as client:
+        job = client.get("/v1/trajectory-jobs/lost-job").json()
+    assert job["status"] == "failed"
+    assert job["error"]["type"] == "urn:agv-planner:problem:worker-lost"
+    assert "lost" in job["error"]["detail"] and job["finished_at"]
