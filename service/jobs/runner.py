@@ -109,7 +109,12 @@ class JobRunner:
             future, generation = self._executor.submit(self._task_function, claim.task)
         except Exception as error:  # noqa: BLE001 - e.g. the Dask scheduler is unreachable
             logger.exception("could not submit floor %s of job %s", claim.index, claim.job_id)
-            self._store.fail_job(claim.job_id, problem(503, "executor-unavailable", "Executor unavailable", f"could not submit a floor task: {error}"))
+            if claim.attempts < self._max_floor_attempts:
+                self._store.requeue_floor(claim.job_id, claim.index)
+                self._stopping.wait(1.0)  # give a restarting scheduler a moment
+            else:
+                detail = f"could not submit floor {claim.index} ({claim.attempts} attempts): {error}"
+                self._fail(claim.job_id, problem(503, "executor-unavailable", "Executor unavailable", detail))
             return
         self._in_flight[future] = _InFlight(claim, generation)
         future.add_done_callback(self._on_done)
