@@ -1,7 +1,7 @@
 """``agv-planner bench service``: job throughput with 1 and 2 pool workers, GET latency under a bounded load.
 
 Each case starts a real ``agv-planner serve`` on a free loopback port with a fresh database.
-Throughput: submit a batch of Scenario 1 jobs at once and time until the last one finishes (the
+Throughput: submit a batch of Scenario 1 jobs (8) at once and time until the last one finishes (the
 pool's workers are warmed by one job first, so process start-up and NLP builds are not counted).
 Latency: ``GET /v1/trajectory-jobs/{id}`` of a finished Scenario 1 job, sent open-loop at a fixed
 rate by a few client threads; each latency is measured from the request's *scheduled* send time, so
@@ -109,7 +109,7 @@ def _open_loop_gets(url: str, rate_per_s: float, duration_s: float, threads: int
     return np.asarray(latencies), errors[0]
 
 
-def latency(rate_per_s: float, duration_s: float, workdir: Path) -> list[dict[str, Any]]:
+def latency(rate_per_s: float, duration_s: float, workdir: Path, background_jobs: int) -> list[dict[str, Any]]:
     """p50/p99 of GET one job, idle and while both workers solve."""
     body = {"building": json.loads(SCENARIO_1.read_text())}
     rows = []
@@ -119,8 +119,9 @@ def latency(rate_per_s: float, duration_s: float, workdir: Path) -> list[dict[st
         url = f"{server.url}/v1/trajectory-jobs/{job_id}"
         size_kb = len(client.get(url).content) / 1024
         for load in ("idle", "2 workers solving"):
-            background = _submit(client, body, 4) if load != "idle" else []
+            background = _submit(client, body, background_jobs) if load != "idle" else []
             values, failed = _open_loop_gets(url, rate_per_s, duration_s)
+            busy = [client.get(f"/v1/trajectory-jobs/{job_id}").json()["status"] for job_id in background]
             rows.append(
                 {
                     "case": f"GET job latency, {load}",
@@ -132,6 +133,7 @@ def latency(rate_per_s: float, duration_s: float, workdir: Path) -> list[dict[st
                     "p50_ms": round(1000 * float(np.percentile(values, 50)), 2),
                     "p99_ms": round(1000 * float(np.percentile(values, 99)), 2),
                     "max_ms": round(1000 * float(values.max()), 2),
+                    "workers_busy_to_the_end": bool(background) and any(status not in FINISHED for status in busy),
                 }
             )
             if background:
@@ -141,14 +143,16 @@ def latency(rate_per_s: float, duration_s: float, workdir: Path) -> list[dict[st
 
 def run_service_bench(*, quick: bool = False) -> list[dict[str, Any]]:
     """All service benchmark rows."""
-    jobs = 2 if quick else 4
+    jobs = 2 if quick else 8
     duration_s = 3.0 if quick else 10.0
     with tempfile.TemporaryDirectory(prefix="agv-bench-") as directory:
         workdir = Path(directory)
         one = throughput(1, jobs, workdir)
         two = throughput(2, jobs, workdir)
         two["speed_up_vs_1"] = round(two["jobs_per_min"] / one["jobs_per_min"], 2)
-        rows = [one, two, *latency(200.0, duration_s, workdir)]
+        # Enough background jobs to keep both workers solving through the whole latency window.
+        background_jobs = max(4, int(2.0 * duration_s * two["jobs_per_min"] / 60.0) + 2)
+        rows = [one, two, *latency(200.0, duration_s, workdir, background_jobs)]
     # Other processes on the machine take CPU from the workers: say how busy it was.
     load_1m = round(os.getloadavg()[0], 2)
     return [{**row, "load_avg_1m_after": load_1m} for row in rows]
