@@ -5,7 +5,8 @@ Methods (the paper's names in brackets):
   the smoothed ``integral |v| dt`` objective, warm-started from ``m`` points sampled uniformly (by
   arc length) on the GVD path: headings from the path's tangent unwrapped from the start
   heading, a constant cruise speed, steering from the path's curvature limited to the steering
-  rate from the start's steering angle, ``t_f`` guessed from the length. Stage 2, the full model
+  rate from the start's steering angle, ``t_f`` guessed from the length; the whole path is
+  guessed in reverse when the poses' headings agree better with that. Stage 2, the full model
   at high precision (1e-6), minimum ``t_f``, warm-started from stage 1 interpolated onto its grid.
 * ``"direct"`` (M1): stage 2 alone from the same kind of guess built on the straight segment
   from start to goal.
@@ -40,6 +41,7 @@ from planner_core.vehicle import VehicleProfile
 
 METHODS = ("hierarchical", "direct", "two-stage")
 CRUISE_FRACTION = 0.7
+HEADING_SMOOTHING_NODES = 5
 
 
 @dataclass
@@ -106,11 +108,39 @@ def _rate_limited(targets_rad: np.ndarray, start_rad: float, end_rad: float, ste
     return values
 
 
+def _moving_average(values: np.ndarray, window: int) -> np.ndarray:
+    """Centred moving average with the ends held (rounds the path's corners in the guess)."""
+    if window <= 1 or len(values) < window:
+        return values.copy()
+    padded = np.concatenate([np.full(window // 2, values[0]), values, np.full(window // 2, values[-1])])
+    return np.convolve(padded, np.ones(window) / window, mode="valid")[: len(values)]
+
+
+def _heading_gap_rad(a_rad: float, b_rad: float) -> float:
+    return abs((a_rad - b_rad + math.pi) % (2.0 * math.pi) - math.pi)
+
+
+def _drives_in_reverse(segment_headings: np.ndarray, start_heading_rad: float | None, goal_heading_rad: float | None) -> bool:
+    """Whether the poses' headings agree better with driving the whole path backwards.
+
+    A start facing away from the path (or a goal to be reached facing back along it) is met
+    most cheaply in reverse; a forward guess would open with a heading jump of up to pi, a defect
+    IPOPT spends hundreds of iterations closing.
+    """
+    forward = reverse = 0.0
+    for heading, tangent in ((start_heading_rad, segment_headings[0]), (goal_heading_rad, segment_headings[-1])):
+        if heading is not None:
+            forward += _heading_gap_rad(heading, tangent)
+            reverse += _heading_gap_rad(heading, tangent + math.pi)
+    return reverse < forward
+
+
 def path_guess(
     path_xy: np.ndarray,
     *,
     start_heading_rad: float | None,
     start_phi_rad: float,
+    goal_heading_rad: float | None = None,
     vehicle: VehicleProfile,
     n_intervals: int,
     m_points: int,
@@ -123,18 +153,22 @@ def path_guess(
     node_arc = np.linspace(0.0, length_m, n_intervals + 1)
     xs, ys = np.interp(node_arc, arc, samples[:, 0]), np.interp(node_arc, arc, samples[:, 1])
     segment_headings = np.arctan2(np.diff(samples[:, 1]), np.diff(samples[:, 0])) if length_m > 1e-9 else np.zeros(1)
+    is_reverse = _drives_in_reverse(segment_headings, start_heading_rad, goal_heading_rad)
+    if is_reverse:
+        segment_headings = segment_headings + math.pi
     reference = start_heading_rad if start_heading_rad is not None else float(segment_headings[0])
     segment_headings = unwrap_from(segment_headings, reference)
     segment_index = np.clip(np.searchsorted(arc, node_arc, side="right") - 1, 0, len(segment_headings) - 1)
-    thetas = segment_headings[segment_index]
+    thetas = _moving_average(segment_headings[segment_index], HEADING_SMOOTHING_NODES)
     if start_heading_rad is not None:
         thetas[0] = start_heading_rad
     dt_s = t_f_s / n_intervals
     ds_m = length_m / n_intervals
     curvature = np.gradient(thetas, ds_m) if ds_m > 1e-9 else np.zeros_like(thetas)
-    phi_targets = np.clip(np.arctan(vehicle.wheelbase_m * curvature), -vehicle.phi_max_rad, vehicle.phi_max_rad)
+    gear = -1.0 if is_reverse else 1.0
+    phi_targets = np.clip(np.arctan(gear * vehicle.wheelbase_m * curvature), -vehicle.phi_max_rad, vehicle.phi_max_rad)
     phis = _rate_limited(phi_targets, start_phi_rad, 0.0, vehicle.omega_max_rad_s * dt_s)
-    speeds = np.full(n_intervals + 1, min(length_m / t_f_s, vehicle.v_max_m_s))
+    speeds = np.full(n_intervals + 1, gear * min(length_m / t_f_s, vehicle.v_max_m_s))
     speeds[0] = speeds[-1] = 0.0
     states = np.vstack([xs, ys, thetas, speeds, phis])
     controls = np.vstack(
@@ -201,6 +235,7 @@ def solve_method(
         guide,
         start_heading_rad=instance.start_heading_rad,
         start_phi_rad=instance.start_phi_rad,
+        goal_heading_rad=instance.goal_heading_rad,
         vehicle=vehicle,
         n_intervals=n_intervals_stage1,
         m_points=m_points if method == "hierarchical" else 2,

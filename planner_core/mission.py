@@ -163,7 +163,7 @@ def _solve_and_verify(
     )
     solution, n = outcome.solution, options.n_intervals
     trajectory = {
-        "t": (np.arange(n + 1) * solution.t_f_s / n).tolist(),
+        "t": np.linspace(0.0, solution.t_f_s, n + 1).tolist(),
         **{name: solution.states[row].tolist() for row, name in enumerate(("x", "y", "v", "a", "theta", "phi"))},
         "jerk": solution.controls[0].tolist(),
         "omega": solution.controls[1].tolist(),

@@ -279,7 +279,11 @@ def _solver_for(compiled: _CompiledNlp, caps: IpoptCaps) -> tuple[ca.Function, f
             "linear_solver": "mumps",
             "tol": caps.tol,
             "acceptable_tol": max(caps.tol, 1e-3) * 10,
-            "constr_viol_tol": min(1e-4, caps.tol * 10),
+            # The low-precision stage stops at its own tolerance in every measure, not only the
+            # dual one (IPOPT's defaults keep 1e-4 for the constraint and complementarity ones).
+            "constr_viol_tol": caps.tol,
+            "compl_inf_tol": caps.tol,
+            "acceptable_iter": 5,
             "max_iter": caps.max_iter,
             "max_cpu_time": caps.max_cpu_time_s,
             "max_wall_time": caps.max_wall_time_s,
