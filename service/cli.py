@@ -76,9 +76,16 @@ def build_parser() -> argparse.ArgumentParser:
     export.set_defaults(handler=_export_openapi)
 
     bench = commands.add_parser("bench", help="run a benchmark and print its rows")
-    bench.add_argument("suite", choices=("core", "ocp", "service"), help="core: GVD and exit selection; ocp: floor solves; service: HTTP API")
+    bench.add_argument(
+        "suite", choices=("core", "ocp", "service", "paper"),
+        help="core: GVD and exit selection; ocp: floor solves; service: HTTP API; paper: the paper's tables, Monte Carlo, peer and figures",
+    )
     bench.add_argument("--json", action="store_true", help="print the rows as JSON")
-    bench.add_argument("--quick", action="store_true", help="service: a shorter run (fewer jobs, 3 s of load)")
+    bench.add_argument("--quick", action="store_true", help="service: a shorter run (fewer jobs, 3 s of load); paper: 20 Monte Carlo samples")
+    bench.add_argument("--out", type=Path, default=Path("bench-out/paper"), help="paper: output directory (default bench-out/paper)")
+    bench.add_argument("--seed", type=int, default=0, help="paper: Monte Carlo and peer seed (default 0)")
+    bench.add_argument("--samples", type=int, help="paper: Monte Carlo samples (default 200, --quick 20)")
+    bench.add_argument("--workers", type=int, help="paper: worker processes (default: CPU count)")
     bench.set_defaults(handler=_bench)
     return parser
 
@@ -262,6 +269,12 @@ def _export_openapi(args: argparse.Namespace) -> int:
 
 
 def _bench(args: argparse.Namespace) -> int:
+    if args.suite == "paper":
+        from planner_core.bench_paper import run_paper_bench
+
+        report = run_paper_bench(args.out, quick=args.quick, seed=args.seed, samples=args.samples, workers=args.workers, progress=sys.stderr)
+        print(json.dumps(report, indent=2) if args.json else (args.out / "paper.md").read_text())
+        return 0
     rows = _bench_rows(args.suite, quick=args.quick)
     print(json.dumps(rows, indent=2) if args.json else format_table(rows))
     return 0
