@@ -105,8 +105,7 @@ def test_killing_a_pool_worker_mid_solve_does_not_lose_the_job(server):
         poll(client, job_id, until=("running",), timeout_s=60)
         deadline = time.monotonic() + 30
         while not server.pool_worker_pids() and time.monotonic() < deadline:
-            time.sleep(0.05)
-        time.sleep(0.3)
+            time.sleep(0.02)
         victims = server.pool_worker_pids()
         assert victims, "no pool worker found"
         os.kill(victims[0], signal.SIGKILL)
@@ -116,7 +115,9 @@ def test_killing_a_pool_worker_mid_solve_does_not_lose_the_job(server):
         again = client.post("/v1/trajectory-jobs", json={"building": load("scenario-1.json"), "mission": SHORT_MISSION}).json()
         assert poll(client, again["id"])["status"] == "succeeded"
     assert victims[0] not in server.pool_worker_pids()
-    assert "process pool broken" in server.log_path.read_text()
+    log = server.log_path.read_text()
+    assert "process pool broken" in log
+    assert f"of job {job_id} (attempt 1); re-queued" in log, "the killed worker held no floor of the job"
 
 
 def test_dask_local_cluster_runs_a_job_end_to_end(tmp_path):
