@@ -15,12 +15,14 @@ The planner a practitioner would reach for instead of the paper's OCP (issue 5, 
 Departure, in the peer's favour: a Reeds-Shepp path switches curvature instantly, which the
 steering-rate limit ``omega_max`` (3 deg/s) forbids, so the peer's ``duration_s`` is a lower
 estimate of what its path would really take; ``steering_rate_feasible`` is true only for a path
-that never turns. If the ``ompl`` package is not importable, :func:`plan_floor`
-returns ``{"available": False, ...}`` and :data:`OMPL_AVAILABLE` is false.
+that never turns. If the ``ompl`` package is not installed, :data:`OMPL_AVAILABLE` is false and
+:func:`plan_floor` returns ``{"available": False, "success": False, ...}``; the bindings are
+imported only when a plan is asked for.
 """
 
 from __future__ import annotations
 
+import importlib.util
 import logging
 import math
 import time
@@ -33,14 +35,8 @@ from planner_core.vehicle import VehicleProfile
 
 logger = logging.getLogger(__name__)
 
-try:
-    from ompl import base as ompl_base
-    from ompl import geometric as ompl_geometric
-    from ompl import util as ompl_util
-
-    OMPL_AVAILABLE = True
-except ImportError:  # the optional extra `peer` is not installed
-    OMPL_AVAILABLE = False
+# Imported only when a plan is asked for: loading the bindings is slow and they report leaks at exit.
+OMPL_AVAILABLE = importlib.util.find_spec("ompl") is not None
 
 PLANNERS = ("rrtstar", "bitstar")
 INTERPOLATION_SPACING_M = 0.01
@@ -107,8 +103,15 @@ def plan_floor(task: dict, *, time_budget_s: float = 2.0, planner: str = "rrtsta
     """Plan one floor task with OMPL; plain dict with success, planning time, path length, duration."""
     task_model = FloorTask.model_validate(task)
     report = {"level": task_model.level, "planner": planner, "time_budget_s": time_budget_s, "available": OMPL_AVAILABLE}
+    unavailable = {**report, "available": False, "success": False, "message": "ompl is not installed (pip install 'agv-planner[peer]')"}
     if not OMPL_AVAILABLE:
-        return {**report, "success": False, "message": "ompl is not installed (pip install 'agv-planner[peer]')"}
+        return unavailable
+    try:
+        from ompl import base as ompl_base
+        from ompl import geometric as ompl_geometric
+        from ompl import util as ompl_util
+    except ImportError as error:
+        return {**unavailable, "message": f"ompl does not import: {error}"}
     if planner not in PLANNERS:
         raise ValueError(f"planner: expected one of {PLANNERS}, got {planner!r}")
     vehicle = VehicleProfile.model_validate(task_model.vehicle)
