@@ -110,15 +110,18 @@ def _min_width_m(parts: list[np.ndarray]) -> float:
 
 
 def _centre_is_free(x_m: float, y_m: float, heading_rad: float | None, task: FloorTask, vehicle: VehicleProfile) -> bool:
+    """Whether a pose's footprint centre is free in the inflated map (unknown heading: assumed so)."""
     if heading_rad is None:
         return True
     d = vehicle.center_offset_m
     cx, cy = x_m + d * math.cos(heading_rad), y_m + d * math.sin(heading_rad)
     x_min, y_min, x_max, y_max = task.bounds
     r = task.inflation_radius_m
-    if not (x_min + r <= cx <= x_max - r and y_min + r <= cy <= y_max - r):
+    free_box = (x_min + r, y_min + r, x_max - r, y_max - r)
+    if not (free_box[0] <= cx <= free_box[2] and free_box[1] <= cy <= free_box[3]):
         return False
-    return path_clearance_m(np.array([[cx, cy]]), [np.asarray(p) for p in task.inflated_parts], (x_min + r, y_min + r, x_max - r, y_max - r))[0] > 0
+    parts = [np.asarray(part, dtype=float) for part in task.inflated_parts]
+    return bool(path_clearance_m(np.array([[cx, cy]]), parts, free_box)[0] > 0)
 
 
 def _pose(level: int, state: StartState | GoalState) -> dict:

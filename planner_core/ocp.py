@@ -156,7 +156,6 @@ class _CompiledNlp:
     nlp: dict
     n_w: int
     g_defects: int
-    g_box: int
     g_obstacles: int
     build_time_s: float
     solvers: dict = field(default_factory=dict)
@@ -258,7 +257,6 @@ def _build_nlp(structure: OcpStructure) -> _CompiledNlp:
         nlp,
         n_w=int(w.numel()),
         g_defects=nx * n,
-        g_box=2 * (n + 1),
         g_obstacles=structure.n_obstacles * (2 * n + 1),
         build_time_s=time.perf_counter() - started,
     )

@@ -85,7 +85,8 @@ def verify_trajectory(
     problems: list[str] = []
     n_intervals = len(controls)
     dt_s = float(t[-1] - t[0]) / n_intervals
-    if np.max(np.abs(np.diff(t) - dt_s)) > 1e-6 * max(1.0, t[-1]):
+    is_evenly_spaced = bool(np.max(np.abs(np.diff(t) - dt_s)) <= 1e-6 * max(1.0, t[-1]))
+    if not is_evenly_spaced:
         problems.append("node times are not evenly spaced")
 
     # Dynamics: a coarse replay sizes the dense one so that samples are close enough.
@@ -164,9 +165,7 @@ def verify_trajectory(
             problems.append(f"footprint meets an obstacle near interval {first}")
     if min_clearance_m < 0.0:
         problems.append("footprint leaves the floor")
-    passed = collision_free and bounds_ok and at_rest and poses_ok and max_defect <= DEFECT_TOLERANCE and not any(
-        "evenly" in problem for problem in problems
-    )
+    passed = collision_free and bounds_ok and at_rest and poses_ok and is_evenly_spaced and max_defect <= DEFECT_TOLERANCE
     return {
         "passed": bool(passed),
         "collision_free": bool(collision_free),

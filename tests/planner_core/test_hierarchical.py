@@ -39,3 +39,10 @@ def test_hierarchical_is_no_worse_than_direct_on_a_hard_floor():
         assert hierarchical["j_star"] <= direct["j_star"] + 0.05
     assert [stage["name"] for stage in hierarchical["stages"]] == ["stage-1", "stage-2"]
     assert [stage["name"] for stage in direct["stages"]] == ["stage-2"]
+
+
+def test_a_start_facing_away_from_the_path_is_guessed_in_reverse():
+    path = np.array([[11.0, 1.0], [6.0, 1.0], [1.0, 1.0]])
+    guess = path_guess(path, start_heading_rad=0.0, start_phi_rad=0.0, goal_heading_rad=0.0, vehicle=VEHICLE, n_intervals=20, m_points=5)
+    assert np.all(guess.states[3, 1:-1] < 0)
+    assert np.allclose(guess.states[2], 0.0, atol=1e-9)

@@ -71,10 +71,16 @@ def test_every_driven_floor_of_scenario_1_is_optimal_and_verified():
     assert result["j_star_total"] == pytest.approx(sum(floor["j_star"] for floor in result["floors"]))
 
 
-def test_every_driven_floor_of_scenario_2_is_optimal_and_verified():
+def test_every_driven_floor_of_scenario_2_is_optimal_and_verified_and_level_3_beats_direct():
     building, mission = _scenario("scenario-2")
     result = plan_mission(building, mission)
     assert result["floors"]
+    plan = prepare_mission(building, mission, method="direct")
+    level_3 = next(task for task in plan.floor_tasks if task.level == 3)
+    direct = solve_floor(level_3.model_dump())
+    hierarchical = next(floor for floor in result["floors"] if floor["level"] == 3)
+    if direct["status"] == "optimal":
+        assert hierarchical["j_star"] <= direct["j_star"] + 0.05
     for floor in result["floors"]:
         assert floor["status"] == "optimal", floor["message"]
         assert floor["verification"]["passed"]
