@@ -62,6 +62,7 @@ def create_app(settings: Settings | None = None, *, planner: JobPlanner | None =
         finally:
             runner.stop()
             job_executor.shutdown()
+            store.release_running()
             store.close()
 
     app = FastAPI(title="AGV multi-floor planner", version=API_VERSION, description=DESCRIPTION.strip(), lifespan=lifespan)

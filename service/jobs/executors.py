@@ -124,6 +124,8 @@ class ProcessPoolFloorExecutor:
             for process in processes:
                 if process.is_alive():
                     process.terminate()
+            for process in processes:
+                process.join(timeout=5.0)
 
 
 class DaskFloorExecutor:

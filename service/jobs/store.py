@@ -419,6 +419,21 @@ class JobStore:
         with self._transaction() as db:
             db.execute("UPDATE job_floors SET status = 'cancelled' WHERE job_id = ? AND idx = ? AND status = 'running'", (job_id, index))
 
+    def release_running(self) -> list[str]:
+        """On a clean shutdown: put running jobs back in the queue without counting the interrupted start."""
+        with self._transaction() as db:
+            rows = db.execute("SELECT id FROM jobs WHERE status = 'running'").fetchall()
+            for row in rows:
+                db.execute(
+                    "UPDATE job_floors SET status = 'pending', attempts = MAX(attempts - 1, 0) WHERE job_id = ? AND status = 'running'",
+                    (row["id"],),
+                )
+                db.execute("UPDATE jobs SET status = 'queued', attempts = MAX(attempts - 1, 0) WHERE id = ?", (row["id"],))
+        released = [row["id"] for row in rows]
+        if released:
+            logger.info("shutdown: re-queued running jobs %s", released)
+        return released
+
     def recover(self, *, max_attempts: int, worker_lost_problem: dict[str, Any]) -> tuple[list[str], list[str]]:
         """At start-up: re-queue jobs left ``running`` (bounded by attempts) or fail them.
 

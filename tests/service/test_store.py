@@ -115,3 +115,13 @@ def test_buildings_round_trip(store):
     assert store.get_building("b1").created_at == record.created_at
     assert [b.id for b in store.list_buildings(limit=10)] == ["b1"]
     assert store.delete_building("b1") and not store.delete_building("b1")
+
+
+def test_a_clean_shutdown_requeues_running_jobs_without_counting_the_start(store):
+    store.create_job(job_id="j", request={}, plan={}, tasks=_tasks(2))
+    store.claim_next_floor()
+    assert store.release_running() == ["j"]
+    job = store.get_job("j")
+    assert (job.status, job.attempts) == ("queued", 0)
+    assert store.floor_statuses("j") == [("pending", 0), ("pending", 0)]
+    assert store.claim_next_floor().attempts == 1
