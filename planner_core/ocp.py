@@ -30,12 +30,15 @@ Constraints:
     ``logsumexp(kappa * s) / kappa >= margin_m + log(V) / kappa``; the log term makes it
     conservative as well (log-sum-exp exceeds the max by at most ``log(V) / kappa``).
 * ``t_f`` in ``[t_f_min, t_f_max]``; the caller sizes ``t_f_max`` so that no step is longer than
-  the thinnest obstacle (against tunnelling through a thin wall).
+  1.5 times the thinnest constrained obstacle (with the midpoint checks no wall can be jumped)
+  and no interval longer than ``dt_max_s`` (one RK4 step stays accurate to 1e-3). Inflated parts
+  are not clipped to the floor, so an obstacle touching a wall already extends past it.
 
 Objectives: stage 2 ``t_f`` (Eq. 8); stage 1 ``integral sqrt(v^2 + eps_v^2) dt + w_time * t_f``
-(the paper's ``integral |v| dt``, smoothed; departure: the small time term, because the path
-length alone does not determine ``t_f`` with a steering-rate bound: a slower vehicle turns
-tighter). Both add ``w_reg / N * sum((u_1 / u_1max)^2 + (u_2 / u_2max)^2)``: the minimum-time
+(the paper's ``integral |v| dt``, smoothed; departure: the time term, because the path length
+alone does not determine ``t_f`` with a steering-rate bound: a slower vehicle turns tighter. With
+the default weight 10 m/s stage 1 is nearly time-optimal, which gave stage 2 the best starts in
+docs/benchmarks.md). Both add ``w_reg / N * sum((u_1 / u_1max)^2 + (u_2 / u_2max)^2)``: the minimum-time
 problem leaves the controls undetermined on arcs where a bound is not active.
 
 Speed by construction: each NLP is built once per :class:`OcpStructure` (stage, N, number of
