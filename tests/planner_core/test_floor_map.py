@@ -18,7 +18,8 @@ from planner_core.floor_map import check_point_free, inflation_radius_m, prepare
 from planner_core.vehicle import VehicleProfile
 from tests.planner_core.strategies import building_dict, floors, make_floor
 
-TPCAP = sorted(Path("/work/shared/benchmarks/tpcap").glob("*.json"))
+# shared/ lies beside the repository (as CI lays it out), so find it from here, not from /work.
+TPCAP = sorted((Path(__file__).resolve().parents[3] / "shared" / "benchmarks" / "tpcap").glob("*.json"))
 FAST = settings(max_examples=40, deadline=None)
 # (shapely buffers by a subnormal-small radius to an empty polygon, so 0 is drawn exactly)
 radii_m = st.one_of(st.just(0.0), st.floats(1e-3, 0.8))
