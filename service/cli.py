@@ -185,7 +185,9 @@ def _select_exits(args: argparse.Namespace) -> int:
         for option in body["options"]
     ]
     print(format_table(rows))
-    print(f"{body.get('plans_total', len(rows))} plans, Pareto front {body['pareto_front']}, chosen case {body['chosen']} by rule '{body['rule']}'")
+    total = body["plans_total"]
+    listed = "" if body["search"] == "enumeration" else " (label-setting search: only the Pareto front is listed)"
+    print(f"{total:,} plans{listed}, Pareto front {body['pareto_front']}, chosen case {body['chosen']} by rule '{body['rule']}'")
     for plan in body.get("infeasible", []):
         print(f"infeasible ({', '.join(plan['exits'])}): {plan['reason']}")
     return 0
