@@ -42,8 +42,10 @@ docs/benchmarks.md). Both add ``w_reg / N * sum((u_1 / u_1max)^2 + (u_2 / u_2max
 problem leaves the controls undetermined on arcs where a bound is not active.
 
 Speed by construction: each NLP is built once per :class:`OcpStructure` (stage, N, number of
-obstacles, vertices per obstacle, model) as MX over mapped SX functions and expanded to SX for
-IPOPT (an unexpanded MX Hessian was 4x slower per iteration); each IPOPT instance is created once
+obstacles, vertices per obstacle, model) directly on SX (an unexpanded MX Hessian was 4x slower
+per iteration, and MX expanded to SX cost a second build); each triangle's half height is written
+as ``c0 + c1 x + c2 y`` with coefficients precomputed per obstacle, which cut the expression to 70 %
+and the IPOPT instance's creation (the symbolic Hessian) about 2.5x; each IPOPT instance is created once
 per option set and cached in-process; poses, limits and obstacles are parameters or bounds of the
 call. IPOPT runs the monotone barrier strategy, which needed fewer iterations from warm starts.
 """
@@ -195,11 +197,9 @@ def _obstacle_function(structure: OcpStructure) -> ca.Function:
     if structure.obstacle_model == "area":
         total = 0
         for i in range(v):
-            j = (i + 1) % v
-            ax, ay = data[2 * i] - point[0], data[2 * i + 1] - point[1]
-            bx, by = data[2 * j] - point[0], data[2 * j + 1] - point[1]
-            # Half the signed height of P over edge i: the triangle's area divided by its base.
-            half_height = 0.5 * (ax * by - ay * bx) * data[2 * v + i]
+            # Half the signed height of P over edge i (the triangle's area divided by its base) is
+            # linear in P: its three coefficients are precomputed per obstacle.
+            half_height = data[3 * i] + data[3 * i + 1] * point[0] + data[3 * i + 2] * point[1]
             total = total + ca.sqrt(half_height * half_height + eps_area**2)
         value = total - data[3 * v]
     else:
@@ -209,17 +209,17 @@ def _obstacle_function(structure: OcpStructure) -> ca.Function:
 
 
 def _build_nlp(structure: OcpStructure) -> _CompiledNlp:
-    """The NLP on MX over mapped SX functions, expanded to SX when its IPOPT instance is created."""
+    """The NLP on SX (mapped SX functions inlined); IPOPT gets it without a further expansion."""
     started = time.perf_counter()
     n = structure.n_intervals
     nx, nu = len(structure.state_names), len(structure.control_names)
-    states = ca.MX.sym("X", nx, n + 1)
-    controls = ca.MX.sym("U", nu, n)
-    t_f = ca.MX.sym("tf")
-    global_sym = ca.MX.sym("p_global", len(_GLOBAL_PARAMETERS))
+    states = ca.SX.sym("X", nx, n + 1)
+    controls = ca.SX.sym("U", nu, n)
+    t_f = ca.SX.sym("tf")
+    global_sym = ca.SX.sym("p_global", len(_GLOBAL_PARAMETERS))
     global_p = {name: global_sym[i] for i, name in enumerate(_GLOBAL_PARAMETERS)}
     width = _obstacle_width(structure)
-    obstacle_sym = ca.MX.sym("p_obstacles", width * structure.n_obstacles)
+    obstacle_sym = ca.SX.sym("p_obstacles", width * structure.n_obstacles)
     dt = t_f / n
     rhs = full_rhs_casadi if structure.stage == "full" else simple_rhs_casadi
     theta_index = structure.state_names.index("theta")
@@ -272,7 +272,6 @@ def _solver_for(compiled: _CompiledNlp, caps: IpoptCaps) -> tuple[ca.Function, f
         return compiled.solvers[key], 0.0
     started = time.perf_counter()
     options = {
-        "expand": True,
         "print_time": False,
         "ipopt": {
             "print_level": 0,
@@ -322,10 +321,15 @@ def _obstacle_parameters(structure: OcpStructure, instance: OcpInstance) -> np.n
             # Inside, the sum of half heights is linear, so its largest value is at a vertex.
             heights = np.einsum("ij,ij->i", normals, part)[None, :] - part @ normals.T
             inside_max = 0.5 * float(np.max(heights.sum(axis=1)))
-            padded = np.vstack([part, np.repeat(part[-1:], v - len(part), axis=0)])
-            inverse_lengths = np.concatenate([1.0 / lengths, np.zeros(v - len(part))])
+            ends = np.roll(part, -1, axis=0)
+            # (A - P) x (B - P) / (2 l) = (A x B - P x (B - A)) / (2 l): constant, x and y coefficients.
+            coefficients = 0.5 * np.column_stack(
+                [part[:, 0] * ends[:, 1] - part[:, 1] * ends[:, 0], -edges[:, 1], edges[:, 0]]
+            ) / lengths[:, None]
+            # Padding edges have zero coefficients: each adds eps_area, which the right-hand side covers.
+            coefficients = np.vstack([coefficients, np.zeros((v - len(part), 3))])
             rhs = inside_max + instance.margin_m + v * instance.eps_area
-            rows.append(np.concatenate([padded.ravel(), inverse_lengths, [rhs]]))
+            rows.append(np.concatenate([coefficients.ravel(), [rhs]]))
         else:
             edges = np.roll(part, -1, axis=0) - part
             normals = np.column_stack([edges[:, 1], -edges[:, 0]])
