@@ -31,7 +31,7 @@ from planner_core.corridor import corridor_box, path_clearance_m, relevant_parts
 from planner_core.exits import evaluate_plan, select_exits
 from planner_core.floor_map import inflation_radius_m, prepare_floor
 from planner_core.floor_task import FloorResult, FloorTask, GoalState, SolverOptions, StartState
-from planner_core.hierarchical import MethodOutcome, solve_method
+from planner_core.hierarchical import MethodOutcome, solve_method, time_guess_s
 from planner_core.ocp import IpoptCaps, OcpInstance
 from planner_core.openness import OpennessParameters
 from planner_core.verify import verify_trajectory
@@ -40,6 +40,28 @@ from planner_core.vehicle import VehicleProfile
 logger = logging.getLogger(__name__)
 
 TUNNELLING_STEP_FACTOR = 1.5
+# N grows in these steps of the configured n_intervals, so that few NLP structures exist.
+INTERVAL_SIZE_FACTORS = (1.0, 1.5, 2.0)
+# The t_f cap N * dt_max must exceed the path's time guess by this factor: the optimum was up to
+# 1.6x the guess on the benchmark floors (slow steering makes turns long).
+T_F_HEADROOM = 2.0
+
+
+def choose_intervals(path_xy: np.ndarray, vehicle: VehicleProfile, options: SolverOptions) -> tuple[int, int]:
+    """Stage-2 and stage-1 interval counts for this floor.
+
+    With ``dt <= dt_max_s`` the final time is capped at ``N * dt_max_s`` (60 s for the defaults),
+    so a long floor needs more intervals: the smallest of ``n_intervals`` times 1, 1.5 or 2
+    (100, 150, 200 by default) whose cap is ``T_F_HEADROOM`` times the time guess from the path
+    length and the vehicle's limits; the largest when none is. Stage 1 scales in proportion.
+    """
+    n_base, n_stage1 = options.n_intervals, options.n_intervals_stage1
+    if not options.auto_intervals:
+        return n_base, n_stage1
+    length_m = float(np.sum(np.linalg.norm(np.diff(np.asarray(path_xy, dtype=float), axis=0), axis=1)))
+    needed_s = T_F_HEADROOM * time_guess_s(length_m, vehicle)
+    factor = next((f for f in INTERVAL_SIZE_FACTORS if round(f * n_base) * options.dt_max_s >= needed_s), INTERVAL_SIZE_FACTORS[-1])
+    return round(factor * n_base), max(5, round(factor * n_stage1))
 
 
 class MissionPlan(BaseModel):
@@ -133,10 +155,12 @@ def _solve_and_verify(
 ) -> tuple[MethodOutcome, dict, dict]:
     """Run the task's method with these (inflated) obstacles, then verify against the raw ones."""
     options, start, goal = task.solver, task.start, task.goal
+    # Sized from the task's GVD path for every method, so that all three share stage 2's NLP.
+    n, n_stage1 = choose_intervals(np.asarray(task.path, dtype=float), vehicle, options)
     t_f_max_s = min(
         options.t_f_max_s,
-        options.n_intervals * options.dt_max_s,
-        TUNNELLING_STEP_FACTOR * options.n_intervals * _min_width_m(obstacles) / vehicle.v_max_m_s,
+        n * options.dt_max_s,
+        TUNNELLING_STEP_FACTOR * n * _min_width_m(obstacles) / vehicle.v_max_m_s,
     )
     instance = OcpInstance(
         bounds=task.bounds,
@@ -157,14 +181,14 @@ def _solve_and_verify(
         task.method,
         instance,
         path_xy,
-        n_intervals=options.n_intervals,
-        n_intervals_stage1=options.n_intervals_stage1,
+        n_intervals=n,
+        n_intervals_stage1=n_stage1,
         m_points=options.m_points,
         obstacle_model=options.obstacle_model,
         stage1_caps=IpoptCaps(**options.stage1.model_dump()),
         stage2_caps=IpoptCaps(**options.stage2.model_dump()),
     )
-    solution, n = outcome.solution, options.n_intervals
+    solution = outcome.solution
     trajectory = {
         "t": np.linspace(0.0, solution.t_f_s, n + 1).tolist(),
         **{name: solution.states[row].tolist() for row, name in enumerate(("x", "y", "v", "a", "theta", "phi"))},

@@ -35,6 +35,9 @@ def test_hierarchical_is_no_worse_than_direct_on_a_hard_floor():
     direct = solve_floor(floor_task(HARD_OBSTACLES, HARD_PATH, method="direct"))
     assert hierarchical["status"] == "optimal", hierarchical["message"]
     assert hierarchical["verification"]["passed"]
+    # Direct's straight-line guess runs through the wall: it fails, and says so (no J*).
+    assert direct["status"] in ("infeasible", "iteration-limit", "time-limit"), direct["status"]
+    assert direct["j_star"] is None
     if direct["status"] == "optimal":
         assert hierarchical["j_star"] <= direct["j_star"] + 0.05
     assert [stage["name"] for stage in hierarchical["stages"]] == ["stage-1", "stage-2"]

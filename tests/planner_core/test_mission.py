@@ -6,7 +6,7 @@ import pytest
 
 from planner_core.building import load_scenario
 from planner_core.floor_task import SolverOptions, StageCaps
-from planner_core.mission import plan_mission, prepare_mission, solve_floor
+from planner_core.mission import choose_intervals, plan_mission, prepare_mission, solve_floor
 from planner_core.verify import verify_trajectory
 from planner_core.vehicle import VehicleProfile
 from tests.planner_core.trajectory_cases import EASY_OBSTACLES, EASY_PATH, floor_task
@@ -79,9 +79,52 @@ def test_every_driven_floor_of_scenario_2_is_optimal_and_verified_and_level_3_be
     level_3 = next(task for task in plan.floor_tasks if task.level == 3)
     direct = solve_floor(level_3.model_dump())
     hierarchical = next(floor for floor in result["floors"] if floor["level"] == 3)
+    # Direct (M1) from the straight-line guess does not solve this floor: it is refused honestly
+    # (the two are compared where both succeed in the Scenario 1 level 1 test).
+    assert direct["status"] in ("infeasible", "iteration-limit", "time-limit"), direct["status"]
+    assert direct["j_star"] is None
     if direct["status"] == "optimal":
         assert hierarchical["j_star"] <= direct["j_star"] + 0.05
     for floor in result["floors"]:
         assert floor["status"] == "optimal", floor["message"]
         assert floor["verification"]["passed"]
         assert floor["j_star"] == floor["trajectory"]["t"][-1]
+
+
+def test_a_collision_with_an_obstacle_outside_the_corridor_is_solved_again_with_every_obstacle():
+    # Starting at rest facing up with a 3 deg/s steering rate, the vehicle drives up while it turns
+    # towards the goal: into a crate that the corridor of the straight path (no padding) leaves out.
+    crate = [{"id": "crate", "rect": [1.0, 2.6, 3.5, 3.6]}]
+    task = floor_task(crate, [(2.0, 1.0), (10.0, 1.0)], start_heading=math.pi / 2, solver=SolverOptions(corridor_pad_m=0.0))
+    result = solve_floor(task)
+    assert [stage["name"] for stage in result["stages"]] == [
+        "stage-1",
+        "stage-2",
+        "stage-1 (all obstacles)",
+        "stage-2 (all obstacles)",
+    ]
+    assert result["status"] == "optimal", result["message"]
+    assert result["verification"]["passed"] and result["verification"]["collision_free"]
+    assert result["obstacles"] == {"total": 1, "used": 1}
+
+
+def test_long_floors_get_more_intervals_in_a_few_fixed_sizes():
+    vehicle, options = VehicleProfile(), SolverOptions()
+    short = np.array([[0.0, 0.0], [9.0, 0.0]])
+    assert choose_intervals(short, vehicle, options) == (100, 50)
+    # 20 m: time guess 20 / 0.42 + 2.4 = 50 s, twice that needs 100 s of t_f: N = 200 at dt <= 0.6 s.
+    assert choose_intervals(np.array([[0.0, 0.0], [20.0, 0.0]]), vehicle, options) == (200, 100)
+    assert choose_intervals(np.array([[0.0, 0.0], [14.0, 0.0]]), vehicle, options) == (150, 75)
+    assert choose_intervals(np.array([[0.0, 0.0], [20.0, 0.0]]), vehicle, SolverOptions(auto_intervals=False)) == (100, 50)
+
+
+def test_hierarchical_is_no_worse_than_direct_where_both_succeed_on_scenario_1_level_1():
+    building, mission = _scenario("scenario-1")
+    tasks = {
+        method: next(task for task in prepare_mission(building, mission, method=method).floor_tasks if task.level == 1)
+        for method in ("hierarchical", "direct")
+    }
+    hierarchical, direct = (solve_floor(tasks[method].model_dump()) for method in ("hierarchical", "direct"))
+    assert direct["status"] == "optimal" and direct["verification"]["passed"], direct["message"]
+    assert hierarchical["status"] == "optimal" and hierarchical["verification"]["passed"], hierarchical["message"]
+    assert hierarchical["j_star"] <= direct["j_star"] + 0.05
