@@ -128,3 +128,12 @@ def test_hierarchical_is_no_worse_than_direct_where_both_succeed_on_scenario_1_l
     assert direct["status"] == "optimal" and direct["verification"]["passed"], direct["message"]
     assert hierarchical["status"] == "optimal" and hierarchical["verification"]["passed"], hierarchical["message"]
     assert hierarchical["j_star"] <= direct["j_star"] + 0.05
+
+
+def test_a_long_floor_is_solved_on_the_larger_grid_and_verified():
+    # 14.5 m of path: its time guess (37 s) doubled exceeds 100 intervals of 0.6 s, so N = 150.
+    result = solve_floor(floor_task(EASY_OBSTACLES, [(1.0, 1.5), (10.5, 1.5), (10.5, 6.5)], goal_heading=math.pi / 2))
+    assert result["status"] == "optimal", result["message"]
+    assert result["verification"]["passed"]
+    assert len(result["trajectory"]["jerk"]) == 150 and len(result["trajectory"]["x"]) == 151
+    assert result["j_star"] == result["trajectory"]["t"][-1]
