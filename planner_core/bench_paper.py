@@ -455,6 +455,7 @@ def run_paper_bench(
             title=f"{MONTE_CARLO_SCENARIO} level {mc_task.level}: methods compared",
             floor=_floor_figure_data(mc_scenario.building(), mc_task, None),
             trajectories=by_method,
+            statuses={method: str(solved[MONTE_CARLO_SCENARIO, mc_task.level, method].get("status")) for method in by_method},
         )
         figure_names.append("method-comparison.png")
 

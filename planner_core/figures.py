@@ -124,22 +124,31 @@ def plot_profiles(path: Path, *, title: str, trajectories: dict[str, dict]) -> P
     return _save(figure, path)
 
 
-def plot_method_comparison(path: Path, *, title: str, floor: dict, trajectories: dict[str, dict]) -> Path:
-    """The methods' paths on the floor, and their speed and steering against time (Fig. 11)."""
+def plot_method_comparison(path: Path, *, title: str, floor: dict, trajectories: dict[str, dict], statuses: dict[str, str]) -> Path:
+    """The methods' paths on the floor, and their speed and steering against time (Fig. 11).
+
+    A method whose status is not ``optimal`` is drawn dashed: its last iterate, not a solution.
+    """
     figure = Figure(figsize=(13, 4.2))
     axes = figure.add_subplot(1, 3, 1)
     _draw_floor(axes, floor)
     vehicle = VehicleProfile.model_validate(floor["vehicle"])
+
+    def label(method: str, trajectory: dict) -> str:
+        status = statuses.get(method, "optimal")
+        outcome = f"t_f = {trajectory['t'][-1]:.2f} s" if status == "optimal" else f"{status}, last iterate"
+        return f"{METHOD_LABELS.get(method, method)} ({outcome})"
+
     for method, trajectory in trajectories.items():
-        _draw_trajectory(axes, trajectory, vehicle, METHOD_COLOURS.get(method, "k"), METHOD_LABELS.get(method, method), footprints=4)
+        _draw_trajectory(axes, trajectory, vehicle, METHOD_COLOURS.get(method, "k"), label(method, trajectory), footprints=4)
     axes.legend(fontsize=7)
-    for column, (key, label) in enumerate((("v", "v [m/s]"), ("phi", "φ [rad]")), start=2):
+    for column, (key, name) in enumerate((("v", "v [m/s]"), ("phi", "φ [rad]")), start=2):
         axes = figure.add_subplot(1, 3, column)
         for method, trajectory in trajectories.items():
-            axes.plot(trajectory["t"], trajectory[key], color=METHOD_COLOURS.get(method, "k"),
-                      label=f"{METHOD_LABELS.get(method, method)} (t_f = {trajectory['t'][-1]:.2f} s)")
+            style = "-" if statuses.get(method, "optimal") == "optimal" else "--"
+            axes.plot(trajectory["t"], trajectory[key], style, color=METHOD_COLOURS.get(method, "k"), label=label(method, trajectory))
         axes.set_xlabel("t [s]")
-        axes.set_ylabel(label)
+        axes.set_ylabel(name)
         axes.grid(alpha=0.3)
         axes.legend(fontsize=7)
     figure.suptitle(title)
