@@ -9,7 +9,7 @@ STAMP := $(VENV)/.installed
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[service,bench,test]'
+	$(BIN)/pip install --quiet -e '.[service,bench,peer,test]'
 	touch $(STAMP)
 
 serve: $(STAMP)
