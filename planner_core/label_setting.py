@@ -31,7 +31,7 @@ import numpy as np
 
 from planner_core.legs import GOAL, START, LegCost, LegTable, PlanValue, evaluate
 from planner_core.openness import openness_from_sum
-from planner_core.pareto import pareto_mask
+from planner_core.pareto import pareto_mask, tolerance
 
 _SUM_TOLERANCE = 1e-9
 _GRID_SIZE = 65
@@ -113,16 +113,24 @@ class _Incumbents:
         self.front.append((length_m, mean))
 
     def beats(self, length_lower_m: float, mean_upper: float) -> bool:
-        """Whether a completed plan is at least as good as both bounds and strictly better in one."""
+        """Whether a completed plan is at least as good as both bounds and clearly better in one.
+
+        "Clearly" is beyond rounding (:func:`planner_core.pareto.tolerance`): the incumbent may be
+        the label's own plan, summed in another order, and must never prune it.
+        """
+        length_tol, mean_tol = tolerance(length_lower_m), tolerance(mean_upper)
         return any(
-            length <= length_lower_m and mean >= mean_upper and (length < length_lower_m or mean > mean_upper)
+            length <= length_lower_m + length_tol
+            and mean >= mean_upper - mean_tol
+            and (length < length_lower_m - length_tol or mean > mean_upper + mean_tol)
             for length, mean in self.front
         )
 
 
 def _mean_upper_bound(label: Label, completion: Completions, grid: np.ndarray) -> float:
     """The first grid ``mu`` that no completion of ``label`` can reach as its final mean."""
-    reachable = label.openness_sum_m - grid * label.node_count + completion.best_value >= 0
+    slack = label.openness_sum_m - grid * label.node_count + completion.best_value
+    reachable = slack >= -tolerance(label.openness_sum_m + grid * label.node_count)
     failing = np.flatnonzero(~reachable)
     return float(grid[failing[0]]) if failing.size else math.inf
 

@@ -2,6 +2,9 @@
 
 Objectives: minimise length ``L``, maximise openness ``P_O``. A plan is on the front when no
 other plan is at least as short and at least as open, and strictly better in one of the two.
+"At least" and "strictly" allow :data:`OBJECTIVE_TOLERANCE` (relative): the same legs summed in
+another order differ in the last bits, and without it a plan 4 m longer but one rounding error
+more open would count as a trade-off and could be chosen.
 
 Rules (each picks a front member):
 - ``utopia`` (default): min-max normalise both objectives over the front and take the member
@@ -21,6 +24,12 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 Rule = Literal["utopia", "weighted", "shortest", "most-open"]
+OBJECTIVE_TOLERANCE = 1e-9
+
+
+def tolerance(values: np.ndarray | float) -> np.ndarray | float:
+    """The rounding allowance for objective values of this size."""
+    return OBJECTIVE_TOLERANCE * (1.0 + np.abs(values))
 
 
 class RuleWeights(BaseModel):
@@ -35,8 +44,14 @@ class RuleWeights(BaseModel):
 def pareto_mask(lengths_m: np.ndarray, openness: np.ndarray) -> np.ndarray:
     """Mask of the non-dominated plans (minimise length, maximise openness)."""
     lengths_m, openness = np.asarray(lengths_m, dtype=float), np.asarray(openness, dtype=float)
-    no_worse = (lengths_m[None, :] <= lengths_m[:, None]) & (openness[None, :] >= openness[:, None])
-    better = (lengths_m[None, :] < lengths_m[:, None]) | (openness[None, :] > openness[:, None])
+    length_tol, openness_tol = tolerance(lengths_m)[:, None], tolerance(openness)[:, None]
+    # Row i is plan i, column j a plan that might dominate it.
+    no_worse = (lengths_m[None, :] <= lengths_m[:, None] + length_tol) & (
+        openness[None, :] >= openness[:, None] - openness_tol
+    )
+    better = (lengths_m[None, :] < lengths_m[:, None] - length_tol) | (
+        openness[None, :] > openness[:, None] + openness_tol
+    )
     dominated = np.any(no_worse & better, axis=1)
     return ~dominated
 
@@ -75,6 +90,6 @@ def choose(
 def _normalise(values: np.ndarray) -> np.ndarray:
     """Min-max scaling to [0, 1]; a constant objective maps to 0 (it decides nothing)."""
     span = float(values.max() - values.min())
-    if span <= 0 or not math.isfinite(span):
+    if span <= float(tolerance(values).max()) or not math.isfinite(span):
         return np.zeros_like(values)
     return (values - values.min()) / span

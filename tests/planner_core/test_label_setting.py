@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -11,6 +12,8 @@ from hypothesis import strategies as st
 
 from planner_core.building import Building, Mission, load_scenario
 from planner_core.exits import evaluate_plan, select_exits
+from planner_core.label_setting import _Incumbents
+from planner_core.openness import OpennessParameters
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 LIFT_SPOTS = [(1.0, 7.0), (1.0, 1.0), (11.0, 1.0), (11.0, 7.0), (6.0, 7.2), (6.0, 0.8)]
@@ -91,3 +94,28 @@ def test_thirty_level_tower_returns_its_front_and_plan_count():
         explicit = evaluate_plan(building, scenario.mission, option.exits)
         assert explicit.length_m == pytest.approx(option.length_m)
         assert explicit.openness == pytest.approx(option.openness)
+
+
+def _rounding_case(name: str):
+    data = json.loads((Path(__file__).parent / "data" / name).read_text())
+    return Building.model_validate(data["b"]), Mission.model_validate(data["m"]), OpennessParameters(**data["op"])
+
+
+def test_a_plan_is_never_pruned_by_its_own_incumbent_summed_in_another_order():
+    # A review found this building: every node saturated at e_upper_m = 0.7, whose sums differ by
+    # one rounding error between the incumbent and the label; label setting then lost every plan.
+    building, mission, openness = _rounding_case("rounding-label-setting.json")
+    enumerated = select_exits(building, mission, openness=openness)
+    labelled = select_exits(building, mission, openness=openness, enumeration_limit=0)
+    assert _front(labelled) == pytest.approx(_front(enumerated), abs=1e-9)
+    incumbents = _Incumbents()
+    incumbents.add(12.1906815776612, 9.1, 13)
+    assert not incumbents.beats(12.190681577661202, 0.7)
+
+
+def test_label_setting_and_enumeration_choose_the_same_plan_under_rounding_ties():
+    building, mission, openness = _rounding_case("rounding-openness-tie.json")
+    for rule in ("utopia", "most-open", "shortest"):
+        enumerated = select_exits(building, mission, openness=openness, rule=rule).chosen_option()
+        labelled = select_exits(building, mission, openness=openness, rule=rule, enumeration_limit=0).chosen_option()
+        assert labelled.length_m == pytest.approx(enumerated.length_m)

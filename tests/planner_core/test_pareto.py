@@ -27,22 +27,24 @@ objective_lists = st.lists(
 )
 
 
-def _brute_front(values):
-    return [
-        i
-        for i, (length, opens) in enumerate(values)
-        if not any(
-            (l2 <= length and o2 >= opens) and (l2 < length or o2 > opens) for j, (l2, o2) in enumerate(values) if j != i
-        )
-    ]
+def _brute_front(values, tol=1e-9):
+    """Definition 1 with the documented rounding allowance ``tol * (1 + |value|)``."""
+
+    def dominates(other, plan):
+        (l2, o2), (length, opens) = other, plan
+        lt, ot = tol * (1 + abs(length)), tol * (1 + abs(opens))
+        return (l2 <= length + lt and o2 >= opens - ot) and (l2 < length - lt or o2 > opens + ot)
+
+    return [i for i, plan in enumerate(values) if not any(dominates(other, plan) for other in values)]
 
 
 def _normalised(front_values):
     lengths = np.array([v[0] for v in front_values])
     opens = np.array([v[1] for v in front_values])
     span_l, span_o = lengths.max() - lengths.min(), opens.max() - opens.min()
-    ln = (lengths - lengths.min()) / span_l if span_l > 0 else np.zeros_like(lengths)
-    cn = (opens.max() - opens) / span_o if span_o > 0 else np.zeros_like(opens)
+    # A span within rounding (1e-9 relative) decides nothing, as documented.
+    ln = (lengths - lengths.min()) / span_l if span_l > 1e-9 * (1 + np.abs(lengths).max()) else np.zeros_like(lengths)
+    cn = (opens.max() - opens) / span_o if span_o > 1e-9 * (1 + np.abs(opens).max()) else np.zeros_like(opens)
     return ln, cn
 
 
@@ -95,3 +97,11 @@ def test_unknown_rule_and_empty_input_are_refused():
         choose([1.0, 2.0], [0.5, 0.9], "fastest")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="no plans"):
         choose([], [], "utopia")
+
+
+def test_a_rounding_error_of_openness_does_not_buy_a_longer_plan():
+    openness = 0.03748243175707046
+    lengths, opens = [15.7, 20.1], [openness, float(np.nextafter(openness, 1.0))]
+    assert list(pareto_mask(lengths, opens)) == [True, False]
+    for rule in ("utopia", "weighted", "shortest", "most-open"):
+        assert choose(lengths, opens, rule, RuleWeights(length=0.4, openness=0.6)) == 0
