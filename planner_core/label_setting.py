@@ -118,6 +118,8 @@ class _Incumbents:
         "Clearly" is beyond rounding (:func:`planner_core.pareto.tolerance`): the incumbent may be
         the label's own plan, summed in another order, and must never prune it.
         """
+        if not math.isfinite(mean_upper):
+            return False  # every mean is still reachable: nothing can be clearly better
         length_tol, mean_tol = tolerance(length_lower_m), tolerance(mean_upper)
         return any(
             length <= length_lower_m + length_tol
