@@ -27,6 +27,7 @@ from planner_core.geometry import (
 from planner_core.vehicle import VehicleProfile
 
 _FREE_TOLERANCE_M = 1e-9
+SEAM_CLOSURE_M = 1e-6
 
 
 @dataclass(frozen=True)
@@ -134,7 +135,11 @@ def _prepare_floor_cached(content_hash: str, radius_m: float, floor_json: str) -
                 subject=obstacle.id,
             ) from error
         raw_parts.extend(ConvexPart(obstacle.id, part) for part in parts)
-    inflated = [ConvexPart(part.obstacle_id, inflate_convex(part.vertices, radius_m)) for part in raw_parts]
+    # Parts of one obstacle, and obstacles that touch, share edges; each part is open, so with no
+    # inflation a shared edge would read as free space (a path could run along the seam).
+    # A micrometre of growth closes such seams.
+    growth_m = max(radius_m, SEAM_CLOSURE_M)
+    inflated = [ConvexPart(part.obstacle_id, inflate_convex(part.vertices, growth_m)) for part in raw_parts]
     b = floor.bounds
     bounds = (b.x_min, b.y_min, b.x_max, b.y_max)
     if b.x_max - b.x_min <= 2 * radius_m or b.y_max - b.y_min <= 2 * radius_m:

@@ -152,11 +152,14 @@ def test_free_segments_agree_with_shapely(floor, radius_m, seed):
 
 
 def test_a_segment_grazing_an_obstacle_is_free_and_one_cutting_its_corner_is_not():
+    # With no inflation, obstacles still grow by SEAM_CLOSURE_M (1e-6 m, so that seams between
+    # convex parts are closed): "grazing" is 2e-6 m off the edge or corner.
     floor_map = prepare_floor(make_floor([{"id": "crate", "rect": [4, 3, 6, 5]}]), 0.0)
+    graze = 2e-6
     cases = [
-        ((2.0, 3.0), (8.0, 3.0), True),  # along the bottom edge
-        ((3.5, 3.5), (4.5, 2.5), True),  # touching the bottom-left corner
-        ((4.0, 1.0), (4.0, 3.0), True),  # ending on the corner
+        ((2.0, 3.0 - graze), (8.0, 3.0 - graze), True),  # along the bottom edge
+        ((3.5 - graze, 3.5), (4.5 - graze, 2.5), True),  # touching the bottom-left corner
+        ((4.0, 1.0), (4.0, 3.0 - graze), True),  # ending at the corner
         ((3.8, 3.4), (4.4, 2.8), False),  # cutting the corner
         ((3.0, 3.5), (7.0, 4.5), False),  # straight through
         ((5.0, 4.0), (5.0, 4.5), False),  # wholly inside
@@ -263,3 +266,18 @@ def test_tpcap_start_and_goal_poses_are_inside_their_planning_area():
         bounds = scenario.floors[0].bounds
         for pose in (scenario.mission.start, scenario.mission.goal):
             assert bounds.contains(pose.x, pose.y), path.stem
+
+
+def test_seams_between_convex_parts_and_touching_obstacles_are_not_free_without_inflation():
+    # Review finding: at radius 0 a point or segment on the edge shared by two convex parts was
+    # inside neither open part, so a path could run along the seam inside an L-shaped obstacle.
+    l_shape = {"id": "ell", "polygon": [[2, 2], [8, 2], [8, 3], [3, 3], [3, 6], [2, 6]]}
+    floor_map = prepare_floor(make_floor([l_shape]), 0.0)
+    with pytest.raises(InvalidMissionError, match="ell"):
+        check_point_free(floor_map, 2.5, 2.5, what="start")
+    assert not floor_map.segments_free(np.array([[2.2, 2.2]]), np.array([[2.9, 2.9]]))[0]
+    racks = [{"id": "rack-a", "rect": [2, 2, 4, 6]}, {"id": "rack-b", "rect": [4, 2, 6, 6]}]
+    floor_map = prepare_floor(make_floor(racks), 0.0)
+    with pytest.raises(InvalidMissionError, match="rack-"):
+        check_point_free(floor_map, 4.0, 4.0, what="start")
+    assert not floor_map.segments_free(np.array([[4.0, 2.5]]), np.array([[4.0, 5.5]]))[0]
