@@ -26,7 +26,9 @@ from planner_core.openness import OpennessParameters, openness_from_sum
 from planner_core.pareto import Rule, RuleWeights, choose, pareto_mask
 from planner_core.vehicle import VehicleProfile
 
-ENUMERATION_LIMIT = 20_000
+# Enumeration answers with every plan and its leg paths; past this many, the label-setting
+# search answers with the front alone (10 levels x 3 lifts enumerated took 43 s and 1.2 GB).
+ENUMERATION_LIMIT = 2_000
 
 
 class Leg(BaseModel):

@@ -31,14 +31,16 @@ from functools import cached_property
 
 import networkx as nx
 import numpy as np
-from scipy.spatial import Voronoi
+from scipy.spatial import QhullError, Voronoi
 
+from planner_core.errors import InvalidBuildingError
 from planner_core.floor_map import FloorMap
 from planner_core.geometry import ConvexSet, sample_ring
 
 DEFAULT_RESOLUTION_M = 0.1
 DEFAULT_MIN_CLEARANCE_M = 0.01
 DEFAULT_NODE_SPACING_M = 0.25
+MAX_BOUNDARY_SAMPLES = 200_000
 _CACHE_SIZE = 512
 
 
@@ -78,8 +80,14 @@ def build_gvd(
     node_spacing_m: float = DEFAULT_NODE_SPACING_M,
 ) -> Gvd:
     """Compute the GVD of one floor from its sampled object boundaries (see the module docstring)."""
+    _check_sample_budget(floor_map, resolution_m)
     samples, labels = _boundary_samples(floor_map, resolution_m)
-    voronoi = Voronoi(samples)
+    try:
+        voronoi = Voronoi(samples)
+    except QhullError as error:
+        raise InvalidBuildingError(
+            f"level {floor_map.level}: its free space is too thin or too small for a GVD", subject=f"level {floor_map.level}"
+        ) from error
     ridge_points = voronoi.ridge_points
     ridge_vertices = np.asarray(voronoi.ridge_vertices)  # in the plane every ridge has two vertices (-1: at infinity)
     keep = (labels[ridge_points[:, 0]] != labels[ridge_points[:, 1]]) & np.all(ridge_vertices >= 0, axis=1)
@@ -102,6 +110,25 @@ def build_gvd(
     lengths = np.linalg.norm(positions[edges[:, 0]] - positions[edges[:, 1]], axis=1)
 
     return Gvd(positions, node_clearance, edges, lengths, resolution_m)
+
+
+def _check_sample_budget(floor_map: FloorMap, resolution_m: float) -> None:
+    """Refuse floors whose boundaries would need more than ``MAX_BOUNDARY_SAMPLES`` samples.
+
+    A floor given in millimetres by mistake (12000 x 8000) would otherwise take minutes and
+    gigabytes before answering.
+    """
+    x_min, y_min, x_max, y_max = floor_map.free_box
+    perimeter_m = 2.0 * ((x_max - x_min) + (y_max - y_min))
+    for part in floor_map.clipped_inflated_parts:
+        perimeter_m += float(np.linalg.norm(np.diff(np.vstack([part.vertices, part.vertices[:1]]), axis=0), axis=1).sum())
+    estimate = perimeter_m / resolution_m
+    if not np.isfinite(estimate) or estimate > MAX_BOUNDARY_SAMPLES:
+        raise InvalidBuildingError(
+            f"level {floor_map.level}: walls and obstacles are {perimeter_m:.4g} m long in all, too large for a GVD "
+            f"at {resolution_m} m resolution (at most {MAX_BOUNDARY_SAMPLES * resolution_m:.0f} m); are the units metres?",
+            subject=f"level {floor_map.level}",
+        )
 
 
 def _thin_chains(

@@ -79,7 +79,7 @@ class LegTable:
         memo_key = (floor_map.content_hash, (source.x, source.y), tuple(targets))
         if memo_key not in self._searches:
             links = [self._links(level, point) for point in [(source.x, source.y), *targets]]
-            paths = shortest_paths(self.gvds[level], level, (source.x, source.y), links[0], targets, links[1:])
+            paths = shortest_paths(self.gvds[level], (source.x, source.y), links[0], targets, links[1:])
             costs: list[LegCost | str] = []
             for path in paths:
                 if isinstance(path, str):
@@ -89,7 +89,7 @@ class LegTable:
                     costs.append(LegCost(path, float(values.sum()), int(values.size)))
             self._searches[memo_key] = costs
         for departure, cost in zip(departures, self._searches[memo_key]):
-            self._legs[(index, arrival, departure)] = cost
+            self._legs[(index, arrival, departure)] = f"level {level}: {cost}" if isinstance(cost, str) else cost
 
     def _links(self, level: int, point: tuple[float, float]) -> list[tuple[int, float]]:
         """A terminal's links onto the GVD, computed once per floor layout and point."""

@@ -51,7 +51,6 @@ def connect_point(gvd: Gvd, floor_map: FloorMap, point: np.ndarray) -> list[tupl
 
 def shortest_paths(
     gvd: Gvd,
-    level: int,
     source: tuple[float, float],
     source_links: list[tuple[int, float]],
     targets: list[tuple[float, float]],
@@ -59,10 +58,11 @@ def shortest_paths(
 ) -> list[GvdPath | str]:
     """The shortest GVD path from ``source`` to each target, or the reason there is none.
 
-    The links are :func:`connect_point`'s, passed in so that callers can reuse a terminal's.
+    The links are :func:`connect_point`'s, passed in so that callers can reuse a terminal's. The
+    reasons do not name the level: floors with the same layout share searches.
     """
     if not source_links:
-        return [f"({source[0]}, {source[1]}) on level {level} cannot reach the GVD"] * len(targets)
+        return [f"({source[0]}, {source[1]}) cannot reach the GVD"] * len(targets)
     node_count = len(gvd.positions)
     # Directed: GVD edges both ways, links only out of the source and into a target, so no
     # path can pass through another pose.
@@ -86,10 +86,10 @@ def shortest_paths(
     for offset, (target, links) in enumerate(zip(targets, target_links), start=1):
         terminal = node_count + offset
         if not links:
-            results.append(f"({target[0]}, {target[1]}) on level {level} cannot reach the GVD")
+            results.append(f"({target[0]}, {target[1]}) cannot reach the GVD")
         elif not np.isfinite(distances[terminal]):
             results.append(
-                f"no path on level {level} from ({source[0]}, {source[1]}) to ({target[0]}, {target[1]}): "
+                f"no path from ({source[0]}, {source[1]}) to ({target[0]}, {target[1]}): "
                 "they lie in separate free regions"
             )
         else:
@@ -108,7 +108,7 @@ def shortest_paths(
 def find_path(gvd: Gvd, floor_map: FloorMap, start: tuple[float, float], goal: tuple[float, float]) -> GvdPath:
     """The shortest GVD path between two points; :class:`NoPathError` when there is none."""
     links = [connect_point(gvd, floor_map, np.asarray(point, dtype=float)) for point in (start, goal)]
-    (result,) = shortest_paths(gvd, floor_map.level, start, links[0], [goal], [links[1]])
+    (result,) = shortest_paths(gvd, start, links[0], [goal], [links[1]])
     if isinstance(result, str):
-        raise NoPathError(result, subject=f"level {floor_map.level}")
+        raise NoPathError(f"level {floor_map.level}: {result}", subject=f"level {floor_map.level}")
     return result

@@ -166,3 +166,18 @@ def test_gvds_of_a_stored_building_are_cached_for_selection():
     building, mission = _scenario("scenario-1")
     floor_map = prepare_floor(building.floor(2), RADIUS_M)
     assert floor_gvd(floor_map) is floor_gvd(prepare_floor(building.floor(2), RADIUS_M))
+
+
+def test_an_infeasible_plan_names_the_level_where_its_leg_fails_even_on_repeated_layouts():
+    # Review finding: identical floors share their searches, and the shared reason named the
+    # first floor searched instead of the one where the plan's leg fails.
+    def floor(level):
+        return {"level": level, "bounds": {"x_min": 0, "y_min": 0, "x_max": 12, "y_max": 8},
+                "obstacles": [{"id": "wall", "rect": [5, 0, 5.5, 8]}]}  # fmt: skip
+
+    lifts = [{"id": lift, "stops": [{"level": lv, "x": x, "y": 7} for lv in (1, 2, 3, 4)]} for lift, x in (("A", 1), ("B", 11))]
+    building = Building.model_validate({"floors": [floor(lv) for lv in (1, 2, 3, 4)], "connectors": lifts})
+    selection = select_exits(building, _mission(4, (1, 1), 1, (2, 1)))
+    reasons = {tuple(plan.exits): plan.reason for plan in selection.infeasible}
+    assert reasons[("A", "B", "A")].startswith("level 3:")
+    assert reasons[("A", "A", "B")].startswith("level 2:")

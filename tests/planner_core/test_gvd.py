@@ -13,7 +13,7 @@ from shapely.geometry import LineString, Point, box
 from planner_core.floor_map import FloorMap, prepare_floor
 from planner_core.gvd import build_gvd, floor_gvd
 from planner_core.search import find_path
-from planner_core.errors import NoPathError
+from planner_core.errors import InvalidBuildingError, NoPathError
 from tests.planner_core.strategies import floors, make_floor
 
 RADIUS_M = 0.335
@@ -119,3 +119,12 @@ def test_graph_attributes_repeat_the_arrays():
     for (a, b), length in zip(gvd.edges, gvd.edge_length_m):
         assert gvd.graph.edges[a, b]["length_m"] == pytest.approx(np.linalg.norm(gvd.positions[a] - gvd.positions[b]))
         assert length == gvd.graph.edges[a, b]["length_m"]
+
+
+def test_floors_too_large_or_too_thin_for_a_gvd_are_refused_naming_the_level():
+    millimetres = make_floor([{"id": "box", "rect": [4000, 3000, 6000, 5000]}], bounds=(0, 0, 12000, 8000), level=4)
+    with pytest.raises(InvalidBuildingError, match="level 4: .*are the units metres"):
+        build_gvd(prepare_floor(millimetres, RADIUS_M))
+    sliver = make_floor([], bounds=(0.0, 0.0, 12.0, 1e-10), level=2)
+    with pytest.raises(InvalidBuildingError, match="level 2"):
+        build_gvd(prepare_floor(sliver, 0.0))
