@@ -22,6 +22,7 @@ from planner_core.lower_bound import (
 )
 from planner_core.mission import prepare_mission, solve_floor
 from planner_core.vehicle import VehicleProfile
+from tests.planner_core.trajectory_cases import floor_task
 
 V_M_S, A_M_S2, J_M_S3 = 0.6, 0.25, 0.5
 SCENARIOS = "scenarios"
@@ -123,17 +124,7 @@ def test_shortest_path_wraps_the_grown_corner_of_a_wall() -> None:
 def test_straight_run_optimum_is_the_bound() -> None:
     vehicle = VehicleProfile()
     for distance_m in (1.0, 8.0):
-        task = FloorTask(
-            level=1,
-            bounds=(0, 0, 12, 8),
-            raw_parts=[],
-            inflated_parts=[],
-            inflation_radius_m=vehicle.half_diagonal_m,
-            start={"x": 1.0, "y": 4.0, "heading": 0.0},
-            goal={"x": 1.0 + distance_m, "y": 4.0, "heading": 0.0},
-            path=[(1.0, 4.0), (1.0 + distance_m, 4.0)],
-            vehicle=vehicle.model_dump(),
-        )
+        task = FloorTask.model_validate(floor_task([], [(1.0, 4.0), (1.0 + distance_m, 4.0)]))
         result = solve_floor(task.model_dump())
         assert result["status"] == "optimal"
         bound_s = lower_bound_s(task)

@@ -14,6 +14,7 @@ from planner_core.lower_bound import lower_bound_s, s_curve_min_time_s
 from planner_core.mission import prepare_mission
 from planner_core.peers import ompl_peer
 from planner_core.vehicle import VehicleProfile
+from tests.planner_core.trajectory_cases import floor_task
 
 
 def _scenario_task(level_index: int = 0) -> FloorTask:
@@ -51,18 +52,7 @@ def test_reports_unavailable_without_ompl(monkeypatch: pytest.MonkeyPatch) -> No
 
 @pytest.mark.skipif(not ompl_peer.OMPL_AVAILABLE, reason="ompl is not installed (optional extra 'peer')")
 def test_straight_run_takes_at_least_the_bound_and_stays_free() -> None:
-    vehicle = VehicleProfile()
-    task = FloorTask(
-        level=1,
-        bounds=(0, 0, 12, 8),
-        raw_parts=[],
-        inflated_parts=[],
-        inflation_radius_m=vehicle.half_diagonal_m,
-        start={"x": 1.0, "y": 4.0, "heading": 0.0},
-        goal={"x": 7.0, "y": 4.0, "heading": 0.0},
-        path=[(1.0, 4.0), (7.0, 4.0)],
-        vehicle=vehicle.model_dump(),
-    )
+    task = FloorTask.model_validate(floor_task([], [(1.0, 4.0), (7.0, 4.0)]))
     report = ompl_peer.plan_floor(task.model_dump(), time_budget_s=0.3, seed=1)
     assert report["success"]
     assert report["duration_s"] >= lower_bound_s(task) - 1e-9
