@@ -37,6 +37,12 @@ class SolverOptions(_Plain):
     )
     m_points: int = Field(20, ge=2, le=500, description="Warm-start points sampled on the GVD path.")
     obstacle_model: Literal["area", "lse"] = Field("area", description="Triangle-area (paper) or log-sum-exp.")
+    obstacle_slots: int = Field(
+        2,
+        ge=2,
+        le=16,
+        description="Obstacles constrained at each check point: its nearest ones at the warm start (1 was not robust).",
+    )
     margin_m: float = Field(0.02, ge=0, le=0.5, description="Clearance kept from inflated obstacles.")
     corridor_pad_m: float = Field(0.5, ge=0, description="Growth of the relevant-obstacle box.")
     t_f_max_s: float = Field(300.0, gt=0, description="Upper bound of t_f (also bounded against tunnelling).")

@@ -3,10 +3,11 @@
 Methods (the paper's names in brackets):
 * ``"hierarchical"`` (M0): stage 1, the simplified model at low precision (tolerance 1e-3) with
   the smoothed ``integral |v| dt`` objective, warm-started from ``m`` points sampled uniformly (by
-  arc length) on the GVD path: headings from the path's tangent unwrapped from the start
-  heading, a constant cruise speed, steering from the path's curvature limited to the steering
-  rate from the start's steering angle, ``t_f`` guessed from the length; the whole path is
-  guessed in reverse when the poses' headings agree better with that. Stage 2, the full model
+  arc length) on the GVD path and driven along the smoothed polyline through them as fast as the
+  speed, acceleration and steering-rate limits allow (so the guess slows down where the wheel must
+  turn, and its ``t_f`` is that drive's duration; see :func:`path_guess`); headings unwrapped
+  from the start heading; the whole path is guessed in reverse when the poses' headings agree
+  better with that. Stage 2, the full model
   at high precision (1e-6), minimum ``t_f``, warm-started from stage 1 interpolated onto its grid.
 * ``"direct"`` (M1): stage 2 alone from the same kind of guess built on the straight segment
   from start to goal.
@@ -26,6 +27,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.ndimage import gaussian_filter1d
 
 from planner_core.ocp import (
     IpoptCaps,
@@ -33,7 +35,7 @@ from planner_core.ocp import (
     OcpInstance,
     OcpSolution,
     OcpStructure,
-    n_obstacles_bucket,
+    n_slots_for,
     n_vertices_bucket,
     solve_ocp,
 )
@@ -42,6 +44,9 @@ from planner_core.vehicle import VehicleProfile
 METHODS = ("hierarchical", "direct", "two-stage")
 CRUISE_FRACTION = 0.7
 HEADING_SMOOTHING_NODES = 5
+# The warm start's path: resampled every GUESS_STEP_M and smoothed with a Gaussian of SMOOTHING_SIGMA_M.
+GUESS_STEP_M = 0.02
+SMOOTHING_SIGMA_M = 0.3
 
 
 @dataclass
@@ -91,7 +96,7 @@ def nearest_equivalent_heading(heading_rad: float, reference_rad: float) -> floa
 
 
 def time_guess_s(length_m: float, vehicle: VehicleProfile) -> float:
-    """A final-time guess: cruise at a fraction of v_max plus the time to speed up and slow down."""
+    """A quick final-time estimate from the length alone (sizes N): cruise at a fraction of v_max, plus speeding up and slowing down."""
     return length_m / (CRUISE_FRACTION * vehicle.v_max_m_s) + vehicle.v_max_m_s / vehicle.a_max_m_s2
 
 
@@ -135,6 +140,43 @@ def _drives_in_reverse(segment_headings: np.ndarray, start_heading_rad: float | 
     return reverse < forward
 
 
+def smooth_path(path_xy: np.ndarray, step_m: float, sigma_m: float) -> np.ndarray:
+    """The polyline resampled every ``step_m`` and Gaussian-smoothed with ``sigma_m``; ends and end tangents kept.
+
+    The ends are padded by point reflection, so the smoothing neither pulls them inwards nor
+    bends the first and last segments.
+    """
+    path_xy = np.asarray(path_xy, dtype=float)
+    length_m = float(np.sum(np.linalg.norm(np.diff(path_xy, axis=0), axis=1)))
+    dense = sample_path(path_xy, max(3, math.ceil(length_m / step_m) + 1))
+    pad = min(len(dense) - 1, math.ceil(3.0 * sigma_m / step_m))
+    if pad < 1 or sigma_m <= 0.0:
+        return dense
+    head = 2.0 * dense[0] - dense[1 : pad + 1][::-1]
+    tail = 2.0 * dense[-1] - dense[-pad - 1 : -1][::-1]
+    padded = np.vstack([head, dense, tail])
+    return gaussian_filter1d(padded, sigma_m / step_m, axis=0, mode="nearest")[pad:-pad]
+
+
+def speed_profile(arc_m: np.ndarray, steering_rad: np.ndarray, speed_max_m_s: float, vehicle: VehicleProfile) -> np.ndarray:
+    """The fastest speeds along a fixed path (at rest at both ends) within the speed, acceleration and steering-rate limits.
+
+    Following the path's steering angle ``phi(s)`` at speed ``v`` turns the wheel at
+    ``|dphi/ds| * v``, so the steering-rate bound caps the speed where the curvature changes;
+    the acceleration bound is then met by the usual forward and backward passes on ``v^2``.
+    """
+    ds_m = np.diff(arc_m)
+    dphi_ds = np.abs(np.gradient(steering_rad, arc_m)) if len(arc_m) > 1 else np.zeros_like(arc_m)
+    cap = np.minimum(speed_max_m_s, vehicle.omega_max_rad_s / np.maximum(dphi_ds, 1e-9))
+    cap[0] = cap[-1] = 0.0
+    speeds = cap.copy()
+    for k in range(1, len(speeds)):
+        speeds[k] = min(speeds[k], math.sqrt(speeds[k - 1] ** 2 + 2.0 * vehicle.a_max_m_s2 * ds_m[k - 1]))
+    for k in range(len(speeds) - 2, -1, -1):
+        speeds[k] = min(speeds[k], math.sqrt(speeds[k + 1] ** 2 + 2.0 * vehicle.a_max_m_s2 * ds_m[k]))
+    return speeds
+
+
 def path_guess(
     path_xy: np.ndarray,
     *,
@@ -145,35 +187,49 @@ def path_guess(
     n_intervals: int,
     m_points: int,
 ) -> OcpGuess:
-    """The stage-1 warm start (simplified model) from ``m_points`` sampled on the path."""
+    """The stage-1 warm start (simplified model) from ``m_points`` sampled on the path.
+
+    The polyline through the samples is smoothed (:func:`smooth_path`), its tangent gives the
+    headings and its curvature the steering angles, and the speeds along it are the fastest the
+    limits allow (:func:`speed_profile`), including the steering rate: so the guess turns slowly
+    where the vehicle must, and its final time is that of driving the path. The nodes are then
+    placed uniformly in time, as the transcription's are.
+    """
     samples = sample_path(path_xy, max(2, m_points))
-    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(samples, axis=0), axis=1))])
+    curve = smooth_path(samples, GUESS_STEP_M, SMOOTHING_SIGMA_M)
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(curve, axis=0), axis=1))])
     length_m = float(arc[-1])
-    t_f_s = time_guess_s(length_m, vehicle)
-    node_arc = np.linspace(0.0, length_m, n_intervals + 1)
-    xs, ys = np.interp(node_arc, arc, samples[:, 0]), np.interp(node_arc, arc, samples[:, 1])
-    segment_headings = np.arctan2(np.diff(samples[:, 1]), np.diff(samples[:, 0])) if length_m > 1e-9 else np.zeros(1)
-    is_reverse = _drives_in_reverse(segment_headings, start_heading_rad, goal_heading_rad)
-    if is_reverse:
-        segment_headings = segment_headings + math.pi
-    reference = start_heading_rad if start_heading_rad is not None else float(segment_headings[0])
-    segment_headings = unwrap_from(segment_headings, reference)
-    segment_index = np.clip(np.searchsorted(arc, node_arc, side="right") - 1, 0, len(segment_headings) - 1)
-    thetas = _moving_average(segment_headings[segment_index], HEADING_SMOOTHING_NODES)
+    if length_m <= 1e-9:
+        curve, arc = curve[[0, -1]], np.array([0.0, 1e-9])
+    tangents = np.arctan2(np.gradient(curve[:, 1]), np.gradient(curve[:, 0]))
+    is_reverse = _drives_in_reverse(tangents[[0, -1]], start_heading_rad, goal_heading_rad)
+    gear = -1.0 if is_reverse else 1.0
+    headings = tangents + (math.pi if is_reverse else 0.0)
+    reference = start_heading_rad if start_heading_rad is not None else float(headings[0])
+    headings = unwrap_from(headings, reference)
+    curvature = np.gradient(headings, arc)
+    steering = np.clip(np.arctan(gear * vehicle.wheelbase_m * curvature), -vehicle.phi_max_rad, vehicle.phi_max_rad)
+    speed_max = vehicle.v_max_m_s if not is_reverse else -vehicle.v_min_m_s
+    speeds = speed_profile(arc, steering, speed_max, vehicle)
+    mean_speeds = 0.5 * (speeds[:-1] + speeds[1:])
+    times = np.concatenate([[0.0], np.cumsum(np.diff(arc) / np.maximum(mean_speeds, 1e-6))])
+    t_f_s = max(float(times[-1]), 1e-3)
+    node_times = np.linspace(0.0, t_f_s, n_intervals + 1)
+    node_arc = np.interp(node_times, times, arc)
+    xs, ys = np.interp(node_arc, arc, curve[:, 0]), np.interp(node_arc, arc, curve[:, 1])
+    thetas = np.interp(node_arc, arc, headings)
     if start_heading_rad is not None:
         thetas[0] = start_heading_rad
+        thetas = _moving_average(thetas, HEADING_SMOOTHING_NODES)
+        thetas[0] = start_heading_rad
     dt_s = t_f_s / n_intervals
-    ds_m = length_m / n_intervals
-    curvature = np.gradient(thetas, ds_m) if ds_m > 1e-9 else np.zeros_like(thetas)
-    gear = -1.0 if is_reverse else 1.0
-    phi_targets = np.clip(np.arctan(gear * vehicle.wheelbase_m * curvature), -vehicle.phi_max_rad, vehicle.phi_max_rad)
-    phis = _rate_limited(phi_targets, start_phi_rad, 0.0, vehicle.omega_max_rad_s * dt_s)
-    speeds = np.full(n_intervals + 1, gear * min(length_m / t_f_s, vehicle.v_max_m_s))
-    speeds[0] = speeds[-1] = 0.0
-    states = np.vstack([xs, ys, thetas, speeds, phis])
+    phis = _rate_limited(np.interp(node_arc, arc, steering), start_phi_rad, 0.0, vehicle.omega_max_rad_s * dt_s)
+    node_speeds = gear * np.interp(node_times, times, speeds)
+    node_speeds[0] = node_speeds[-1] = 0.0
+    states = np.vstack([xs, ys, thetas, node_speeds, phis])
     controls = np.vstack(
         [
-            np.clip(np.diff(speeds) / dt_s, -vehicle.a_max_m_s2, vehicle.a_max_m_s2),
+            np.clip(np.diff(node_speeds) / dt_s, -vehicle.a_max_m_s2, vehicle.a_max_m_s2),
             np.clip(np.diff(phis) / dt_s, -vehicle.omega_max_rad_s, vehicle.omega_max_rad_s),
         ]
     )
@@ -216,13 +272,14 @@ def solve_method(
     n_intervals_stage1: int,
     m_points: int,
     obstacle_model: str,
+    obstacle_slots: int,
     stage1_caps: IpoptCaps,
     stage2_caps: IpoptCaps,
 ) -> MethodOutcome:
     """Run ``method`` on one floor; ``path_xy`` is the GVD path (used by ``hierarchical`` only)."""
     if method not in METHODS:
         raise ValueError(f"unknown method '{method}'; expected one of {METHODS}")
-    n_slots = n_obstacles_bucket(len(instance.obstacles))
+    n_slots = n_slots_for(len(instance.obstacles), obstacle_slots)
     n_vertices = n_vertices_bucket(instance.obstacles)
     stage1 = OcpStructure("simplified", n_intervals_stage1, n_slots, n_vertices, obstacle_model)
     stage2 = OcpStructure("full", n_intervals, n_slots, n_vertices, obstacle_model)

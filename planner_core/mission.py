@@ -185,6 +185,7 @@ def _solve_and_verify(
         n_intervals_stage1=n_stage1,
         m_points=options.m_points,
         obstacle_model=options.obstacle_model,
+        obstacle_slots=options.obstacle_slots,
         stage1_caps=IpoptCaps(**options.stage1.model_dump()),
         stage2_caps=IpoptCaps(**options.stage2.model_dump()),
     )

@@ -15,7 +15,14 @@ Constraints:
   radius; the walls are obstacles too);
 * obstacles for the footprint centre against the inflated convex parts, at every node and at the
   chord midpoint of every interval (nodes alone let the chord cut corners: 2 cm at N = 100 and
-  7 cm at N = 50 in the feasibility study). Two models:
+  7 cm at N = 50 in the feasibility study). Each of these check points is constrained against
+  its ``n_slots`` nearest parts only (nearest at the warm start; the part data are per-point
+  parameters), not against every part near the path: a point is only ever near a few parts, so
+  this cuts the constraints (and the IPOPT iteration's linear algebra) 2-4x on the benchmark
+  floors, and the NLP no longer depends on the floor's obstacle count, so floors share it. A
+  solve whose answer meets a part outside a point's slots is repeated with the slots refilled
+  from that answer (:func:`solve_ocp`), and the verifier still checks every raw obstacle. Two
+  models:
   - ``"area"``, the paper's triangle-area condition (Eqs. 6/20) with each triangle's area
     divided by its base (the obstacle edge): ``sum_i |S_i| / l_i >= H + margin_m``, ``H`` the
     largest value of the sum inside the polygon (at a vertex; for a rectangle it is constant
@@ -41,8 +48,8 @@ the default weight 10 m/s stage 1 is nearly time-optimal, which gave stage 2 the
 docs/benchmarks.md). Both add ``w_reg / N * sum((u_1 / u_1max)^2 + (u_2 / u_2max)^2)``: the minimum-time
 problem leaves the controls undetermined on arcs where a bound is not active.
 
-Speed by construction: each NLP is built once per :class:`OcpStructure` (stage, N, number of
-obstacles, vertices per obstacle, model) directly on SX (an unexpanded MX Hessian was 4x slower
+Speed by construction: each NLP is built once per :class:`OcpStructure` (stage, N, obstacle
+slots per check point, vertices per obstacle, model) directly on SX (an unexpanded MX Hessian was 4x slower
 per iteration, and MX expanded to SX cost a second build); each triangle's half height is written
 as ``c0 + c1 x + c2 y`` with coefficients precomputed per obstacle, which cut the expression to 70 %
 and the IPOPT instance's creation (the symbolic Hessian) about 2.5x; each IPOPT instance is created once
@@ -52,6 +59,7 @@ call. IPOPT runs the monotone barrier strategy, which needed fewer iterations fr
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 import time
@@ -76,16 +84,17 @@ logger = logging.getLogger(__name__)
 OBSTACLE_MODELS = ("area", "lse")
 STAGES = ("simplified", "full")
 _GLOBAL_PARAMETERS = ("wheelbase_m", "center_offset_m", "w_reg", "w_time", "eps_v", "eps_area", "kappa", "u1_max", "u2_max")
-_FAR_AWAY_M = 1.0e3
+# A solve whose points meet a part outside their slots is repeated with slots from its answer, at most this often.
+SLOT_ROUNDS = 3
 
 
 @dataclass(frozen=True)
 class OcpStructure:
-    """Everything that changes the NLP's symbols; one compiled NLP per value."""
+    """Everything that changes the NLP's symbols; one compiled NLP per value (``n_slots``: obstacles per check point)."""
 
     stage: str
     n_intervals: int
-    n_obstacles: int
+    n_slots: int
     n_vertices: int
     obstacle_model: str
 
@@ -174,27 +183,29 @@ def n_vertices_bucket(obstacles: list[np.ndarray]) -> int:
     return max([3] + [len(part) for part in obstacles])
 
 
-def n_obstacles_bucket(count: int) -> int:
-    """Obstacle slots in the structure: the exact count.
+def n_slots_for(obstacle_count: int, slots_per_point: int) -> int:
+    """Obstacle slots per check point in the structure: ``slots_per_point``, fewer on a floor with fewer obstacles.
 
-    Padding to a multiple of 4 (so floors share NLPs) cost 40-100 % more time per IPOPT iteration
-    for the dummy constraints; after the corridor, counts are small, so structures stay few.
+    Not padded up: dummy obstacles cost as much per IPOPT iteration as real ones.
     """
-    return count
+    return min(obstacle_count, slots_per_point)
 
 
 def _obstacle_width(structure: OcpStructure) -> int:
-    v = structure.n_vertices
-    return 3 * v + 1
+    return 3 * structure.n_vertices + 1
 
 
 def _obstacle_function(structure: OcpStructure) -> ca.Function:
     """``(point (2), obstacle data, eps_area, kappa) -> value``, >= 0 when the point is clear."""
-    v = structure.n_vertices
+    return _obstacle_function_for(structure.obstacle_model, structure.n_vertices)
+
+
+@functools.lru_cache(maxsize=None)
+def _obstacle_function_for(obstacle_model: str, v: int) -> ca.Function:
     point = ca.SX.sym("point", 2)
-    data = ca.SX.sym("obstacle", _obstacle_width(structure))
+    data = ca.SX.sym("obstacle", 3 * v + 1)
     eps_area, kappa = ca.SX.sym("eps_area"), ca.SX.sym("kappa")
-    if structure.obstacle_model == "area":
+    if obstacle_model == "area":
         total = 0
         for i in range(v):
             # Half the signed height of P over edge i (the triangle's area divided by its base) is
@@ -219,7 +230,8 @@ def _build_nlp(structure: OcpStructure) -> _CompiledNlp:
     global_sym = ca.SX.sym("p_global", len(_GLOBAL_PARAMETERS))
     global_p = {name: global_sym[i] for i, name in enumerate(_GLOBAL_PARAMETERS)}
     width = _obstacle_width(structure)
-    obstacle_sym = ca.SX.sym("p_obstacles", width * structure.n_obstacles)
+    n_points = 2 * n + 1
+    obstacle_sym = ca.SX.sym("p_obstacles", width * n_points * structure.n_slots)
     dt = t_f / n
     rhs = full_rhs_casadi if structure.stage == "full" else simple_rhs_casadi
     theta_index = structure.state_names.index("theta")
@@ -233,10 +245,18 @@ def _build_nlp(structure: OcpStructure) -> _CompiledNlp:
         states[1, :] + d * ca.sin(states[theta_index, :]),
     )
     check_points = ca.horzcat(centres, 0.5 * (centres[:, :-1] + centres[:, 1:]))
-    obstacle = _obstacle_function(structure).map(2 * n + 1)
+    obstacle = _obstacle_function(structure).map(n_points)
+    block = width * n_points
     obstacle_terms = [
-        ca.vec(obstacle(check_points, obstacle_sym[o * width : (o + 1) * width], global_p["eps_area"], global_p["kappa"]))
-        for o in range(structure.n_obstacles)
+        ca.vec(
+            obstacle(
+                check_points,
+                ca.reshape(obstacle_sym[s * block : (s + 1) * block], width, n_points),
+                global_p["eps_area"],
+                global_p["kappa"],
+            )
+        )
+        for s in range(structure.n_slots)
     ]
 
     regularisation = (
@@ -260,7 +280,7 @@ def _build_nlp(structure: OcpStructure) -> _CompiledNlp:
         nlp,
         n_w=int(w.numel()),
         g_defects=nx * n,
-        g_obstacles=structure.n_obstacles * (2 * n + 1),
+        g_obstacles=structure.n_slots * n_points,
         build_time_s=time.perf_counter() - started,
     )
 
@@ -306,18 +326,16 @@ def compiled_nlp(structure: OcpStructure) -> tuple[_CompiledNlp, float]:
     return compiled, compiled.build_time_s
 
 
-def _obstacle_parameters(structure: OcpStructure, instance: OcpInstance) -> np.ndarray:
+def _obstacle_rows(structure: OcpStructure, instance: OcpInstance) -> np.ndarray:
+    """One row of obstacle data per inflated part, laid out as :func:`_obstacle_function` reads it."""
     v = structure.n_vertices
-    far = instance.bounds[2] + _FAR_AWAY_M
-    dummy = np.array([[far, far], [far + 1.0, far], [far + 1.0, far + 1.0], [far, far + 1.0]])
-    parts = list(instance.obstacles) + [dummy] * (structure.n_obstacles - len(instance.obstacles))
     rows = []
-    for part in parts:
+    for part in instance.obstacles:
         part = np.asarray(part, dtype=float)
+        edges = np.roll(part, -1, axis=0) - part
+        lengths = np.linalg.norm(edges, axis=1)
+        normals = np.column_stack([edges[:, 1], -edges[:, 0]]) / lengths[:, None]
         if structure.obstacle_model == "area":
-            edges = np.roll(part, -1, axis=0) - part
-            lengths = np.linalg.norm(edges, axis=1)
-            normals = np.column_stack([edges[:, 1], -edges[:, 0]]) / lengths[:, None]
             # Inside, the sum of half heights is linear, so its largest value is at a vertex.
             heights = np.einsum("ij,ij->i", normals, part)[None, :] - part @ normals.T
             inside_max = 0.5 * float(np.max(heights.sum(axis=1)))
@@ -331,16 +349,52 @@ def _obstacle_parameters(structure: OcpStructure, instance: OcpInstance) -> np.n
             rhs = inside_max + instance.margin_m + v * instance.eps_area
             rows.append(np.concatenate([coefficients.ravel(), [rhs]]))
         else:
-            edges = np.roll(part, -1, axis=0) - part
-            normals = np.column_stack([edges[:, 1], -edges[:, 0]])
-            normals /= np.linalg.norm(normals, axis=1, keepdims=True)
             offsets = np.einsum("ij,ij->i", normals, part)
             extra = v - len(part)
             normals = np.vstack([normals, np.repeat(normals[-1:], extra, axis=0)])
             offsets = np.concatenate([offsets, np.repeat(offsets[-1:], extra)])
             threshold = instance.margin_m + math.log(v) / instance.kappa_per_m
             rows.append(np.concatenate([normals.ravel(), offsets, [threshold]]))
-    return np.concatenate(rows) if rows else np.zeros(0)
+    return np.array(rows).reshape(len(rows), _obstacle_width(structure))
+
+
+def check_points(structure: OcpStructure, states: np.ndarray, center_offset_m: float) -> np.ndarray:
+    """The footprint centres the NLP constrains, shape (2, 2N + 1): the nodes, then the chord midpoints."""
+    theta = states[structure.state_names.index("theta")]
+    centres = np.vstack([states[0] + center_offset_m * np.cos(theta), states[1] + center_offset_m * np.sin(theta)])
+    return np.hstack([centres, 0.5 * (centres[:, :-1] + centres[:, 1:])])
+
+
+def obstacle_values(structure: OcpStructure, instance: OcpInstance, rows: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """The NLP's obstacle constraint of every point against every part, shape (points, parts); >= 0 is clear."""
+    n_points, n_parts = points.shape[1], len(rows)
+    if n_parts == 0:
+        return np.zeros((n_points, 0))
+    values = _obstacle_function(structure)(
+        np.tile(points, n_parts), np.repeat(rows.T, n_points, axis=1), instance.eps_area, instance.kappa_per_m
+    )
+    return np.asarray(values).reshape(n_parts, n_points).T
+
+
+def nearest_slots(values: np.ndarray, n_slots: int) -> np.ndarray:
+    """Per check point, the ``n_slots`` parts with the smallest constraint values (the nearest ones).
+
+    Both models' values grow like a distance outside a part (the area model's like the sum of
+    the distances beyond the edges facing the point), so ranking by value ranks by nearness.
+    """
+    return np.argsort(values, axis=1, kind="stable")[:, :n_slots]
+
+
+def meets_parts_outside_slots(values: np.ndarray, slots: np.ndarray) -> bool:
+    """Whether some point violates the constraint of a part that is not in its slots (so it was not constrained)."""
+    outside = np.ones_like(values, dtype=bool)
+    np.put_along_axis(outside, slots, False, axis=1)
+    return bool(np.any(outside & (values < 0.0)))
+
+
+def _slot_parameters(rows: np.ndarray, slots: np.ndarray) -> np.ndarray:
+    """The obstacle parameters: for each slot, every check point's part data, column by column."""
+    return np.concatenate([rows[slots[:, k]].ravel() for k in range(slots.shape[1])]) if slots.size else np.zeros(0)
 
 
 def _variable_bounds(structure: OcpStructure, instance: OcpInstance) -> tuple[np.ndarray, np.ndarray]:
@@ -393,7 +447,15 @@ def ipopt_status_to_status(ipopt_status: str) -> str:
 
 
 def solve_ocp(structure: OcpStructure, instance: OcpInstance, guess: OcpGuess, caps: IpoptCaps) -> OcpSolution:
-    """Solve one OCP from ``guess``; build (or reuse) the NLP and its IPOPT instance first."""
+    """Solve one OCP from ``guess``; build (or reuse) the NLP and its IPOPT instance first.
+
+    The obstacle slots of every check point are filled with its nearest parts at the guess. When
+    the answer meets a part outside its slots, the slots are refilled from the answer and the
+    problem is solved again from there (at most ``SLOT_ROUNDS`` solves, within the stage's caps);
+    the iterations and times reported are those of all solves together.
+    """
+    if structure.n_slots > len(instance.obstacles):
+        raise ValueError(f"{structure.n_slots} obstacle slots per point but only {len(instance.obstacles)} obstacles; see n_slots_for")
     compiled, build_nlp_s = compiled_nlp(structure)
     solver, build_solver_s = _solver_for(compiled, caps)
     n, nx = structure.n_intervals, len(structure.state_names)
@@ -414,7 +476,8 @@ def solve_ocp(structure: OcpStructure, instance: OcpInstance, guess: OcpGuess, c
         "u1_max": u_max[0],
         "u2_max": u_max[1],
     }
-    parameters = np.concatenate([[global_values[name] for name in _GLOBAL_PARAMETERS], _obstacle_parameters(structure, instance)])
+    global_parameters = np.array([global_values[name] for name in _GLOBAL_PARAMETERS], dtype=float)
+    rows = _obstacle_rows(structure, instance)
     lbx, ubx = _variable_bounds(structure, instance)
     fx_min, fy_min, fx_max, fy_max = instance.free_box
     lbg = np.concatenate(
@@ -423,16 +486,33 @@ def solve_ocp(structure: OcpStructure, instance: OcpInstance, guess: OcpGuess, c
     ubg = np.concatenate(
         [np.zeros(compiled.g_defects), np.tile([fx_max, fy_max], n + 1), np.full(compiled.g_obstacles, np.inf)]
     )
-    w0 = np.concatenate([guess.states.ravel(order="F"), guess.controls.ravel(order="F"), [guess.t_f_s]])
-    w0 = np.clip(w0, lbx, ubx)
-    cpu_started, wall_started = time.process_time(), time.perf_counter()
-    result = solver(x0=w0, p=parameters, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
-    cpu_time_s, wall_time_s = time.process_time() - cpu_started, time.perf_counter() - wall_started
-    stats = solver.stats()
-    ipopt_status = str(stats.get("return_status", "unknown"))
-    w = np.asarray(result["x"]).ravel()
+    w = np.concatenate([guess.states.ravel(order="F"), guess.controls.ravel(order="F"), [guess.t_f_s]])
+    w = np.clip(w, lbx, ubx)
     n_state_values = nx * (n + 1)
-    states = w[:n_state_values].reshape((nx, n + 1), order="F")
+    states = guess.states
+    iterations, cpu_time_s, wall_time_s = 0, 0.0, 0.0
+    for round_index in range(SLOT_ROUNDS):
+        values = obstacle_values(structure, instance, rows, check_points(structure, states, vehicle.center_offset_m))
+        slots = nearest_slots(values, structure.n_slots)
+        parameters = np.concatenate([global_parameters, _slot_parameters(rows, slots)])
+        cpu_started, wall_started = time.process_time(), time.perf_counter()
+        result = solver(x0=w, p=parameters, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        cpu_time_s += time.process_time() - cpu_started
+        wall_time_s += time.perf_counter() - wall_started
+        stats = solver.stats()
+        iterations += int(stats.get("iter_count", 0))
+        ipopt_status = str(stats.get("return_status", "unknown"))
+        w = np.asarray(result["x"]).ravel()
+        states = w[:n_state_values].reshape((nx, n + 1), order="F")
+        if ipopt_status_to_status(ipopt_status) != "optimal" or structure.n_slots == len(rows):
+            break
+        values = obstacle_values(structure, instance, rows, check_points(structure, states, vehicle.center_offset_m))
+        if not meets_parts_outside_slots(values, slots):
+            break
+        logger.debug("%s: round %d met parts outside the slots; solving again", structure, round_index + 1)
+        if cpu_time_s >= caps.max_cpu_time_s or wall_time_s >= caps.max_wall_time_s:
+            ipopt_status = "Maximum_CpuTime_Exceeded"
+            break
     controls = w[n_state_values:-1].reshape((len(structure.control_names), n), order="F")
     return OcpSolution(
         states=states,
@@ -440,7 +520,7 @@ def solve_ocp(structure: OcpStructure, instance: OcpInstance, guess: OcpGuess, c
         t_f_s=float(w[-1]),
         status=ipopt_status_to_status(ipopt_status),
         ipopt_status=ipopt_status,
-        iterations=int(stats.get("iter_count", 0)),
+        iterations=iterations,
         cpu_time_s=cpu_time_s,
         wall_time_s=wall_time_s,
         build_time_s=build_nlp_s + build_solver_s,

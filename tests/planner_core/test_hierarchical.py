@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from planner_core.hierarchical import path_guess, sample_path, unwrap_from
+from planner_core.hierarchical import path_guess, sample_path, speed_profile, unwrap_from
 from planner_core.mission import solve_floor
 from planner_core.vehicle import VehicleProfile
 from tests.planner_core.trajectory_cases import HARD_OBSTACLES, HARD_PATH, floor_task
@@ -49,3 +49,22 @@ def test_a_start_facing_away_from_the_path_is_guessed_in_reverse():
     guess = path_guess(path, start_heading_rad=0.0, start_phi_rad=0.0, goal_heading_rad=0.0, vehicle=VEHICLE, n_intervals=20, m_points=5)
     assert np.all(guess.states[3, 1:-1] < 0)
     assert np.allclose(guess.states[2], 0.0, atol=1e-9)
+
+
+def test_the_speed_profile_keeps_the_acceleration_and_steering_rate_limits():
+    arc = np.linspace(0.0, 6.0, 301)
+    steering = np.where(arc < 3.0, 0.0, 0.4 * np.clip(arc - 3.0, 0.0, 1.0))  # straight, then steer in over 1 m
+    speeds = speed_profile(arc, steering, VEHICLE.v_max_m_s, VEHICLE)
+    assert speeds[0] == speeds[-1] == 0.0 and speeds.max() <= VEHICLE.v_max_m_s
+    accelerations = np.diff(speeds**2) / (2.0 * np.diff(arc))
+    assert np.max(np.abs(accelerations)) <= VEHICLE.a_max_m_s2 + 1e-9
+    steering_rates = np.abs(np.gradient(steering, arc)) * speeds
+    assert np.max(steering_rates) <= VEHICLE.omega_max_rad_s + 1e-9
+
+
+def test_a_straight_warm_start_takes_as_long_as_driving_it_at_the_limits():
+    guess = path_guess(np.array([[1.0, 1.0], [10.0, 1.0]]), start_heading_rad=0.0, start_phi_rad=0.0, vehicle=VEHICLE, n_intervals=50, m_points=10)
+    # Speed up at a_max to v_max, cruise, slow down: 9 m / 0.6 m/s + 0.6 / 0.25 s.
+    assert guess.t_f_s == pytest.approx(9.0 / 0.6 + 0.6 / 0.25, rel=0.01)
+    assert np.allclose(guess.states[1], 1.0) and np.allclose(guess.states[2], 0.0)
+    assert np.max(np.abs(guess.controls[0])) <= VEHICLE.a_max_m_s2 + 1e-9

@@ -3,9 +3,22 @@ import pytest
 
 from planner_core.floor_map import prepare_floor
 from planner_core.hierarchical import full_guess_from_simple, path_guess
-from planner_core.ocp import IpoptCaps, OcpInstance, OcpStructure, ipopt_status_to_status, solve_ocp
+from planner_core.floor_task import SolverOptions
+from planner_core.mission import solve_floor
+from planner_core.ocp import (
+    IpoptCaps,
+    OcpInstance,
+    OcpStructure,
+    _obstacle_rows,
+    check_points,
+    ipopt_status_to_status,
+    meets_parts_outside_slots,
+    nearest_slots,
+    obstacle_values,
+    solve_ocp,
+)
 from planner_core.vehicle import VehicleProfile
-from tests.planner_core.trajectory_cases import EASY_OBSTACLES, EASY_PATH, twelve_by_eight
+from tests.planner_core.trajectory_cases import EASY_OBSTACLES, EASY_PATH, HARD_OBSTACLES, HARD_PATH, floor_task, twelve_by_eight
 
 VEHICLE = VehicleProfile()
 STAGE2 = IpoptCaps(tol=1e-6, max_iter=1000, max_cpu_time_s=20.0, max_wall_time_s=40.0)
@@ -35,7 +48,7 @@ def easy_guess(n: int = 60):
 
 @pytest.mark.parametrize("model", ["area", "lse"])
 def test_full_ocp_reaches_the_goal_at_rest_for_both_obstacle_models(model):
-    structure = OcpStructure("full", 60, 4, 4, model)
+    structure = OcpStructure("full", 60, 1, 4, model)
     solution = solve_ocp(structure, easy_instance(), easy_guess(), STAGE2)
     assert solution.status == "optimal", solution.ipopt_status
     x, y, v, a, theta, phi = solution.states
@@ -45,7 +58,7 @@ def test_full_ocp_reaches_the_goal_at_rest_for_both_obstacle_models(model):
 
 
 def test_the_nlp_is_built_once_per_structure_and_reused():
-    structure = OcpStructure("full", 40, 4, 4, "area")
+    structure = OcpStructure("full", 40, 1, 4, "area")
     first = solve_ocp(structure, easy_instance(), easy_guess(40), STAGE2)
     second = solve_ocp(structure, easy_instance(), easy_guess(40), STAGE2)
     assert second.build_time_s == 0.0 and first.t_f_s == pytest.approx(second.t_f_s, abs=1e-6)
@@ -53,7 +66,7 @@ def test_the_nlp_is_built_once_per_structure_and_reused():
 
 def test_a_cpu_cap_ends_in_time_limit():
     tiny = IpoptCaps(tol=1e-6, max_iter=1000, max_cpu_time_s=1e-3, max_wall_time_s=1e-3)
-    solution = solve_ocp(OcpStructure("full", 60, 4, 4, "area"), easy_instance(), easy_guess(), tiny)
+    solution = solve_ocp(OcpStructure("full", 60, 1, 4, "area"), easy_instance(), easy_guess(), tiny)
     assert solution.status == "time-limit"
 
 
@@ -63,3 +76,36 @@ def test_ipopt_statuses_map_to_the_result_vocabulary():
     assert ipopt_status_to_status("Maximum_Iterations_Exceeded") == "iteration-limit"
     assert ipopt_status_to_status("Maximum_WallTime_Exceeded") == "time-limit"
     assert ipopt_status_to_status("Invalid_Number_Detected") == "error"
+
+
+def test_each_check_point_gets_its_nearest_parts_and_misses_outside_them_are_found():
+    instance = easy_instance()
+    instance.obstacles = [
+        np.array([[5.0, 3.0], [6.0, 3.0], [6.0, 8.0], [5.0, 8.0]]),
+        np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]),
+    ]
+    structure = OcpStructure("full", 10, 1, 4, "area")
+    rows = _obstacle_rows(structure, instance)
+    points = np.array([[5.5, 1.5, 0.5, 3.0], [2.0, 1.5, 0.5, 8.0]])
+    values = obstacle_values(structure, instance, rows, points)
+    assert values.shape == (4, 2)
+    assert values[0, 0] > 0.9 and values[2, 1] < 0.0  # 1 m below the pillar; inside the corner box
+    assert list(nearest_slots(values, 1)[:, 0]) == [0, 1, 1, 0]
+    assert not meets_parts_outside_slots(values, nearest_slots(values, 1))
+    assert meets_parts_outside_slots(values, np.array([[0], [0], [0], [0]]))  # point 2 is inside part 1
+
+
+@pytest.mark.parametrize("slots", [2, 3])
+def test_with_few_slots_per_point_the_answer_still_clears_every_part(slots):
+    task = floor_task(HARD_OBSTACLES, HARD_PATH, solver=SolverOptions(obstacle_slots=slots))
+    result = solve_floor(task)
+    assert result["status"] == "optimal", result["message"]
+    assert result["verification"]["passed"]
+    floor_map = prepare_floor(twelve_by_eight(HARD_OBSTACLES), VEHICLE.half_diagonal_m)
+    instance = easy_instance()
+    instance.obstacles = [part.vertices for part in floor_map.inflated_parts]
+    trajectory = result["trajectory"]
+    states = np.array([trajectory[name] for name in ("x", "y", "v", "a", "theta", "phi")])
+    structure = OcpStructure("full", states.shape[1] - 1, slots, 4, "area")
+    values = obstacle_values(structure, instance, _obstacle_rows(structure, instance), check_points(structure, states, VEHICLE.center_offset_m))
+    assert values.min() >= -1e-6
