@@ -49,12 +49,15 @@ docs/benchmarks.md). Both add ``w_reg / N * sum((u_1 / u_1max)^2 + (u_2 / u_2max
 problem leaves the controls undetermined on arcs where a bound is not active.
 
 Speed by construction: each NLP is built once per :class:`OcpStructure` (stage, N, obstacle
-slots per check point, vertices per obstacle, model) directly on SX (an unexpanded MX Hessian was 4x slower
-per iteration, and MX expanded to SX cost a second build); each triangle's half height is written
-as ``c0 + c1 x + c2 y`` with coefficients precomputed per obstacle, which cut the expression to 70 %
-and the IPOPT instance's creation (the symbolic Hessian) about 2.5x; each IPOPT instance is created once
-per option set and cached in-process; poses, limits and obstacles are parameters or bounds of the
-call. IPOPT runs the monotone barrier strategy, which needed fewer iterations from warm starts.
+slots per check point, vertices per obstacle, model) directly on SX (an unexpanded MX Hessian was
+4x slower per iteration, and MX expanded to SX cost a second build); each triangle's half height
+is written as ``c0 + c1 x + c2 y`` with coefficients precomputed per obstacle; the Lagrangian's
+Hessian is handed to IPOPT (``hess_lag``) assembled from one symbolic block per interval
+(:func:`_hessian_of_lagrangian`) instead of CasADi's derivative of the whole NLP, which halved the
+build (stage 2, N = 100: 0.73 -> 0.37 s) and the Hessian's instructions; each IPOPT instance is
+created once per option set and cached in-process; poses, limits and obstacles are parameters or
+bounds of the call. IPOPT runs the monotone barrier strategy, which needed fewer iterations from
+warm starts.
 """
 
 from __future__ import annotations
@@ -172,6 +175,7 @@ class _CompiledNlp:
     g_defects: int
     g_obstacles: int
     build_time_s: float
+    hessian: ca.Function
     solvers: dict = field(default_factory=dict)
 
 
@@ -219,11 +223,49 @@ def _obstacle_function_for(obstacle_model: str, v: int) -> ca.Function:
     return ca.Function("obstacle", [point, data, eps_area, kappa], [value])
 
 
+@dataclass(frozen=True)
+class _Pieces:
+    """The per-interval SX functions the NLP and its Lagrangian's Hessian are both made of."""
+
+    step: ca.Function  # (x, u, dt, wheelbase) -> RK4 step
+    centre: ca.Function  # (x, center_offset) -> footprint centre
+    cost: ca.Function  # (x_k, u_k, x_k+1, t_f, p_global) -> the objective's share of interval k
+    obstacle: ca.Function  # (point, part data, eps_area, kappa) -> clear when >= 0
+
+
+def _pieces(structure: OcpStructure) -> _Pieces:
+    n = structure.n_intervals
+    nx, nu = len(structure.state_names), len(structure.control_names)
+    x0, u, x1 = ca.SX.sym("x0", nx), ca.SX.sym("u", nu), ca.SX.sym("x1", nx)
+    t_f, dt, wheelbase, offset = ca.SX.sym("tf"), ca.SX.sym("dt"), ca.SX.sym("L"), ca.SX.sym("d")
+    global_sym = ca.SX.sym("p_global", len(_GLOBAL_PARAMETERS))
+    global_p = {name: global_sym[i] for i, name in enumerate(_GLOBAL_PARAMETERS)}
+    rhs = full_rhs_casadi if structure.stage == "full" else simple_rhs_casadi
+    step = ca.Function("rk4", [x0, u, dt, wheelbase], [rk4_step_casadi(rhs, x0, u, dt, wheelbase)])
+    theta = x0[structure.state_names.index("theta")]
+    centre = ca.Function("centre", [x0, offset], [ca.vertcat(x0[0] + offset * ca.cos(theta), x0[1] + offset * ca.sin(theta))])
+    cost = global_p["w_reg"] / n * ((u[0] / global_p["u1_max"]) ** 2 + (u[1] / global_p["u2_max"]) ** 2)
+    if structure.stage == "full":
+        cost += t_f / n
+    else:
+        # Trapezoidal integral of the smoothed |v|, plus the time term.
+        v_index = structure.state_names.index("v")
+        speeds = [ca.sqrt(x[v_index] ** 2 + global_p["eps_v"] ** 2) for x in (x0, x1)]
+        cost += t_f / n * 0.5 * (speeds[0] + speeds[1]) + global_p["w_time"] * t_f / n
+    return _Pieces(
+        step=step,
+        centre=centre,
+        cost=ca.Function("cost", [x0, u, x1, t_f, global_sym], [cost]),
+        obstacle=_obstacle_function(structure),
+    )
+
+
 def _build_nlp(structure: OcpStructure) -> _CompiledNlp:
-    """The NLP on SX (mapped SX functions inlined); IPOPT gets it without a further expansion."""
+    """The NLP on SX (mapped SX functions inlined) and its Lagrangian's Hessian (:func:`_hessian_of_lagrangian`)."""
     started = time.perf_counter()
     n = structure.n_intervals
     nx, nu = len(structure.state_names), len(structure.control_names)
+    pieces = _pieces(structure)
     states = ca.SX.sym("X", nx, n + 1)
     controls = ca.SX.sym("U", nu, n)
     t_f = ca.SX.sym("tf")
@@ -232,49 +274,21 @@ def _build_nlp(structure: OcpStructure) -> _CompiledNlp:
     width = _obstacle_width(structure)
     n_points = 2 * n + 1
     obstacle_sym = ca.SX.sym("p_obstacles", width * n_points * structure.n_slots)
-    dt = t_f / n
-    rhs = full_rhs_casadi if structure.stage == "full" else simple_rhs_casadi
-    theta_index = structure.state_names.index("theta")
 
-    x_sym, u_sym, dt_sym, wheelbase_sym = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("dt"), ca.SX.sym("L")
-    step = ca.Function("rk4", [x_sym, u_sym, dt_sym, wheelbase_sym], [rk4_step_casadi(rhs, x_sym, u_sym, dt_sym, wheelbase_sym)])
-    defects = ca.vec(states[:, 1:] - step.map(n)(states[:, :-1], controls, dt, global_p["wheelbase_m"]))
-    d = global_p["center_offset_m"]
-    centres = ca.vertcat(
-        states[0, :] + d * ca.cos(states[theta_index, :]),
-        states[1, :] + d * ca.sin(states[theta_index, :]),
-    )
+    defects = ca.vec(states[:, 1:] - pieces.step.map(n)(states[:, :-1], controls, t_f / n, global_p["wheelbase_m"]))
+    centres = pieces.centre.map(n + 1)(states, global_p["center_offset_m"])
     check_points = ca.horzcat(centres, 0.5 * (centres[:, :-1] + centres[:, 1:]))
-    obstacle = _obstacle_function(structure).map(n_points)
-    block = width * n_points
+    obstacle = pieces.obstacle.map(n_points)
     obstacle_terms = [
-        ca.vec(
-            obstacle(
-                check_points,
-                ca.reshape(obstacle_sym[s * block : (s + 1) * block], width, n_points),
-                global_p["eps_area"],
-                global_p["kappa"],
-            )
-        )
-        for s in range(structure.n_slots)
+        ca.vec(obstacle(check_points, data, global_p["eps_area"], global_p["kappa"]))
+        for data in _slot_data(obstacle_sym, width, n_points, structure.n_slots)
     ]
-
-    regularisation = (
-        global_p["w_reg"]
-        / n
-        * (ca.sumsqr(controls[0, :] / global_p["u1_max"]) + ca.sumsqr(controls[1, :] / global_p["u2_max"]))
-    )
-    if structure.stage == "full":
-        objective = t_f + regularisation
-    else:
-        v_index = structure.state_names.index("v")
-        speed = ca.sqrt(states[v_index, :] ** 2 + global_p["eps_v"] ** 2)
-        # Trapezoidal integral of the smoothed |v| over the nodes.
-        objective = dt * (ca.sum2(speed) - 0.5 * (speed[0] + speed[n])) + global_p["w_time"] * t_f + regularisation
+    objective = ca.sum2(pieces.cost.map(n)(states[:, :-1], controls, states[:, 1:], t_f, global_sym))
 
     w = ca.vertcat(ca.vec(states), ca.vec(controls), t_f)
     g = ca.vertcat(defects, ca.vec(centres), *obstacle_terms)
     nlp = {"x": w, "p": ca.vertcat(global_sym, obstacle_sym), "f": objective, "g": g}
+    hessian = _hessian_of_lagrangian(structure, pieces, int(w.numel()), int(g.numel()))
     return _CompiledNlp(
         structure,
         nlp,
@@ -282,7 +296,107 @@ def _build_nlp(structure: OcpStructure) -> _CompiledNlp:
         g_defects=nx * n,
         g_obstacles=structure.n_slots * n_points,
         build_time_s=time.perf_counter() - started,
+        hessian=hessian,
     )
+
+
+def _slot_data(obstacle_sym: ca.SX, width: int, n_points: int, n_slots: int) -> list[ca.SX]:
+    """The obstacle parameters as one (width, points) matrix per slot: column j is point j's part."""
+    block = width * n_points
+    return [ca.reshape(obstacle_sym[s * block : (s + 1) * block], width, n_points) for s in range(n_slots)]
+
+
+def _hessian_of_lagrangian(structure: OcpStructure, pieces: _Pieces, n_w: int, n_g: int) -> ca.Function:
+    """IPOPT's ``hess_lag`` assembled from per-interval blocks, in place of CasADi's whole-NLP derivative.
+
+    The Lagrangian is a sum over intervals ``k`` of terms in ``(x_k, u_k, x_k+1, t_f)`` only (the
+    step defect, the cost, node k's centre and obstacle terms, the chord midpoint's obstacle terms)
+    plus node N's terms. Differentiating one such 15-variable term symbolically and placing N copies
+    is much cheaper to build (and its evaluation shorter) than differentiating the whole NLP.
+    """
+    n = structure.n_intervals
+    nx, nu, k_slots = len(structure.state_names), len(structure.control_names), structure.n_slots
+    width, n_points = _obstacle_width(structure), 2 * n + 1
+    x0, u, x1, t_f = ca.SX.sym("x0", nx), ca.SX.sym("u", nu), ca.SX.sym("x1", nx), ca.SX.sym("tf")
+    sigma, lam_defect, mu = ca.SX.sym("sigma"), ca.SX.sym("lam_defect", nx), ca.SX.sym("mu", 2)
+    lam_node, lam_mid = ca.SX.sym("lam_node", k_slots), ca.SX.sym("lam_mid", k_slots)
+    data_node, data_mid = ca.SX.sym("data_node", width * k_slots), ca.SX.sym("data_mid", width * k_slots)
+    global_sym = ca.SX.sym("p_global", len(_GLOBAL_PARAMETERS))
+    global_p = {name: global_sym[i] for i, name in enumerate(_GLOBAL_PARAMETERS)}
+
+    def obstacle_terms(point: ca.SX, lam: ca.SX, data: ca.SX) -> ca.SX:
+        return sum(
+            (lam[s] * pieces.obstacle(point, data[s * width : (s + 1) * width], global_p["eps_area"], global_p["kappa"]) for s in range(k_slots)),
+            ca.SX(0),
+        )
+
+    c0, c1 = pieces.centre(x0, global_p["center_offset_m"]), pieces.centre(x1, global_p["center_offset_m"])
+    interval_lagrangian = (
+        sigma * pieces.cost(x0, u, x1, t_f, global_sym)
+        + ca.dot(lam_defect, x1 - pieces.step(x0, u, t_f / n, global_p["wheelbase_m"]))
+        + ca.dot(mu, c0)
+        + obstacle_terms(c0, lam_node, data_node)
+        + obstacle_terms(0.5 * (c0 + c1), lam_mid, data_mid)
+    )
+    z = ca.vertcat(x0, u, x1, t_f)
+    interval_hessian = ca.triu(ca.hessian(interval_lagrangian, z)[0])
+    interval_rows, interval_cols = interval_hessian.sparsity().get_triplet()
+    interval_block = ca.Function(
+        "interval_hessian",
+        [x0, u, x1, t_f, sigma, lam_defect, mu, lam_node, lam_mid, data_node, data_mid, global_sym],
+        [ca.vertcat(*interval_hessian.nonzeros())],
+    )
+    final_lagrangian = ca.dot(mu, c0) + obstacle_terms(c0, lam_node, data_node)
+    final_hessian = ca.triu(ca.hessian(final_lagrangian, x0)[0])
+    final_rows, final_cols = final_hessian.sparsity().get_triplet()
+    final_block = ca.Function(
+        "final_hessian", [x0, mu, lam_node, data_node, global_sym], [ca.vertcat(*final_hessian.nonzeros())]
+    )
+
+    # The whole NLP's symbols, sliced the way _build_nlp lays them out.
+    w, p, lam_f, lam_g = ca.SX.sym("x", n_w), ca.SX.sym("p", len(_GLOBAL_PARAMETERS) + width * n_points * k_slots), ca.SX.sym("lam_f"), ca.SX.sym("lam_g", n_g)
+    states = ca.reshape(w[: nx * (n + 1)], nx, n + 1)
+    controls = ca.reshape(w[nx * (n + 1) : -1], nu, n)
+    global_values = p[: len(_GLOBAL_PARAMETERS)]
+    slot_data = _slot_data(p[len(_GLOBAL_PARAMETERS) :], width, n_points, k_slots)
+    lam_defects = ca.reshape(lam_g[: nx * n], nx, n)
+    mus = ca.reshape(lam_g[nx * n : nx * n + 2 * (n + 1)], 2, n + 1)
+    lam_obstacles = ca.reshape(lam_g[nx * n + 2 * (n + 1) :], n_points, k_slots).T
+
+    def data_rows(first: int, last: int) -> ca.SX:
+        """Points first..last-1 of every slot, stacked: one column per point."""
+        return ca.vertcat(*[data[:, first:last] for data in slot_data]) if k_slots else ca.SX(0, last - first)
+
+    interval_values = interval_block.map(n)(
+        states[:, :-1],
+        controls,
+        states[:, 1:],
+        w[-1],
+        lam_f,
+        lam_defects,
+        mus[:, :n],
+        lam_obstacles[:, :n],
+        lam_obstacles[:, n + 1 :],
+        data_rows(0, n),
+        data_rows(n + 1, n_points),
+        global_values,
+    )
+    final_values = final_block(states[:, n], mus[:, n], lam_obstacles[:, n], data_rows(n, n + 1), global_values)
+
+    # Global (row, column) of every block entry; entries meeting in one place are summed.
+    rows, cols = [], []
+    for k in range(n):
+        index = np.concatenate([k * nx + np.arange(nx), nx * (n + 1) + k * nu + np.arange(nu), (k + 1) * nx + np.arange(nx), [n_w - 1]])
+        rows.append(index[interval_rows]), cols.append(index[interval_cols])
+    index = n * nx + np.arange(nx)
+    rows.append(index[final_rows]), cols.append(index[final_cols])
+    rows, cols = np.concatenate(rows), np.concatenate(cols)
+    rows, cols = np.minimum(rows, cols), np.maximum(rows, cols)
+    keys, position = np.unique(cols * n_w + rows, return_inverse=True)
+    summation = ca.DM(ca.Sparsity.triplet(len(keys), len(position), position.tolist(), list(range(len(position)))), 1.0)
+    values = ca.mtimes(summation, ca.vertcat(ca.vec(interval_values), final_values))
+    sparsity = ca.Sparsity.triplet(n_w, n_w, (keys % n_w).tolist(), (keys // n_w).tolist())
+    return ca.Function("nlp_hess_l", [w, p, lam_f, lam_g], [ca.SX(sparsity, values)])
 
 
 def _solver_for(compiled: _CompiledNlp, caps: IpoptCaps) -> tuple[ca.Function, float]:
@@ -310,6 +424,7 @@ def _solver_for(compiled: _CompiledNlp, caps: IpoptCaps) -> tuple[ca.Function, f
             "mu_strategy": "monotone",
         },
     }
+    options["hess_lag"] = compiled.hessian
     solver = ca.nlpsol(f"ocp_{compiled.structure.stage}", "ipopt", compiled.nlp, options)
     compiled.solvers[key] = solver
     return solver, time.perf_counter() - started

@@ -79,12 +79,13 @@ def test_every_driven_floor_of_scenario_2_is_optimal_and_verified_and_level_3_be
     level_3 = next(task for task in plan.floor_tasks if task.level == 3)
     direct = solve_floor(level_3.model_dump())
     hierarchical = next(floor for floor in result["floors"] if floor["level"] == 3)
-    # Direct (M1) from the straight-line guess does not solve this floor: it is refused honestly
-    # (the two are compared where both succeed in the Scenario 1 level 1 test).
-    assert direct["status"] in ("infeasible", "iteration-limit", "time-limit"), direct["status"]
-    assert direct["j_star"] is None
+    # The paper: 39.67 s (M0) against 40.92 s (M1). Where direct's straight-line guess does not
+    # lead to a solution it must say so (no J*) rather than report a bad trajectory.
     if direct["status"] == "optimal":
+        assert direct["verification"]["passed"]
         assert hierarchical["j_star"] <= direct["j_star"] + 0.05
+    else:
+        assert direct["j_star"] is None
     for floor in result["floors"]:
         assert floor["status"] == "optimal", floor["message"]
         assert floor["verification"]["passed"]

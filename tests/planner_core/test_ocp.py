@@ -1,3 +1,4 @@
+import casadi as ca
 import numpy as np
 import pytest
 
@@ -9,6 +10,7 @@ from planner_core.ocp import (
     IpoptCaps,
     OcpInstance,
     OcpStructure,
+    _build_nlp,
     _obstacle_rows,
     check_points,
     ipopt_status_to_status,
@@ -109,3 +111,31 @@ def test_with_few_slots_per_point_the_answer_still_clears_every_part(slots):
     structure = OcpStructure("full", states.shape[1] - 1, slots, 4, "area")
     values = obstacle_values(structure, instance, _obstacle_rows(structure, instance), check_points(structure, states, VEHICLE.center_offset_m))
     assert values.min() >= -1e-6
+
+
+@pytest.mark.parametrize(
+    "structure",
+    [
+        OcpStructure("full", 12, 2, 4, "area"),
+        OcpStructure("simplified", 8, 2, 4, "area"),
+        OcpStructure("full", 10, 3, 5, "lse"),
+        OcpStructure("simplified", 6, 0, 3, "area"),
+    ],
+    ids=str,
+)
+def test_the_block_assembled_hessian_equals_casadis_own(structure):
+    compiled = _build_nlp(structure)
+    nlp = compiled.nlp
+    lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", nlp["g"].numel())
+    lagrangian = lam_f * nlp["f"] + ca.dot(lam_g, nlp["g"])
+    reference = ca.Function("reference", [nlp["x"], nlp["p"], lam_f, lam_g], [ca.triu(ca.hessian(lagrangian, nlp["x"])[0])])
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        point = [
+            rng.normal(size=nlp["x"].numel()),
+            np.abs(rng.normal(size=nlp["p"].numel())) + 0.1,
+            rng.uniform(0.1, 2.0),
+            rng.normal(size=nlp["g"].numel()),
+        ]
+        ours, theirs = np.array(ca.densify(compiled.hessian(*point))), np.array(ca.densify(reference(*point)))
+        assert np.allclose(ours, theirs, rtol=1e-10, atol=1e-10 * np.abs(theirs).max())
