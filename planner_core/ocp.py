@@ -49,15 +49,16 @@ docs/benchmarks.md). Both add ``w_reg / N * sum((u_1 / u_1max)^2 + (u_2 / u_2max
 problem leaves the controls undetermined on arcs where a bound is not active.
 
 Speed by construction: each NLP is built once per :class:`OcpStructure` (stage, N, obstacle
-slots per check point, vertices per obstacle, model) directly on SX (an unexpanded MX Hessian was
-4x slower per iteration, and MX expanded to SX cost a second build); each triangle's half height
-is written as ``c0 + c1 x + c2 y`` with coefficients precomputed per obstacle; the Lagrangian's
-Hessian is handed to IPOPT (``hess_lag``) assembled from one symbolic block per interval
-(:func:`_hessian_of_lagrangian`) instead of CasADi's derivative of the whole NLP, which halved the
-build (stage 2, N = 100: 0.73 -> 0.37 s) and the Hessian's instructions; each IPOPT instance is
-created once per option set and cached in-process; poses, limits and obstacles are parameters or
-bounds of the call. IPOPT runs the monotone barrier strategy, which needed fewer iterations from
-warm starts.
+slots per check point, vertices per obstacle, model) and cached in-process with its IPOPT
+instances (one per option set); poses, limits and obstacles are parameters or bounds of the
+call. The NLP is an MX graph calling small SX functions mapped over the intervals, and IPOPT gets
+its objective gradient, constraint Jacobian and Lagrangian Hessian (``grad_f``, ``jac_g``,
+``hess_lag``) assembled from each interval's symbolic derivative (:class:`_Blocks`) rather than
+derived by CasADi from the whole NLP: building stage 2 (N = 100) went from 0.73 s (SX, CasADi's
+derivatives) to 0.04 s, at the same cost per evaluation; tests check the three against CasADi's
+own. Each triangle's half height is written as ``c0 + c1 x + c2 y`` with coefficients precomputed
+per obstacle. IPOPT runs the monotone barrier strategy, which needed fewer iterations from warm
+starts.
 """
 
 from __future__ import annotations
@@ -175,7 +176,7 @@ class _CompiledNlp:
     g_defects: int
     g_obstacles: int
     build_time_s: float
-    hessian: ca.Function
+    derivatives: dict  # IPOPT's grad_f, jac_g and hess_lag functions
     solvers: dict = field(default_factory=dict)
 
 
@@ -225,7 +226,7 @@ def _obstacle_function_for(obstacle_model: str, v: int) -> ca.Function:
 
 @dataclass(frozen=True)
 class _Pieces:
-    """The per-interval SX functions the NLP and its Lagrangian's Hessian are both made of."""
+    """The per-interval SX functions that the NLP and its derivatives are all made of."""
 
     step: ca.Function  # (x, u, dt, wheelbase) -> RK4 step
     centre: ca.Function  # (x, center_offset) -> footprint centre
@@ -260,63 +261,27 @@ def _pieces(structure: OcpStructure) -> _Pieces:
     )
 
 
-def _build_nlp(structure: OcpStructure) -> _CompiledNlp:
-    """The NLP on SX (mapped SX functions inlined) and its Lagrangian's Hessian (:func:`_hessian_of_lagrangian`)."""
-    started = time.perf_counter()
-    n = structure.n_intervals
-    nx, nu = len(structure.state_names), len(structure.control_names)
-    pieces = _pieces(structure)
-    states = ca.SX.sym("X", nx, n + 1)
-    controls = ca.SX.sym("U", nu, n)
-    t_f = ca.SX.sym("tf")
-    global_sym = ca.SX.sym("p_global", len(_GLOBAL_PARAMETERS))
-    global_p = {name: global_sym[i] for i, name in enumerate(_GLOBAL_PARAMETERS)}
-    width = _obstacle_width(structure)
-    n_points = 2 * n + 1
-    obstacle_sym = ca.SX.sym("p_obstacles", width * n_points * structure.n_slots)
+@dataclass(frozen=True)
+class _Blocks:
+    """Symbolic derivatives of one interval's terms, and where their entries go in the whole NLP's.
 
-    defects = ca.vec(states[:, 1:] - pieces.step.map(n)(states[:, :-1], controls, t_f / n, global_p["wheelbase_m"]))
-    centres = pieces.centre.map(n + 1)(states, global_p["center_offset_m"])
-    check_points = ca.horzcat(centres, 0.5 * (centres[:, :-1] + centres[:, 1:]))
-    obstacle = pieces.obstacle.map(n_points)
-    obstacle_terms = [
-        ca.vec(obstacle(check_points, data, global_p["eps_area"], global_p["kappa"]))
-        for data in _slot_data(obstacle_sym, width, n_points, structure.n_slots)
-    ]
-    objective = ca.sum2(pieces.cost.map(n)(states[:, :-1], controls, states[:, 1:], t_f, global_sym))
-
-    w = ca.vertcat(ca.vec(states), ca.vec(controls), t_f)
-    g = ca.vertcat(defects, ca.vec(centres), *obstacle_terms)
-    nlp = {"x": w, "p": ca.vertcat(global_sym, obstacle_sym), "f": objective, "g": g}
-    hessian = _hessian_of_lagrangian(structure, pieces, int(w.numel()), int(g.numel()))
-    return _CompiledNlp(
-        structure,
-        nlp,
-        n_w=int(w.numel()),
-        g_defects=nx * n,
-        g_obstacles=structure.n_slots * n_points,
-        build_time_s=time.perf_counter() - started,
-        hessian=hessian,
-    )
-
-
-def _slot_data(obstacle_sym: ca.SX, width: int, n_points: int, n_slots: int) -> list[ca.SX]:
-    """The obstacle parameters as one (width, points) matrix per slot: column j is point j's part."""
-    block = width * n_points
-    return [ca.reshape(obstacle_sym[s * block : (s + 1) * block], width, n_points) for s in range(n_slots)]
-
-
-def _hessian_of_lagrangian(structure: OcpStructure, pieces: _Pieces, n_w: int, n_g: int) -> ca.Function:
-    """IPOPT's ``hess_lag`` assembled from per-interval blocks, in place of CasADi's whole-NLP derivative.
-
-    The Lagrangian is a sum over intervals ``k`` of terms in ``(x_k, u_k, x_k+1, t_f)`` only (the
-    step defect, the cost, node k's centre and obstacle terms, the chord midpoint's obstacle terms)
-    plus node N's terms. Differentiating one such 15-variable term symbolically and placing N copies
-    is much cheaper to build (and its evaluation shorter) than differentiating the whole NLP.
+    Interval ``k`` owns the variables ``z = (x_k, u_k, x_k+1, t_f)`` and the constraints
+    ``(defect k, centre of node k, obstacles of node k, obstacles of midpoint k)``; node N's
+    centre and obstacles form a last, smaller block in ``x_N``. Each block function returns the
+    structural nonzeros of its derivative; ``*_rows`` / ``*_cols`` are their local positions.
     """
-    n = structure.n_intervals
-    nx, nu, k_slots = len(structure.state_names), len(structure.control_names), structure.n_slots
-    width, n_points = _obstacle_width(structure), 2 * n + 1
+
+    cost_gradient: ca.Function
+    constraint_jacobian: ca.Function
+    final_jacobian: ca.Function
+    lagrangian_hessian: ca.Function
+    final_hessian: ca.Function
+    local: dict
+
+
+def _blocks(structure: OcpStructure, pieces: _Pieces) -> _Blocks:
+    n, k_slots = structure.n_intervals, structure.n_slots
+    nx, nu, width = len(structure.state_names), len(structure.control_names), _obstacle_width(structure)
     x0, u, x1, t_f = ca.SX.sym("x0", nx), ca.SX.sym("u", nu), ca.SX.sym("x1", nx), ca.SX.sym("tf")
     sigma, lam_defect, mu = ca.SX.sym("sigma"), ca.SX.sym("lam_defect", nx), ca.SX.sym("mu", 2)
     lam_node, lam_mid = ca.SX.sym("lam_node", k_slots), ca.SX.sym("lam_mid", k_slots)
@@ -324,79 +289,172 @@ def _hessian_of_lagrangian(structure: OcpStructure, pieces: _Pieces, n_w: int, n
     global_sym = ca.SX.sym("p_global", len(_GLOBAL_PARAMETERS))
     global_p = {name: global_sym[i] for i, name in enumerate(_GLOBAL_PARAMETERS)}
 
-    def obstacle_terms(point: ca.SX, lam: ca.SX, data: ca.SX) -> ca.SX:
-        return sum(
-            (lam[s] * pieces.obstacle(point, data[s * width : (s + 1) * width], global_p["eps_area"], global_p["kappa"]) for s in range(k_slots)),
-            ca.SX(0),
-        )
+    def obstacles(point: ca.SX, data: ca.SX) -> ca.SX:
+        values = [pieces.obstacle(point, data[s * width : (s + 1) * width], global_p["eps_area"], global_p["kappa"]) for s in range(k_slots)]
+        return ca.vertcat(*values) if values else ca.SX(0, 1)
 
     c0, c1 = pieces.centre(x0, global_p["center_offset_m"]), pieces.centre(x1, global_p["center_offset_m"])
-    interval_lagrangian = (
-        sigma * pieces.cost(x0, u, x1, t_f, global_sym)
-        + ca.dot(lam_defect, x1 - pieces.step(x0, u, t_f / n, global_p["wheelbase_m"]))
-        + ca.dot(mu, c0)
-        + obstacle_terms(c0, lam_node, data_node)
-        + obstacle_terms(0.5 * (c0 + c1), lam_mid, data_mid)
-    )
     z = ca.vertcat(x0, u, x1, t_f)
-    interval_hessian = ca.triu(ca.hessian(interval_lagrangian, z)[0])
-    interval_rows, interval_cols = interval_hessian.sparsity().get_triplet()
-    interval_block = ca.Function(
-        "interval_hessian",
-        [x0, u, x1, t_f, sigma, lam_defect, mu, lam_node, lam_mid, data_node, data_mid, global_sym],
-        [ca.vertcat(*interval_hessian.nonzeros())],
+    cost = pieces.cost(x0, u, x1, t_f, global_sym)
+    constraints = ca.vertcat(
+        x1 - pieces.step(x0, u, t_f / n, global_p["wheelbase_m"]),
+        c0,
+        obstacles(c0, data_node),
+        obstacles(0.5 * (c0 + c1), data_mid),
     )
-    final_lagrangian = ca.dot(mu, c0) + obstacle_terms(c0, lam_node, data_node)
-    final_hessian = ca.triu(ca.hessian(final_lagrangian, x0)[0])
-    final_rows, final_cols = final_hessian.sparsity().get_triplet()
-    final_block = ca.Function(
-        "final_hessian", [x0, mu, lam_node, data_node, global_sym], [ca.vertcat(*final_hessian.nonzeros())]
-    )
+    final_constraints = ca.vertcat(c0, obstacles(c0, data_node))
+    lagrangian = sigma * cost + ca.dot(ca.vertcat(lam_defect, mu, lam_node, lam_mid), constraints)
+    final_lagrangian = ca.dot(ca.vertcat(mu, lam_node), final_constraints)
+    derivatives = {
+        "cost_gradient": ca.gradient(cost, z),
+        "constraint_jacobian": ca.jacobian(constraints, z),
+        "final_jacobian": ca.jacobian(final_constraints, x0),
+        "lagrangian_hessian": ca.triu(ca.hessian(lagrangian, z)[0]),
+        "final_hessian": ca.triu(ca.hessian(final_lagrangian, x0)[0]),
+    }
+    inputs = {
+        "cost_gradient": [x0, u, x1, t_f, global_sym],
+        "constraint_jacobian": [x0, u, x1, t_f, data_node, data_mid, global_sym],
+        "final_jacobian": [x0, data_node, global_sym],
+        "lagrangian_hessian": [x0, u, x1, t_f, sigma, lam_defect, mu, lam_node, lam_mid, data_node, data_mid, global_sym],
+        "final_hessian": [x0, mu, lam_node, data_node, global_sym],
+    }
+    functions, local = {}, {}
+    for name, derivative in derivatives.items():
+        derivative = ca.SX(derivative)
+        local[name] = derivative.sparsity().get_triplet()
+        functions[name] = ca.Function(name, inputs[name], [ca.vertcat(*derivative.nonzeros()) if derivative.nnz() else ca.SX(0, 1)])
+    return _Blocks(local=local, **functions)
 
-    # The whole NLP's symbols, sliced the way _build_nlp lays them out.
-    w, p, lam_f, lam_g = ca.SX.sym("x", n_w), ca.SX.sym("p", len(_GLOBAL_PARAMETERS) + width * n_points * k_slots), ca.SX.sym("lam_f"), ca.SX.sym("lam_g", n_g)
+
+def _scatter(parts: list[tuple[ca.MX, np.ndarray, np.ndarray]], shape: tuple[int, int], upper: bool = False) -> ca.MX:
+    """A sparse matrix from block entries ``(values, rows, columns)``; entries meeting in one place are summed.
+
+    With ``upper`` the entries are folded into the upper triangle (a symmetric matrix's storage).
+    """
+    rows = np.concatenate([part[1] for part in parts]).astype(int)
+    cols = np.concatenate([part[2] for part in parts]).astype(int)
+    if upper:
+        rows, cols = np.minimum(rows, cols), np.maximum(rows, cols)
+    # Column-major keys, so that the unique keys come in the sparsity's own nonzero order.
+    keys, position = np.unique(cols * shape[0] + rows, return_inverse=True)
+    summation = ca.DM(ca.Sparsity.triplet(len(keys), len(position), position.tolist(), list(range(len(position)))), 1.0)
+    values = ca.mtimes(summation, ca.vertcat(*[part[0] for part in parts]))
+    sparsity = ca.Sparsity.triplet(shape[0], shape[1], (keys % shape[0]).tolist(), (keys // shape[0]).tolist())
+    return ca.MX(sparsity, values)
+
+
+def _build_nlp(structure: OcpStructure) -> _CompiledNlp:
+    """The NLP and IPOPT's derivative functions, all assembled from per-interval SX blocks.
+
+    The whole NLP is an MX graph that calls the blocks (mapped over the intervals) instead of
+    inlining them, and its gradient, constraint Jacobian and Lagrangian Hessian are placed from
+    each block's symbolic derivative (:class:`_Blocks`) instead of being derived from the whole
+    graph: building is then almost free, and evaluation costs what inlined SX costs.
+    """
+    started = time.perf_counter()
+    n, k_slots = structure.n_intervals, structure.n_slots
+    nx, nu = len(structure.state_names), len(structure.control_names)
+    n_global, width, n_points = len(_GLOBAL_PARAMETERS), _obstacle_width(structure), 2 * n + 1
+    n_w = nx * (n + 1) + nu * n + 1
+    n_g = nx * n + 2 * (n + 1) + k_slots * n_points
+    pieces = _pieces(structure)
+    blocks = _blocks(structure, pieces)
+
+    w, p = ca.MX.sym("x", n_w), ca.MX.sym("p", n_global + width * n_points * k_slots)
+    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", n_g)
     states = ca.reshape(w[: nx * (n + 1)], nx, n + 1)
     controls = ca.reshape(w[nx * (n + 1) : -1], nu, n)
-    global_values = p[: len(_GLOBAL_PARAMETERS)]
-    slot_data = _slot_data(p[len(_GLOBAL_PARAMETERS) :], width, n_points, k_slots)
-    lam_defects = ca.reshape(lam_g[: nx * n], nx, n)
-    mus = ca.reshape(lam_g[nx * n : nx * n + 2 * (n + 1)], 2, n + 1)
-    lam_obstacles = ca.reshape(lam_g[nx * n + 2 * (n + 1) :], n_points, k_slots).T
+    t_f, global_p = w[-1], p[:n_global]
+    block = width * n_points
+    slot_data = [ca.reshape(p[n_global + s * block : n_global + (s + 1) * block], width, n_points) for s in range(k_slots)]
+    wheelbase, offset, eps_area, kappa = (global_p[_GLOBAL_PARAMETERS.index(name)] for name in ("wheelbase_m", "center_offset_m", "eps_area", "kappa"))
 
-    def data_rows(first: int, last: int) -> ca.SX:
+    def data_columns(first: int, last: int) -> ca.MX:
         """Points first..last-1 of every slot, stacked: one column per point."""
-        return ca.vertcat(*[data[:, first:last] for data in slot_data]) if k_slots else ca.SX(0, last - first)
+        return ca.vertcat(*[data[:, first:last] for data in slot_data]) if k_slots else ca.MX(0, last - first)
 
-    interval_values = interval_block.map(n)(
-        states[:, :-1],
-        controls,
-        states[:, 1:],
-        w[-1],
-        lam_f,
-        lam_defects,
-        mus[:, :n],
-        lam_obstacles[:, :n],
-        lam_obstacles[:, n + 1 :],
-        data_rows(0, n),
-        data_rows(n + 1, n_points),
-        global_values,
+    # The NLP: layout of g = (defects by interval, centres by node, obstacle values by slot then point).
+    defects = ca.vec(states[:, 1:] - pieces.step.map(n)(states[:, :-1], controls, t_f / n, wheelbase))
+    centres = pieces.centre.map(n + 1)(states, offset)
+    check_points = ca.horzcat(centres, 0.5 * (centres[:, :-1] + centres[:, 1:]))
+    obstacle_values = [ca.vec(pieces.obstacle.map(n_points)(check_points, data, eps_area, kappa)) for data in slot_data]
+    objective = ca.sum2(pieces.cost.map(n)(states[:, :-1], controls, states[:, 1:], t_f, global_p))
+    g = ca.vertcat(defects, ca.vec(centres), *obstacle_values)
+
+    # Global positions of every interval's variables and constraints.
+    obstacle_offset = nx * n + 2 * (n + 1)
+    variable_index = [
+        np.concatenate([k * nx + np.arange(nx), nx * (n + 1) + k * nu + np.arange(nu), (k + 1) * nx + np.arange(nx), [n_w - 1]])
+        for k in range(n)
+    ]
+    constraint_index = [
+        np.concatenate(
+            [k * nx + np.arange(nx), nx * n + 2 * k + np.arange(2), obstacle_offset + np.arange(k_slots) * n_points + k, obstacle_offset + np.arange(k_slots) * n_points + n + 1 + k]
+        )
+        for k in range(n)
+    ]
+    final_variables = n * nx + np.arange(nx)
+    final_constraints = np.concatenate([nx * n + 2 * n + np.arange(2), obstacle_offset + np.arange(k_slots) * n_points + n])
+
+    def placed(values: ca.MX, name: str, row_index: list[np.ndarray], col_index: list[np.ndarray]) -> tuple[ca.MX, np.ndarray, np.ndarray]:
+        local_rows, local_cols = (np.asarray(i, dtype=int) for i in blocks.local[name])
+        return (
+            ca.vec(values),
+            np.concatenate([index[local_rows] for index in row_index]),
+            np.concatenate([index[local_cols] for index in col_index]),
+        )
+
+    interval_z = [states[:, :-1], controls, states[:, 1:], t_f]
+    data_node, data_mid = data_columns(0, n), data_columns(n + 1, n_points)
+    gradient = _scatter(
+        [placed(blocks.cost_gradient.map(n)(*interval_z, global_p), "cost_gradient", variable_index, [np.zeros(1, dtype=int)] * n)],
+        (n_w, 1),
     )
-    final_values = final_block(states[:, n], mus[:, n], lam_obstacles[:, n], data_rows(n, n + 1), global_values)
-
-    # Global (row, column) of every block entry; entries meeting in one place are summed.
-    rows, cols = [], []
-    for k in range(n):
-        index = np.concatenate([k * nx + np.arange(nx), nx * (n + 1) + k * nu + np.arange(nu), (k + 1) * nx + np.arange(nx), [n_w - 1]])
-        rows.append(index[interval_rows]), cols.append(index[interval_cols])
-    index = n * nx + np.arange(nx)
-    rows.append(index[final_rows]), cols.append(index[final_cols])
-    rows, cols = np.concatenate(rows), np.concatenate(cols)
-    rows, cols = np.minimum(rows, cols), np.maximum(rows, cols)
-    keys, position = np.unique(cols * n_w + rows, return_inverse=True)
-    summation = ca.DM(ca.Sparsity.triplet(len(keys), len(position), position.tolist(), list(range(len(position)))), 1.0)
-    values = ca.mtimes(summation, ca.vertcat(ca.vec(interval_values), final_values))
-    sparsity = ca.Sparsity.triplet(n_w, n_w, (keys % n_w).tolist(), (keys // n_w).tolist())
-    return ca.Function("nlp_hess_l", [w, p, lam_f, lam_g], [ca.SX(sparsity, values)])
+    jacobian = _scatter(
+        [
+            placed(blocks.constraint_jacobian.map(n)(*interval_z, data_node, data_mid, global_p), "constraint_jacobian", constraint_index, variable_index),
+            placed(blocks.final_jacobian(states[:, n], data_columns(n, n + 1), global_p), "final_jacobian", [final_constraints], [final_variables]),
+        ],
+        (n_g, n_w),
+    )
+    lam_defects = ca.reshape(lam_g[: nx * n], nx, n)
+    mus = ca.reshape(lam_g[nx * n : obstacle_offset], 2, n + 1)
+    lam_obstacles = ca.reshape(lam_g[obstacle_offset:], n_points, k_slots).T
+    hessian = _scatter(
+        [
+            placed(
+                blocks.lagrangian_hessian.map(n)(
+                    *interval_z, lam_f, lam_defects, mus[:, :n], lam_obstacles[:, :n], lam_obstacles[:, n + 1 :], data_node, data_mid, global_p
+                ),
+                "lagrangian_hessian",
+                variable_index,
+                variable_index,
+            ),
+            placed(
+                blocks.final_hessian(states[:, n], mus[:, n], lam_obstacles[:, n], data_columns(n, n + 1), global_p),
+                "final_hessian",
+                [final_variables],
+                [final_variables],
+            ),
+        ],
+        (n_w, n_w),
+        upper=True,
+    )
+    derivatives = {
+        "grad_f": ca.Function("nlp_grad_f", [w, p], [objective, gradient]),
+        "jac_g": ca.Function("nlp_jac_g", [w, p], [g, jacobian]),
+        "hess_lag": ca.Function("nlp_hess_l", [w, p, lam_f, lam_g], [hessian]),
+    }
+    return _CompiledNlp(
+        structure,
+        {"x": w, "p": p, "f": objective, "g": g},
+        n_w=n_w,
+        g_defects=nx * n,
+        g_obstacles=k_slots * n_points,
+        build_time_s=time.perf_counter() - started,
+        derivatives=derivatives,
+    )
 
 
 def _solver_for(compiled: _CompiledNlp, caps: IpoptCaps) -> tuple[ca.Function, float]:
@@ -424,7 +482,7 @@ def _solver_for(compiled: _CompiledNlp, caps: IpoptCaps) -> tuple[ca.Function, f
             "mu_strategy": "monotone",
         },
     }
-    options["hess_lag"] = compiled.hessian
+    options.update(compiled.derivatives)
     solver = ca.nlpsol(f"ocp_{compiled.structure.stage}", "ipopt", compiled.nlp, options)
     compiled.solvers[key] = solver
     return solver, time.perf_counter() - started

@@ -123,19 +123,22 @@ def test_with_few_slots_per_point_the_answer_still_clears_every_part(slots):
     ],
     ids=str,
 )
-def test_the_block_assembled_hessian_equals_casadis_own(structure):
+def test_the_block_assembled_derivatives_equal_casadis_own(structure):
     compiled = _build_nlp(structure)
-    nlp = compiled.nlp
-    lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", nlp["g"].numel())
+    nlp, derivatives = compiled.nlp, compiled.derivatives
+    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", nlp["g"].numel())
     lagrangian = lam_f * nlp["f"] + ca.dot(lam_g, nlp["g"])
-    reference = ca.Function("reference", [nlp["x"], nlp["p"], lam_f, lam_g], [ca.triu(ca.hessian(lagrangian, nlp["x"])[0])])
+    reference = {
+        "grad_f": ca.Function("grad_f", [nlp["x"], nlp["p"]], [nlp["f"], ca.gradient(nlp["f"], nlp["x"])]),
+        "jac_g": ca.Function("jac_g", [nlp["x"], nlp["p"]], [nlp["g"], ca.jacobian(nlp["g"], nlp["x"])]),
+        "hess_lag": ca.Function("hess_lag", [nlp["x"], nlp["p"], lam_f, lam_g], [ca.triu(ca.hessian(lagrangian, nlp["x"])[0])]),
+    }
     rng = np.random.default_rng(3)
     for _ in range(3):
-        point = [
-            rng.normal(size=nlp["x"].numel()),
-            np.abs(rng.normal(size=nlp["p"].numel())) + 0.1,
-            rng.uniform(0.1, 2.0),
-            rng.normal(size=nlp["g"].numel()),
-        ]
-        ours, theirs = np.array(ca.densify(compiled.hessian(*point))), np.array(ca.densify(reference(*point)))
-        assert np.allclose(ours, theirs, rtol=1e-10, atol=1e-10 * np.abs(theirs).max())
+        x, p = rng.normal(size=nlp["x"].numel()), np.abs(rng.normal(size=nlp["p"].numel())) + 0.1
+        arguments = {"grad_f": (x, p), "jac_g": (x, p), "hess_lag": (x, p, rng.uniform(0.1, 2.0), rng.normal(size=nlp["g"].numel()))}
+        for name, function in derivatives.items():
+            ours, theirs = function(*arguments[name]), reference[name](*arguments[name])
+            for mine, expected in zip(ours if isinstance(ours, tuple) else [ours], theirs if isinstance(theirs, tuple) else [theirs]):
+                mine, expected = np.array(ca.densify(mine)).ravel(), np.array(ca.densify(expected)).ravel()
+                assert np.allclose(mine, expected, rtol=1e-10, atol=1e-10 * max(1.0, np.abs(expected).max())), name
