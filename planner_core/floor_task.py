@@ -30,10 +30,10 @@ class StageCaps(_Plain):
 class SolverOptions(_Plain):
     """Solver options with documented defaults (chosen by the benchmark in docs/benchmarks.md)."""
 
-    n_intervals: int = Field(100, ge=10, le=400, description="Stage-2 intervals N (the smallest size when automatic).")
-    n_intervals_stage1: int = Field(50, ge=5, le=400, description="Stage-1 (coarse) intervals, scaled with N.")
+    n_intervals: int = Field(60, ge=10, le=400, description="Stage-2 intervals N (the smallest N when automatic).")
+    n_intervals_stage1: int = Field(30, ge=5, le=400, description="Stage-1 (coarse) intervals, scaled with N.")
     auto_intervals: bool = Field(
-        True, description="Raise N to 1.5x or 2x n_intervals on long floors (see mission.choose_intervals)."
+        True, description="Size N from the path's length so that t_f <= N * dt_max_s leaves room (see mission.choose_intervals)."
     )
     m_points: int = Field(20, ge=2, le=500, description="Warm-start points sampled on the GVD path.")
     obstacle_model: Literal["area", "lse"] = Field("area", description="Triangle-area (paper) or log-sum-exp.")

@@ -40,8 +40,9 @@ from planner_core.vehicle import VehicleProfile
 logger = logging.getLogger(__name__)
 
 TUNNELLING_STEP_FACTOR = 1.5
-# N grows in these steps of the configured n_intervals, so that few NLP structures exist.
-INTERVAL_SIZE_FACTORS = (1.0, 1.5, 2.0)
+# N is a multiple of INTERVAL_STEP, so that floors of similar length share an NLP.
+INTERVAL_STEP = 10
+MAX_INTERVALS = 400
 # The t_f cap N * dt_max must exceed the path's time guess by this factor: the optimum was up to
 # 1.6x the guess on the benchmark floors (slow steering makes turns long).
 T_F_HEADROOM = 2.0
@@ -50,18 +51,19 @@ T_F_HEADROOM = 2.0
 def choose_intervals(path_xy: np.ndarray, vehicle: VehicleProfile, options: SolverOptions) -> tuple[int, int]:
     """Stage-2 and stage-1 interval counts for this floor.
 
-    With ``dt <= dt_max_s`` the final time is capped at ``N * dt_max_s`` (60 s for the defaults),
-    so a long floor needs more intervals: the smallest of ``n_intervals`` times 1, 1.5 or 2
-    (100, 150, 200 by default) whose cap is ``T_F_HEADROOM`` times the time guess from the path
-    length and the vehicle's limits; the largest when none is. Stage 1 scales in proportion.
+    With ``dt <= dt_max_s`` the final time is capped at ``N * dt_max_s``, so N must cover
+    ``T_F_HEADROOM`` times the time guess from the path length and the vehicle's limits: the
+    smallest multiple of 10 that does, at least ``n_intervals`` and at most 400. No larger: every
+    IPOPT iteration costs about in proportion to N (docs/benchmarks.md). Stage 1 scales in
+    proportion (``n_intervals_stage1 / n_intervals``).
     """
     n_base, n_stage1 = options.n_intervals, options.n_intervals_stage1
     if not options.auto_intervals:
         return n_base, n_stage1
     length_m = float(np.sum(np.linalg.norm(np.diff(np.asarray(path_xy, dtype=float), axis=0), axis=1)))
-    needed_s = T_F_HEADROOM * time_guess_s(length_m, vehicle)
-    factor = next((f for f in INTERVAL_SIZE_FACTORS if round(f * n_base) * options.dt_max_s >= needed_s), INTERVAL_SIZE_FACTORS[-1])
-    return round(factor * n_base), max(5, round(factor * n_stage1))
+    needed = math.ceil(T_F_HEADROOM * time_guess_s(length_m, vehicle) / options.dt_max_s / INTERVAL_STEP) * INTERVAL_STEP
+    n = min(max(n_base, needed), MAX_INTERVALS)
+    return n, max(5, round(n * n_stage1 / n_base))
 
 
 class MissionPlan(BaseModel):

@@ -21,7 +21,7 @@ def test_an_easy_floor_is_optimal_verified_and_consistent():
     assert result["verification"]["passed"] and result["verification"]["collision_free"]
     assert result["j_star"] == result["trajectory"]["t"][-1]
     assert result["verification"]["max_defect"] <= 1e-3
-    n = task["solver"]["n_intervals"]
+    n, _ = choose_intervals(np.array(task["path"]), VehicleProfile(), SolverOptions())
     assert len(result["trajectory"]["x"]) == n + 1 and len(result["trajectory"]["jerk"]) == n
     assert result["obstacles"] == {"total": 1, "used": 1}
     assert result["from"]["x"] == EASY_PATH[0][0] and result["to"]["level"] == 1
@@ -109,14 +109,15 @@ def test_a_collision_with_an_obstacle_outside_the_corridor_is_solved_again_with_
     assert result["obstacles"] == {"total": 1, "used": 1}
 
 
-def test_long_floors_get_more_intervals_in_a_few_fixed_sizes():
+def test_the_interval_count_grows_with_the_floor_in_steps_of_ten():
     vehicle, options = VehicleProfile(), SolverOptions()
-    short = np.array([[0.0, 0.0], [9.0, 0.0]])
-    assert choose_intervals(short, vehicle, options) == (100, 50)
-    # 20 m: time guess 20 / 0.42 + 2.4 = 50 s, twice that needs 100 s of t_f: N = 200 at dt <= 0.6 s.
-    assert choose_intervals(np.array([[0.0, 0.0], [20.0, 0.0]]), vehicle, options) == (200, 100)
-    assert choose_intervals(np.array([[0.0, 0.0], [14.0, 0.0]]), vehicle, options) == (150, 75)
-    assert choose_intervals(np.array([[0.0, 0.0], [20.0, 0.0]]), vehicle, SolverOptions(auto_intervals=False)) == (100, 50)
+    # 3 m: time guess 3 / 0.42 + 2.4 = 9.5 s, twice that fits in the smallest N (60 x 0.6 s = 36 s).
+    assert choose_intervals(np.array([[0.0, 0.0], [3.0, 0.0]]), vehicle, options) == (60, 30)
+    # 9 m: 23.8 s guessed, 47.7 s needed: N = 80 at dt <= 0.6 s; 20 m: 50 s guessed, N = 170.
+    assert choose_intervals(np.array([[0.0, 0.0], [9.0, 0.0]]), vehicle, options) == (80, 40)
+    assert choose_intervals(np.array([[0.0, 0.0], [20.0, 0.0]]), vehicle, options) == (170, 85)
+    assert choose_intervals(np.array([[0.0, 0.0], [400.0, 0.0]]), vehicle, options) == (400, 200)
+    assert choose_intervals(np.array([[0.0, 0.0], [20.0, 0.0]]), vehicle, SolverOptions(auto_intervals=False)) == (60, 30)
 
 
 def test_hierarchical_is_no_worse_than_direct_where_both_succeed_on_scenario_1_level_1():
@@ -132,9 +133,9 @@ def test_hierarchical_is_no_worse_than_direct_where_both_succeed_on_scenario_1_l
 
 
 def test_a_long_floor_is_solved_on_the_larger_grid_and_verified():
-    # 14.5 m of path: its time guess (37 s) doubled exceeds 100 intervals of 0.6 s, so N = 150.
+    # 14.5 m of path: its time guess (36.9 s) doubled needs 123 intervals of 0.6 s, so N = 130.
     result = solve_floor(floor_task(EASY_OBSTACLES, [(1.0, 1.5), (10.5, 1.5), (10.5, 6.5)], goal_heading=math.pi / 2))
     assert result["status"] == "optimal", result["message"]
     assert result["verification"]["passed"]
-    assert len(result["trajectory"]["jerk"]) == 150 and len(result["trajectory"]["x"]) == 151
+    assert len(result["trajectory"]["jerk"]) == 130 and len(result["trajectory"]["x"]) == 131
     assert result["j_star"] == result["trajectory"]["t"][-1]
