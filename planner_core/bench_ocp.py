@@ -2,12 +2,14 @@
 
 ``benchmark_floors`` solves every driven floor of the given scenarios with each method, in this
 process, and returns one plain row per (scenario, level, method) for ``agv-planner bench`` to
-print. The first solve of each NLP structure includes its one-time build, which is reported apart
-in ``build_time_s`` and excluded from ``cpu_time_s``.
+print; ``summarise`` condenses them per method, with each method's CPU time against the
+hierarchical method's in the same run. The first solve of each NLP structure includes its
+one-time build, which is reported apart in ``build_time_s`` and excluded from ``cpu_time_s``.
 """
 
 from __future__ import annotations
 
+import statistics
 from pathlib import Path
 
 from planner_core.building import load_scenario
@@ -48,3 +50,35 @@ def benchmark_floors(
                         }
                     )
     return rows
+
+
+def summarise(rows: list[dict], reference: str = "hierarchical") -> list[dict]:
+    """Per method: floors optimal, median / max / total CPU time, and those against ``reference`` (ratios > 1: slower)."""
+    by_method: dict[str, list[dict]] = {}
+    for row in rows:
+        by_method.setdefault(row["method"], []).append(row)
+    figures = {
+        method: {
+            "median": statistics.median(row["cpu_time_s"] for row in group),
+            "max": max(row["cpu_time_s"] for row in group),
+            "total": sum(row["cpu_time_s"] for row in group),
+        }
+        for method, group in by_method.items()
+    }
+    base = figures.get(reference)
+    summary = []
+    for method, group in by_method.items():
+        mine = figures[method]
+        summary.append(
+            {
+                "method": method,
+                "optimal": f"{sum(row['status'] == 'optimal' for row in group)}/{len(group)}",
+                "median_cpu_s": mine["median"],
+                "max_cpu_s": mine["max"],
+                "total_cpu_s": mine["total"],
+                f"median_vs_{reference}": mine["median"] / base["median"] if base else None,
+                f"total_vs_{reference}": mine["total"] / base["total"] if base else None,
+                "max_build_s": max(row["build_time_s"] for row in group),
+            }
+        )
+    return summary

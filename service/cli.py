@@ -278,6 +278,12 @@ def _bench(args: argparse.Namespace) -> int:
         print(json.dumps(report, indent=2) if args.json else (args.out / "paper.md").read_text())
         return 0
     rows = _bench_rows(args.suite, quick=args.quick)
+    if args.suite == "ocp":
+        from planner_core.bench_ocp import summarise
+
+        summary = summarise(rows)
+        print(json.dumps({"floors": rows, "summary": summary}, indent=2) if args.json else f"{format_table(rows)}\n\n{format_table(summary)}")
+        return 0
     print(json.dumps(rows, indent=2) if args.json else format_table(rows))
     return 0
 

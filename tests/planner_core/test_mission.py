@@ -71,6 +71,17 @@ def test_every_driven_floor_of_scenario_1_is_optimal_and_verified():
     assert result["j_star_total"] == pytest.approx(sum(floor["j_star"] for floor in result["floors"]))
 
 
+@pytest.mark.parametrize("name", ["warehouse-one-floor", "hospital-upward", "tower-30"])
+def test_every_driven_floor_of_the_other_buildings_is_optimal_and_verified(name):
+    scenario = load_scenario(SCENARIOS / f"{name}.json")
+    result = plan_mission(scenario.building(), scenario.mission, vehicle=scenario.vehicle)
+    assert result["floors"]
+    for floor in result["floors"]:
+        assert floor["status"] == "optimal", (floor["level"], floor["message"])
+        assert floor["verification"]["passed"]
+        assert floor["j_star"] == floor["trajectory"]["t"][-1]
+
+
 def test_every_driven_floor_of_scenario_2_is_optimal_and_verified_and_level_3_beats_direct():
     building, mission = _scenario("scenario-2")
     result = plan_mission(building, mission)
