@@ -251,7 +251,8 @@ def solve_floor(task: dict) -> dict:
     prep_cpu_s = time.process_time() - cpu_started
     outcome, trajectory, verification = _solve_and_verify(task_model, vehicle, free_box, used, path_xy)
     stages, guess_cpu_s = list(outcome.stages), outcome.guess_cpu_time_s
-    if outcome.solution.status == "optimal" and not verification["collision_free"] and len(used) < len(inflated):
+    hit_obstacle = any(problem.startswith("footprint meets an obstacle") for problem in verification["problems"])
+    if outcome.solution.status == "optimal" and hit_obstacle and len(used) < len(inflated):
         # An obstacle the corridor left out was hit: solve again with every obstacle constrained.
         logger.info("level %s: collision outside the corridor; solving again with all obstacles", task_model.level)
         outcome, trajectory, verification = _solve_and_verify(task_model, vehicle, free_box, inflated, path_xy)

@@ -606,6 +606,20 @@ def _variable_bounds(structure: OcpStructure, instance: OcpInstance) -> tuple[np
     return lower, upper
 
 
+def _centre_box_bounds(instance: OcpInstance, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds of the node centres, (x, y) per node: the free box, shrunk by ``margin_m`` between the ends.
+
+    The margin keeps the footprint on the floor between nodes, where the path bulges beyond the
+    chord (by up to about 2.5 cm at the smallest turning radius and dt = 0.6 s; a Monte Carlo start
+    left the floor by 1 mm without it); the two fixed end poses need only the free box itself.
+    """
+    fx_min, fy_min, fx_max, fy_max = instance.free_box
+    lower = np.tile([fx_min + instance.margin_m, fy_min + instance.margin_m], (n + 1, 1))
+    upper = np.tile([fx_max - instance.margin_m, fy_max - instance.margin_m], (n + 1, 1))
+    lower[[0, -1]], upper[[0, -1]] = (fx_min, fy_min), (fx_max, fy_max)
+    return lower.ravel(), upper.ravel()
+
+
 def ipopt_status_to_status(ipopt_status: str) -> str:
     """Map IPOPT's return status onto the result's status vocabulary."""
     if ipopt_status in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
@@ -652,13 +666,9 @@ def solve_ocp(structure: OcpStructure, instance: OcpInstance, guess: OcpGuess, c
     global_parameters = np.array([global_values[name] for name in _GLOBAL_PARAMETERS], dtype=float)
     rows = _obstacle_rows(structure, instance)
     lbx, ubx = _variable_bounds(structure, instance)
-    fx_min, fy_min, fx_max, fy_max = instance.free_box
-    lbg = np.concatenate(
-        [np.zeros(compiled.g_defects), np.tile([fx_min, fy_min], n + 1), np.zeros(compiled.g_obstacles)]
-    )
-    ubg = np.concatenate(
-        [np.zeros(compiled.g_defects), np.tile([fx_max, fy_max], n + 1), np.full(compiled.g_obstacles, np.inf)]
-    )
+    box_lower, box_upper = _centre_box_bounds(instance, n)
+    lbg = np.concatenate([np.zeros(compiled.g_defects), box_lower, np.zeros(compiled.g_obstacles)])
+    ubg = np.concatenate([np.zeros(compiled.g_defects), box_upper, np.full(compiled.g_obstacles, np.inf)])
     w = np.concatenate([guess.states.ravel(order="F"), guess.controls.ravel(order="F"), [guess.t_f_s]])
     w = np.clip(w, lbx, ubx)
     n_state_values = nx * (n + 1)

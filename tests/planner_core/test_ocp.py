@@ -11,6 +11,7 @@ from planner_core.ocp import (
     OcpInstance,
     OcpStructure,
     _build_nlp,
+    _centre_box_bounds,
     _obstacle_rows,
     check_points,
     ipopt_status_to_status,
@@ -142,3 +143,13 @@ def test_the_block_assembled_derivatives_equal_casadis_own(structure):
             for mine, expected in zip(ours if isinstance(ours, tuple) else [ours], theirs if isinstance(theirs, tuple) else [theirs]):
                 mine, expected = np.array(ca.densify(mine)).ravel(), np.array(ca.densify(expected)).ravel()
                 assert np.allclose(mine, expected, rtol=1e-10, atol=1e-10 * max(1.0, np.abs(expected).max())), name
+
+
+def test_interior_centres_keep_the_margin_from_the_walls_and_the_fixed_ends_need_only_the_free_box():
+    instance = easy_instance()
+    lower, upper = _centre_box_bounds(instance, 4)
+    fx_min, fy_min, fx_max, fy_max = instance.free_box
+    lower, upper = lower.reshape(5, 2), upper.reshape(5, 2)
+    assert np.allclose(lower[[0, -1]], [fx_min, fy_min]) and np.allclose(upper[[0, -1]], [fx_max, fy_max])
+    assert np.allclose(lower[1:-1], [fx_min + instance.margin_m, fy_min + instance.margin_m])
+    assert np.allclose(upper[1:-1], [fx_max - instance.margin_m, fy_max - instance.margin_m])
