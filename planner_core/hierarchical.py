@@ -47,6 +47,10 @@ HEADING_SMOOTHING_NODES = 5
 # The warm start's path: resampled every GUESS_STEP_M and smoothed with a Gaussian of SMOOTHING_SIGMA_M.
 GUESS_STEP_M = 0.02
 SMOOTHING_SIGMA_M = 0.3
+# The warm start's speed profile allows this multiple of the steering rate. At the true rate it
+# crawls through the smoothed path's corners at about 0.02 m/s (drive times 1.5-3x the optimum,
+# which turns earlier and wider), and stage 1 ended infeasible on a slalom between pillars.
+GUESS_STEERING_RATE_FACTOR = 10.0
 
 
 @dataclass
@@ -155,19 +159,22 @@ def smooth_path(path_xy: np.ndarray, step_m: float, sigma_m: float) -> np.ndarra
     head = 2.0 * dense[0] - dense[1 : pad + 1][::-1]
     tail = 2.0 * dense[-1] - dense[-pad - 1 : -1][::-1]
     padded = np.vstack([head, dense, tail])
-    return gaussian_filter1d(padded, sigma_m / step_m, axis=0, mode="nearest")[pad:-pad]
+    curve = gaussian_filter1d(padded, sigma_m / step_m, axis=0, mode="nearest", truncate=pad * step_m / sigma_m)[pad:-pad]
+    curve[0], curve[-1] = dense[0], dense[-1]
+    return curve
 
 
 def speed_profile(arc_m: np.ndarray, steering_rad: np.ndarray, speed_max_m_s: float, vehicle: VehicleProfile) -> np.ndarray:
     """The fastest speeds along a fixed path (at rest at both ends) within the speed, acceleration and steering-rate limits.
 
     Following the path's steering angle ``phi(s)`` at speed ``v`` turns the wheel at
-    ``|dphi/ds| * v``, so the steering-rate bound caps the speed where the curvature changes;
-    the acceleration bound is then met by the usual forward and backward passes on ``v^2``.
+    ``|dphi/ds| * v``, so the steering-rate bound caps the speed where the curvature changes
+    (relaxed by ``GUESS_STEERING_RATE_FACTOR``); the acceleration bound is then met by the usual
+    forward and backward passes on ``v^2``.
     """
     ds_m = np.diff(arc_m)
     dphi_ds = np.abs(np.gradient(steering_rad, arc_m)) if len(arc_m) > 1 else np.zeros_like(arc_m)
-    cap = np.minimum(speed_max_m_s, vehicle.omega_max_rad_s / np.maximum(dphi_ds, 1e-9))
+    cap = np.minimum(speed_max_m_s, GUESS_STEERING_RATE_FACTOR * vehicle.omega_max_rad_s / np.maximum(dphi_ds, 1e-9))
     cap[0] = cap[-1] = 0.0
     speeds = cap.copy()
     for k in range(1, len(speeds)):

@@ -63,7 +63,46 @@ def choose_intervals(path_xy: np.ndarray, vehicle: VehicleProfile, options: Solv
     length_m = float(np.sum(np.linalg.norm(np.diff(np.asarray(path_xy, dtype=float), axis=0), axis=1)))
     needed = math.ceil(T_F_HEADROOM * time_guess_s(length_m, vehicle) / options.dt_max_s / INTERVAL_STEP) * INTERVAL_STEP
     n = min(max(n_base, needed), MAX_INTERVALS)
-    return n, max(5, round(n * n_stage1 / n_base))
+    return n, _stage1_intervals(n, options)
+
+
+def _stage1_intervals(n: int, options: SolverOptions) -> int:
+    """Stage 1's interval count for stage 2's ``n``: in the configured proportion, within the limits."""
+    return min(MAX_INTERVALS, max(5, round(n * options.n_intervals_stage1 / options.n_intervals)))
+
+
+class _Refused(Exception):
+    """A floor that cannot be solved as posed; the message says why (the result is ``infeasible``)."""
+
+
+def _time_grid(task: FloorTask, vehicle: VehicleProfile, obstacles: list[np.ndarray]) -> tuple[int, int, float, float]:
+    """N, stage-1 N, and the bounds of t_f for this floor.
+
+    ``t_f`` is at least the straight-line time at full speed and at most the smallest of the
+    option ``t_f_max_s``, ``N * dt_max_s`` and the tunnelling bound (no step longer than
+    ``TUNNELLING_STEP_FACTOR`` times the thinnest part). When the last two would not leave
+    ``T_F_HEADROOM`` times the least time (a thin part on a long floor), N is raised in steps of 10
+    up to 400; a floor whose caps still cannot hold the least time is refused.
+    """
+    options, start, goal = task.solver, task.start, task.goal
+    n, n_stage1 = choose_intervals(np.asarray(task.path, dtype=float), vehicle, options)
+    top_speed = max(vehicle.v_max_m_s, -vehicle.v_min_m_s)
+    t_f_min_s = max(0.1, math.hypot(goal.x - start.x, goal.y - start.y) / top_speed)
+    thinnest_m = _min_width_m(obstacles)
+
+    def cap_s(intervals: int) -> float:
+        return min(options.t_f_max_s, intervals * options.dt_max_s, TUNNELLING_STEP_FACTOR * intervals * thinnest_m / top_speed)
+
+    if options.auto_intervals and cap_s(n) < T_F_HEADROOM * t_f_min_s < options.t_f_max_s:
+        while n < MAX_INTERVALS and cap_s(n) < T_F_HEADROOM * t_f_min_s:
+            n = min(MAX_INTERVALS, n + INTERVAL_STEP)
+        n_stage1 = _stage1_intervals(n, options)
+    if cap_s(n) < t_f_min_s:
+        raise _Refused(
+            f"the final time is capped at {cap_s(n):.3g} s (t_f_max_s, N * dt_max_s or steps no longer than the thinnest "
+            f"obstacle), below the {t_f_min_s:.3g} s the straight line needs at full speed; raise n_intervals or t_f_max_s"
+        )
+    return n, n_stage1, t_f_min_s, cap_s(n)
 
 
 class MissionPlan(BaseModel):
@@ -158,12 +197,7 @@ def _solve_and_verify(
     """Run the task's method with these (inflated) obstacles, then verify against the raw ones."""
     options, start, goal = task.solver, task.start, task.goal
     # Sized from the task's GVD path for every method, so that all three share stage 2's NLP.
-    n, n_stage1 = choose_intervals(np.asarray(task.path, dtype=float), vehicle, options)
-    t_f_max_s = min(
-        options.t_f_max_s,
-        n * options.dt_max_s,
-        TUNNELLING_STEP_FACTOR * n * _min_width_m(obstacles) / vehicle.v_max_m_s,
-    )
+    n, n_stage1, t_f_min_s, t_f_max_s = _time_grid(task, vehicle, obstacles)
     instance = OcpInstance(
         bounds=task.bounds,
         free_box=free_box,
@@ -174,7 +208,7 @@ def _solve_and_verify(
         goal_xy=(goal.x, goal.y),
         goal_heading_rad=goal.heading,
         obstacles=obstacles,
-        t_f_min_s=max(0.1, math.hypot(goal.x - start.x, goal.y - start.y) / vehicle.v_max_m_s),
+        t_f_min_s=t_f_min_s,
         t_f_max_s=t_f_max_s,
         margin_m=options.margin_m,
         w_time=options.stage1_time_weight,
@@ -232,33 +266,41 @@ def solve_floor(task: dict) -> dict:
         "obstacles": {"total": len(inflated), "used": len(used)},
     }
     start, goal = task_model.start, task_model.goal
+
+    def refused(message: str) -> dict:
+        """An ``infeasible`` result without a solve."""
+        logger.info("level %s: %s", task_model.level, message)
+        result = {
+            **base,
+            "status": "infeasible",
+            "message": message,
+            "j_star": None,
+            "cpu_time_s": time.process_time() - cpu_started,
+            "wall_time_s": time.perf_counter() - wall_started,
+            "build_time_s": 0.0,
+            "stages": [],
+            "trajectory": None,
+            "verification": None,
+        }
+        return FloorResult.model_validate(result).model_dump(by_alias=True)
+
     for label, pose in (("start", start), ("goal", goal)):
         if not _centre_is_free(pose.x, pose.y, pose.heading, task_model, vehicle):
-            message = f"the {label} pose puts the footprint centre inside an inflated obstacle or too close to a wall"
-            refused = {
-                **base,
-                "status": "infeasible",
-                "message": message,
-                "j_star": None,
-                "cpu_time_s": time.process_time() - cpu_started,
-                "wall_time_s": time.perf_counter() - wall_started,
-                "build_time_s": 0.0,
-                "stages": [],
-                "trajectory": None,
-                "verification": None,
-            }
-            return FloorResult.model_validate(refused).model_dump(by_alias=True)
+            return refused(f"the {label} pose puts the footprint centre inside an inflated obstacle or too close to a wall")
     prep_cpu_s = time.process_time() - cpu_started
-    outcome, trajectory, verification = _solve_and_verify(task_model, vehicle, free_box, used, path_xy)
-    stages, guess_cpu_s = list(outcome.stages), outcome.guess_cpu_time_s
-    hit_obstacle = any(problem.startswith("footprint meets an obstacle") for problem in verification["problems"])
-    if outcome.solution.status == "optimal" and hit_obstacle and len(used) < len(inflated):
-        # An obstacle the corridor left out was hit: solve again with every obstacle constrained.
-        logger.info("level %s: collision outside the corridor; solving again with all obstacles", task_model.level)
-        outcome, trajectory, verification = _solve_and_verify(task_model, vehicle, free_box, inflated, path_xy)
-        stages += [replace(stage, name=f"{stage.name} (all obstacles)") for stage in outcome.stages]
-        guess_cpu_s += outcome.guess_cpu_time_s
-        base["obstacles"]["used"] = len(inflated)
+    try:
+        outcome, trajectory, verification = _solve_and_verify(task_model, vehicle, free_box, used, path_xy)
+        stages, guess_cpu_s = list(outcome.stages), outcome.guess_cpu_time_s
+        hit_obstacle = any(problem.startswith("footprint meets an obstacle") for problem in verification["problems"])
+        if outcome.solution.status == "optimal" and hit_obstacle and len(used) < len(inflated):
+            # An obstacle the corridor left out was hit: solve again with every obstacle constrained.
+            logger.info("level %s: collision outside the corridor; solving again with all obstacles", task_model.level)
+            outcome, trajectory, verification = _solve_and_verify(task_model, vehicle, free_box, inflated, path_xy)
+            stages += [replace(stage, name=f"{stage.name} (all obstacles)") for stage in outcome.stages]
+            guess_cpu_s += outcome.guess_cpu_time_s
+            base["obstacles"]["used"] = len(inflated)
+    except _Refused as error:
+        return refused(str(error))
     solution = outcome.solution
     status, message = solution.status, None
     if status == "optimal" and not verification["passed"]:

@@ -67,7 +67,7 @@ import functools
 import logging
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import casadi as ca
 import numpy as np
@@ -457,10 +457,13 @@ def _build_nlp(structure: OcpStructure) -> _CompiledNlp:
     )
 
 
-def _solver_for(compiled: _CompiledNlp, caps: IpoptCaps) -> tuple[ca.Function, float]:
-    """The IPOPT instance for these caps and the time spent creating it now (0 when cached)."""
+def _solver_for(compiled: _CompiledNlp, caps: IpoptCaps, cache: bool = True) -> tuple[ca.Function, float]:
+    """The IPOPT instance for these caps and the time spent creating it now (0 when cached).
+
+    ``cache=False`` for one-off caps (what is left of a stage's budget), which would only fill the cache.
+    """
     key = (caps.tol, caps.max_iter, caps.max_cpu_time_s, caps.max_wall_time_s)
-    if key in compiled.solvers:
+    if cache and key in compiled.solvers:
         return compiled.solvers[key], 0.0
     started = time.perf_counter()
     options = {
@@ -484,7 +487,8 @@ def _solver_for(compiled: _CompiledNlp, caps: IpoptCaps) -> tuple[ca.Function, f
     }
     options.update(compiled.derivatives)
     solver = ca.nlpsol(f"ocp_{compiled.structure.stage}", "ipopt", compiled.nlp, options)
-    compiled.solvers[key] = solver
+    if cache:
+        compiled.solvers[key] = solver
     return solver, time.perf_counter() - started
 
 
@@ -505,6 +509,8 @@ def _obstacle_rows(structure: OcpStructure, instance: OcpInstance) -> np.ndarray
     rows = []
     for part in instance.obstacles:
         part = np.asarray(part, dtype=float)
+        # Repeated vertices would give zero-length edges (no normal): drop them.
+        part = part[np.linalg.norm(np.roll(part, -1, axis=0) - part, axis=1) > 1e-12]
         edges = np.roll(part, -1, axis=0) - part
         lengths = np.linalg.norm(edges, axis=1)
         normals = np.column_stack([edges[:, 1], -edges[:, 0]]) / lengths[:, None]
@@ -637,22 +643,87 @@ def solve_ocp(structure: OcpStructure, instance: OcpInstance, guess: OcpGuess, c
     """Solve one OCP from ``guess``; build (or reuse) the NLP and its IPOPT instance first.
 
     The obstacle slots of every check point are filled with its nearest parts at the guess. When
-    the answer meets a part outside its slots, the slots are refilled from the answer and the
-    problem is solved again from there (at most ``SLOT_ROUNDS`` solves, within the stage's caps);
-    the iterations and times reported are those of all solves together.
+    the answer meets a part outside its slots, the problem is solved again from the guess with
+    each point's slots refilled from the parts nearest to it at the guess or in the answer, within
+    what is left of the stage's caps; the last of the ``SLOT_ROUNDS`` rounds constrains every part
+    at every point, so it cannot miss one. The
+    iterations and times reported are those of all rounds together (builds apart).
     """
     if structure.n_slots > len(instance.obstacles):
         raise ValueError(f"{structure.n_slots} obstacle slots per point but only {len(instance.obstacles)} obstacles; see n_slots_for")
-    compiled, build_nlp_s = compiled_nlp(structure)
-    solver, build_solver_s = _solver_for(compiled, caps)
     n, nx = structure.n_intervals, len(structure.state_names)
+    vehicle = instance.vehicle
+    global_parameters = _global_parameters(structure, instance)
+    rows = _obstacle_rows(structure, instance)
+    lbx, ubx = _variable_bounds(structure, instance)
+    w = np.concatenate([guess.states.ravel(order="F"), guess.controls.ravel(order="F"), [guess.t_f_s]])
+    w = np.clip(w, lbx, ubx)
+    n_state_values = nx * (n + 1)
+    iterations, build_time_s = 0, 0.0
+    cpu_started, wall_started = time.process_time(), time.perf_counter()
+    active, round_caps = structure, caps
+    d = vehicle.center_offset_m
+    nearness = obstacle_values(structure, instance, rows, check_points(structure, w[:n_state_values].reshape((nx, n + 1), order="F"), d))
+    start_w = w
+    for round_index in range(SLOT_ROUNDS):
+        if round_index == SLOT_ROUNDS - 1:
+            active = replace(structure, n_slots=len(rows))
+        compiled, build_nlp_s = compiled_nlp(active)
+        solver, build_solver_s = _solver_for(compiled, round_caps, cache=round_index == 0)
+        build_time_s += build_nlp_s + build_solver_s
+        slots = nearest_slots(nearness, active.n_slots)
+        lbg, ubg = _constraint_bounds(compiled, instance)
+        result = solver(x0=start_w, p=np.concatenate([global_parameters, _slot_parameters(rows, slots)]), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        stats = solver.stats()
+        iterations += int(stats.get("iter_count", 0))
+        ipopt_status = str(stats.get("return_status", "unknown"))
+        w = np.asarray(result["x"]).ravel()
+        if ipopt_status_to_status(ipopt_status) != "optimal" or active.n_slots == len(rows):
+            break
+        answer = obstacle_values(active, instance, rows, check_points(active, w[:n_state_values].reshape((nx, n + 1), order="F"), d))
+        if not meets_parts_outside_slots(answer, slots):
+            break
+        spent_cpu_s = time.process_time() - cpu_started - build_time_s
+        spent_wall_s = time.perf_counter() - wall_started - build_time_s
+        if spent_cpu_s >= caps.max_cpu_time_s:
+            ipopt_status = "Maximum_CpuTime_Exceeded"
+            break
+        if spent_wall_s >= caps.max_wall_time_s:
+            ipopt_status = "Maximum_WallTime_Exceeded"
+            break
+        if iterations >= caps.max_iter:
+            ipopt_status = "Maximum_Iterations_Exceeded"
+            break
+        # Again from the same start, each point now constrained against the parts nearest to it at
+        # the start or in the answer: an answer inside a part is a poor start (the area model is
+        # flat inside), while the start was clear of it.
+        logger.debug("%s: round %d met parts outside the slots; solving again", structure, round_index + 1)
+        nearness = np.minimum(nearness, answer)
+        round_caps = IpoptCaps(caps.tol, caps.max_iter - iterations, caps.max_cpu_time_s - spent_cpu_s, caps.max_wall_time_s - spent_wall_s)
+    states = w[:n_state_values].reshape((nx, n + 1), order="F")
+    controls = w[n_state_values:-1].reshape((len(structure.control_names), n), order="F")
+    return OcpSolution(
+        states=states,
+        controls=controls,
+        t_f_s=float(w[-1]),
+        status=ipopt_status_to_status(ipopt_status),
+        ipopt_status=ipopt_status,
+        iterations=iterations,
+        cpu_time_s=time.process_time() - cpu_started - build_time_s,
+        wall_time_s=time.perf_counter() - wall_started - build_time_s,
+        build_time_s=build_time_s,
+    )
+
+
+def _global_parameters(structure: OcpStructure, instance: OcpInstance) -> np.ndarray:
+    """The values of ``_GLOBAL_PARAMETERS`` for this instance (the controls' scales depend on the stage)."""
     vehicle = instance.vehicle
     u_max = (
         (vehicle.jerk_max_m_s3, vehicle.omega_max_rad_s)
         if structure.stage == "full"
         else (vehicle.a_max_m_s2, vehicle.omega_max_rad_s)
     )
-    global_values = {
+    values = {
         "wheelbase_m": vehicle.wheelbase_m,
         "center_offset_m": vehicle.center_offset_m,
         "w_reg": instance.w_reg,
@@ -663,48 +734,12 @@ def solve_ocp(structure: OcpStructure, instance: OcpInstance, guess: OcpGuess, c
         "u1_max": u_max[0],
         "u2_max": u_max[1],
     }
-    global_parameters = np.array([global_values[name] for name in _GLOBAL_PARAMETERS], dtype=float)
-    rows = _obstacle_rows(structure, instance)
-    lbx, ubx = _variable_bounds(structure, instance)
-    box_lower, box_upper = _centre_box_bounds(instance, n)
+    return np.array([values[name] for name in _GLOBAL_PARAMETERS], dtype=float)
+
+
+def _constraint_bounds(compiled: _CompiledNlp, instance: OcpInstance) -> tuple[np.ndarray, np.ndarray]:
+    """lbg and ubg: defects equal zero, centres inside the (shrunk) free box, obstacle values >= 0."""
+    box_lower, box_upper = _centre_box_bounds(instance, compiled.structure.n_intervals)
     lbg = np.concatenate([np.zeros(compiled.g_defects), box_lower, np.zeros(compiled.g_obstacles)])
     ubg = np.concatenate([np.zeros(compiled.g_defects), box_upper, np.full(compiled.g_obstacles, np.inf)])
-    w = np.concatenate([guess.states.ravel(order="F"), guess.controls.ravel(order="F"), [guess.t_f_s]])
-    w = np.clip(w, lbx, ubx)
-    n_state_values = nx * (n + 1)
-    states = guess.states
-    iterations, cpu_time_s, wall_time_s = 0, 0.0, 0.0
-    for round_index in range(SLOT_ROUNDS):
-        values = obstacle_values(structure, instance, rows, check_points(structure, states, vehicle.center_offset_m))
-        slots = nearest_slots(values, structure.n_slots)
-        parameters = np.concatenate([global_parameters, _slot_parameters(rows, slots)])
-        cpu_started, wall_started = time.process_time(), time.perf_counter()
-        result = solver(x0=w, p=parameters, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
-        cpu_time_s += time.process_time() - cpu_started
-        wall_time_s += time.perf_counter() - wall_started
-        stats = solver.stats()
-        iterations += int(stats.get("iter_count", 0))
-        ipopt_status = str(stats.get("return_status", "unknown"))
-        w = np.asarray(result["x"]).ravel()
-        states = w[:n_state_values].reshape((nx, n + 1), order="F")
-        if ipopt_status_to_status(ipopt_status) != "optimal" or structure.n_slots == len(rows):
-            break
-        values = obstacle_values(structure, instance, rows, check_points(structure, states, vehicle.center_offset_m))
-        if not meets_parts_outside_slots(values, slots):
-            break
-        logger.debug("%s: round %d met parts outside the slots; solving again", structure, round_index + 1)
-        if cpu_time_s >= caps.max_cpu_time_s or wall_time_s >= caps.max_wall_time_s:
-            ipopt_status = "Maximum_CpuTime_Exceeded"
-            break
-    controls = w[n_state_values:-1].reshape((len(structure.control_names), n), order="F")
-    return OcpSolution(
-        states=states,
-        controls=controls,
-        t_f_s=float(w[-1]),
-        status=ipopt_status_to_status(ipopt_status),
-        ipopt_status=ipopt_status,
-        iterations=iterations,
-        cpu_time_s=cpu_time_s,
-        wall_time_s=wall_time_s,
-        build_time_s=build_nlp_s + build_solver_s,
-    )
+    return lbg, ubg

@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from planner_core.hierarchical import path_guess, sample_path, speed_profile, unwrap_from
+from planner_core.hierarchical import GUESS_STEERING_RATE_FACTOR, path_guess, sample_path, smooth_path, speed_profile, unwrap_from
 from planner_core.mission import solve_floor
 from planner_core.vehicle import VehicleProfile
 from tests.planner_core.trajectory_cases import HARD_OBSTACLES, HARD_PATH, floor_task
@@ -53,13 +53,15 @@ def test_a_start_facing_away_from_the_path_is_guessed_in_reverse():
 
 def test_the_speed_profile_keeps_the_acceleration_and_steering_rate_limits():
     arc = np.linspace(0.0, 6.0, 301)
-    steering = np.where(arc < 3.0, 0.0, 0.4 * np.clip(arc - 3.0, 0.0, 1.0))  # straight, then steer in over 1 m
+    steering = 0.4 * np.clip((arc - 3.0) / 0.1, 0.0, 1.0)  # straight, then steer in by 0.4 rad over 0.1 m
     speeds = speed_profile(arc, steering, VEHICLE.v_max_m_s, VEHICLE)
     assert speeds[0] == speeds[-1] == 0.0 and speeds.max() <= VEHICLE.v_max_m_s
     accelerations = np.diff(speeds**2) / (2.0 * np.diff(arc))
     assert np.max(np.abs(accelerations)) <= VEHICLE.a_max_m_s2 + 1e-9
     steering_rates = np.abs(np.gradient(steering, arc)) * speeds
-    assert np.max(steering_rates) <= VEHICLE.omega_max_rad_s + 1e-9
+    assert np.max(steering_rates) <= GUESS_STEERING_RATE_FACTOR * VEHICLE.omega_max_rad_s + 1e-9
+    # Where the wheel turns the speed is capped below v_max, and only there.
+    assert speeds[np.searchsorted(arc, 3.05)] < VEHICLE.v_max_m_s and speeds[np.searchsorted(arc, 1.5)] == VEHICLE.v_max_m_s
 
 
 def test_a_straight_warm_start_takes_as_long_as_driving_it_at_the_limits():
@@ -68,3 +70,22 @@ def test_a_straight_warm_start_takes_as_long_as_driving_it_at_the_limits():
     assert guess.t_f_s == pytest.approx(9.0 / 0.6 + 0.6 / 0.25, rel=0.01)
     assert np.allclose(guess.states[1], 1.0) and np.allclose(guess.states[2], 0.0)
     assert np.max(np.abs(guess.controls[0])) <= VEHICLE.a_max_m_s2 + 1e-9
+
+
+def test_a_slalom_between_pillars_is_solved_by_both_stages():
+    pillars = [
+        {"id": "a", "rect": [2.6, 0.0, 3.4, 2.0]},
+        {"id": "b", "rect": [4.6, 2.0, 5.4, 8.0]},
+        {"id": "c", "rect": [6.6, 0.0, 7.4, 2.0]},
+        {"id": "d", "rect": [8.6, 2.0, 9.4, 8.0]},
+    ]
+    path = [(1.0, 1.0), (3.0, 3.0), (5.0, 1.0), (7.0, 3.0), (9.0, 1.0), (11.0, 3.0)]
+    result = solve_floor(floor_task(pillars, path, goal_heading=None))
+    assert [stage["status"] for stage in result["stages"]] == ["optimal", "optimal"], result["stages"]
+    assert result["status"] == "optimal" and result["verification"]["passed"]
+
+
+@pytest.mark.parametrize("length_m", [0.1, 0.3, 5.0])
+def test_the_smoothed_path_keeps_both_ends(length_m):
+    curve = smooth_path(np.array([[1.0, 1.0], [1.0 + length_m, 1.0], [1.0 + length_m, 1.0 + length_m]]), 0.02, 0.3)
+    assert np.allclose(curve[0], [1.0, 1.0]) and np.allclose(curve[-1], [1.0 + length_m, 1.0 + length_m])

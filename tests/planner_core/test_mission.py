@@ -150,3 +150,25 @@ def test_a_long_floor_is_solved_on_the_larger_grid_and_verified():
     assert result["verification"]["passed"]
     assert len(result["trajectory"]["jerk"]) == 130 and len(result["trajectory"]["x"]) == 131
     assert result["j_star"] == result["trajectory"]["t"][-1]
+
+
+def test_stage_one_never_gets_more_than_the_largest_interval_count():
+    options = SolverOptions(n_intervals=10, n_intervals_stage1=400)
+    assert choose_intervals(np.array([[0.0, 0.0], [20.0, 0.0]]), VehicleProfile(), options) == (170, 400)
+
+
+def test_a_thin_wall_beside_a_long_run_raises_n_instead_of_failing():
+    # Pre-inflated 5 cm wall: steps may not exceed 1.5 x 5 cm, so N = 60 caps t_f below the 10 s
+    # the straight run needs at full speed; N is raised until it leaves twice that.
+    task = floor_task([], [(2.0, 4.0), (8.0, 4.0)])
+    wall = [(2.0, 4.8), (8.0, 4.8), (8.0, 4.85), (2.0, 4.85)]
+    task["raw_parts"], task["inflated_parts"] = [wall], [wall]
+    result = solve_floor(task)
+    assert result["status"] == "optimal", result["message"]
+    assert result["verification"]["passed"]
+
+
+def test_a_final_time_cap_below_the_least_time_is_refused_with_a_reason():
+    result = solve_floor(floor_task([], [(1.0, 4.0), (10.0, 4.0)], solver=SolverOptions(t_f_max_s=5.0)))
+    assert result["status"] == "infeasible" and result["stages"] == [] and result["j_star"] is None
+    assert "capped at 5 s" in result["message"] and "15 s" in result["message"]

@@ -1,3 +1,5 @@
+import logging
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -153,3 +155,33 @@ def test_interior_centres_keep_the_margin_from_the_walls_and_the_fixed_ends_need
     assert np.allclose(lower[[0, -1]], [fx_min, fy_min]) and np.allclose(upper[[0, -1]], [fx_max, fy_max])
     assert np.allclose(lower[1:-1], [fx_min + instance.margin_m, fy_min + instance.margin_m])
     assert np.allclose(upper[1:-1], [fx_max - instance.margin_m, fy_max - instance.margin_m])
+
+
+def test_a_part_left_out_of_the_slots_is_met_and_the_solve_is_repeated_until_the_answer_clears_it(caplog):
+    # One slot per point, filled at a guess that detours far above a block on the straight line:
+    # there the decoy is every point's nearest part, so the first answer drives through the block.
+    obstacles = [{"id": "block", "rect": [5.0, 0.8, 6.0, 2.2]}, {"id": "decoy", "rect": [3.0, 7.3, 8.0, 7.8]}]
+    floor_map = prepare_floor(twelve_by_eight(obstacles), VEHICLE.half_diagonal_m)
+    instance = easy_instance()
+    instance.obstacles = [part.vertices for part in floor_map.inflated_parts]
+    detour = [(1.0, 1.5), (1.0, 6.5), (10.0, 6.5), (10.0, 1.5)]
+    simple = path_guess(np.array(detour), start_heading_rad=0.0, start_phi_rad=0.0, vehicle=VEHICLE, n_intervals=60, m_points=20)
+    guess = full_guess_from_simple(simple, 60, VEHICLE)
+    instance.start_xy, instance.goal_xy, instance.t_f_max_s = detour[0], detour[-1], 60 * 0.6
+    structure = OcpStructure("full", 60, 1, 4, "area")
+    with caplog.at_level(logging.DEBUG, logger="planner_core.ocp"):
+        solution = solve_ocp(structure, instance, guess, STAGE2)
+    assert "solving again" in caplog.text
+    assert solution.status == "optimal", solution.ipopt_status
+    rows = _obstacle_rows(structure, instance)
+    values = obstacle_values(structure, instance, rows, check_points(structure, solution.states, VEHICLE.center_offset_m))
+    assert values.min() >= -1e-6
+
+
+def test_a_repeated_vertex_does_not_spoil_the_part_data():
+    instance = easy_instance()
+    instance.obstacles = [np.array([[5.0, 3.0], [6.0, 3.0], [6.0, 3.0], [6.0, 8.0], [5.0, 8.0]])]
+    structure = OcpStructure("full", 10, 1, 5, "area")
+    rows = _obstacle_rows(structure, instance)
+    assert np.all(np.isfinite(rows))
+    assert obstacle_values(structure, instance, rows, np.array([[5.5], [2.0]]))[0, 0] > 0.9
