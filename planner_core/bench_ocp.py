@@ -3,7 +3,8 @@
 ``benchmark_floors`` solves every driven floor of the given scenarios with each method, in this
 process, and returns one plain row per (scenario, level, method) for ``agv-planner bench`` to
 print; ``summarise`` condenses them per method, with each method's CPU time against the
-hierarchical method's in the same run. The first solve of each NLP structure includes its
+hierarchical method's in the same run; ``benchmark_perturbed`` solves every floor again from
+seeded perturbed starts (robustness, and iteration counts that do not depend on the machine). The first solve of each NLP structure includes its
 one-time build, which is reported apart in ``build_time_s`` and excluded from ``cpu_time_s``.
 """
 
@@ -12,10 +13,15 @@ from __future__ import annotations
 import statistics
 from pathlib import Path
 
+import numpy as np
+
 from planner_core.building import load_scenario
-from planner_core.floor_task import SolverOptions
+from planner_core.floor_task import FloorTask, SolverOptions
 from planner_core.hierarchical import METHODS
 from planner_core.mission import prepare_mission, solve_floor
+
+PERTURBED_STARTS_PER_FLOOR = 4
+PERTURBED_SEED = 7
 
 
 def benchmark_floors(
@@ -33,23 +39,60 @@ def benchmark_floors(
             plan = prepare_mission(scenario.building(), scenario.mission, vehicle=scenario.vehicle, method=method, solver=solver)
             for task in plan.floor_tasks:
                 for repeat in range(repeats):
-                    result = solve_floor(task.model_dump())
-                    rows.append(
-                        {
-                            "scenario": scenario.name,
-                            "level": task.level,
-                            "method": method,
-                            "repeat": repeat,
-                            "status": result["status"],
-                            "j_star": result["j_star"],
-                            "cpu_time_s": result["cpu_time_s"],
-                            "stage_cpu_time_s": [stage["cpu_time_s"] for stage in result["stages"]],
-                            "iterations": [stage["iterations"] for stage in result["stages"]],
-                            "build_time_s": result["build_time_s"],
-                            "obstacles_used": result["obstacles"]["used"],
-                        }
-                    )
+                    rows.append(_row(scenario.name, task, method, solve_floor(task.model_dump()), repeat=repeat))
     return rows
+
+
+def benchmark_perturbed(
+    scenario_paths: list[str | Path],
+    *,
+    starts_per_floor: int = PERTURBED_STARTS_PER_FLOOR,
+    seed: int = PERTURBED_SEED,
+    method: str = "hierarchical",
+    solver: SolverOptions | None = None,
+) -> list[dict]:
+    """Every driven floor from ``starts_per_floor`` seeded perturbed starts: a robustness set.
+
+    Each start is moved by U(-0.1, 0.1) m in x and y, its heading by U(-5, 5) deg and its steering
+    angle set to U(-5, 5) deg; the GVD path keeps its shape and begins at the moved start.
+    """
+    rng = np.random.default_rng(seed)
+    rows = []
+    for path in scenario_paths:
+        scenario = load_scenario(path)
+        plan = prepare_mission(scenario.building(), scenario.mission, vehicle=scenario.vehicle, method=method, solver=solver)
+        for task in plan.floor_tasks:
+            for number in range(starts_per_floor):
+                dx_m, dy_m = rng.uniform(-0.1, 0.1, 2)
+                d_heading_rad, phi_rad = np.radians(rng.uniform(-5.0, 5.0, 2))
+                start = task.start.model_copy(
+                    update={
+                        "x": task.start.x + dx_m,
+                        "y": task.start.y + dy_m,
+                        "heading": None if task.start.heading is None else task.start.heading + d_heading_rad,
+                        "phi": float(phi_rad),
+                    }
+                )
+                moved = task.model_copy(update={"start": start, "path": [(start.x, start.y), *task.path[1:]]})
+                row = _row(scenario.name, moved, method, solve_floor(moved.model_dump()), start=number)
+                rows.append({**row, "from": start.model_dump()})
+    return rows
+
+
+def _row(scenario_name: str, task: FloorTask, method: str, result: dict, **label: int) -> dict:
+    return {
+        "scenario": scenario_name,
+        "level": task.level,
+        "method": method,
+        **label,
+        "status": result["status"],
+        "j_star": result["j_star"],
+        "cpu_time_s": result["cpu_time_s"],
+        "stage_cpu_time_s": [stage["cpu_time_s"] for stage in result["stages"]],
+        "iterations": [stage["iterations"] for stage in result["stages"]],
+        "build_time_s": result["build_time_s"],
+        "obstacles_used": result["obstacles"]["used"],
+    }
 
 
 def summarise(rows: list[dict], reference: str = "hierarchical") -> list[dict]:
@@ -76,6 +119,7 @@ def summarise(rows: list[dict], reference: str = "hierarchical") -> list[dict]:
                 "median_cpu_s": mine["median"],
                 "max_cpu_s": mine["max"],
                 "total_cpu_s": mine["total"],
+                "iterations": sum(sum(row["iterations"]) for row in group),
                 f"median_vs_{reference}": mine["median"] / base["median"] if base else None,
                 f"total_vs_{reference}": mine["total"] / base["total"] if base else None,
                 "max_build_s": max(row["build_time_s"] for row in group),

@@ -279,16 +279,20 @@ def _bench(args: argparse.Namespace) -> int:
         return 0
     rows = _bench_rows(args.suite, quick=args.quick)
     if args.suite == "ocp":
-        from planner_core.bench_ocp import summarise
+        from planner_core.bench_ocp import benchmark_perturbed, summarise
 
-        summary = summarise(rows)
-        print(json.dumps({"floors": rows, "summary": summary}, indent=2) if args.json else f"{format_table(rows)}\n\n{format_table(summary)}")
+        perturbed = benchmark_perturbed(OCP_SCENARIOS)
+        report = {"floors": rows, "summary": summarise(rows), "perturbed": perturbed, "perturbed_summary": summarise(perturbed)}
+        tables = [format_table(report[key]) for key in ("floors", "summary")]
+        tables.append("perturbed starts (hierarchical):\n" + format_table(report["perturbed_summary"]))
+        print(json.dumps(report, indent=2) if args.json else "\n\n".join(tables))
         return 0
     print(json.dumps(rows, indent=2) if args.json else format_table(rows))
     return 0
 
 
 SCENARIOS_DIR = Path(__file__).resolve().parent.parent / "scenarios"
+OCP_SCENARIOS = [SCENARIOS_DIR / "scenario-1.json", SCENARIOS_DIR / "scenario-2.json"]
 
 
 def _bench_rows(suite: str, *, quick: bool) -> list[dict[str, Any]]:
@@ -300,7 +304,7 @@ def _bench_rows(suite: str, *, quick: bool) -> list[dict[str, Any]]:
         if suite == "ocp":
             from planner_core.bench_ocp import benchmark_floors
 
-            return benchmark_floors([SCENARIOS_DIR / "scenario-1.json", SCENARIOS_DIR / "scenario-2.json"])
+            return benchmark_floors(OCP_SCENARIOS)
     except ImportError as error:
         raise CommandError(f"bench {suite}: not available in this build ({error})") from error
     from service.bench import run_service_bench

@@ -1,10 +1,15 @@
+import math
+from pathlib import Path
+
 import pytest
 
-from planner_core.bench_ocp import summarise
+from planner_core.bench_ocp import benchmark_perturbed, summarise
+from planner_core.building import load_scenario
+from planner_core.mission import prepare_mission
 
 
 def _row(method: str, cpu_time_s: float, status: str = "optimal", build_time_s: float = 0.0) -> dict:
-    return {"method": method, "status": status, "cpu_time_s": cpu_time_s, "build_time_s": build_time_s}
+    return {"method": method, "status": status, "cpu_time_s": cpu_time_s, "build_time_s": build_time_s, "iterations": [10, 5]}
 
 
 def test_the_summary_compares_every_method_with_the_hierarchical_one_in_the_same_run():
@@ -24,3 +29,18 @@ def test_the_summary_compares_every_method_with_the_hierarchical_one_in_the_same
     assert direct["total_vs_hierarchical"] == pytest.approx(3.6 / 0.9)
     assert hierarchical["total_vs_hierarchical"] == pytest.approx(1.0)
     assert hierarchical["max_build_s"] == 0.05 and direct["max_build_s"] == 0.07
+    assert hierarchical["iterations"] == 45
+
+
+def test_perturbed_starts_are_seeded_moved_within_the_stated_ranges_and_solved():
+    path = Path(__file__).resolve().parents[2] / "scenarios" / "warehouse-one-floor.json"
+    scenario = load_scenario(path)
+    nominal = prepare_mission(scenario.building(), scenario.mission, vehicle=scenario.vehicle).floor_tasks[0].start
+    first = benchmark_perturbed([path], starts_per_floor=2, seed=3)
+    again = benchmark_perturbed([path], starts_per_floor=2, seed=3)
+    assert [row["from"] for row in first] == [row["from"] for row in again] and [row["start"] for row in first] == [0, 1]
+    for row in first:
+        moved = row["from"]
+        assert 0 < max(abs(moved["x"] - nominal.x), abs(moved["y"] - nominal.y)) <= 0.1
+        assert abs(moved["heading"] - nominal.heading) <= math.radians(5) and abs(moved["phi"]) <= math.radians(5)
+        assert row["status"] == "optimal"
