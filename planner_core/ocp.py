@@ -12,7 +12,7 @@ Constraints:
   at the goal; a heading is fixed only when the pose gives one;
 * state and control bounds (Eqs. 3-4), the rear axle inside the floor, and the footprint centre
   ``(x + d cos(theta), y + d sin(theta))`` inside the free box (the floor shrunk by the inflation
-  radius; the walls are obstacles too);
+  radius), and ``margin_m`` inside it between the two fixed ends, as from obstacles;
 * obstacles for the footprint centre against the inflated convex parts, at every node and at the
   chord midpoint of every interval (nodes alone let the chord cut corners: 2 cm at N = 100 and
   7 cm at N = 50 in the feasibility study). Each of these check points is constrained against
@@ -21,8 +21,7 @@ Constraints:
   this cuts the constraints (and the IPOPT iteration's linear algebra) 2-4x on the benchmark
   floors, and the NLP no longer depends on the floor's obstacle count, so floors share it. A
   solve whose answer meets a part outside a point's slots is repeated with the slots refilled
-  from that answer (:func:`solve_ocp`), and the verifier still checks every raw obstacle. Two
-  models:
+  (:func:`solve_ocp`), and the verifier still checks every raw obstacle. Two models:
   - ``"area"``, the paper's triangle-area condition (Eqs. 6/20) with each triangle's area
     divided by its base (the obstacle edge): ``sum_i |S_i| / l_i >= H + margin_m``, ``H`` the
     largest value of the sum inside the polygon (at a vertex; for a rectangle it is constant
@@ -558,8 +557,10 @@ def obstacle_values(structure: OcpStructure, instance: OcpInstance, rows: np.nda
 def nearest_slots(values: np.ndarray, n_slots: int) -> np.ndarray:
     """Per check point, the ``n_slots`` parts with the smallest constraint values (the nearest ones).
 
-    Both models' values grow like a distance outside a part (the area model's like the sum of
-    the distances beyond the edges facing the point), so ranking by value ranks by nearness.
+    Both models' values grow roughly like a distance outside a part (the area model's like the
+    sum of the distances beyond the edges facing the point), so ranking by value ranks by
+    nearness; for long irregular parts only roughly, and a part ranked too far is caught by the
+    re-solve of :func:`solve_ocp` once a point enters it.
     """
     return np.argsort(values, axis=1, kind="stable")[:, :n_slots]
 
