@@ -172,19 +172,17 @@ def _min_width_m(parts: list[np.ndarray]) -> float:
     return min(widths) if widths else math.inf
 
 
-def _centre_is_free(x_m: float, y_m: float, heading_rad: float | None, task: FloorTask, vehicle: VehicleProfile) -> bool:
+def _centre_is_free(
+    pose: StartState | GoalState, free_box: tuple[float, float, float, float], inflated: list[np.ndarray], vehicle: VehicleProfile
+) -> bool:
     """Whether a pose's footprint centre is free in the inflated map (unknown heading: assumed so)."""
-    if heading_rad is None:
+    if pose.heading is None:
         return True
     d = vehicle.center_offset_m
-    cx, cy = x_m + d * math.cos(heading_rad), y_m + d * math.sin(heading_rad)
-    x_min, y_min, x_max, y_max = task.bounds
-    r = task.inflation_radius_m
-    free_box = (x_min + r, y_min + r, x_max - r, y_max - r)
+    cx, cy = pose.x + d * math.cos(pose.heading), pose.y + d * math.sin(pose.heading)
     if not (free_box[0] <= cx <= free_box[2] and free_box[1] <= cy <= free_box[3]):
         return False
-    parts = [np.asarray(part, dtype=float) for part in task.inflated_parts]
-    return bool(path_clearance_m(np.array([[cx, cy]]), parts, free_box)[0] > 0)
+    return bool(path_clearance_m(np.array([[cx, cy]]), inflated, free_box)[0] > 0)
 
 
 def _pose(level: int, state: StartState | GoalState) -> dict:
@@ -285,7 +283,7 @@ def solve_floor(task: dict) -> dict:
         return FloorResult.model_validate(result).model_dump(by_alias=True)
 
     for label, pose in (("start", start), ("goal", goal)):
-        if not _centre_is_free(pose.x, pose.y, pose.heading, task_model, vehicle):
+        if not _centre_is_free(pose, free_box, inflated, vehicle):
             return refused(f"the {label} pose puts the footprint centre inside an inflated obstacle or too close to a wall")
     prep_cpu_s = time.process_time() - cpu_started
     try:

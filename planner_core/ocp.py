@@ -233,13 +233,18 @@ class _Pieces:
     obstacle: ca.Function  # (point, part data, eps_area, kappa) -> clear when >= 0
 
 
+def _global_symbols() -> tuple[ca.SX, dict[str, ca.SX]]:
+    """The ``_GLOBAL_PARAMETERS`` as one SX vector, and its entries by name."""
+    global_sym = ca.SX.sym("p_global", len(_GLOBAL_PARAMETERS))
+    return global_sym, {name: global_sym[i] for i, name in enumerate(_GLOBAL_PARAMETERS)}
+
+
 def _pieces(structure: OcpStructure) -> _Pieces:
     n = structure.n_intervals
     nx, nu = len(structure.state_names), len(structure.control_names)
     x0, u, x1 = ca.SX.sym("x0", nx), ca.SX.sym("u", nu), ca.SX.sym("x1", nx)
     t_f, dt, wheelbase, offset = ca.SX.sym("tf"), ca.SX.sym("dt"), ca.SX.sym("L"), ca.SX.sym("d")
-    global_sym = ca.SX.sym("p_global", len(_GLOBAL_PARAMETERS))
-    global_p = {name: global_sym[i] for i, name in enumerate(_GLOBAL_PARAMETERS)}
+    global_sym, global_p = _global_symbols()
     rhs = full_rhs_casadi if structure.stage == "full" else simple_rhs_casadi
     step = ca.Function("rk4", [x0, u, dt, wheelbase], [rk4_step_casadi(rhs, x0, u, dt, wheelbase)])
     theta = x0[structure.state_names.index("theta")]
@@ -267,7 +272,7 @@ class _Blocks:
     Interval ``k`` owns the variables ``z = (x_k, u_k, x_k+1, t_f)`` and the constraints
     ``(defect k, centre of node k, obstacles of node k, obstacles of midpoint k)``; node N's
     centre and obstacles form a last, smaller block in ``x_N``. Each block function returns the
-    structural nonzeros of its derivative; ``*_rows`` / ``*_cols`` are their local positions.
+    structural nonzeros of its derivative; ``local[name]`` holds their (rows, columns) in the block.
     """
 
     cost_gradient: ca.Function
@@ -285,8 +290,7 @@ def _blocks(structure: OcpStructure, pieces: _Pieces) -> _Blocks:
     sigma, lam_defect, mu = ca.SX.sym("sigma"), ca.SX.sym("lam_defect", nx), ca.SX.sym("mu", 2)
     lam_node, lam_mid = ca.SX.sym("lam_node", k_slots), ca.SX.sym("lam_mid", k_slots)
     data_node, data_mid = ca.SX.sym("data_node", width * k_slots), ca.SX.sym("data_mid", width * k_slots)
-    global_sym = ca.SX.sym("p_global", len(_GLOBAL_PARAMETERS))
-    global_p = {name: global_sym[i] for i, name in enumerate(_GLOBAL_PARAMETERS)}
+    global_sym, global_p = _global_symbols()
 
     def obstacles(point: ca.SX, data: ca.SX) -> ca.SX:
         values = [pieces.obstacle(point, data[s * width : (s + 1) * width], global_p["eps_area"], global_p["kappa"]) for s in range(k_slots)]
@@ -510,14 +514,14 @@ def _obstacle_rows(structure: OcpStructure, instance: OcpInstance) -> np.ndarray
         part = np.asarray(part, dtype=float)
         # Repeated vertices would give zero-length edges (no normal): drop them.
         part = part[np.linalg.norm(np.roll(part, -1, axis=0) - part, axis=1) > 1e-12]
-        edges = np.roll(part, -1, axis=0) - part
+        ends = np.roll(part, -1, axis=0)
+        edges = ends - part
         lengths = np.linalg.norm(edges, axis=1)
         normals = np.column_stack([edges[:, 1], -edges[:, 0]]) / lengths[:, None]
         if structure.obstacle_model == "area":
             # Inside, the sum of half heights is linear, so its largest value is at a vertex.
             heights = np.einsum("ij,ij->i", normals, part)[None, :] - part @ normals.T
             inside_max = 0.5 * float(np.max(heights.sum(axis=1)))
-            ends = np.roll(part, -1, axis=0)
             # (A - P) x (B - P) / (2 l) = (A x B - P x (B - A)) / (2 l): constant, x and y coefficients.
             coefficients = 0.5 * np.column_stack(
                 [part[:, 0] * ends[:, 1] - part[:, 1] * ends[:, 0], -edges[:, 1], edges[:, 0]]
@@ -647,8 +651,8 @@ def solve_ocp(structure: OcpStructure, instance: OcpInstance, guess: OcpGuess, c
     the answer meets a part outside its slots, the problem is solved again from the guess with
     each point's slots refilled from the parts nearest to it at the guess or in the answer, within
     what is left of the stage's caps; the last of the ``SLOT_ROUNDS`` rounds constrains every part
-    at every point, so it cannot miss one. The
-    iterations and times reported are those of all rounds together (builds apart).
+    at every point, so it cannot miss one. The iterations and times reported are those of all
+    rounds together (builds apart).
     """
     if structure.n_slots > len(instance.obstacles):
         raise ValueError(f"{structure.n_slots} obstacle slots per point but only {len(instance.obstacles)} obstacles; see n_slots_for")
@@ -660,11 +664,15 @@ def solve_ocp(structure: OcpStructure, instance: OcpInstance, guess: OcpGuess, c
     w = np.concatenate([guess.states.ravel(order="F"), guess.controls.ravel(order="F"), [guess.t_f_s]])
     w = np.clip(w, lbx, ubx)
     n_state_values = nx * (n + 1)
+
+    def states_of(values: np.ndarray) -> np.ndarray:
+        return values[:n_state_values].reshape((nx, n + 1), order="F")
+
     iterations, build_time_s = 0, 0.0
     cpu_started, wall_started = time.process_time(), time.perf_counter()
     active, round_caps = structure, caps
     d = vehicle.center_offset_m
-    nearness = obstacle_values(structure, instance, rows, check_points(structure, w[:n_state_values].reshape((nx, n + 1), order="F"), d))
+    nearness = obstacle_values(structure, instance, rows, check_points(structure, states_of(w), d))
     start_w = w
     for round_index in range(SLOT_ROUNDS):
         if round_index == SLOT_ROUNDS - 1:
@@ -681,7 +689,7 @@ def solve_ocp(structure: OcpStructure, instance: OcpInstance, guess: OcpGuess, c
         w = np.asarray(result["x"]).ravel()
         if ipopt_status_to_status(ipopt_status) != "optimal" or active.n_slots == len(rows):
             break
-        answer = obstacle_values(active, instance, rows, check_points(active, w[:n_state_values].reshape((nx, n + 1), order="F"), d))
+        answer = obstacle_values(active, instance, rows, check_points(active, states_of(w), d))
         if not meets_parts_outside_slots(answer, slots):
             break
         spent_cpu_s = time.process_time() - cpu_started - build_time_s
@@ -701,7 +709,7 @@ def solve_ocp(structure: OcpStructure, instance: OcpInstance, guess: OcpGuess, c
         logger.debug("%s: round %d met parts outside the slots; solving again", structure, round_index + 1)
         nearness = np.minimum(nearness, answer)
         round_caps = IpoptCaps(caps.tol, caps.max_iter - iterations, caps.max_cpu_time_s - spent_cpu_s, caps.max_wall_time_s - spent_wall_s)
-    states = w[:n_state_values].reshape((nx, n + 1), order="F")
+    states = states_of(w)
     controls = w[n_state_values:-1].reshape((len(structure.control_names), n), order="F")
     return OcpSolution(
         states=states,
