@@ -55,7 +55,12 @@ its objective gradient, constraint Jacobian and Lagrangian Hessian (``grad_f``, 
 ``hess_lag``) assembled from each interval's symbolic derivative (:class:`_Blocks`) rather than
 derived by CasADi from the whole NLP: building stage 2 (N = 100) went from 0.73 s (SX, CasADi's
 derivatives) to 0.04 s, at the same cost per evaluation; tests check the three against CasADi's
-own. Each triangle's half height is written as ``c0 + c1 x + c2 y`` with coefficients precomputed
+own. The Hessian leaves out the obstacle rows: both obstacle functions are convex in the point,
+so with their non-positive multipliers they only add negative curvature, on which IPOPT
+regularised and refactorised the KKT system on most early iterations. Without them the 30 solves
+of the tuning set took 13 % fewer iterations and 29 % less CPU time, with the same or a better J*
+(docs/benchmarks.md). The gradient and the Jacobian stay exact, so an answer is a KKT point of the
+same problem; only the steps towards it change. Each triangle's half height is written as ``c0 + c1 x + c2 y`` with coefficients precomputed
 per obstacle. IPOPT runs the monotone barrier strategy, which needed fewer iterations from warm
 starts.
 """
@@ -288,7 +293,6 @@ def _blocks(structure: OcpStructure, pieces: _Pieces) -> _Blocks:
     nx, nu, width = len(structure.state_names), len(structure.control_names), _obstacle_width(structure)
     x0, u, x1, t_f = ca.SX.sym("x0", nx), ca.SX.sym("u", nu), ca.SX.sym("x1", nx), ca.SX.sym("tf")
     sigma, lam_defect, mu = ca.SX.sym("sigma"), ca.SX.sym("lam_defect", nx), ca.SX.sym("mu", 2)
-    lam_node, lam_mid = ca.SX.sym("lam_node", k_slots), ca.SX.sym("lam_mid", k_slots)
     data_node, data_mid = ca.SX.sym("data_node", width * k_slots), ca.SX.sym("data_mid", width * k_slots)
     global_sym, global_p = _global_symbols()
 
@@ -306,8 +310,9 @@ def _blocks(structure: OcpStructure, pieces: _Pieces) -> _Blocks:
         obstacles(0.5 * (c0 + c1), data_mid),
     )
     final_constraints = ca.vertcat(c0, obstacles(c0, data_node))
-    lagrangian = sigma * cost + ca.dot(ca.vertcat(lam_defect, mu, lam_node, lam_mid), constraints)
-    final_lagrangian = ca.dot(ca.vertcat(mu, lam_node), final_constraints)
+    # The obstacle rows are left out of the Lagrangian's Hessian (see the module docstring).
+    lagrangian = sigma * cost + ca.dot(ca.vertcat(lam_defect, mu), constraints[: nx + 2])
+    final_lagrangian = ca.dot(mu, c0)
     derivatives = {
         "cost_gradient": ca.gradient(cost, z),
         "constraint_jacobian": ca.jacobian(constraints, z),
@@ -319,8 +324,8 @@ def _blocks(structure: OcpStructure, pieces: _Pieces) -> _Blocks:
         "cost_gradient": [x0, u, x1, t_f, global_sym],
         "constraint_jacobian": [x0, u, x1, t_f, data_node, data_mid, global_sym],
         "final_jacobian": [x0, data_node, global_sym],
-        "lagrangian_hessian": [x0, u, x1, t_f, sigma, lam_defect, mu, lam_node, lam_mid, data_node, data_mid, global_sym],
-        "final_hessian": [x0, mu, lam_node, data_node, global_sym],
+        "lagrangian_hessian": [x0, u, x1, t_f, sigma, lam_defect, mu, global_sym],
+        "final_hessian": [x0, mu, global_sym],
     }
     functions, local = {}, {}
     for name, derivative in derivatives.items():
@@ -423,23 +428,15 @@ def _build_nlp(structure: OcpStructure) -> _CompiledNlp:
     )
     lam_defects = ca.reshape(lam_g[: nx * n], nx, n)
     mus = ca.reshape(lam_g[nx * n : obstacle_offset], 2, n + 1)
-    lam_obstacles = ca.reshape(lam_g[obstacle_offset:], n_points, k_slots).T
     hessian = _scatter(
         [
             placed(
-                blocks.lagrangian_hessian.map(n)(
-                    *interval_z, lam_f, lam_defects, mus[:, :n], lam_obstacles[:, :n], lam_obstacles[:, n + 1 :], data_node, data_mid, global_p
-                ),
+                blocks.lagrangian_hessian.map(n)(*interval_z, lam_f, lam_defects, mus[:, :n], global_p),
                 "lagrangian_hessian",
                 variable_index,
                 variable_index,
             ),
-            placed(
-                blocks.final_hessian(states[:, n], mus[:, n], lam_obstacles[:, n], data_columns(n, n + 1), global_p),
-                "final_hessian",
-                [final_variables],
-                [final_variables],
-            ),
+            placed(blocks.final_hessian(states[:, n], mus[:, n], global_p), "final_hessian", [final_variables], [final_variables]),
         ],
         (n_w, n_w),
         upper=True,

@@ -127,10 +127,12 @@ def test_with_few_slots_per_point_the_answer_still_clears_every_part(slots):
     ids=str,
 )
 def test_the_block_assembled_derivatives_equal_casadis_own(structure):
+    """Gradient and Jacobian exactly; the Hessian is that of the Lagrangian without the obstacle rows."""
     compiled = _build_nlp(structure)
     nlp, derivatives = compiled.nlp, compiled.derivatives
     lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", nlp["g"].numel())
-    lagrangian = lam_f * nlp["f"] + ca.dot(lam_g, nlp["g"])
+    without_obstacles = nlp["g"].numel() - compiled.g_obstacles
+    lagrangian = lam_f * nlp["f"] + ca.dot(lam_g[:without_obstacles], nlp["g"][:without_obstacles])
     reference = {
         "grad_f": ca.Function("grad_f", [nlp["x"], nlp["p"]], [nlp["f"], ca.gradient(nlp["f"], nlp["x"])]),
         "jac_g": ca.Function("jac_g", [nlp["x"], nlp["p"]], [nlp["g"], ca.jacobian(nlp["g"], nlp["x"])]),
