@@ -12,15 +12,23 @@ import hashlib
 import json
 import math
 from pathlib import Path
-from typing import Any, Callable, Literal, Self
+from typing import Annotated, Any, Callable, Literal, Self
 
-from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, Strict, TypeAdapter, ValidationError, model_validator
 from shapely.geometry import Polygon as ShapelyPolygon
 
 from planner_core.openness import OpennessParameters
 from planner_core.vehicle import VehicleProfile
 
 BUILDING_FORMAT = "agv-building/1"
+# A level number: a JSON integer only (lax pydantic would read true as level 1 and "2" as 2).
+Level = Annotated[int, Strict()]
+# Coordinates [m] within 1e10 m of the origin: room for projected coordinates (the TPCAP cases sit
+# near 4.5e9 m) while the geometry's arithmetic stays finite (an obstacle reaching 1e300 m made
+# inflation divide by zero). Obstacles must also stay near their floor (Floor._check_obstacles_near):
+# an obstacle 1e12 m long read as free space where it was not.
+MAX_COORDINATE_M = 1e10
+Coordinate = Annotated[float, Field(ge=-MAX_COORDINATE_M, le=MAX_COORDINATE_M)]
 
 
 def _validate_naming_owner(owner: str, field: str, validate: Callable[[Any], Any], value: Any) -> None:
@@ -48,10 +56,10 @@ class StrictModel(BaseModel):
 class Bounds(StrictModel):
     """The floor's rectangle [m]; its walls count as obstacles."""
 
-    x_min: float
-    y_min: float
-    x_max: float
-    y_max: float
+    x_min: Coordinate
+    y_min: Coordinate
+    x_max: Coordinate
+    y_max: Coordinate
 
     @model_validator(mode="after")
     def _check_order(self) -> Self:
@@ -78,16 +86,16 @@ def _drop_repeated_vertices(points: list[tuple[float, float]]) -> list[tuple[flo
 
 
 _FINITE = ConfigDict(allow_inf_nan=False)
-_RECT = TypeAdapter(tuple[float, float, float, float], config=_FINITE)
-_POLYGON = TypeAdapter(list[tuple[float, float]], config=_FINITE)
+_RECT = TypeAdapter(tuple[Coordinate, Coordinate, Coordinate, Coordinate], config=_FINITE)
+_POLYGON = TypeAdapter(list[tuple[Coordinate, Coordinate]], config=_FINITE)
 
 
 class Obstacle(StrictModel):
     """An obstacle given either as an axis-aligned ``rect`` [x_min, y_min, x_max, y_max] or a simple ``polygon``."""
 
     id: str = Field(min_length=1, max_length=200)
-    rect: tuple[float, float, float, float] | None = None
-    polygon: list[tuple[float, float]] | None = None
+    rect: tuple[Coordinate, Coordinate, Coordinate, Coordinate] | None = None
+    polygon: list[tuple[Coordinate, Coordinate]] | None = None
 
     @model_validator(mode="before")
     @classmethod
@@ -136,7 +144,7 @@ class Obstacle(StrictModel):
 class Floor(StrictModel):
     """One level of the building: a rectangle with obstacles."""
 
-    level: int
+    level: Level
     name: str | None = None
     bounds: Bounds
     obstacles: list[Obstacle] = Field(default_factory=list)
@@ -157,6 +165,20 @@ class Floor(StrictModel):
             seen.add(obstacle.id)
         return self
 
+    @model_validator(mode="after")
+    def _check_obstacles_near(self) -> Self:
+        """Refuse an obstacle reaching farther outside the bounds than the floor is large (a unit slip, and a precision trap)."""
+        b = self.bounds
+        reach_m = max(b.x_max - b.x_min, b.y_max - b.y_min)
+        for obstacle in self.obstacles:
+            for x_m, y_m in obstacle.vertices():
+                if not (b.x_min - reach_m <= x_m <= b.x_max + reach_m and b.y_min - reach_m <= y_m <= b.y_max + reach_m):
+                    raise ValueError(
+                        f"level {self.level}: obstacle '{obstacle.id}' reaches ({x_m:g}, {y_m:g}), more than {reach_m:g} m "
+                        "(the floor's size) outside its bounds; are the units right?"
+                    )
+        return self
+
     def content_hash(self) -> str:
         """A hash of the floor's geometry, the key under which its GVD is cached."""
         payload = self.model_dump(mode="json", exclude={"name", "level"})
@@ -166,9 +188,9 @@ class Floor(StrictModel):
 class Stop(StrictModel):
     """Where a connector can be boarded on one level; ``heading`` [rad] is optional."""
 
-    level: int
-    x: float
-    y: float
+    level: Level
+    x: Coordinate
+    y: Coordinate
     heading: float | None = None
 
 
@@ -252,9 +274,9 @@ class Building(StrictModel):
 class Pose(StrictModel):
     """A position [m] on a level with an optional heading [rad]."""
 
-    level: int
-    x: float
-    y: float
+    level: Level
+    x: Coordinate
+    y: Coordinate
     heading: float | None = None
 
 

@@ -13,6 +13,7 @@ from pydantic import ValidationError
 from shapely.geometry import Polygon as ShapelyPolygon
 
 from planner_core.building import (
+    MAX_COORDINATE_M,
     Bounds,
     Building,
     Floor,
@@ -154,7 +155,7 @@ def test_any_simple_polygon_is_accepted_and_reads_back_as_the_same_shape(vertice
 
 
 def test_a_polygon_far_from_the_origin_reads_back_counter_clockwise():
-    offset = (4484378810.0, -354286000.0)
+    offset = (4484378810.0, -354286000.0)  # where the TPCAP cases lie
     sliver = [(0.0, 0.0), (0.02, 1.0), (0.05, 1.0), (0.0001, 0.0)]  # clockwise
     vertices = Obstacle(id="obs-3", polygon=[(x + offset[0], y + offset[1]) for x, y in sliver]).vertices()
     local = [(x - offset[0], y - offset[1]) for x, y in vertices]
@@ -189,12 +190,22 @@ def with_obstacle(obstacle: dict, level: int = 2) -> dict:
         ({"id": "nan-rect", "rect": [1, 1, 2, math.nan]}, "finite"),
         ({"id": "inf-polygon", "polygon": [[0, 0], [math.inf, 0], [0, 1]]}, "finite"),
         ({"id": "minus-inf-polygon", "polygon": [[0, 0], [1, 0], [0, -math.inf]]}, "finite"),
+        # Inflating this one divided by zero (a 500 from the service) before coordinates were bounded.
+        ({"id": "huge-rect", "rect": [1, 1, 1e300, 2]}, f"less than or equal to {MAX_COORDINATE_M:.0f}"),
+        ({"id": "huge-polygon", "polygon": [[0, 0], [1, 0], [0, -2 * MAX_COORDINATE_M]]}, f"greater than or equal to -{MAX_COORDINATE_M:.0f}"),
     ],
 )
 def test_a_bad_obstacle_is_refused_naming_its_id(obstacle, expected):
     message = refusal(with_obstacle(obstacle))
     assert f"'{obstacle['id']}'" in message
     assert expected in message
+
+
+def test_an_obstacle_far_outside_its_floor_is_refused_naming_it_and_one_over_the_wall_is_accepted():
+    far = refusal(with_obstacle({"id": "shelf-9", "rect": [40, 1, 41, 2]}))  # the floor is 12 m x 8 m
+    assert "level 2" in far and "obstacle 'shelf-9'" in far and "outside its bounds" in far
+    near = Building.model_validate(with_obstacle({"id": "wall-stub", "rect": [11, 1, 13, 2]}))
+    assert [obstacle.id for obstacle in near.floor(2).obstacles] == ["fine", "wall-stub"]
 
 
 def test_an_obstacle_with_an_unknown_key_is_refused_naming_the_key():
@@ -238,6 +249,12 @@ def test_bad_floor_bounds_are_refused_naming_the_level(bounds, expected):
     assert expected in message
 
 
+def test_a_floor_level_must_be_a_json_integer():
+    data = building_dict((1, 2), connectors=[])
+    data["floors"][1]["level"] = 2.0
+    assert "level" in refusal(data) and "valid integer" in refusal(data)
+
+
 def test_bounds_alone_refuse_an_empty_rectangle():
     with pytest.raises(ValidationError, match="x_max"):
         Bounds(x_min=1, y_min=0, x_max=1, y_max=1)
@@ -261,6 +278,8 @@ def test_duplicate_connector_ids_are_refused_naming_the_id():
         ([{"level": 1, "x": 1, "y": 1}, {"level": 2, "x": math.nan, "y": 1}], "finite"),
         ([{"level": 1, "x": 1, "y": 1}, {"level": 2, "x": 1, "y": 1, "heading": math.inf}], "finite"),
         ([{"level": 1, "x": 1, "y": 1, "floor": 2}, {"level": 2, "x": 1, "y": 1}], "Extra inputs"),
+        # Lax parsing read true as level 1.
+        ([{"level": True, "x": 1, "y": 1}, {"level": 2, "x": 1, "y": 1}], "valid integer"),
     ],
 )
 def test_a_bad_connector_is_refused_naming_its_id(stops, expected):
@@ -317,6 +336,9 @@ def test_non_finite_json_numbers_in_a_coordinate_are_refused_naming_the_obstacle
         ({**DESIGN_MISSION, "start": {**DESIGN_MISSION["start"], "phi": math.nan}}, "phi"),
         ({**DESIGN_MISSION, "goal": {**DESIGN_MISSION["goal"], "phi": 0.1}}, "phi"),
         ({**DESIGN_MISSION, "via": {"level": 2, "x": 1, "y": 1}}, "via"),
+        ({**DESIGN_MISSION, "start": {**DESIGN_MISSION["start"], "level": True}}, "start.level"),
+        ({**DESIGN_MISSION, "goal": {**DESIGN_MISSION["goal"], "level": "1"}}, "goal.level"),
+        ({**DESIGN_MISSION, "goal": {**DESIGN_MISSION["goal"], "x": 1e300}}, "goal.x"),
     ],
 )
 def test_a_bad_mission_is_refused_naming_the_pose(mission, field):

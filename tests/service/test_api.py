@@ -136,6 +136,21 @@ def test_start_inside_an_obstacle_is_named(client, building_1, mission_1):
     assert "start" in (body.get("subject") or "") + body["detail"]
 
 
+def test_a_boolean_level_is_422_naming_the_field_not_read_as_level_1(client, building_1, mission_1):
+    mission = copy.deepcopy(mission_1)
+    mission["start"]["level"] = True
+    body = assert_problem(client.post("/v1/exit-selections", json={"building": building_1, "mission": mission}), 422, "validation-error")
+    assert [error["location"] for error in body["errors"]] == ["body.mission.start.level"]
+
+
+def test_an_obstacle_reaching_1e300_m_is_422_naming_it_not_a_500(client, building_1, mission_1):
+    building = copy.deepcopy(building_1)
+    obstacle = building["floors"][0]["obstacles"][0]
+    obstacle["rect"] = [*obstacle["rect"][:2], 1e300, obstacle["rect"][3]]
+    body = assert_problem(client.post("/v1/exit-selections", json={"building": building, "mission": mission_1}), 422, "validation-error")
+    assert f"obstacle '{obstacle['id']}'" in body["detail"] and "rect[2]" in body["detail"]
+
+
 def test_no_feasible_plan_is_422_naming_the_level(client, building_1, mission_1):
     building = copy.deepcopy(building_1)
     for connector in building["connectors"]:
