@@ -12,7 +12,8 @@ import logging
 import math
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -158,14 +159,21 @@ def _planner_line(source: Path, error: PlannerError) -> str:
     return f"{source}: {subject}{error}"
 
 
+@contextmanager
+def _planner_errors(source: Path) -> Iterator[None]:
+    """Report a planner refusal of the input read from ``source`` as a :class:`CommandError`."""
+    try:
+        yield
+    except PlannerError as error:
+        raise CommandError(_planner_line(source, error)) from error
+
+
 def _select_exits(args: argparse.Namespace) -> int:
     from planner_core.exits import select_exits
 
     scenario, mission = _load_inputs(args.building, args.mission)
-    try:
+    with _planner_errors(args.building):
         selection = select_exits(scenario.building(), mission, vehicle=scenario.vehicle, openness=scenario.openness, rule=args.rule)
-    except PlannerError as error:
-        raise CommandError(_planner_line(args.building, error)) from error
     body = selection.model_dump(mode="json", by_alias=True)
     if args.json:
         print(json.dumps(body, indent=2))
@@ -197,11 +205,9 @@ def _plan(args: argparse.Namespace) -> int:
     from planner_core.mission import assemble_result, prepare_mission, solve_floor
 
     scenario, mission = _load_inputs(args.building, args.mission)
-    try:
+    with _planner_errors(args.building):
         plan = prepare_mission(scenario.building(), mission, vehicle=scenario.vehicle, method=args.method, openness=scenario.openness)
-    except PlannerError as error:
-        raise CommandError(_planner_line(args.building, error)) from error
-    tasks = [task.model_dump(mode="json") if hasattr(task, "model_dump") else dict(task) for task in plan.floor_tasks]
+    tasks = [task.model_dump(mode="json") for task in plan.floor_tasks]
     print(f"exits {list(plan.exits)}, method {args.method}, {len(tasks)} floors to solve", file=sys.stderr)
     floor_results = []
     for number, task in enumerate(tasks, start=1):

@@ -69,6 +69,15 @@ def test_bad_input_exits_non_zero_with_one_line_naming_the_object(tmp_path, cont
     assert len(lines) == 1 and str(path) in lines[0] and named in lines[0], done.stderr
 
 
+def test_plan_refuses_a_start_inside_an_obstacle_with_one_line_naming_it(tmp_path):
+    mission = tmp_path / "mission.json"
+    mission.write_text(json.dumps({"start": {"level": 1, "x": 4.0, "y": 4.0, "heading": 0.0}, "goal": {"level": 1, "x": 11.0, "y": 1.0}}))
+    done = run_cli("plan", str(SCENARIOS / "scenario-1.json"), "--mission", str(mission))
+    lines = done.stderr.strip().splitlines()
+    assert done.returncode == 2 and done.stdout == ""
+    assert len(lines) == 1 and "scenario-1.json" in lines[0] and "start" in lines[0], done.stderr
+
+
 def test_plan_solves_in_process_with_progress_and_a_summary(tmp_path):
     mission = tmp_path / "mission.json"
     mission.write_text(json.dumps({"start": {"level": 2, "x": 2.0, "y": 4.4, "heading": 0.0}, "goal": {"level": 2, "x": 5.0, "y": 4.6, "heading": 0.0}}))
