@@ -28,6 +28,9 @@ Level = Annotated[int, Strict()]
 # inflation divide by zero). Obstacles must also stay near their floor (Floor._check_obstacles_near):
 # an obstacle 1e12 m long read as free space where it was not.
 MAX_COORDINATE_M = 1e10
+# How far outside its floor's bounds an obstacle may reach: the floor's larger side, at least this
+# (TPCAP case 18 has an obstacle 0.88 of its planning area's size outside it).
+MIN_OBSTACLE_REACH_M = 100.0
 Coordinate = Annotated[float, Field(ge=-MAX_COORDINATE_M, le=MAX_COORDINATE_M)]
 
 
@@ -167,15 +170,15 @@ class Floor(StrictModel):
 
     @model_validator(mode="after")
     def _check_obstacles_near(self) -> Self:
-        """Refuse an obstacle reaching farther outside the bounds than the floor is large (a unit slip, and a precision trap)."""
+        """Refuse an obstacle reaching farther outside the bounds than the floor is large (a unit slip and a precision trap)."""
         b = self.bounds
-        reach_m = max(b.x_max - b.x_min, b.y_max - b.y_min)
+        reach_m = max(b.x_max - b.x_min, b.y_max - b.y_min, MIN_OBSTACLE_REACH_M)
         for obstacle in self.obstacles:
             for x_m, y_m in obstacle.vertices():
                 if not (b.x_min - reach_m <= x_m <= b.x_max + reach_m and b.y_min - reach_m <= y_m <= b.y_max + reach_m):
                     raise ValueError(
                         f"level {self.level}: obstacle '{obstacle.id}' reaches ({x_m:g}, {y_m:g}), more than {reach_m:g} m "
-                        "(the floor's size) outside its bounds; are the units right?"
+                        "outside the floor's bounds; are the units right?"
                     )
         return self
 

@@ -55,13 +55,16 @@ its objective gradient, constraint Jacobian and Lagrangian Hessian (``grad_f``, 
 ``hess_lag``) assembled from each interval's symbolic derivative (:class:`_Blocks`) rather than
 derived by CasADi from the whole NLP: building stage 2 (N = 100) went from 0.73 s (SX, CasADi's
 derivatives) to 0.04 s, at the same cost per evaluation; tests check the three against CasADi's
-own. The Hessian leaves out the obstacle rows: both obstacle functions are convex in the point,
-so with their non-positive multipliers they only add negative curvature, on which IPOPT
-regularised and refactorised the KKT system on most early iterations. Without them the 30 solves
-of the tuning set took 13 % fewer iterations and 29 % less CPU time, with the same or a better J*
-(docs/benchmarks.md). The gradient and the Jacobian stay exact, so an answer is a KKT point of the
-same problem; only the steps towards it change. Each triangle's half height is written as ``c0 + c1 x + c2 y`` with coefficients precomputed
-per obstacle. IPOPT runs the monotone barrier strategy, which needed fewer iterations from warm
+own. The Hessian is an approximation: it leaves out the obstacle rows. Both obstacle functions
+are convex in the check point, so with their (at convergence non-positive) multipliers they add
+negative curvature in the point's coordinates; the centre map ``(x + d cos(theta), y + d
+sin(theta))`` adds a heading term of either sign. With those rows IPOPT regularised and
+refactorised the KKT system on about a third of the iterations, without them on 6 %; the 30
+solves of the tuning set took 13 % fewer iterations and 29 % less CPU time, with the same or a
+better J* on the six nominal floors (docs/benchmarks.md). The gradient and the Jacobian stay
+exact, so an answer is a KKT point of the same problem; only the steps towards it change. Each
+triangle's half height is written as ``c0 + c1 x + c2 y`` with coefficients precomputed per
+obstacle. IPOPT runs the monotone barrier strategy, which needed fewer iterations from warm
 starts.
 """
 

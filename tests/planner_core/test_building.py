@@ -202,8 +202,9 @@ def test_a_bad_obstacle_is_refused_naming_its_id(obstacle, expected):
 
 
 def test_an_obstacle_far_outside_its_floor_is_refused_naming_it_and_one_over_the_wall_is_accepted():
-    far = refusal(with_obstacle({"id": "shelf-9", "rect": [40, 1, 41, 2]}))  # the floor is 12 m x 8 m
-    assert "level 2" in far and "obstacle 'shelf-9'" in far and "outside its bounds" in far
+    far = refusal(with_obstacle({"id": "shelf-9", "rect": [140, 1, 141, 2]}))  # the floor is 12 m x 8 m: 100 m of reach
+    assert "level 2" in far and "obstacle 'shelf-9'" in far and "outside the floor's bounds" in far
+    assert Building.model_validate(with_obstacle({"id": "yard-post", "rect": [100, 1, 101, 2]}))
     near = Building.model_validate(with_obstacle({"id": "wall-stub", "rect": [11, 1, 13, 2]}))
     assert [obstacle.id for obstacle in near.floor(2).obstacles] == ["fine", "wall-stub"]
 
