@@ -7,10 +7,12 @@ import hashlib
 import json
 from typing import Any
 
+from pydantic import ValidationError
+
 from planner_core.building import Scenario
 from service.jobs.store import BuildingRecord, JobStore
 from service.models import BuildingSource, StoredBuilding
-from service.problems import ProblemError
+from service.problems import ProblemError, validation_errors
 
 
 def content_hash(scenario: Scenario) -> str:
@@ -58,7 +60,21 @@ def resolve_building(*, store: JobStore, source: BuildingSource) -> Scenario:
     if source.building is not None:
         return source.building
     record = _record_or_404(store, source.building_id or "")
-    return Scenario.model_validate(record.body)
+    try:
+        return Scenario.model_validate(record.body)
+    except ValidationError as error:
+        # Stored under older validation rules: say which building, and how to repair it.
+        entries = validation_errors(error.errors(include_url=False), ("stored", record.id))
+        raise ProblemError(
+            422,
+            "stored-building-invalid",
+            "Stored building fails validation",
+            f"building '{record.id}' was stored under older validation rules and fails the current ones: "
+            + "; ".join(f"{entry['location']}: {entry['message']}" for entry in entries)
+            + f"; store it again with PUT /v1/buildings/{record.id}",
+            subject=record.id,
+            errors=entries,
+        ) from error
 
 
 def stored_view(record: BuildingRecord, *, with_body: bool) -> StoredBuilding:

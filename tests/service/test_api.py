@@ -151,6 +151,18 @@ def test_an_obstacle_reaching_1e300_m_is_422_naming_it_not_a_500(client, buildin
     assert f"obstacle '{obstacle['id']}'" in body["detail"] and "rect[2]" in body["detail"]
 
 
+def test_a_stored_building_that_fails_newer_rules_is_422_naming_it_with_the_repair(client, settings, building_1, mission_1):
+    from service.jobs.store import JobStore
+
+    assert client.put("/v1/buildings/old-one", json=building_1).status_code == 201
+    stale = copy.deepcopy(building_1)
+    stale["floors"][0]["level"] = True  # accepted by the rules of session 2
+    JobStore(settings.db).put_building("old-one", stale, "stale-hash")
+    body = assert_problem(client.post("/v1/exit-selections", json={"building_id": "old-one", "mission": mission_1}), 422, "stored-building-invalid")
+    assert body["subject"] == "old-one" and "PUT /v1/buildings/old-one" in body["detail"]
+    assert body["errors"][0]["location"].startswith("stored.old-one.floors[0]")
+
+
 def test_no_feasible_plan_is_422_naming_the_level(client, building_1, mission_1):
     building = copy.deepcopy(building_1)
     for connector in building["connectors"]:
