@@ -47,10 +47,12 @@ HEADING_SMOOTHING_NODES = 5
 # The warm start's path: resampled every GUESS_STEP_M and smoothed with a Gaussian of SMOOTHING_SIGMA_M.
 GUESS_STEP_M = 0.02
 SMOOTHING_SIGMA_M = 0.3
-# The warm start's speed profile allows this multiple of the steering rate. At the true rate it
-# crawls through the smoothed path's corners at about 0.02 m/s (drive times 1.5-3x the optimum,
-# which turns earlier and wider), and stage 1 ended infeasible on a slalom between pillars.
+# The warm start is driven at the true steering rate, and sped up uniformly when that drive does not
+# fit in GUESS_CAP_FRACTION of the t_f cap. Through tight corners it then crawls (about 0.02 m/s):
+# on a slalom between pillars stage 1 ended infeasible from it, so a failed stage 1 is tried again
+# from a guess whose speed profile allows GUESS_STEERING_RATE_FACTOR times the steering rate.
 GUESS_STEERING_RATE_FACTOR = 10.0
+GUESS_CAP_FRACTION = 0.9
 
 
 @dataclass
@@ -164,17 +166,19 @@ def smooth_path(path_xy: np.ndarray, step_m: float, sigma_m: float) -> np.ndarra
     return curve
 
 
-def speed_profile(arc_m: np.ndarray, steering_rad: np.ndarray, speed_max_m_s: float, vehicle: VehicleProfile) -> np.ndarray:
+def speed_profile(
+    arc_m: np.ndarray, steering_rad: np.ndarray, speed_max_m_s: float, vehicle: VehicleProfile, steering_rate_factor: float = 1.0
+) -> np.ndarray:
     """The fastest speeds along a fixed path (at rest at both ends) within the speed, acceleration and steering-rate limits.
 
     Following the path's steering angle ``phi(s)`` at speed ``v`` turns the wheel at
     ``|dphi/ds| * v``, so the steering-rate bound caps the speed where the curvature changes
-    (relaxed by ``GUESS_STEERING_RATE_FACTOR``); the acceleration bound is then met by the usual
+    (times ``steering_rate_factor``); the acceleration bound is then met by the usual
     forward and backward passes on ``v^2``.
     """
     ds_m = np.diff(arc_m)
     dphi_ds = np.abs(np.gradient(steering_rad, arc_m)) if len(arc_m) > 1 else np.zeros_like(arc_m)
-    cap = np.minimum(speed_max_m_s, GUESS_STEERING_RATE_FACTOR * vehicle.omega_max_rad_s / np.maximum(dphi_ds, 1e-9))
+    cap = np.minimum(speed_max_m_s, steering_rate_factor * vehicle.omega_max_rad_s / np.maximum(dphi_ds, 1e-9))
     cap[0] = cap[-1] = 0.0
     speeds = cap.copy()
     for k in range(1, len(speeds)):
@@ -193,14 +197,18 @@ def path_guess(
     vehicle: VehicleProfile,
     n_intervals: int,
     m_points: int,
+    t_f_max_s: float = math.inf,
+    steering_rate_factor: float = 1.0,
 ) -> OcpGuess:
     """The stage-1 warm start (simplified model) from ``m_points`` sampled on the path.
 
     The polyline through the samples is smoothed (:func:`smooth_path`), its tangent gives the
     headings and its curvature the steering angles, and the speeds along it are the fastest the
-    limits allow (:func:`speed_profile`), including the steering rate: so the guess turns slowly
-    where the vehicle must, and its final time is that of driving the path. The nodes are then
-    placed uniformly in time, as the transcription's are.
+    limits allow (:func:`speed_profile`), including the steering rate (times
+    ``steering_rate_factor``): so the guess turns slowly where the vehicle must, and its final time
+    is that of driving the path, sped up uniformly when it exceeds ``GUESS_CAP_FRACTION`` of the cap
+    ``t_f_max_s`` (nodes clipped to the cap would not follow each other). The nodes are then placed
+    uniformly in time, as the transcription's are.
     """
     samples = sample_path(path_xy, max(2, m_points))
     curve = smooth_path(samples, GUESS_STEP_M, SMOOTHING_SIGMA_M)
@@ -217,9 +225,11 @@ def path_guess(
     curvature = np.gradient(headings, arc)
     steering = np.clip(np.arctan(gear * vehicle.wheelbase_m * curvature), -vehicle.phi_max_rad, vehicle.phi_max_rad)
     speed_max = vehicle.v_max_m_s if not is_reverse else -vehicle.v_min_m_s
-    speeds = speed_profile(arc, steering, speed_max, vehicle)
+    speeds = speed_profile(arc, steering, speed_max, vehicle, steering_rate_factor)
     mean_speeds = 0.5 * (speeds[:-1] + speeds[1:])
     times = np.concatenate([[0.0], np.cumsum(np.diff(arc) / np.maximum(mean_speeds, 1e-6))])
+    speed_up = max(1.0, float(times[-1]) / (GUESS_CAP_FRACTION * t_f_max_s))
+    times, speeds = times / speed_up, np.minimum(speeds * speed_up, speed_max)
     t_f_s = max(float(times[-1]), 1e-3)
     node_times = np.linspace(0.0, t_f_s, n_intervals + 1)
     node_arc = np.interp(node_times, times, arc)
@@ -270,6 +280,12 @@ def _report(name: str, solution: OcpSolution) -> StageReport:
     )
 
 
+def _caps_left(caps: IpoptCaps, spent: OcpSolution) -> IpoptCaps | None:
+    """What is left of a stage's caps after ``spent``; None when nothing is."""
+    left = IpoptCaps(caps.tol, caps.max_iter - spent.iterations, caps.max_cpu_time_s - spent.cpu_time_s, caps.max_wall_time_s - spent.wall_time_s)
+    return left if left.max_iter > 0 and left.max_cpu_time_s > 0 and left.max_wall_time_s > 0 else None
+
+
 def solve_method(
     method: str,
     instance: OcpInstance,
@@ -293,27 +309,41 @@ def solve_method(
     vehicle = instance.vehicle
     straight = np.array([instance.start_xy, instance.goal_xy], dtype=float)
     guide = np.asarray(path_xy, dtype=float) if method == "hierarchical" else straight
-    guess_cpu_started = time.process_time()
     stages: list[StageReport] = []
-    stage1_guess = path_guess(
-        guide,
-        start_heading_rad=instance.start_heading_rad,
-        start_phi_rad=instance.start_phi_rad,
-        goal_heading_rad=instance.goal_heading_rad,
-        vehicle=vehicle,
-        n_intervals=n_intervals_stage1,
-        m_points=m_points if method == "hierarchical" else 2,
-    )
-    end_reference = float(stage1_guess.states[2, -1])
-    if instance.goal_heading_rad is not None:
-        instance.goal_heading_rad = nearest_equivalent_heading(instance.goal_heading_rad, end_reference)
-        stage1_guess.states[2, -1] = instance.goal_heading_rad
+
+    def stage1_guess_at(steering_rate_factor: float) -> OcpGuess:
+        guess = path_guess(
+            guide,
+            start_heading_rad=instance.start_heading_rad,
+            start_phi_rad=instance.start_phi_rad,
+            goal_heading_rad=instance.goal_heading_rad,
+            vehicle=vehicle,
+            n_intervals=n_intervals_stage1,
+            m_points=m_points if method == "hierarchical" else 2,
+            t_f_max_s=instance.t_f_max_s,
+            steering_rate_factor=steering_rate_factor,
+        )
+        if instance.goal_heading_rad is not None:
+            instance.goal_heading_rad = nearest_equivalent_heading(instance.goal_heading_rad, float(guess.states[2, -1]))
+            guess.states[2, -1] = instance.goal_heading_rad
+        return guess
+
+    guess_cpu_started = time.process_time()
+    stage1_guess = stage1_guess_at(1.0)
     guess_cpu_s = time.process_time() - guess_cpu_started
     if method == "direct":
         stage2_guess = full_guess_from_simple(stage1_guess, n_intervals, vehicle)
     else:
         first = solve_ocp(stage1, instance, stage1_guess, stage1_caps)
         stages.append(_report("stage-1", first))
+        left = _caps_left(stage1_caps, first)
+        if first.status != "optimal" and left is not None:
+            guess_cpu_started = time.process_time()
+            relaxed = stage1_guess_at(GUESS_STEERING_RATE_FACTOR)
+            guess_cpu_s += time.process_time() - guess_cpu_started
+            if abs(relaxed.t_f_s - stage1_guess.t_f_s) > 1e-9:  # a straight guide gives the same guess
+                stage1_guess, first = relaxed, solve_ocp(stage1, instance, relaxed, left)
+                stages.append(_report("stage-1 (relaxed guess)", first))
         chosen = OcpGuess(first.states, first.controls, first.t_f_s) if first.status == "optimal" else stage1_guess
         guess_cpu_started = time.process_time()
         stage2_guess = full_guess_from_simple(chosen, n_intervals, vehicle)

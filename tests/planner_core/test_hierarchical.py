@@ -3,7 +3,15 @@ import math
 import numpy as np
 import pytest
 
-from planner_core.hierarchical import GUESS_STEERING_RATE_FACTOR, path_guess, sample_path, smooth_path, speed_profile, unwrap_from
+from planner_core.hierarchical import (
+    GUESS_CAP_FRACTION,
+    GUESS_STEERING_RATE_FACTOR,
+    path_guess,
+    sample_path,
+    smooth_path,
+    speed_profile,
+    unwrap_from,
+)
 from planner_core.mission import solve_floor
 from planner_core.vehicle import VehicleProfile
 from tests.planner_core.trajectory_cases import HARD_OBSTACLES, HARD_PATH, floor_task
@@ -59,7 +67,10 @@ def test_the_speed_profile_keeps_the_acceleration_and_steering_rate_limits():
     accelerations = np.diff(speeds**2) / (2.0 * np.diff(arc))
     assert np.max(np.abs(accelerations)) <= VEHICLE.a_max_m_s2 + 1e-9
     steering_rates = np.abs(np.gradient(steering, arc)) * speeds
-    assert np.max(steering_rates) <= GUESS_STEERING_RATE_FACTOR * VEHICLE.omega_max_rad_s + 1e-9
+    assert np.max(steering_rates) <= VEHICLE.omega_max_rad_s + 1e-9
+    relaxed = speed_profile(arc, steering, VEHICLE.v_max_m_s, VEHICLE, steering_rate_factor=GUESS_STEERING_RATE_FACTOR)
+    assert np.max(np.abs(np.gradient(steering, arc)) * relaxed) <= GUESS_STEERING_RATE_FACTOR * VEHICLE.omega_max_rad_s + 1e-9
+    assert np.all(relaxed >= speeds - 1e-12) and relaxed.sum() > speeds.sum()
     # Where the wheel turns the speed is capped below v_max, and only there.
     assert speeds[np.searchsorted(arc, 3.05)] < VEHICLE.v_max_m_s and speeds[np.searchsorted(arc, 1.5)] == VEHICLE.v_max_m_s
 
@@ -72,6 +83,15 @@ def test_a_straight_warm_start_takes_as_long_as_driving_it_at_the_limits():
     assert np.max(np.abs(guess.controls[0])) <= VEHICLE.a_max_m_s2 + 1e-9
 
 
+def test_a_drive_longer_than_the_cap_is_sped_up_to_fit_it():
+    path = np.array([[1.0, 1.0], [3.0, 3.0], [5.0, 1.0], [7.0, 3.0]])
+    free = path_guess(path, start_heading_rad=None, start_phi_rad=0.0, vehicle=VEHICLE, n_intervals=40, m_points=20)
+    capped = path_guess(path, start_heading_rad=None, start_phi_rad=0.0, vehicle=VEHICLE, n_intervals=40, m_points=20, t_f_max_s=0.5 * free.t_f_s)
+    assert capped.t_f_s == pytest.approx(GUESS_CAP_FRACTION * 0.5 * free.t_f_s)
+    assert np.allclose(capped.states[:2], free.states[:2], atol=1e-9)  # the same places, only sooner
+    assert np.max(np.abs(capped.states[3])) <= VEHICLE.v_max_m_s + 1e-12
+
+
 def test_a_slalom_between_pillars_is_solved_by_both_stages():
     pillars = [
         {"id": "a", "rect": [2.6, 0.0, 3.4, 2.0]},
@@ -81,7 +101,11 @@ def test_a_slalom_between_pillars_is_solved_by_both_stages():
     ]
     path = [(1.0, 1.0), (3.0, 3.0), (5.0, 1.0), (7.0, 3.0), (9.0, 1.0), (11.0, 3.0)]
     result = solve_floor(floor_task(pillars, path, goal_heading=None))
-    assert [stage["status"] for stage in result["stages"]] == ["optimal", "optimal"], result["stages"]
+    # At the true steering rate the guess crawls through the corners and stage 1 fails; it is
+    # tried again from the guess that allows 10x the rate, within what is left of its caps.
+    stages = [(stage["name"], stage["status"]) for stage in result["stages"]]
+    assert stages[-2:] == [("stage-1 (relaxed guess)", "optimal"), ("stage-2", "optimal")], stages
+    assert sum(stage["iterations"] for stage in result["stages"][:-1]) <= 500  # stage 1's max_iter
     assert result["status"] == "optimal" and result["verification"]["passed"]
 
 
