@@ -16,8 +16,10 @@ Methods (the paper's names in brackets):
 All three share stage 2's exact NLP (same N, obstacles, margin, caps), so the comparison is fair.
 Departure: the paper samples ``m - 2`` interior GVD nodes; we sample ``m`` points including both
 ends uniformly along the whole path, which also covers the segments joining the poses to the GVD.
-When stage 1 does not end ``optimal`` its own warm start is handed to stage 2 instead of an
-iterate of unknown quality; the stage report still tells what happened.
+When stage 1 does not end ``optimal`` it is tried once more, within what is left of its caps, from
+a guess whose speed profile allows ``GUESS_STEERING_RATE_FACTOR`` times the steering rate (the
+stage ``stage-1 (relaxed guess)``); when that fails too, its warm start is handed to stage 2
+instead of an iterate of unknown quality. The stage reports tell what happened.
 """
 
 from __future__ import annotations
