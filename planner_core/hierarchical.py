@@ -49,12 +49,14 @@ HEADING_SMOOTHING_NODES = 5
 # The warm start's path: resampled every GUESS_STEP_M and smoothed with a Gaussian of SMOOTHING_SIGMA_M.
 GUESS_STEP_M = 0.02
 SMOOTHING_SIGMA_M = 0.3
-# The warm start is driven at the true steering rate, and sped up uniformly when that drive does not
-# fit in GUESS_CAP_FRACTION of the t_f cap. Through tight corners it then crawls (about 0.02 m/s):
-# on a slalom between pillars stage 1 ended infeasible from it, so a failed stage 1 is tried again
-# from a guess whose speed profile allows GUESS_STEERING_RATE_FACTOR times the steering rate.
+# The warm start is driven at the true steering rate, or at the least relaxation of it (up to
+# GUESS_STEERING_RATE_FACTOR times) whose drive fits in GUESS_CAP_FRACTION of the t_f cap. Through
+# tight corners the true rate makes it crawl (about 0.02 m/s): on a slalom between pillars stage 1
+# ended infeasible from it, so a failed stage 1 is tried again from the 10x-relaxed guess.
 GUESS_STEERING_RATE_FACTOR = 10.0
 GUESS_CAP_FRACTION = 0.9
+# Bisection steps (on a log scale) for the least relaxation that fits the cap.
+GUESS_RELAXATION_STEPS = 12
 
 
 @dataclass
@@ -190,6 +192,15 @@ def speed_profile(
     return speeds
 
 
+def _drive(
+    arc_m: np.ndarray, steering_rad: np.ndarray, speed_max_m_s: float, vehicle: VehicleProfile, steering_rate_factor: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The speed profile along the path and the time at each of its points."""
+    speeds = speed_profile(arc_m, steering_rad, speed_max_m_s, vehicle, steering_rate_factor)
+    mean_speeds = 0.5 * (speeds[:-1] + speeds[1:])
+    return speeds, np.concatenate([[0.0], np.cumsum(np.diff(arc_m) / np.maximum(mean_speeds, 1e-6))])
+
+
 def path_guess(
     path_xy: np.ndarray,
     *,
@@ -208,9 +219,12 @@ def path_guess(
     headings and its curvature the steering angles, and the speeds along it are the fastest the
     limits allow (:func:`speed_profile`), including the steering rate (times
     ``steering_rate_factor``): so the guess turns slowly where the vehicle must, and its final time
-    is that of driving the path, sped up uniformly when it exceeds ``GUESS_CAP_FRACTION`` of the cap
-    ``t_f_max_s`` (nodes clipped to the cap would not follow each other). The nodes are then placed
-    uniformly in time, as the transcription's are.
+    is that of driving the path. When that drive exceeds ``GUESS_CAP_FRACTION`` of the cap
+    ``t_f_max_s`` (IPOPT would clip t_f, and the nodes would no longer follow each other), the
+    steering rate is relaxed by the least factor up to ``GUESS_STEERING_RATE_FACTOR`` that fits;
+    should even that not fit, the drive is sped up uniformly, speeds clipped at the limit (then
+    the guess is only roughly consistent). The nodes are then placed uniformly in time, as the
+    transcription's are.
     """
     samples = sample_path(path_xy, max(2, m_points))
     curve = smooth_path(samples, GUESS_STEP_M, SMOOTHING_SIGMA_M)
@@ -227,10 +241,16 @@ def path_guess(
     curvature = np.gradient(headings, arc)
     steering = np.clip(np.arctan(gear * vehicle.wheelbase_m * curvature), -vehicle.phi_max_rad, vehicle.phi_max_rad)
     speed_max = vehicle.v_max_m_s if not is_reverse else -vehicle.v_min_m_s
-    speeds = speed_profile(arc, steering, speed_max, vehicle, steering_rate_factor)
-    mean_speeds = 0.5 * (speeds[:-1] + speeds[1:])
-    times = np.concatenate([[0.0], np.cumsum(np.diff(arc) / np.maximum(mean_speeds, 1e-6))])
-    speed_up = max(1.0, float(times[-1]) / (GUESS_CAP_FRACTION * t_f_max_s))
+    speeds, times = _drive(arc, steering, speed_max, vehicle, steering_rate_factor)
+    longest_s = GUESS_CAP_FRACTION * t_f_max_s
+    top = max(steering_rate_factor, GUESS_STEERING_RATE_FACTOR)
+    if times[-1] > longest_s and top > steering_rate_factor:
+        low, high = steering_rate_factor, top
+        for _ in range(GUESS_RELAXATION_STEPS):
+            middle = math.sqrt(low * high)
+            low, high = (middle, high) if _drive(arc, steering, speed_max, vehicle, middle)[1][-1] > longest_s else (low, middle)
+        speeds, times = _drive(arc, steering, speed_max, vehicle, high)
+    speed_up = max(1.0, float(times[-1]) / longest_s)
     times, speeds = times / speed_up, np.minimum(speeds * speed_up, speed_max)
     t_f_s = max(float(times[-1]), 1e-3)
     node_times = np.linspace(0.0, t_f_s, n_intervals + 1)
@@ -339,13 +359,13 @@ def solve_method(
         first = solve_ocp(stage1, instance, stage1_guess, stage1_caps)
         stages.append(_report("stage-1", first))
         left = _caps_left(stage1_caps, first)
-        if first.status != "optimal" and left is not None:
+        # Only the GVD path turns: a straight guide gives the same guess at any steering rate.
+        if first.status != "optimal" and left is not None and method == "hierarchical":
             guess_cpu_started = time.process_time()
-            relaxed = stage1_guess_at(GUESS_STEERING_RATE_FACTOR)
+            stage1_guess = stage1_guess_at(GUESS_STEERING_RATE_FACTOR)
             guess_cpu_s += time.process_time() - guess_cpu_started
-            if abs(relaxed.t_f_s - stage1_guess.t_f_s) > 1e-9:  # a straight guide gives the same guess
-                stage1_guess, first = relaxed, solve_ocp(stage1, instance, relaxed, left)
-                stages.append(_report("stage-1 (relaxed guess)", first))
+            first = solve_ocp(stage1, instance, stage1_guess, left, cache_solver=False)
+            stages.append(_report("stage-1 (relaxed guess)", first))
         chosen = OcpGuess(first.states, first.controls, first.t_f_s) if first.status == "optimal" else stage1_guess
         guess_cpu_started = time.process_time()
         stage2_guess = full_guess_from_simple(chosen, n_intervals, vehicle)

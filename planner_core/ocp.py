@@ -644,8 +644,11 @@ def ipopt_status_to_status(ipopt_status: str) -> str:
     return "error"
 
 
-def solve_ocp(structure: OcpStructure, instance: OcpInstance, guess: OcpGuess, caps: IpoptCaps) -> OcpSolution:
+def solve_ocp(structure: OcpStructure, instance: OcpInstance, guess: OcpGuess, caps: IpoptCaps, *, cache_solver: bool = True) -> OcpSolution:
     """Solve one OCP from ``guess``; build (or reuse) the NLP and its IPOPT instance first.
+
+    ``cache_solver=False`` for one-off caps (what is left of a stage's budget): the IPOPT instance
+    made for them is not kept.
 
     The obstacle slots of every check point are filled with its nearest parts at the guess. When
     the answer meets a part outside its slots, the problem is solved again from the guess with
@@ -678,7 +681,7 @@ def solve_ocp(structure: OcpStructure, instance: OcpInstance, guess: OcpGuess, c
         if round_index == SLOT_ROUNDS - 1:
             active = replace(structure, n_slots=len(rows))
         compiled, build_nlp_s = compiled_nlp(active)
-        solver, build_solver_s = _solver_for(compiled, round_caps, cache=round_index == 0)
+        solver, build_solver_s = _solver_for(compiled, round_caps, cache=cache_solver and round_index == 0)
         build_time_s += build_nlp_s + build_solver_s
         slots = nearest_slots(nearness, active.n_slots)
         lbg, ubg = _constraint_bounds(compiled, instance)

@@ -1,4 +1,5 @@
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -6,6 +7,7 @@ import pytest
 from planner_core.hierarchical import (
     GUESS_CAP_FRACTION,
     GUESS_STEERING_RATE_FACTOR,
+    _caps_left,
     path_guess,
     sample_path,
     smooth_path,
@@ -13,6 +15,7 @@ from planner_core.hierarchical import (
     unwrap_from,
 )
 from planner_core.mission import solve_floor
+from planner_core.ocp import IpoptCaps, OcpSolution
 from planner_core.vehicle import VehicleProfile
 from tests.planner_core.trajectory_cases import HARD_OBSTACLES, HARD_PATH, floor_task
 
@@ -83,13 +86,39 @@ def test_a_straight_warm_start_takes_as_long_as_driving_it_at_the_limits():
     assert np.max(np.abs(guess.controls[0])) <= VEHICLE.a_max_m_s2 + 1e-9
 
 
-def test_a_drive_longer_than_the_cap_is_sped_up_to_fit_it():
-    path = np.array([[1.0, 1.0], [3.0, 3.0], [5.0, 1.0], [7.0, 3.0]])
-    free = path_guess(path, start_heading_rad=None, start_phi_rad=0.0, vehicle=VEHICLE, n_intervals=40, m_points=20)
-    capped = path_guess(path, start_heading_rad=None, start_phi_rad=0.0, vehicle=VEHICLE, n_intervals=40, m_points=20, t_f_max_s=0.5 * free.t_f_s)
-    assert capped.t_f_s == pytest.approx(GUESS_CAP_FRACTION * 0.5 * free.t_f_s)
-    assert np.allclose(capped.states[:2], free.states[:2], atol=1e-9)  # the same places, only sooner
-    assert np.max(np.abs(capped.states[3])) <= VEHICLE.v_max_m_s + 1e-12
+ZIGZAG = np.array([[1.0, 1.0], [3.0, 3.0], [5.0, 1.0], [7.0, 3.0]])
+
+
+def guess_under_cap(t_f_max_s: float):
+    return path_guess(ZIGZAG, start_heading_rad=None, start_phi_rad=0.0, vehicle=VEHICLE, n_intervals=40, m_points=20, t_f_max_s=t_f_max_s)
+
+
+def test_a_drive_longer_than_the_cap_relaxes_the_steering_rate_just_enough_and_stays_consistent():
+    free = guess_under_cap(math.inf)
+    relaxed = guess_under_cap(0.6 * free.t_f_s / GUESS_CAP_FRACTION)
+    assert relaxed.t_f_s == pytest.approx(0.6 * free.t_f_s, rel=1e-3)
+    # The nodes move as fast as their speeds say, and no faster than v_max (a uniform speed-up with
+    # speeds clipped at v_max had the nodes move at 0.89 m/s, 0.29 m/s off their speeds, here).
+    dt_s = relaxed.t_f_s / 40
+    chord_speeds = np.linalg.norm(np.diff(relaxed.states[:2], axis=1), axis=0) / dt_s
+    node_speeds = 0.5 * np.abs(relaxed.states[3, :-1] + relaxed.states[3, 1:])
+    assert np.max(np.abs(chord_speeds - node_speeds)) <= 0.05
+    assert np.max(chord_speeds) <= 1.02 * VEHICLE.v_max_m_s and np.max(np.abs(relaxed.states[3])) <= VEHICLE.v_max_m_s + 1e-12
+
+
+def test_a_cap_too_short_even_for_the_relaxed_drive_speeds_it_up_to_fit():
+    fastest = path_guess(ZIGZAG, start_heading_rad=None, start_phi_rad=0.0, vehicle=VEHICLE, n_intervals=40, m_points=20, steering_rate_factor=GUESS_STEERING_RATE_FACTOR)
+    squeezed = guess_under_cap(0.5 * fastest.t_f_s)
+    assert squeezed.t_f_s == pytest.approx(GUESS_CAP_FRACTION * 0.5 * fastest.t_f_s)
+    assert np.max(np.abs(squeezed.states[3])) <= VEHICLE.v_max_m_s + 1e-12
+
+
+def test_what_is_left_of_a_stages_caps():
+    caps = IpoptCaps(1e-3, 500, 5.0, 10.0)
+    spent = OcpSolution(np.zeros((5, 2)), np.zeros((2, 1)), 1.0, "infeasible", "Infeasible_Problem_Detected", 120, 1.5, 2.0, 0.1)
+    assert _caps_left(caps, spent) == IpoptCaps(1e-3, 380, 3.5, 8.0)
+    assert _caps_left(caps, replace(spent, iterations=500)) is None
+    assert _caps_left(caps, replace(spent, cpu_time_s=5.0)) is None
 
 
 def test_a_slalom_between_pillars_is_solved_by_both_stages():
