@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
+from planner_core.floor_task import StageResult
 from planner_core.ocp import (
     IpoptCaps,
     OcpGuess,
@@ -60,24 +61,11 @@ GUESS_RELAXATION_STEPS = 12
 
 
 @dataclass
-class StageReport:
-    """What one stage did: the FloorResult's ``stages[*]`` entry."""
-
-    name: str
-    status: str
-    ipopt_status: str
-    iterations: int
-    cpu_time_s: float
-    wall_time_s: float
-    build_time_s: float
-
-
-@dataclass
 class MethodOutcome:
     """The last stage's solution, every stage's report and the CPU time spent on warm starts."""
 
     solution: OcpSolution
-    stages: list[StageReport]
+    stages: list[StageResult]
     guess_cpu_time_s: float
 
 
@@ -290,16 +278,9 @@ def full_guess_from_simple(simple: OcpGuess, n_intervals: int, vehicle: VehicleP
     return OcpGuess(np.vstack([x, y, v, a, theta, phi]), np.vstack([jerk, omega]), simple.t_f_s)
 
 
-def _report(name: str, solution: OcpSolution) -> StageReport:
-    return StageReport(
-        name=name,
-        status=solution.status,
-        ipopt_status=solution.ipopt_status,
-        iterations=solution.iterations,
-        cpu_time_s=solution.cpu_time_s,
-        wall_time_s=solution.wall_time_s,
-        build_time_s=solution.build_time_s,
-    )
+def _report(name: str, solution: OcpSolution) -> StageResult:
+    """The result's ``stages[*]`` entry: the solution's statistics under the stage's name."""
+    return StageResult(name=name, **{field: getattr(solution, field) for field in StageResult.model_fields if field != "name"})
 
 
 def _caps_left(caps: IpoptCaps, spent: OcpSolution) -> IpoptCaps | None:
@@ -331,7 +312,7 @@ def solve_method(
     vehicle = instance.vehicle
     straight = np.array([instance.start_xy, instance.goal_xy], dtype=float)
     guide = np.asarray(path_xy, dtype=float) if method == "hierarchical" else straight
-    stages: list[StageReport] = []
+    stages: list[StageResult] = []
 
     def stage1_guess_at(steering_rate_factor: float) -> OcpGuess:
         guess = path_guess(

@@ -21,7 +21,6 @@ from __future__ import annotations
 import logging
 import math
 import time
-from dataclasses import asdict, replace
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict
@@ -294,7 +293,7 @@ def solve_floor(task: dict) -> dict:
             # An obstacle the corridor left out was hit: solve again with every obstacle constrained.
             logger.info("level %s: collision outside the corridor; solving again with all obstacles", task_model.level)
             outcome, trajectory, verification = _solve_and_verify(task_model, vehicle, free_box, inflated, path_xy)
-            stages += [replace(stage, name=f"{stage.name} (all obstacles)") for stage in outcome.stages]
+            stages += [stage.model_copy(update={"name": f"{stage.name} (all obstacles)"}) for stage in outcome.stages]
             guess_cpu_s += outcome.guess_cpu_time_s
             base["obstacles"]["used"] = len(inflated)
     except _Refused as error:
@@ -316,7 +315,7 @@ def solve_floor(task: dict) -> dict:
             "cpu_time_s": prep_cpu_s + guess_cpu_s + sum(stage.cpu_time_s for stage in stages),
             "wall_time_s": time.perf_counter() - wall_started,
             "build_time_s": sum(stage.build_time_s for stage in stages),
-            "stages": [asdict(stage) for stage in stages],
+            "stages": [stage.model_dump() for stage in stages],
             "trajectory": trajectory,
             "verification": verification,
         }
