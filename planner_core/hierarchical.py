@@ -172,12 +172,12 @@ def speed_profile(
     dphi_ds = np.abs(np.gradient(steering_rad, arc_m)) if len(arc_m) > 1 else np.zeros_like(arc_m)
     cap = np.minimum(speed_max_m_s, steering_rate_factor * vehicle.omega_max_rad_s / np.maximum(dphi_ds, 1e-9))
     cap[0] = cap[-1] = 0.0
-    speeds = cap.copy()
-    for k in range(1, len(speeds)):
-        speeds[k] = min(speeds[k], math.sqrt(speeds[k - 1] ** 2 + 2.0 * vehicle.a_max_m_s2 * ds_m[k - 1]))
-    for k in range(len(speeds) - 2, -1, -1):
-        speeds[k] = min(speeds[k], math.sqrt(speeds[k + 1] ** 2 + 2.0 * vehicle.a_max_m_s2 * ds_m[k]))
-    return speeds
+    # In v^2 both passes are running minima: v_k^2 = min(cap_k^2, v_(k-1)^2 + 2 a ds) becomes
+    # v_k^2 - S_k = min over j <= k of (cap_j^2 - S_j), S the running sum of 2 a ds (and mirrored).
+    reach = np.concatenate([[0.0], np.cumsum(2.0 * vehicle.a_max_m_s2 * ds_m)])
+    squared = np.minimum.accumulate(cap**2 - reach) + reach
+    squared = np.minimum.accumulate((squared + reach)[::-1])[::-1] - reach
+    return np.minimum(np.sqrt(np.maximum(squared, 0.0)), cap)  # the cap again: rounding in the sums
 
 
 def _drive(

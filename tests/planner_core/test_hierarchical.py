@@ -75,7 +75,7 @@ def test_the_speed_profile_keeps_the_acceleration_and_steering_rate_limits():
     assert np.max(np.abs(np.gradient(steering, arc)) * relaxed) <= GUESS_STEERING_RATE_FACTOR * VEHICLE.omega_max_rad_s + 1e-9
     assert np.all(relaxed >= speeds - 1e-12) and relaxed.sum() > speeds.sum()
     # Where the wheel turns the speed is capped below v_max, and only there.
-    assert speeds[np.searchsorted(arc, 3.05)] < VEHICLE.v_max_m_s and speeds[np.searchsorted(arc, 1.5)] == VEHICLE.v_max_m_s
+    assert speeds[np.searchsorted(arc, 3.05)] < VEHICLE.v_max_m_s and speeds[np.searchsorted(arc, 1.5)] == pytest.approx(VEHICLE.v_max_m_s, rel=1e-12)
 
 
 def test_a_straight_warm_start_takes_as_long_as_driving_it_at_the_limits():
