@@ -283,12 +283,6 @@ def _report(name: str, solution: OcpSolution) -> StageResult:
     return StageResult(name=name, **{field: getattr(solution, field) for field in StageResult.model_fields if field != "name"})
 
 
-def _caps_left(caps: IpoptCaps, spent: OcpSolution) -> IpoptCaps | None:
-    """What is left of a stage's caps after ``spent``; None when nothing is."""
-    left = IpoptCaps(caps.tol, caps.max_iter - spent.iterations, caps.max_cpu_time_s - spent.cpu_time_s, caps.max_wall_time_s - spent.wall_time_s)
-    return left if left.max_iter > 0 and left.max_cpu_time_s > 0 and left.max_wall_time_s > 0 else None
-
-
 def solve_method(
     method: str,
     instance: OcpInstance,
@@ -339,9 +333,9 @@ def solve_method(
     else:
         first = solve_ocp(stage1, instance, stage1_guess, stage1_caps)
         stages.append(_report("stage-1", first))
-        left = _caps_left(stage1_caps, first)
+        left = stage1_caps.left_after(first.iterations, first.cpu_time_s, first.wall_time_s)
         # Only the GVD path turns: a straight guide gives the same guess at any steering rate.
-        if first.status != "optimal" and left is not None and method == "hierarchical":
+        if first.status != "optimal" and left.exhausted_status() is None and method == "hierarchical":
             guess_cpu_started = time.process_time()
             stage1_guess = stage1_guess_at(GUESS_STEERING_RATE_FACTOR)
             guess_cpu_s += time.process_time() - guess_cpu_started

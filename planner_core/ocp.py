@@ -127,6 +127,20 @@ class IpoptCaps:
     max_cpu_time_s: float
     max_wall_time_s: float
 
+    def left_after(self, iterations: int, cpu_time_s: float, wall_time_s: float) -> IpoptCaps:
+        """What is left of these caps after spending this much (a cap at or below zero has run out)."""
+        return IpoptCaps(self.tol, self.max_iter - iterations, self.max_cpu_time_s - cpu_time_s, self.max_wall_time_s - wall_time_s)
+
+    def exhausted_status(self) -> str | None:
+        """IPOPT's return status for the first cap that has run out (CPU, wall, iterations); None while all are left."""
+        if self.max_cpu_time_s <= 0:
+            return "Maximum_CpuTime_Exceeded"
+        if self.max_wall_time_s <= 0:
+            return "Maximum_WallTime_Exceeded"
+        if self.max_iter <= 0:
+            return "Maximum_Iterations_Exceeded"
+        return None
+
 
 @dataclass
 class OcpInstance:
@@ -695,23 +709,17 @@ def solve_ocp(structure: OcpStructure, instance: OcpInstance, guess: OcpGuess, c
         answer = obstacle_values(active, instance, rows, check_points(active, states_of(w), d))
         if not meets_parts_outside_slots(answer, slots):
             break
-        spent_cpu_s = time.process_time() - cpu_started - build_time_s
-        spent_wall_s = time.perf_counter() - wall_started - build_time_s
-        if spent_cpu_s >= caps.max_cpu_time_s:
-            ipopt_status = "Maximum_CpuTime_Exceeded"
-            break
-        if spent_wall_s >= caps.max_wall_time_s:
-            ipopt_status = "Maximum_WallTime_Exceeded"
-            break
-        if iterations >= caps.max_iter:
-            ipopt_status = "Maximum_Iterations_Exceeded"
+        round_caps = caps.left_after(
+            iterations, time.process_time() - cpu_started - build_time_s, time.perf_counter() - wall_started - build_time_s
+        )
+        if round_caps.exhausted_status() is not None:
+            ipopt_status = round_caps.exhausted_status()
             break
         # Again from the same start, each point now constrained against the parts nearest to it at
         # the start or in the answer: an answer inside a part is a poor start (the area model is
         # flat inside), while the start was clear of it.
         logger.debug("%s: round %d met parts outside the slots; solving again", structure, round_index + 1)
         nearness = np.minimum(nearness, answer)
-        round_caps = IpoptCaps(caps.tol, caps.max_iter - iterations, caps.max_cpu_time_s - spent_cpu_s, caps.max_wall_time_s - spent_wall_s)
     states = states_of(w)
     controls = w[n_state_values:-1].reshape((len(structure.control_names), n), order="F")
     return OcpSolution(

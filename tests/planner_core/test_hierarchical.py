@@ -1,5 +1,4 @@
 import math
-from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -7,7 +6,6 @@ import pytest
 from planner_core.hierarchical import (
     GUESS_CAP_FRACTION,
     GUESS_STEERING_RATE_FACTOR,
-    _caps_left,
     path_guess,
     sample_path,
     smooth_path,
@@ -15,7 +13,7 @@ from planner_core.hierarchical import (
     unwrap_from,
 )
 from planner_core.mission import solve_floor
-from planner_core.ocp import IpoptCaps, OcpSolution
+from planner_core.ocp import IpoptCaps
 from planner_core.vehicle import VehicleProfile
 from tests.planner_core.trajectory_cases import HARD_OBSTACLES, HARD_PATH, floor_task
 
@@ -115,10 +113,11 @@ def test_a_cap_too_short_even_for_the_relaxed_drive_speeds_it_up_to_fit():
 
 def test_what_is_left_of_a_stages_caps():
     caps = IpoptCaps(1e-3, 500, 5.0, 10.0)
-    spent = OcpSolution(np.zeros((5, 2)), np.zeros((2, 1)), 1.0, "infeasible", "Infeasible_Problem_Detected", 120, 1.5, 2.0, 0.1)
-    assert _caps_left(caps, spent) == IpoptCaps(1e-3, 380, 3.5, 8.0)
-    assert _caps_left(caps, replace(spent, iterations=500)) is None
-    assert _caps_left(caps, replace(spent, cpu_time_s=5.0)) is None
+    assert caps.left_after(120, 1.5, 2.0) == IpoptCaps(1e-3, 380, 3.5, 8.0)
+    assert caps.left_after(120, 1.5, 2.0).exhausted_status() is None
+    assert caps.left_after(500, 1.5, 2.0).exhausted_status() == "Maximum_Iterations_Exceeded"
+    assert caps.left_after(120, 5.0, 2.0).exhausted_status() == "Maximum_CpuTime_Exceeded"
+    assert caps.left_after(120, 1.5, 10.0).exhausted_status() == "Maximum_WallTime_Exceeded"
 
 
 def test_a_slalom_between_pillars_is_solved_by_both_stages():
