@@ -12,7 +12,7 @@ from pydantic import ValidationError
 from planner_core.building import Scenario
 from service.jobs.store import BuildingRecord, JobStore
 from service.models import BuildingSource, StoredBuilding
-from service.problems import ProblemError, validation_errors
+from service.problems import ProblemError, validation_detail, validation_errors
 
 
 def content_hash(scenario: Scenario) -> str:
@@ -70,8 +70,7 @@ def resolve_building(*, store: JobStore, source: BuildingSource) -> Scenario:
             "stored-building-invalid",
             "Stored building fails validation",
             f"building '{record.id}' was stored under older validation rules and fails the current ones: "
-            + "; ".join(f"{entry['location']}: {entry['message']}" for entry in entries)
-            + f"; store it again with PUT /v1/buildings/{record.id}",
+            f"{validation_detail(entries)}; store it again with PUT /v1/buildings/{record.id}",
             subject=record.id,
             errors=entries,
         ) from error

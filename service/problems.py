@@ -81,11 +81,15 @@ def validation_errors(errors: list[dict[str, Any]], prefix: tuple[Any, ...] = ()
     ]
 
 
+def validation_detail(entries: list[dict[str, Any]]) -> str:
+    """The ``errors`` entries as one line: ``location: message; ...``."""
+    return "; ".join(f"{entry['location'] or 'body'}: {entry['message']}" for entry in entries)
+
+
 def validation_problem(errors: list[dict[str, Any]], prefix: tuple[Any, ...] = ()) -> dict[str, Any]:
     """A 422 listing each invalid field."""
     entries = validation_errors(errors, prefix)
-    detail = "; ".join(f"{entry['location'] or 'body'}: {entry['message']}" for entry in entries) or "invalid request"
-    return problem(422, "validation-error", "Request validation failed", detail, errors=entries)
+    return problem(422, "validation-error", "Request validation failed", validation_detail(entries) or "invalid request", errors=entries)
 
 
 _PLANNER_PROBLEMS: list[tuple[type[PlannerError], int, str, str]] = [
