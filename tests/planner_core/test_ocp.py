@@ -1,4 +1,7 @@
 import logging
+import os
+import subprocess
+import sys
 
 import casadi as ca
 import numpy as np
@@ -187,3 +190,14 @@ def test_a_repeated_vertex_does_not_spoil_the_part_data():
     rows = _obstacle_rows(structure, instance)
     assert np.all(np.isfinite(rows))
     assert obstacle_values(structure, instance, rows, np.array([[5.5], [2.0]]))[0, 0] > 0.9
+
+
+@pytest.mark.parametrize("preset, expected", [(None, "1"), ("2", "2")])
+def test_the_ipopt_plugin_loads_single_threaded_blas_unless_told_otherwise(preset, expected):
+    """OpenBLAS reads OPENBLAS_NUM_THREADS when IPOPT's plugin loads: importing ocp must have set it by then."""
+    env = {key: value for key, value in os.environ.items() if key != "OPENBLAS_NUM_THREADS"}
+    if preset is not None:
+        env["OPENBLAS_NUM_THREADS"] = preset
+    code = "import os, planner_core.ocp; print(os.environ['OPENBLAS_NUM_THREADS'])"
+    result = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    assert result.stdout.strip() == expected
