@@ -73,7 +73,6 @@ from __future__ import annotations
 import functools
 import logging
 import math
-import os
 import time
 from dataclasses import dataclass, field, replace
 
@@ -92,12 +91,6 @@ from planner_core.dynamics import (
 from planner_core.vehicle import VehicleProfile
 
 logger = logging.getLogger(__name__)
-
-# IPOPT's MUMPS calls the OpenBLAS bundled with CasADi, which reads this when the IPOPT plugin is
-# first loaded (the first nlpsol). Its default thread pool added 0.1 s of CPU time (spinning
-# threads) to the first solve in every process, and the planner already runs one solve per process
-# or worker; one thread changed no later solve's time (docs/benchmarks.md). An explicit setting wins.
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 OBSTACLE_MODELS = ("area", "lse")
 STAGES = ("simplified", "full")
