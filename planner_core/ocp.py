@@ -489,6 +489,12 @@ def _solver_for(compiled: _CompiledNlp, caps: IpoptCaps, cache: bool = True) -> 
             "print_level": 0,
             "sb": "yes",
             "linear_solver": "mumps",
+            # MUMPS with the AMD ordering, and each Newton step taken as MUMPS returns it (no
+            # residual check, no iterative refinement): 19 % fewer instructions per solve on the
+            # benchmark floors, the same iterates on the tuning set (callgrind; docs/benchmarks.md).
+            "mumps_pivot_order": 0,
+            "min_refinement_steps": 0,
+            "fast_step_computation": "yes",
             "tol": caps.tol,
             "acceptable_tol": max(caps.tol, 1e-3) * 10,
             # The low-precision stage stops at its own tolerance in every measure, not only the
