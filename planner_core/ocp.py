@@ -49,13 +49,16 @@ problem leaves the controls undetermined on arcs where a bound is not active.
 
 Speed by construction: each NLP is built once per :class:`OcpStructure` (stage, N, obstacle
 slots per check point, vertices per obstacle, model) and cached in-process with its IPOPT
-instances (one per option set); poses, limits and obstacles are parameters or bounds of the
-call. The NLP is an MX graph calling small SX functions mapped over the intervals, and IPOPT gets
-its objective gradient, constraint Jacobian and Lagrangian Hessian (``grad_f``, ``jac_g``,
-``hess_lag``) assembled from each interval's symbolic derivative (:class:`_Blocks`) rather than
-derived by CasADi from the whole NLP: building stage 2 (N = 100) went from 0.73 s (SX, CasADi's
-derivatives) to 0.04 s, at the same cost per evaluation; tests check the three against CasADi's
-own. The Hessian is an approximation: it leaves out the obstacle rows. Both obstacle functions
+instances (one per option set), the ``NLP_CACHE_SIZE`` most recently used; poses, limits and
+obstacles are parameters or bounds of the call. The NLP is assembled from small SX functions of
+one interval, and IPOPT gets its objective gradient, constraint Jacobian and Lagrangian Hessian
+(``grad_f``, ``jac_g``, ``hess_lag``) assembled from each interval's symbolic derivative
+(:class:`_Blocks`) rather than derived by CasADi from the whole NLP (building stage 2 at N = 100
+took 0.73 s that way); tests check the three against CasADi's own. Up to
+``SX_ASSEMBLY_MAX_INTERVALS`` intervals the blocks are inlined into one SX graph per function:
+0.18 s to build at N = 70, and 12 % fewer instructions per solve than MX graphs calling the
+blocks mapped over the intervals, which longer NLPs use (under 0.1 s to build at any N).
+The Hessian is an approximation: it leaves out the obstacle rows. Both obstacle functions
 are convex in the check point, so with their (at convergence non-positive) multipliers they add
 negative curvature in the point's coordinates; the centre map ``(x + d cos(theta), y + d
 sin(theta))`` adds a heading term of either sign. With those rows IPOPT regularised and
@@ -74,6 +77,7 @@ import functools
 import logging
 import math
 import time
+from collections import OrderedDict
 from dataclasses import dataclass, field, replace
 
 import casadi as ca
@@ -98,6 +102,12 @@ _GLOBAL_PARAMETERS = ("wheelbase_m", "center_offset_m", "w_reg", "w_time", "eps_
 # The per-interval SX functions merge common subexpressions: 10-14 % fewer operations in the
 # constraint Jacobian and Hessian blocks, evaluated some hundred times per solve.
 _SX_OPTIONS = {"cse": True}
+# NLPs up to this many intervals are assembled as SX graphs (fewer instructions per evaluation),
+# longer ones as MX graphs calling the blocks. SX at N = 70: 0.18 s to build with its IPOPT
+# instance and 15 MB; at N = 200 0.44 s and 40 MB (MX: under 0.1 s and 1-3 MB at any N).
+SX_ASSEMBLY_MAX_INTERVALS = 120
+NLP_CACHE_SIZE = 32
+Symbolic = ca.SX | ca.MX
 # A solve whose points meet a part outside their slots is repeated with slots from its answer, at most this often.
 SLOT_ROUNDS = 3
 
@@ -204,7 +214,8 @@ class _CompiledNlp:
     solvers: dict = field(default_factory=dict)
 
 
-_NLP_CACHE: dict[OcpStructure, _CompiledNlp] = {}
+# The most recently used NLPs, at most NLP_CACHE_SIZE (an SX-assembled one holds 15-25 MB).
+_NLP_CACHE: OrderedDict[OcpStructure, _CompiledNlp] = OrderedDict()
 
 
 def n_vertices_bucket(obstacles: list[np.ndarray]) -> int:
@@ -361,7 +372,7 @@ def _blocks(structure: OcpStructure, pieces: _Pieces) -> _Blocks:
     return _Blocks(local=local, **functions)
 
 
-def _scatter(parts: list[tuple[ca.MX, np.ndarray, np.ndarray]], shape: tuple[int, int], upper: bool = False) -> ca.MX:
+def _scatter(parts: list[tuple[Symbolic, np.ndarray, np.ndarray]], shape: tuple[int, int], upper: bool = False) -> Symbolic:
     """A sparse matrix from block entries ``(values, rows, columns)``; entries meeting in one place are summed.
 
     With ``upper`` the entries are folded into the upper triangle (a symmetric matrix's storage).
@@ -375,16 +386,16 @@ def _scatter(parts: list[tuple[ca.MX, np.ndarray, np.ndarray]], shape: tuple[int
     summation = ca.DM(ca.Sparsity.triplet(len(keys), len(position), position.tolist(), list(range(len(position)))), 1.0)
     values = ca.mtimes(summation, ca.vertcat(*[part[0] for part in parts]))
     sparsity = ca.Sparsity.triplet(shape[0], shape[1], (keys % shape[0]).tolist(), (keys // shape[0]).tolist())
-    return ca.MX(sparsity, values)
+    return type(values)(sparsity, values)
 
 
 def _build_nlp(structure: OcpStructure) -> _CompiledNlp:
     """The NLP and IPOPT's derivative functions, all assembled from per-interval SX blocks.
 
-    The whole NLP is an MX graph that calls the blocks (mapped over the intervals) instead of
-    inlining them, and its gradient, constraint Jacobian and Lagrangian Hessian are placed from
-    each block's symbolic derivative (:class:`_Blocks`) instead of being derived from the whole
-    graph: building is then almost free, and evaluation costs what inlined SX costs.
+    The gradient, constraint Jacobian and Lagrangian Hessian are placed from each block's
+    symbolic derivative (:class:`_Blocks`) instead of being derived from the whole graph, so
+    building is cheap. The blocks are inlined into SX graphs up to ``SX_ASSEMBLY_MAX_INTERVALS``
+    intervals and called from MX graphs (mapped over the intervals) beyond.
     """
     started = time.perf_counter()
     n, k_slots = structure.n_intervals, structure.n_slots
@@ -395,8 +406,9 @@ def _build_nlp(structure: OcpStructure) -> _CompiledNlp:
     pieces = _pieces(structure)
     blocks = _blocks(structure, pieces)
 
-    w, p = ca.MX.sym("x", n_w), ca.MX.sym("p", n_global + width * n_points * k_slots)
-    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", n_g)
+    symbolic = ca.SX if n <= SX_ASSEMBLY_MAX_INTERVALS else ca.MX
+    w, p = symbolic.sym("x", n_w), symbolic.sym("p", n_global + width * n_points * k_slots)
+    lam_f, lam_g = symbolic.sym("lam_f"), symbolic.sym("lam_g", n_g)
     states = ca.reshape(w[: nx * (n + 1)], nx, n + 1)
     controls = ca.reshape(w[nx * (n + 1) : -1], nu, n)
     t_f, global_p = w[-1], p[:n_global]
@@ -404,9 +416,9 @@ def _build_nlp(structure: OcpStructure) -> _CompiledNlp:
     slot_data = [ca.reshape(p[n_global + s * block : n_global + (s + 1) * block], width, n_points) for s in range(k_slots)]
     wheelbase, offset, eps_area, kappa = (global_p[_GLOBAL_PARAMETERS.index(name)] for name in ("wheelbase_m", "center_offset_m", "eps_area", "kappa"))
 
-    def data_columns(first: int, last: int) -> ca.MX:
+    def data_columns(first: int, last: int) -> Symbolic:
         """Points first..last-1 of every slot, stacked: one column per point."""
-        return ca.vertcat(*[data[:, first:last] for data in slot_data]) if k_slots else ca.MX(0, last - first)
+        return ca.vertcat(*[data[:, first:last] for data in slot_data]) if k_slots else symbolic(0, last - first)
 
     # The NLP: layout of g = (defects by interval, centres by node, obstacle values by slot then point).
     defects = ca.vec(states[:, 1:] - pieces.step.map(n)(states[:, :-1], controls, t_f / n, wheelbase))
@@ -431,7 +443,7 @@ def _build_nlp(structure: OcpStructure) -> _CompiledNlp:
     final_variables = n * nx + np.arange(nx)
     final_constraints = np.concatenate([nx * n + 2 * n + np.arange(2), obstacle_offset + np.arange(k_slots) * n_points + n])
 
-    def placed(values: ca.MX, name: str, row_index: list[np.ndarray], col_index: list[np.ndarray]) -> tuple[ca.MX, np.ndarray, np.ndarray]:
+    def placed(values: Symbolic, name: str, row_index: list[np.ndarray], col_index: list[np.ndarray]) -> tuple[Symbolic, np.ndarray, np.ndarray]:
         local_rows, local_cols = (np.asarray(i, dtype=int) for i in blocks.local[name])
         return (
             ca.vec(values),
@@ -531,9 +543,12 @@ def compiled_nlp(structure: OcpStructure) -> tuple[_CompiledNlp, float]:
     """The cached NLP for ``structure`` and the build time spent now (0 when cached)."""
     cached = _NLP_CACHE.get(structure)
     if cached is not None:
+        _NLP_CACHE.move_to_end(structure)
         return cached, 0.0
     compiled = _build_nlp(structure)
     _NLP_CACHE[structure] = compiled
+    while len(_NLP_CACHE) > NLP_CACHE_SIZE:
+        _NLP_CACHE.popitem(last=False)
     logger.debug("built %s in %.3f s", structure, compiled.build_time_s)
     return compiled, compiled.build_time_s
 

@@ -11,6 +11,7 @@ from planner_core.floor_map import prepare_floor
 from planner_core.hierarchical import full_guess_from_simple, path_guess
 from planner_core.floor_task import SolverOptions
 from planner_core.mission import solve_floor
+from planner_core import ocp
 from planner_core.ocp import (
     IpoptCaps,
     OcpInstance,
@@ -129,11 +130,15 @@ def test_with_few_slots_per_point_the_answer_still_clears_every_part(slots):
     ],
     ids=str,
 )
-def test_the_block_assembled_derivatives_equal_casadis_own(structure):
-    """Gradient and Jacobian exactly; the Hessian is that of the Lagrangian without the obstacle rows."""
+@pytest.mark.parametrize("assembly", ["SX", "MX"])
+def test_the_block_assembled_derivatives_equal_casadis_own(structure, assembly, monkeypatch):
+    """Gradient and Jacobian exactly; the Hessian is that of the Lagrangian without the obstacle rows (both assemblies)."""
+    monkeypatch.setattr(ocp, "SX_ASSEMBLY_MAX_INTERVALS", 10**6 if assembly == "SX" else 0)
     compiled = _build_nlp(structure)
     nlp, derivatives = compiled.nlp, compiled.derivatives
-    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", nlp["g"].numel())
+    assert isinstance(nlp["x"], getattr(ca, assembly))
+    symbolic = getattr(ca, assembly)
+    lam_f, lam_g = symbolic.sym("lam_f"), symbolic.sym("lam_g", nlp["g"].numel())
     without_obstacles = nlp["g"].numel() - compiled.g_obstacles
     lagrangian = lam_f * nlp["f"] + ca.dot(lam_g[:without_obstacles], nlp["g"][:without_obstacles])
     reference = {
@@ -201,3 +206,15 @@ def test_the_ipopt_plugin_loads_single_threaded_blas_unless_told_otherwise(prese
     code = "import os, planner_core.ocp; print(os.environ['OPENBLAS_NUM_THREADS'])"
     result = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
     assert result.stdout.strip() == expected
+
+
+def test_the_nlp_cache_keeps_the_most_recently_used_structures(monkeypatch):
+    monkeypatch.setattr(ocp, "NLP_CACHE_SIZE", 2)
+    monkeypatch.setattr(ocp, "_NLP_CACHE", ocp.OrderedDict())
+    first, second, third = (OcpStructure("full", n, 2, 4, "area") for n in (3, 4, 5))
+    ocp.compiled_nlp(first)
+    ocp.compiled_nlp(second)
+    assert ocp.compiled_nlp(first)[1] == 0.0  # a hit, and now the most recent
+    ocp.compiled_nlp(third)
+    assert list(ocp._NLP_CACHE) == [first, third]
+    assert ocp.compiled_nlp(second)[1] > 0.0  # evicted, so built again
