@@ -105,7 +105,7 @@ _SX_OPTIONS = {"cse": True}
 # NLPs up to this many intervals are assembled as SX graphs (fewer instructions per evaluation),
 # longer ones as MX graphs calling the blocks. SX at N = 70: 0.18 s to build with its IPOPT
 # instance and 15 MB; at N = 200 0.44 s and 40 MB (MX: under 0.1 s and 1-3 MB at any N).
-SX_ASSEMBLY_MAX_INTERVALS = 120
+SX_ASSEMBLY_MAX_INTERVALS = 100
 NLP_CACHE_SIZE = 32
 Symbolic = ca.SX | ca.MX
 # A solve whose points meet a part outside their slots is repeated with slots from its answer, at most this often.
