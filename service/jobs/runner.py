@@ -146,7 +146,9 @@ class JobRunner:
                 logger.warning("worker lost on floor %s of job %s (attempt %s); re-queued", claim.index, claim.job_id, claim.attempts)
                 self._store.requeue_floor(claim.job_id, claim.index)
             else:
-                self._fail(claim.job_id, worker_lost_problem(f"the worker solving floor {claim.index} died {claim.attempts} times"))
+                times = "time" if claim.attempts == 1 else "times"
+                detail = f"the worker solving floor {claim.index} died {claim.attempts} {times}"
+                self._fail(claim.job_id, worker_lost_problem(f"{detail} ({error})" if error is not None else detail))
             return
         if error is not None:
             logger.error("floor %s of job %s raised %r", claim.index, claim.job_id, error)

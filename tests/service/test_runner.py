@@ -136,3 +136,55 @@ def test_twenty_jobs_all_finish_once(store, pool):
     assert len(jobs) == 20 and len({job.id for job in jobs}) == 20
     assert {job.status for job in jobs} == {"succeeded"}
     assert all(job.result["plan"]["n"] == int(job.id[-2:]) and len(job.result["floors"]) == 3 for job in jobs)
+
+
+@pytest.fixture
+def dask_cluster():
+    """A real local Dask cluster with one single-threaded worker process under a nanny (which restarts it).
+
+    ``allowed-failures`` 1: the scheduler gives a task up (``KilledWorker``) once it has killed
+    two workers, instead of the default four, to keep the test short.
+    """
+    import dask
+    from distributed import LocalCluster
+
+    with dask.config.set({"distributed.scheduler.allowed-failures": 1}):
+        with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None) as cluster:
+            yield cluster
+
+
+def test_a_dask_worker_that_dies_is_restarted_and_its_floor_rescheduled(store, tmp_path, dask_cluster):
+    from service.jobs.executors import DaskFloorExecutor
+
+    executor = DaskFloorExecutor(dask_cluster.scheduler_address)
+    marker = tmp_path / "crash-marker"
+    store.create_job(job_id="j", request={}, plan={}, tasks=[{"index": 0, "marker": str(marker)}, {"index": 1, "marker": str(marker)}])
+    runner = _runner(store, executor, tasks.crash_once_task)
+    try:
+        job = _wait_for(lambda: _finished(store, "j"), timeout_s=120)
+    finally:
+        runner.stop()
+        executor.shutdown()
+    assert marker.exists(), "no worker died"
+    assert job.status == "succeeded", job.error
+    assert job.result["backend"] == "dask"
+    assert [floor["index"] for floor in job.result["floors"]] == [0, 1]
+    # Dask rescheduled the floor itself: the runner saw one attempt per floor.
+    assert [attempts for _status, attempts in store.floor_statuses("j")] == [1, 1]
+
+
+def test_a_floor_that_kills_every_dask_worker_fails_the_job_as_worker_lost(store, dask_cluster):
+    from service.jobs.executors import DaskFloorExecutor
+
+    executor = DaskFloorExecutor(dask_cluster.scheduler_address)
+    store.create_job(job_id="j", request={}, plan={}, tasks=[{"index": 0}])
+    runner = _runner(store, executor, tasks.always_crash_task, max_floor_attempts=1)
+    try:
+        job = _wait_for(lambda: _finished(store, "j"), timeout_s=120)
+    finally:
+        runner.stop()
+        executor.shutdown()
+    assert job.status == "failed"
+    assert job.error["type"] == "urn:agv-planner:problem:worker-lost"
+    # The runner tried once; Dask itself lost two workers on it, and its reason is quoted.
+    assert job.error["detail"].startswith("the worker solving floor 0 died 1 time (") and job.error["detail"].endswith(")")
