@@ -217,6 +217,10 @@ def path_guess(
     samples = sample_path(path_xy, max(2, m_points))
     curve = smooth_path(samples, GUESS_STEP_M, SMOOTHING_SIGMA_M)
     arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(curve, axis=0), axis=1))])
+    # Smoothing a path that doubles back on itself within a few centimetres (a pose on an exit's
+    # stop reaches the GVD and returns) repeats points; the derivatives along arc need distinct ones.
+    distinct = np.concatenate([[True], np.diff(arc) > 1e-12])
+    curve, arc = curve[distinct], arc[distinct]
     length_m = float(arc[-1])
     if length_m <= 1e-9:
         curve, arc = curve[[0, -1]], np.array([0.0, 1e-9])

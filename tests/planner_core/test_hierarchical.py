@@ -141,3 +141,10 @@ def test_a_slalom_between_pillars_is_solved_by_both_stages():
 def test_the_smoothed_path_keeps_both_ends(length_m):
     curve = smooth_path(np.array([[1.0, 1.0], [1.0 + length_m, 1.0], [1.0 + length_m, 1.0 + length_m]]), 0.02, 0.3)
     assert np.allclose(curve[0], [1.0, 1.0]) and np.allclose(curve[-1], [1.0 + length_m, 1.0 + length_m])
+
+
+def test_a_path_doubling_back_on_itself_gives_a_finite_guess():
+    """A pose on an exit's stop reaches the GVD and returns: smoothing repeats points (it gave NaN headings)."""
+    path = np.array([[1.0, 7.0], [0.98, 7.02], [1.0, 7.0]])
+    guess = path_guess(path, start_heading_rad=0.0, start_phi_rad=0.0, goal_heading_rad=0.0, vehicle=VEHICLE, n_intervals=60, m_points=20)
+    assert np.all(np.isfinite(guess.states)) and np.all(np.isfinite(guess.controls)) and math.isfinite(guess.t_f_s)

@@ -71,6 +71,18 @@ def test_every_driven_floor_of_scenario_1_is_optimal_and_verified():
     assert result["j_star_total"] == pytest.approx(sum(floor["j_star"] for floor in result["floors"]))
 
 
+def test_a_mission_starting_on_an_exits_stop_is_planned():
+    """The first leg is a few centimetres to the GVD and back (it used to crash the warm start)."""
+    building, mission = _scenario("scenario-1")
+    stop = building.connector("exit-1").stop_on(mission.start.level)
+    mission = mission.model_copy(update={"start": mission.start.model_copy(update={"x": stop.x, "y": stop.y, "heading": stop.heading})})
+    result = plan_mission(building, mission)
+    first = result["floors"][0]
+    assert first["status"] == "optimal" and first["verification"]["passed"], first["message"]
+    assert first["j_star"] < 1.0
+    assert math.hypot(first["trajectory"]["x"][-1] - stop.x, first["trajectory"]["y"][-1] - stop.y) < 1e-6
+
+
 @pytest.mark.parametrize("name", ["warehouse-one-floor", "hospital-upward", "tower-30"])
 def test_every_driven_floor_of_the_other_buildings_is_optimal_and_verified(name):
     scenario = load_scenario(SCENARIOS / f"{name}.json")
