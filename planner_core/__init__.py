@@ -6,11 +6,12 @@ paper's method they implement (``gvd``, ``search``, ``exits``, ``pareto``, ``ocp
 
 import os
 
-# Single-threaded BLAS, set before numpy, scipy and CasADi's IPOPT plugin load their OpenBLAS
-# copies (each reads this once, when it is loaded): the planner runs one solve per process or
-# worker, and the default thread pools only spin. They added about 0.1 s of CPU time to the first
-# solve in a process and 4 % to the later ones (docs/benchmarks.md). An explicit
-# setting wins.
+# Single-threaded BLAS for the OpenBLAS copies of numpy, scipy and CasADi's IPOPT plugin, each of
+# which reads this once, when it is loaded: the planner runs one solve per process or worker, and
+# the default thread pools only spin. They added about 0.1 s of CPU time to the first solve in a
+# process and 4 % to the later ones (docs/benchmarks.md). This sets the variable for the whole
+# process and its children; an explicit setting wins, and a numpy imported before planner_core
+# keeps its threads.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from planner_core.building import Building, Mission, Pose, Scenario, StartPose, load_mission, load_scenario

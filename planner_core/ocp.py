@@ -55,9 +55,10 @@ one interval, and IPOPT gets its objective gradient, constraint Jacobian and Lag
 (``grad_f``, ``jac_g``, ``hess_lag``) assembled from each interval's symbolic derivative
 (:class:`_Blocks`) rather than derived by CasADi from the whole NLP (building stage 2 at N = 100
 took 0.73 s that way); tests check the three against CasADi's own. Up to
-``SX_ASSEMBLY_MAX_INTERVALS`` intervals the blocks are inlined into one SX graph per function:
-0.18 s to build at N = 70, and 12 % fewer instructions per solve than MX graphs calling the
-blocks mapped over the intervals, which longer NLPs use (under 0.1 s to build at any N).
+``SX_ASSEMBLY_MAX_INTERVALS`` intervals (and ``SX_ASSEMBLY_MAX_SLOTS`` obstacle slots) the blocks
+are inlined into one SX graph per function: 0.22-0.38 s to build at N = 70-100, and 12 % fewer
+instructions per solve than MX graphs calling the blocks mapped over the intervals, which larger
+NLPs use (0.03-0.13 s to build).
 The Hessian is an approximation: it leaves out the obstacle rows. Both obstacle functions
 are convex in the check point, so with their (at convergence non-positive) multipliers they add
 negative curvature in the point's coordinates; the centre map ``(x + d cos(theta), y + d
@@ -76,6 +77,7 @@ from __future__ import annotations
 import functools
 import logging
 import math
+import threading
 import time
 from collections import OrderedDict
 from dataclasses import dataclass, field, replace
@@ -102,11 +104,16 @@ _GLOBAL_PARAMETERS = ("wheelbase_m", "center_offset_m", "w_reg", "w_time", "eps_
 # The per-interval SX functions merge common subexpressions: 10-14 % fewer operations in the
 # constraint Jacobian and Hessian blocks, evaluated some hundred times per solve.
 _SX_OPTIONS = {"cse": True}
-# NLPs up to this many intervals are assembled as SX graphs (fewer instructions per evaluation),
-# longer ones as MX graphs calling the blocks. SX at N = 70: 0.18 s to build with its IPOPT
-# instance and 15 MB; at N = 200 0.44 s and 40 MB (MX: under 0.1 s and 1-3 MB at any N).
+# NLPs of at most this many intervals and obstacle slots per check point are assembled as SX
+# graphs (fewer instructions per evaluation), the others as MX graphs calling the blocks. SX took
+# 0.22-0.38 s to build with its IPOPT instance at N = 70-100 and 2 slots in bench ocp and holds
+# 20-30 MB; with every part in the slots (the last slot round) it grew to 0.55 s at 10 slots and
+# 1.05 s at 20 (MX: 0.03-0.13 s and 1-3 MB).
 SX_ASSEMBLY_MAX_INTERVALS = 100
-NLP_CACHE_SIZE = 32
+SX_ASSEMBLY_MAX_SLOTS = 3
+# NLPs kept per process (each with its IPOPT instances): the most recently used.
+NLP_CACHE_SIZE = 16
+# Either kind of CasADi symbol: the NLP is assembled the same way from both.
 Symbolic = ca.SX | ca.MX
 # A solve whose points meet a part outside their slots is repeated with slots from its answer, at most this often.
 SLOT_ROUNDS = 3
@@ -214,8 +221,10 @@ class _CompiledNlp:
     solvers: dict = field(default_factory=dict)
 
 
-# The most recently used NLPs, at most NLP_CACHE_SIZE (an SX-assembled one holds 15-25 MB).
+# The most recently used NLPs, at most NLP_CACHE_SIZE (an SX-assembled one holds 20-30 MB), behind
+# a lock: a Dask worker may run several floors in threads.
 _NLP_CACHE: OrderedDict[OcpStructure, _CompiledNlp] = OrderedDict()
+_NLP_CACHE_LOCK = threading.Lock()
 
 
 def n_vertices_bucket(obstacles: list[np.ndarray]) -> int:
@@ -308,7 +317,8 @@ class _Blocks:
     Interval ``k`` owns the variables ``z = (x_k, u_k, x_k+1, t_f)`` and the constraints
     ``(defect k, centre of node k, obstacles of node k, obstacles of midpoint k)``; node N's
     centre and obstacles form a last, smaller block in ``x_N``. Each block function returns the
-    structural nonzeros of its derivative; ``local[name]`` holds their (rows, columns) in the block.
+    structural nonzeros of its derivative, the gradient and Jacobian blocks after the values they
+    differentiate (cost, constraints); ``local[name]`` holds the nonzeros' (rows, columns) in the block.
     """
 
     cost_gradient: ca.Function
@@ -395,7 +405,8 @@ def _build_nlp(structure: OcpStructure) -> _CompiledNlp:
     The gradient, constraint Jacobian and Lagrangian Hessian are placed from each block's
     symbolic derivative (:class:`_Blocks`) instead of being derived from the whole graph, so
     building is cheap. The blocks are inlined into SX graphs up to ``SX_ASSEMBLY_MAX_INTERVALS``
-    intervals and called from MX graphs (mapped over the intervals) beyond.
+    intervals and ``SX_ASSEMBLY_MAX_SLOTS`` slots, and called from MX graphs (mapped over the
+    intervals) beyond.
     """
     started = time.perf_counter()
     n, k_slots = structure.n_intervals, structure.n_slots
@@ -406,7 +417,7 @@ def _build_nlp(structure: OcpStructure) -> _CompiledNlp:
     pieces = _pieces(structure)
     blocks = _blocks(structure, pieces)
 
-    symbolic = ca.SX if n <= SX_ASSEMBLY_MAX_INTERVALS else ca.MX
+    symbolic = ca.SX if n <= SX_ASSEMBLY_MAX_INTERVALS and k_slots <= SX_ASSEMBLY_MAX_SLOTS else ca.MX
     w, p = symbolic.sym("x", n_w), symbolic.sym("p", n_global + width * n_points * k_slots)
     lam_f, lam_g = symbolic.sym("lam_f"), symbolic.sym("lam_g", n_g)
     states = ca.reshape(w[: nx * (n + 1)], nx, n + 1)
@@ -513,11 +524,12 @@ def _solver_for(compiled: _CompiledNlp, caps: IpoptCaps, cache: bool = True) -> 
             "print_level": 0,
             "sb": "yes",
             "linear_solver": "mumps",
-            # MUMPS with the AMD ordering, and each Newton step taken as MUMPS returns it (no
-            # residual check, no iterative refinement): 19 % fewer instructions per solve on the
-            # benchmark floors, the same iterates on the tuning set (callgrind; docs/benchmarks.md).
+            # MUMPS with the AMD ordering, and each Newton step taken as MUMPS returns it: no
+            # residual check and no iterative refinement, and so none of the recoveries a poor
+            # residual triggers (a higher pivot tolerance, extra regularisation); inertia
+            # correction still runs. 19 % fewer instructions per solve on the benchmark floors and
+            # hierarchical's iterates unchanged on the tuning set (callgrind; docs/benchmarks.md).
             "mumps_pivot_order": 0,
-            "min_refinement_steps": 0,
             "fast_step_computation": "yes",
             "tol": caps.tol,
             "acceptable_tol": max(caps.tol, 1e-3) * 10,
@@ -541,14 +553,15 @@ def _solver_for(compiled: _CompiledNlp, caps: IpoptCaps, cache: bool = True) -> 
 
 def compiled_nlp(structure: OcpStructure) -> tuple[_CompiledNlp, float]:
     """The cached NLP for ``structure`` and the build time spent now (0 when cached)."""
-    cached = _NLP_CACHE.get(structure)
-    if cached is not None:
-        _NLP_CACHE.move_to_end(structure)
-        return cached, 0.0
-    compiled = _build_nlp(structure)
-    _NLP_CACHE[structure] = compiled
-    while len(_NLP_CACHE) > NLP_CACHE_SIZE:
-        _NLP_CACHE.popitem(last=False)
+    with _NLP_CACHE_LOCK:
+        cached = _NLP_CACHE.get(structure)
+        if cached is not None:
+            _NLP_CACHE.move_to_end(structure)
+            return cached, 0.0
+        compiled = _build_nlp(structure)
+        _NLP_CACHE[structure] = compiled
+        while len(_NLP_CACHE) > NLP_CACHE_SIZE:
+            _NLP_CACHE.popitem(last=False)
     logger.debug("built %s in %.3f s", structure, compiled.build_time_s)
     return compiled, compiled.build_time_s
 

@@ -199,13 +199,26 @@ def test_a_repeated_vertex_does_not_spoil_the_part_data():
 
 @pytest.mark.parametrize("preset, expected", [(None, "1"), ("2", "2")])
 def test_the_ipopt_plugin_loads_single_threaded_blas_unless_told_otherwise(preset, expected):
-    """OpenBLAS reads OPENBLAS_NUM_THREADS when IPOPT's plugin loads: importing ocp must have set it by then."""
+    """Importing planner_core sets OPENBLAS_NUM_THREADS before numpy, scipy and IPOPT's plugin load OpenBLAS.
+
+    So after a solver is built and numpy has multiplied matrices, the process has one thread (each
+    OpenBLAS copy would start its own pool otherwise).
+    """
     env = {key: value for key, value in os.environ.items() if key != "OPENBLAS_NUM_THREADS"}
     if preset is not None:
         env["OPENBLAS_NUM_THREADS"] = preset
-    code = "import os, planner_core.ocp; print(os.environ['OPENBLAS_NUM_THREADS'])"
+    code = (
+        "import os, planner_core.ocp as ocp, numpy\n"
+        "compiled, _ = ocp.compiled_nlp(ocp.OcpStructure('full', 4, 2, 4, 'area'))\n"
+        "ocp._solver_for(compiled, ocp.IpoptCaps(1e-6, 10, 10.0, 10.0))\n"
+        "numpy.ones((300, 300)) @ numpy.ones((300, 300))\n"
+        "print(os.environ['OPENBLAS_NUM_THREADS'], len(os.listdir('/proc/self/task')))"
+    )
     result = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
-    assert result.stdout.strip() == expected
+    setting, threads = result.stdout.split()
+    assert setting == expected
+    if preset is None:
+        assert threads == "1"
 
 
 def test_the_nlp_cache_keeps_the_most_recently_used_structures(monkeypatch):
