@@ -88,7 +88,13 @@ class FloorTask(_Plain):
 class StageResult(_Plain):
     """One optimisation stage."""
 
-    name: str
+    name: str = Field(
+        description=(
+            "'stage-1' or 'stage-2'; a stage solved again says why: ' (relaxed guess)' after a failed stage 1, "
+            "' (all obstacles)' after a collision with an obstacle outside the corridor, ' (N = 120)' on a finer grid "
+            "after an RK4 defect over the verifier's tolerance."
+        )
+    )
     status: Status
     ipopt_status: str
     iterations: int

@@ -242,6 +242,18 @@ def _solve_and_verify(
     return outcome, trajectory, verification
 
 
+def _defect_refused(verification: dict) -> bool:
+    """Whether the verifier refused the trajectory for its dynamics defect (the grid), whatever else it found."""
+    return any(problem.startswith("dynamics defect") for problem in verification["problems"])
+
+
+def _with_intervals(task: FloorTask, n_intervals: int) -> FloorTask:
+    """The task on a fixed grid of ``n_intervals`` (stage 1 in the configured proportion)."""
+    options = task.solver
+    solver = options.model_copy(update={"n_intervals": n_intervals, "n_intervals_stage1": _stage1_intervals(n_intervals, options), "auto_intervals": False})
+    return task.model_copy(update={"solver": solver})
+
+
 def solve_floor(task: dict) -> dict:
     """Solve one floor task (plain data in, a ``result.floors[*]`` dict out); never raises for a bad solve."""
     task_model = FloorTask.model_validate(task)
@@ -296,6 +308,17 @@ def solve_floor(task: dict) -> dict:
             stages += [stage.model_copy(update={"name": f"{stage.name} (all obstacles)"}) for stage in outcome.stages]
             guess_cpu_s += outcome.guess_cpu_time_s
             base["obstacles"]["used"] = len(inflated)
+        n = len(trajectory["t"]) - 1
+        if outcome.solution.status == "optimal" and _defect_refused(verification) and n < MAX_INTERVALS:
+            # One RK4 step per interval was too coarse for this vehicle (a fast one covers more
+            # ground per step): solve again on a grid twice as fine, which cuts the defect ~30x.
+            refined_n = min(MAX_INTERVALS, 2 * n)
+            logger.info("level %s: RK4 defect over the verifier's tolerance at N = %d; solving again at N = %d", task_model.level, n, refined_n)
+            refined = _with_intervals(task_model, refined_n)
+            obstacles = inflated if base["obstacles"]["used"] == len(inflated) else used
+            outcome, trajectory, verification = _solve_and_verify(refined, vehicle, free_box, obstacles, path_xy)
+            stages += [stage.model_copy(update={"name": f"{stage.name} (N = {refined_n})"}) for stage in outcome.stages]
+            guess_cpu_s += outcome.guess_cpu_time_s
     except _Refused as error:
         return refused(str(error))
     solution = outcome.solution
