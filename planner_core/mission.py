@@ -31,7 +31,7 @@ from planner_core.exits import evaluate_plan, select_exits
 from planner_core.floor_map import inflation_radius_m, prepare_floor
 from planner_core.floor_task import FloorResult, FloorTask, GoalState, SolverOptions, StartState
 from planner_core.hierarchical import MethodOutcome, solve_method, time_guess_s
-from planner_core.ocp import IpoptCaps, OcpInstance
+from planner_core.ocp import IpoptCaps, OcpInstance, OcpSolution
 from planner_core.openness import OpennessParameters
 from planner_core.verify import verify_trajectory
 from planner_core.vehicle import VehicleProfile
@@ -242,9 +242,23 @@ def _solve_and_verify(
     return outcome, trajectory, verification
 
 
-def _defect_refused(verification: dict) -> bool:
-    """Whether the verifier refused the trajectory for its dynamics defect (the grid), whatever else it found."""
-    return any(problem.startswith("dynamics defect") for problem in verification["problems"])
+def _coarse_grid(task: FloorTask, vehicle: VehicleProfile, obstacles: list[np.ndarray], solution: OcpSolution, verification: dict) -> str | None:
+    """Why this floor's answer is the grid's fault rather than the floor's, or None (also at the largest N).
+
+    Two cases: an optimal trajectory the verifier refused for its RK4 defect (a fast vehicle covers
+    more ground per step; a grid twice as fine cuts the defect about 30x), and an ``infeasible``
+    that ended with t_f held at the cap ``N * dt_max_s`` (a vehicle slower than the time guess
+    assumes, e.g. reversing slowly or steering little, needs longer than the grid allows).
+    """
+    n = solution.controls.shape[1]
+    if n >= MAX_INTERVALS:
+        return None
+    if solution.status == "optimal" and any(problem.startswith("dynamics defect") for problem in verification["problems"]):
+        return f"RK4 defect over the verifier's tolerance at N = {n}"
+    cap_s = _time_grid(task, vehicle, obstacles)[3]
+    if solution.status == "infeasible" and cap_s == n * task.solver.dt_max_s and solution.t_f_s >= (1.0 - 1e-3) * cap_s:
+        return f"infeasible with t_f at the grid's cap N * dt_max_s = {cap_s:.3g} s"
+    return None
 
 
 def _with_intervals(task: FloorTask, n_intervals: int) -> FloorTask:
@@ -308,15 +322,14 @@ def solve_floor(task: dict) -> dict:
             stages += [stage.model_copy(update={"name": f"{stage.name} (all obstacles)"}) for stage in outcome.stages]
             guess_cpu_s += outcome.guess_cpu_time_s
             base["obstacles"]["used"] = len(inflated)
-        n = len(trajectory["t"]) - 1
-        if outcome.solution.status == "optimal" and _defect_refused(verification) and n < MAX_INTERVALS:
-            # One RK4 step per interval was too coarse for this vehicle (a fast one covers more
-            # ground per step): solve again on a grid twice as fine, which cuts the defect ~30x.
-            refined_n = min(MAX_INTERVALS, 2 * n)
-            logger.info("level %s: RK4 defect over the verifier's tolerance at N = %d; solving again at N = %d", task_model.level, n, refined_n)
-            refined = _with_intervals(task_model, refined_n)
-            obstacles = inflated if base["obstacles"]["used"] == len(inflated) else used
-            outcome, trajectory, verification = _solve_and_verify(refined, vehicle, free_box, obstacles, path_xy)
+        obstacles = inflated if base["obstacles"]["used"] == len(inflated) else used
+        grid_task = task_model
+        while (reason := _coarse_grid(grid_task, vehicle, obstacles, outcome.solution, verification)) is not None:
+            # The grid, not the floor, stopped the solve: solve again on one twice as fine.
+            refined_n = min(MAX_INTERVALS, 2 * outcome.solution.controls.shape[1])
+            logger.info("level %s: %s; solving again at N = %d", task_model.level, reason, refined_n)
+            grid_task = _with_intervals(task_model, refined_n)
+            outcome, trajectory, verification = _solve_and_verify(grid_task, vehicle, free_box, obstacles, path_xy)
             stages += [stage.model_copy(update={"name": f"{stage.name} (N = {refined_n})"}) for stage in outcome.stages]
             guess_cpu_s += outcome.guess_cpu_time_s
     except _Refused as error:

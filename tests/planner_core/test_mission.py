@@ -84,6 +84,17 @@ def test_a_fast_vehicle_whose_rk4_steps_are_too_coarse_is_solved_again_on_a_fine
     assert [stage["name"] for stage in floors[3]["stages"]] == ["stage-1", "stage-2"]  # fine on the first grid
 
 
+def test_a_floor_infeasible_only_for_the_grids_final_time_cap_is_solved_again_on_a_longer_grid():
+    """Steering at most 0.2 rad, scenario-2 level 3 ended ``infeasible`` with t_f at the cap N * dt_max_s = 42 s (N = 70)."""
+    building, mission = _scenario("scenario-2")
+    floors = {floor["level"]: floor for floor in plan_mission(building, mission, vehicle=VehicleProfile(phi_max_rad=0.2))["floors"]}
+    floor = floors[3]
+    assert floor["status"] == "optimal" and floor["verification"]["passed"], floor["message"]
+    names = [stage["name"] for stage in floor["stages"]]
+    assert names[:3] == ["stage-1", "stage-1 (relaxed guess)", "stage-2"] and names[-1] == "stage-2 (N = 140)"
+    assert len(floor["trajectory"]["t"]) == 141
+
+
 def test_a_mission_starting_on_an_exits_stop_is_planned():
     """The first leg is a few centimetres to the GVD and back (it used to crash the warm start)."""
     building, mission = _scenario("scenario-1")
