@@ -11,7 +11,11 @@ whose footprint centre is not free (e.g. a heading facing a wall it is too close
 ``infeasible`` before any solve. Only the obstacles near the path are constrained (see
 :mod:`planner_core.corridor`); when the verifier finds the footprint on one left out, the floor
 is solved once more with every obstacle (its stages are reported with the suffix
-"(all obstacles)"). ``cpu_time_s`` is the process CPU time of the optimisation
+"(all obstacles)"). When the grid rather than the floor stopped the solve (:func:`_coarse_grid`:
+an RK4 defect over the verifier's tolerance, or ``infeasible`` with t_f at the grid's cap
+``N * dt_max_s``), the floor is solved again with twice the intervals, up to ``MAX_INTERVALS``
+(suffix "(N = 2N)"): N is sized from a time guess that knows the speed limits but not the
+steering rate or a slow reverse. ``cpu_time_s`` is the process CPU time of the optimisation
 (stages and warm starts, ``time.process_time``); the one-time NLP build is reported apart in
 ``build_time_s`` and the verifier's own time in ``verification.cpu_time_s``.
 """
@@ -29,7 +33,7 @@ from planner_core.building import Building, Mission
 from planner_core.corridor import corridor_box, path_clearance_m, relevant_parts
 from planner_core.exits import evaluate_plan, select_exits
 from planner_core.floor_map import inflation_radius_m, prepare_floor
-from planner_core.floor_task import FloorResult, FloorTask, GoalState, SolverOptions, StartState
+from planner_core.floor_task import FloorResult, FloorTask, GoalState, SolverOptions, StageResult, StartState
 from planner_core.hierarchical import MethodOutcome, solve_method, time_guess_s
 from planner_core.ocp import IpoptCaps, OcpInstance, OcpSolution
 from planner_core.openness import OpennessParameters
@@ -242,22 +246,33 @@ def _solve_and_verify(
     return outcome, trajectory, verification
 
 
-def _coarse_grid(task: FloorTask, vehicle: VehicleProfile, obstacles: list[np.ndarray], solution: OcpSolution, verification: dict) -> str | None:
-    """Why this floor's answer is the grid's fault rather than the floor's, or None (also at the largest N).
+# An RK4 step's error falls like dt^5 (32x when dt halves); a refinement by a factor r must cut the
+# verifier's defect by at least r^DEFECT_SHRINK_EXPONENT, or the defect is the model's, not the grid's.
+DEFECT_SHRINK_EXPONENT = 3.0
+
+
+def _coarse_grid(task: FloorTask, solution: OcpSolution, verification: dict, cpu_after_next_s: float) -> str | None:
+    """Why this floor's answer is the grid's fault rather than the floor's, or None.
 
     Two cases: an optimal trajectory the verifier refused for its RK4 defect (a fast vehicle covers
-    more ground per step; a grid twice as fine cuts the defect about 30x), and an ``infeasible``
-    that ended with t_f held at the cap ``N * dt_max_s`` (a vehicle slower than the time guess
-    assumes, e.g. reversing slowly or steering little, needs longer than the grid allows).
+    more ground per step; twice the intervals cut the defect about 30x), and an ``infeasible`` that
+    ended with t_f held at the cap ``N * dt_max_s`` (a vehicle slower than the time guess assumes,
+    e.g. reversing slowly or steering little, needs longer than the grid allows). A floor that is
+    infeasible for another reason can end at the cap too, and then pays for the longer grids: not
+    at ``MAX_INTERVALS``, and not when the floor's CPU time with the next attempt's (guessed in
+    proportion to N) would exceed one stage-2 budget (``stage2.max_cpu_time_s``), which bounds
+    that waste.
     """
-    n = solution.controls.shape[1]
-    if n >= MAX_INTERVALS:
+    options, n = task.solver, solution.controls.shape[1]
+    if n >= MAX_INTERVALS or cpu_after_next_s > options.stage2.max_cpu_time_s:
         return None
-    if solution.status == "optimal" and any(problem.startswith("dynamics defect") for problem in verification["problems"]):
+    problems = verification["problems"]
+    if solution.status == "optimal" and any(problem.startswith("dynamics defect") for problem in problems):
         return f"RK4 defect over the verifier's tolerance at N = {n}"
-    cap_s = _time_grid(task, vehicle, obstacles)[3]
-    if solution.status == "infeasible" and cap_s == n * task.solver.dt_max_s and solution.t_f_s >= (1.0 - 1e-3) * cap_s:
-        return f"infeasible with t_f at the grid's cap N * dt_max_s = {cap_s:.3g} s"
+    grid_cap_s = n * options.dt_max_s
+    at_cap = solution.t_f_s >= (1.0 - 1e-3) * grid_cap_s and grid_cap_s < options.t_f_max_s
+    if solution.status == "infeasible" and at_cap:
+        return f"infeasible with t_f at the grid's cap N * dt_max_s = {grid_cap_s:.3g} s"
     return None
 
 
@@ -311,32 +326,63 @@ def solve_floor(task: dict) -> dict:
         if not _centre_is_free(pose, free_box, inflated, vehicle):
             return refused(f"the {label} pose puts the footprint centre inside an inflated obstacle or too close to a wall")
     prep_cpu_s = time.process_time() - cpu_started
-    try:
-        outcome, trajectory, verification = _solve_and_verify(task_model, vehicle, free_box, used, path_xy)
-        stages, guess_cpu_s = list(outcome.stages), outcome.guess_cpu_time_s
-        hit_obstacle = any(problem.startswith("footprint meets an obstacle") for problem in verification["problems"])
-        if outcome.solution.status == "optimal" and hit_obstacle and len(used) < len(inflated):
+    stages: list[StageResult] = []
+    guess_cpu_s = 0.0
+
+    def attempt(grid_task: FloorTask, grid_tag: str | None) -> tuple[MethodOutcome, dict, dict]:
+        """Solve on this grid with the corridor's obstacles, then with every obstacle if the answer hit one left out."""
+        nonlocal guess_cpu_s
+        obstacles, tags = used, [grid_tag] if grid_tag else []
+        while True:
+            outcome, trajectory, verification = _solve_and_verify(grid_task, vehicle, free_box, obstacles, path_xy)
+            suffix = f" ({', '.join(tags)})" if tags else ""
+            stages.extend(stage.model_copy(update={"name": stage.name + suffix}) for stage in outcome.stages)
+            guess_cpu_s += outcome.guess_cpu_time_s
+            hit_obstacle = any(problem.startswith("footprint meets an obstacle") for problem in verification["problems"])
+            if outcome.solution.status != "optimal" or not hit_obstacle or obstacles is inflated or len(used) == len(inflated):
+                return outcome, trajectory, verification
             # An obstacle the corridor left out was hit: solve again with every obstacle constrained.
             logger.info("level %s: collision outside the corridor; solving again with all obstacles", task_model.level)
-            outcome, trajectory, verification = _solve_and_verify(task_model, vehicle, free_box, inflated, path_xy)
-            stages += [stage.model_copy(update={"name": f"{stage.name} (all obstacles)"}) for stage in outcome.stages]
-            guess_cpu_s += outcome.guess_cpu_time_s
+            obstacles, tags = inflated, ["all obstacles", *tags]
             base["obstacles"]["used"] = len(inflated)
-        obstacles = inflated if base["obstacles"]["used"] == len(inflated) else used
-        grid_task = task_model
-        while (reason := _coarse_grid(grid_task, vehicle, obstacles, outcome.solution, verification)) is not None:
-            # The grid, not the floor, stopped the solve: solve again on one twice as fine.
-            refined_n = min(MAX_INTERVALS, 2 * outcome.solution.controls.shape[1])
+
+    model_error = None
+    try:
+        attempt_started = time.process_time()
+        outcome, trajectory, verification = attempt(task_model, None)
+        grid_task, attempt_cpu_s = task_model, time.process_time() - attempt_started
+
+        def cpu_after_next_s() -> float:
+            """CPU time spent so far plus the next attempt's, guessed in proportion to N from the last one."""
+            n = outcome.solution.controls.shape[1]
+            return time.process_time() - cpu_started + attempt_cpu_s * min(MAX_INTERVALS, 2 * n) / n
+
+        # A fixed grid (auto_intervals off) is the caller's choice, e.g. to compare methods at one N.
+        while options.auto_intervals and (reason := _coarse_grid(grid_task, outcome.solution, verification, cpu_after_next_s())):
+            # The grid, not the floor, stopped the solve: solve again with twice the intervals.
+            n_before = outcome.solution.controls.shape[1]
+            refined_n = min(MAX_INTERVALS, 2 * n_before)
             logger.info("level %s: %s; solving again at N = %d", task_model.level, reason, refined_n)
+            defect_before = verification["max_defect"]
             grid_task = _with_intervals(task_model, refined_n)
-            outcome, trajectory, verification = _solve_and_verify(grid_task, vehicle, free_box, obstacles, path_xy)
-            stages += [stage.model_copy(update={"name": f"{stage.name} (N = {refined_n})"}) for stage in outcome.stages]
-            guess_cpu_s += outcome.guess_cpu_time_s
+            attempt_started = time.process_time()
+            outcome, trajectory, verification = attempt(grid_task, f"N = {refined_n}")
+            attempt_cpu_s = time.process_time() - attempt_started
+            shrink = defect_before / max(verification["max_defect"], 1e-300)
+            expected = (refined_n / n_before) ** DEFECT_SHRINK_EXPONENT
+            if reason.startswith("RK4 defect") and outcome.solution.status == "optimal" and shrink < expected:
+                model_error = (
+                    f"the RK4 defect shrank only {shrink:.1f}x ({defect_before:.2e} -> {verification['max_defect']:.2e}) "
+                    f"from N = {n_before} to {refined_n}: not a grid effect"
+                )
+                break
     except _Refused as error:
         return refused(str(error))
     solution = outcome.solution
     status, message = solution.status, None
-    if status == "optimal" and not verification["passed"]:
+    if model_error:
+        status, message = "error", model_error
+    elif status == "optimal" and not verification["passed"]:
         status, message = "error", "IPOPT converged but the verifier refused the trajectory: " + "; ".join(verification["problems"])
     elif status != "optimal":
         message = f"stage 2 ended with IPOPT status {solution.ipopt_status}"

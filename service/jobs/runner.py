@@ -146,8 +146,8 @@ class JobRunner:
                 logger.warning("worker lost on floor %s of job %s (attempt %s); re-queued", claim.index, claim.job_id, claim.attempts)
                 self._store.requeue_floor(claim.job_id, claim.index)
             else:
-                times = "time" if claim.attempts == 1 else "times"
-                detail = f"the worker solving floor {claim.index} died {claim.attempts} {times}"
+                attempts = "attempt" if claim.attempts == 1 else "attempts"
+                detail = f"floor {claim.index} lost its worker on {claim.attempts} {attempts}"
                 self._fail(claim.job_id, worker_lost_problem(f"{detail} ({error})" if error is not None else detail))
             return
         if error is not None:

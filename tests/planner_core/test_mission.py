@@ -84,6 +84,23 @@ def test_a_fast_vehicle_whose_rk4_steps_are_too_coarse_is_solved_again_on_a_fine
     assert [stage["name"] for stage in floors[3]["stages"]] == ["stage-1", "stage-2"]  # fine on the first grid
 
 
+def test_a_defect_that_does_not_shrink_with_the_grid_is_an_error_not_refined_away(monkeypatch):
+    """A constant defect (a modelling error, injected into the verifier) must not pass once the grid is finer."""
+    import planner_core.mission as mission_module
+
+    real_verify = mission_module.verify_trajectory
+
+    def verify_with_a_constant_defect(trajectory, **kwargs):
+        verification = real_verify(trajectory, **kwargs)
+        return {**verification, "passed": False, "max_defect": 1.3e-3, "problems": ["dynamics defect 1.30e-03 exceeds 0.001"]}
+
+    monkeypatch.setattr(mission_module, "verify_trajectory", verify_with_a_constant_defect)
+    result = solve_floor(floor_task(EASY_OBSTACLES, EASY_PATH))
+    assert result["status"] == "error" and "not a grid effect" in result["message"]
+    names = [stage["name"] for stage in result["stages"]]
+    assert names[-1] == f"stage-2 (N = {len(result['trajectory']['t']) - 1})" and sum("(N = " in name for name in names) == 2  # refined once
+
+
 def test_a_floor_infeasible_only_for_the_grids_final_time_cap_is_solved_again_on_a_longer_grid():
     """Steering at most 0.2 rad, scenario-2 level 3 ended ``infeasible`` with t_f at the cap N * dt_max_s = 42 s (N = 70)."""
     building, mission = _scenario("scenario-2")

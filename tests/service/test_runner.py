@@ -88,7 +88,7 @@ def test_a_floor_whose_worker_always_dies_fails_the_job_as_worker_lost(store):
         executor.shutdown()
     assert job.status == "failed"
     assert job.error["type"] == "urn:agv-planner:problem:worker-lost"
-    assert "2 times" in job.error["detail"]
+    assert job.error["detail"].startswith("floor 0 lost its worker on 2 attempts (")
 
 
 def test_a_task_that_raises_fails_the_job_with_the_reason(store, pool):
@@ -187,4 +187,4 @@ def test_a_floor_that_kills_every_dask_worker_fails_the_job_as_worker_lost(store
     assert job.status == "failed"
     assert job.error["type"] == "urn:agv-planner:problem:worker-lost"
     # The runner tried once; Dask itself lost two workers on it, and its reason is quoted.
-    assert job.error["detail"].startswith("the worker solving floor 0 died 1 time (") and job.error["detail"].endswith(")")
+    assert job.error["detail"].startswith("floor 0 lost its worker on 1 attempt (") and job.error["detail"].endswith(")")
