@@ -24,6 +24,8 @@ from planner_core.floor_map import FloorMap
 from planner_core.gvd import Gvd
 
 LINK_CANDIDATES = 12
+# A target this close to the source is the source: its path is the two points, without the GVD.
+COINCIDENT_M = 1e-9
 
 
 @dataclass(frozen=True)
@@ -85,7 +87,11 @@ def shortest_paths(
     results: list[GvdPath | str] = []
     for offset, (target, links) in enumerate(zip(targets, target_links), start=1):
         terminal = node_count + offset
-        if not links:
+        target_point = np.asarray(target, dtype=float)
+        if np.linalg.norm(target_point - source_point) <= COINCIDENT_M:
+            # Already there (e.g. a start on the stop it leaves by): nothing to drive, no GVD node.
+            results.append(GvdPath(np.vstack([source_point, target_point]), (), np.zeros(0), 0.0))
+        elif not links:
             results.append(f"({target[0]}, {target[1]}) cannot reach the GVD")
         elif not np.isfinite(distances[terminal]):
             results.append(
@@ -99,7 +105,7 @@ def shortest_paths(
                 nodes.append(int(node))
                 node = predecessors[node]
             nodes.reverse()
-            points = np.vstack([source_point, gvd.positions[nodes], np.asarray(target, dtype=float)])
+            points = np.vstack([source_point, gvd.positions[nodes], target_point])
             length_m = float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
             results.append(GvdPath(points, tuple(nodes), gvd.clearance_m[nodes], length_m))
     return results

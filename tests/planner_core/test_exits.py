@@ -181,3 +181,19 @@ def test_an_infeasible_plan_names_the_level_where_its_leg_fails_even_on_repeated
     reasons = {tuple(plan.exits): plan.reason for plan in selection.infeasible}
     assert reasons[("A", "B", "A")].startswith("level 3:")
     assert reasons[("A", "A", "B")].startswith("level 2:")
+
+
+def test_a_start_on_the_stop_it_leaves_by_is_a_zero_length_leg_without_gvd_nodes():
+    """It used to run a few centimetres to the nearest GVD node and back; the plan's openness comes from the other legs."""
+    building, mission = _scenario("scenario-1")
+    stop = building.connector("exit-1").stop_on(mission.start.level)
+    mission = mission.model_copy(update={"start": mission.start.model_copy(update={"x": stop.x, "y": stop.y, "heading": stop.heading})})
+    selection = select_exits(building, mission)
+    via_exit_1 = [option for option in selection.options if option.exits[0] == "exit-1"]
+    assert via_exit_1
+    for option in via_exit_1:
+        first = option.legs[0]
+        assert first.level == mission.start.level and first.length_m == 0.0
+        assert np.allclose(first.path, [[stop.x, stop.y], [stop.x, stop.y]])
+        assert option.length_m == pytest.approx(sum(leg.length_m for leg in option.legs[1:]))
+        assert -1.0 < option.openness < 1.0

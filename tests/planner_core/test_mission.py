@@ -113,7 +113,7 @@ def test_a_floor_infeasible_only_for_the_grids_final_time_cap_is_solved_again_on
 
 
 def test_a_mission_starting_on_an_exits_stop_is_planned():
-    """The first leg is a few centimetres to the GVD and back (it used to crash the warm start)."""
+    """The first leg is zero-length (it was a few centimetres to the GVD and back, which crashed the warm start)."""
     building, mission = _scenario("scenario-1")
     stop = building.connector("exit-1").stop_on(mission.start.level)
     mission = mission.model_copy(update={"start": mission.start.model_copy(update={"x": stop.x, "y": stop.y, "heading": stop.heading})})

@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from planner_core.errors import NoPathError
 from planner_core.floor_map import prepare_floor
 from planner_core.gvd import floor_gvd
-from planner_core.search import connect_point, find_path
+from planner_core.search import COINCIDENT_M, connect_point, find_path
 from tests.planner_core.strategies import floors, make_floor
 
 RADIUS_M = 0.335
@@ -21,7 +21,9 @@ points = st.tuples(st.floats(0.4, 11.6), st.floats(0.4, 7.6))
 
 
 def _astar_length(gvd, floor_map, start, goal) -> float:
-    """Independent oracle: networkx A* on a copy of the graph with the two poses linked in."""
+    """Independent oracle: networkx A* on a copy of the graph with the two poses linked in (0 for one pose twice)."""
+    if math.dist(start, goal) <= COINCIDENT_M:
+        return 0.0
     graph = nx.Graph()
     graph.add_weighted_edges_from((int(a), int(b), float(w)) for (a, b), w in zip(gvd.edges, gvd.edge_length_m))
     for name, point in (("start", start), ("goal", goal)):
