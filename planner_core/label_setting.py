@@ -104,9 +104,10 @@ class _Incumbents:
         self.front: list[tuple[float, float]] = []
 
     def add(self, length_m: float, openness_sum_m: float, node_count: int) -> None:
-        if node_count == 0 or not math.isfinite(length_m):
+        if not math.isfinite(length_m):
             return
-        mean = openness_sum_m / node_count
+        # A plan through no GVD node (every leg zero-length) counts as closed, as in enumeration.
+        mean = openness_sum_m / node_count if node_count else -math.inf
         if any(length <= length_m and other >= mean for length, other in self.front):
             return
         self.front = [(length, other) for length, other in self.front if not (length_m <= length and mean >= other)]
@@ -192,11 +193,14 @@ def _extended(label: Label, cost: LegCost | None, departure: str) -> Label:
 
 def pareto_plans(table: LegTable) -> list[PlanValue]:
     """The plans on the (length, P_O) Pareto front, found without enumerating every plan."""
-    labels = [label for label in pareto_labels(table) if label.node_count > 0]
+    labels = pareto_labels(table)
     if not labels:
         return []
     lengths = np.array([label.length_m for label in labels])
-    opens = np.array([openness_from_sum(label.openness_sum_m, label.node_count, table.openness) for label in labels])
+    # A plan through no GVD node (every leg zero-length) counts as closed (-1), as in enumeration.
+    opens = np.array(
+        [openness_from_sum(label.openness_sum_m, label.node_count, table.openness) if label.node_count else -1.0 for label in labels]
+    )
     front = np.flatnonzero(pareto_mask(lengths, opens))
     front = front[np.argsort(lengths[front], kind="stable")]
     return [evaluate(table, labels[i].exits) for i in front]

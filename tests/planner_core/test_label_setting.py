@@ -119,3 +119,21 @@ def test_label_setting_and_enumeration_choose_the_same_plan_under_rounding_ties(
         enumerated = select_exits(building, mission, openness=openness, rule=rule).chosen_option()
         labelled = select_exits(building, mission, openness=openness, rule=rule, enumeration_limit=0).chosen_option()
         assert labelled.length_m == pytest.approx(enumerated.length_m)
+
+
+def test_a_plan_through_no_gvd_node_is_on_both_searches_fronts():
+    """Start and goal on the same lift's stops: staying in it drives nothing (openness -1); label setting dropped it."""
+    building = load_scenario(SCENARIOS / "scenario-1.json").building()
+    top, bottom = (building.connector("exit-1").stop_on(level) for level in (3, 1))
+    mission = Mission.model_validate(
+        {
+            "start": {"level": 3, "x": top.x, "y": top.y, "heading": top.heading},
+            "goal": {"level": 1, "x": bottom.x, "y": bottom.y, "heading": bottom.heading},
+        }
+    )
+    enumerated = select_exits(building, mission)
+    labelled = select_exits(building, mission, enumeration_limit=0)
+    assert _front(labelled) == pytest.approx(_front(enumerated), abs=1e-9)
+    stay = next(option for option in enumerated.options if option.exits == ["exit-1", "exit-1"])
+    assert stay.length_m == 0.0 and stay.openness == -1.0 and stay.pareto_optimal
+    assert labelled.chosen_option().exits == enumerated.chosen_option().exits
