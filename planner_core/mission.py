@@ -327,11 +327,12 @@ def solve_floor(task: dict) -> dict:
             return refused(f"the {label} pose puts the footprint centre inside an inflated obstacle or too close to a wall")
     prep_cpu_s = time.process_time() - cpu_started
     stages: list[StageResult] = []
-    guess_cpu_s = 0.0
+    guess_cpu_s = attempt_cpu_s = 0.0
 
     def attempt(grid_task: FloorTask, grid_tag: str | None) -> tuple[MethodOutcome, dict, dict]:
         """Solve on this grid with the corridor's obstacles, then with every obstacle if the answer hit one left out."""
-        nonlocal guess_cpu_s
+        nonlocal guess_cpu_s, attempt_cpu_s
+        attempt_started = time.process_time()
         obstacles, tags = used, [grid_tag] if grid_tag else []
         while True:
             outcome, trajectory, verification = _solve_and_verify(grid_task, vehicle, free_box, obstacles, path_xy)
@@ -340,6 +341,7 @@ def solve_floor(task: dict) -> dict:
             guess_cpu_s += outcome.guess_cpu_time_s
             hit_obstacle = any(problem.startswith("footprint meets an obstacle") for problem in verification["problems"])
             if outcome.solution.status != "optimal" or not hit_obstacle or obstacles is inflated or len(used) == len(inflated):
+                attempt_cpu_s = time.process_time() - attempt_started
                 return outcome, trajectory, verification
             # An obstacle the corridor left out was hit: solve again with every obstacle constrained.
             logger.info("level %s: collision outside the corridor; solving again with all obstacles", task_model.level)
@@ -348,26 +350,22 @@ def solve_floor(task: dict) -> dict:
 
     model_error = None
     try:
-        attempt_started = time.process_time()
         outcome, trajectory, verification = attempt(task_model, None)
-        grid_task, attempt_cpu_s = task_model, time.process_time() - attempt_started
-
-        def cpu_after_next_s() -> float:
-            """CPU time spent so far plus the next attempt's, guessed in proportion to N from the last one."""
-            n = outcome.solution.controls.shape[1]
-            return time.process_time() - cpu_started + attempt_cpu_s * min(MAX_INTERVALS, 2 * n) / n
-
+        grid_task = task_model
         # A fixed grid (auto_intervals off) is the caller's choice, e.g. to compare methods at one N.
-        while options.auto_intervals and (reason := _coarse_grid(grid_task, outcome.solution, verification, cpu_after_next_s())):
-            # The grid, not the floor, stopped the solve: solve again with twice the intervals.
+        while options.auto_intervals:
             n_before = outcome.solution.controls.shape[1]
             refined_n = min(MAX_INTERVALS, 2 * n_before)
+            # The CPU time spent so far plus the next attempt's, guessed in proportion to N from the last one.
+            cpu_after_next_s = time.process_time() - cpu_started + attempt_cpu_s * refined_n / n_before
+            reason = _coarse_grid(grid_task, outcome.solution, verification, cpu_after_next_s)
+            if reason is None:
+                break
+            # The grid, not the floor, stopped the solve: solve again with twice the intervals.
             logger.info("level %s: %s; solving again at N = %d", task_model.level, reason, refined_n)
             defect_before = verification["max_defect"]
             grid_task = _with_intervals(task_model, refined_n)
-            attempt_started = time.process_time()
             outcome, trajectory, verification = attempt(grid_task, f"N = {refined_n}")
-            attempt_cpu_s = time.process_time() - attempt_started
             shrink = defect_before / max(verification["max_defect"], 1e-300)
             expected = (refined_n / n_before) ** DEFECT_SHRINK_EXPONENT
             if reason.startswith("RK4 defect") and outcome.solution.status == "optimal" and shrink < expected:
