@@ -6,8 +6,8 @@ Methods (the paper's names in brackets):
   arc length) on the GVD path and driven along the smoothed polyline through them as fast as the
   speed, acceleration and steering-rate limits allow (so the guess slows down where the wheel must
   turn, and its ``t_f`` is that drive's duration; see :func:`path_guess`); headings unwrapped
-  from the start heading; the whole path is guessed in reverse when the poses' headings agree
-  better with that. Stage 2, the full model
+  from the start heading and turned into the goal heading over the last nodes; the whole path is
+  guessed in reverse when the poses' headings agree better with that. Stage 2, the full model
   at high precision (1e-6), minimum ``t_f``, warm-started from stage 1 interpolated onto its grid.
 * ``"direct"`` (M1): stage 2 alone from the same kind of guess built on the straight segment
   from start to goal.
@@ -58,6 +58,9 @@ GUESS_STEERING_RATE_FACTOR = 10.0
 GUESS_CAP_FRACTION = 0.9
 # Bisection steps (on a log scale) for the least relaxation that fits the cap.
 GUESS_RELAXATION_STEPS = 12
+# The guess turns from the path's arrival heading into the goal heading over this fraction of its
+# nodes (the GVD path may arrive 1.8 rad off it; docs/benchmarks.md).
+GOAL_HEADING_BLEND_FRACTION = 0.2
 
 
 @dataclass
@@ -109,6 +112,21 @@ def _rate_limited(targets_rad: np.ndarray, start_rad: float, end_rad: float, ste
         values[k] = np.clip(values[k], values[k + 1] - step_rad, values[k + 1] + step_rad)
     values[0] = start_rad
     return values
+
+
+def _blend_into_goal(headings_rad: np.ndarray, goal_heading_rad: float, fraction: float) -> np.ndarray:
+    """The headings with the last ``fraction`` of them turned linearly into the goal's nearest equivalent.
+
+    Setting the last node alone leaves one interval to turn the whole gap between the path's
+    arrival and the goal heading (1.8 rad on Scenario 2 level 1), a defect stage 1 removed in tens
+    of short steps; spread out, it cost 7 % fewer iterations on the tuning set.
+    """
+    goal_rad = nearest_equivalent_heading(goal_heading_rad, float(headings_rad[-1]))
+    count = max(1, round(fraction * (len(headings_rad) - 1)))
+    blended = headings_rad.copy()
+    blended[-count - 1 :] += (goal_rad - headings_rad[-1]) * np.linspace(0.0, 1.0, count + 1)
+    blended[-1] = goal_rad
+    return blended
 
 
 def _moving_average(values: np.ndarray, window: int) -> np.ndarray:
@@ -212,7 +230,8 @@ def path_guess(
     steering rate is relaxed by the least factor up to ``GUESS_STEERING_RATE_FACTOR`` that fits;
     should even that not fit, the drive is sped up uniformly, speeds clipped at the limit (then
     the guess is only roughly consistent). The nodes are then placed uniformly in time, as the
-    transcription's are.
+    transcription's are. Given a goal heading, the last ``GOAL_HEADING_BLEND_FRACTION`` of the
+    nodes turn into its equivalent nearest the path's arrival heading, which ends the guess.
     """
     samples = sample_path(path_xy, max(2, m_points))
     curve = smooth_path(samples, GUESS_STEP_M, SMOOTHING_SIGMA_M)
@@ -253,6 +272,8 @@ def path_guess(
         thetas[0] = start_heading_rad
         thetas = _moving_average(thetas, HEADING_SMOOTHING_NODES)
         thetas[0] = start_heading_rad
+    if goal_heading_rad is not None:
+        thetas = _blend_into_goal(thetas, goal_heading_rad, GOAL_HEADING_BLEND_FRACTION)
     dt_s = t_f_s / n_intervals
     phis = _rate_limited(np.interp(node_arc, arc, steering), start_phi_rad, 0.0, vehicle.omega_max_rad_s * dt_s)
     node_speeds = gear * np.interp(node_times, times, speeds)
@@ -325,8 +346,7 @@ def solve_method(
             steering_rate_factor=steering_rate_factor,
         )
         if instance.goal_heading_rad is not None:
-            instance.goal_heading_rad = nearest_equivalent_heading(instance.goal_heading_rad, float(guess.states[2, -1]))
-            guess.states[2, -1] = instance.goal_heading_rad
+            instance.goal_heading_rad = float(guess.states[2, -1])
         return guess
 
     guess_cpu_started = time.process_time()

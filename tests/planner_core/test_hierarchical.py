@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from planner_core.hierarchical import (
+    GOAL_HEADING_BLEND_FRACTION,
     GUESS_CAP_FRACTION,
     GUESS_STEERING_RATE_FACTOR,
     path_guess,
@@ -58,6 +59,19 @@ def test_a_start_facing_away_from_the_path_is_guessed_in_reverse():
     guess = path_guess(path, start_heading_rad=0.0, start_phi_rad=0.0, goal_heading_rad=0.0, vehicle=VEHICLE, n_intervals=20, m_points=5)
     assert np.all(guess.states[3, 1:-1] < 0)
     assert np.allclose(guess.states[2], 0.0, atol=1e-9)
+
+
+def test_the_guess_turns_into_the_goal_heading_over_its_last_nodes():
+    """A path arriving northwards at a goal facing east: the quarter turn is spread, not left to one interval."""
+    path = np.array([[1.0, 1.0], [5.0, 1.0], [5.0, 4.0]])
+    n = 40
+    guess = path_guess(path, start_heading_rad=0.0, start_phi_rad=0.0, goal_heading_rad=2.0 * math.pi, vehicle=VEHICLE, n_intervals=n, m_points=20)
+    count = round(GOAL_HEADING_BLEND_FRACTION * n)
+    turns = np.diff(guess.states[2])
+    assert guess.states[2, -1] == pytest.approx(0.0)  # the goal's equivalent nearest the arrival
+    assert guess.states[2, -count - 2] == pytest.approx(math.pi / 2, abs=0.1)  # still arriving northwards
+    assert np.max(np.abs(turns[-count:])) <= 1.2 * (math.pi / 2) / count
+    assert np.all(turns[-count:] < 0)
 
 
 def test_the_speed_profile_keeps_the_acceleration_and_steering_rate_limits():

@@ -72,16 +72,16 @@ def test_every_driven_floor_of_scenario_1_is_optimal_and_verified():
 
 
 def test_a_fast_vehicle_whose_rk4_steps_are_too_coarse_is_solved_again_on_a_finer_grid():
-    """At 3 m/s one RK4 step over the default grid missed the verifier's 1e-3 on level 1 (it was an ``error``)."""
-    building, mission = _scenario("scenario-1")
+    """At 3 m/s one RK4 step over the default grid missed the verifier's 1e-3 on level 3 (it was an ``error``)."""
+    building, mission = _scenario("scenario-2")
     fast = VehicleProfile(v_max_m_s=3.0, a_max_m_s2=2.0, jerk_max_m_s3=5.0)
     floors = {floor["level"]: floor for floor in plan_mission(building, mission, vehicle=fast)["floors"]}
     for floor in floors.values():
         assert floor["status"] == "optimal" and floor["verification"]["passed"], floor["message"]
-    refined = floors[1]
+    refined = floors[3]
     assert [stage["name"] for stage in refined["stages"]][-2:] == ["stage-1 (N = 120)", "stage-2 (N = 120)"]
     assert len(refined["trajectory"]["t"]) == 121 and refined["verification"]["max_defect"] <= 1e-3
-    assert [stage["name"] for stage in floors[3]["stages"]] == ["stage-1", "stage-2"]  # fine on the first grid
+    assert [stage["name"] for stage in floors[2]["stages"]] == ["stage-1", "stage-2"]  # fine on the first grid
 
 
 def test_a_defect_that_does_not_shrink_with_the_grid_is_an_error_not_refined_away(monkeypatch):
