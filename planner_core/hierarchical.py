@@ -59,7 +59,7 @@ GUESS_CAP_FRACTION = 0.9
 # Bisection steps (on a log scale) for the least relaxation that fits the cap.
 GUESS_RELAXATION_STEPS = 12
 # The guess turns from the path's arrival heading into the goal heading over this fraction of its
-# nodes (the GVD path may arrive 1.8 rad off it; docs/benchmarks.md).
+# nodes (the GVD path arrives 1.8 rad off it on Scenario 2 level 1; docs/benchmarks.md, session 5).
 GOAL_HEADING_BLEND_FRACTION = 0.2
 
 
@@ -119,7 +119,9 @@ def _blend_into_goal(headings_rad: np.ndarray, goal_heading_rad: float, fraction
 
     Setting the last node alone leaves one interval to turn the whole gap between the path's
     arrival and the goal heading (1.8 rad on Scenario 2 level 1), a defect stage 1 removed in tens
-    of short steps; spread out, it cost 7 % fewer iterations on the tuning set.
+    of short steps; spread out, it cost 7 % fewer iterations on the tuning set. Only the headings
+    turn: positions and steering still follow the path, so the turn leaves smaller defects in
+    ``x``, ``y`` and ``theta`` over those intervals for stage 1 to remove.
     """
     goal_rad = nearest_equivalent_heading(goal_heading_rad, float(headings_rad[-1]))
     count = max(1, round(fraction * (len(headings_rad) - 1)))
