@@ -17,7 +17,9 @@ an RK4 defect over the verifier's tolerance, or ``infeasible`` with t_f at the g
 (suffix "(N = 2N)"): N is sized from a time guess that knows the speed limits but not the
 steering rate or a slow reverse. ``cpu_time_s`` is the process CPU time of the optimisation
 (stages and warm starts, ``time.process_time``); the one-time NLP build is reported apart in
-``build_time_s`` and the verifier's own time in ``verification.cpu_time_s``.
+``build_time_s`` and the verifier's own time in ``verification.cpu_time_s``. A floor whose start
+already is its goal pose (a zero-length leg) is not solved: its trajectory is the single node
+``t = [0]`` and its J* is 0.
 """
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ from planner_core.floor_task import FloorResult, FloorTask, GoalState, SolverOpt
 from planner_core.hierarchical import MethodOutcome, solve_method, time_guess_s
 from planner_core.ocp import IpoptCaps, OcpInstance, OcpSolution
 from planner_core.openness import OpennessParameters
-from planner_core.verify import verify_trajectory
+from planner_core.verify import BOUND_TOLERANCE, HEADING_TOLERANCE_RAD, POSE_TOLERANCE_M, verify_trajectory
 from planner_core.vehicle import VehicleProfile
 
 logger = logging.getLogger(__name__)
@@ -188,6 +190,25 @@ def _centre_is_free(
     return bool(path_clearance_m(np.array([[cx, cy]]), inflated, free_box)[0] > 0)
 
 
+def _nothing_to_drive(start: StartState, goal: GoalState) -> bool:
+    """The start already is the goal pose (within the verifier's tolerances) with the wheel straight.
+
+    A zero-length leg, e.g. a mission that starts on the stop of the lift it leaves by: the
+    vehicle stays where it is, J* is 0, and no OCP is solved (its least t_f would be reported).
+    """
+    if math.hypot(goal.x - start.x, goal.y - start.y) > POSE_TOLERANCE_M or abs(start.phi) > BOUND_TOLERANCE:
+        return False
+    if start.heading is None or goal.heading is None:
+        return True
+    return abs((goal.heading - start.heading + math.pi) % (2.0 * math.pi) - math.pi) <= HEADING_TOLERANCE_RAD
+
+
+def _standing_trajectory(start: StartState, goal: GoalState) -> dict:
+    """The one-node trajectory of a vehicle at rest on its start pose (``t = [0]``, no intervals)."""
+    heading = next((h for h in (start.heading, goal.heading) if h is not None), 0.0)
+    return {"t": [0.0], "x": [start.x], "y": [start.y], "v": [0.0], "a": [0.0], "theta": [heading], "phi": [start.phi], "jerk": [], "omega": []}
+
+
 def _pose(level: int, state: StartState | GoalState) -> dict:
     return {"level": level, **state.model_dump()}
 
@@ -233,17 +254,22 @@ def _solve_and_verify(
         "jerk": solution.controls[0].tolist(),
         "omega": solution.controls[1].tolist(),
     }
+    return outcome, trajectory, _verify(task, vehicle, trajectory)
+
+
+def _verify(task: FloorTask, vehicle: VehicleProfile, trajectory: dict) -> dict:
+    """The verifier's report on this floor's trajectory against its raw obstacles and poses, with its CPU time."""
     verify_started = time.process_time()
     verification = verify_trajectory(
         trajectory,
         vehicle=vehicle,
         raw_parts=[np.asarray(part, dtype=float) for part in task.raw_parts],
         bounds=task.bounds,
-        start=start.model_dump(),
-        goal=goal.model_dump(),
+        start=task.start.model_dump(),
+        goal=task.goal.model_dump(),
     )
     verification["cpu_time_s"] = time.process_time() - verify_started
-    return outcome, trajectory, verification
+    return verification
 
 
 # An RK4 step's error falls like dt^5 (32x when dt halves); a refinement by a factor r must cut the
@@ -325,6 +351,23 @@ def solve_floor(task: dict) -> dict:
     for label, pose in (("start", start), ("goal", goal)):
         if not _centre_is_free(pose, free_box, inflated, vehicle):
             return refused(f"the {label} pose puts the footprint centre inside an inflated obstacle or too close to a wall")
+    if _nothing_to_drive(start, goal):
+        trajectory = _standing_trajectory(start, goal)
+        verification = _verify(task_model, vehicle, trajectory)
+        passed = verification["passed"]
+        standing = {
+            **base,
+            "status": "optimal" if passed else "error",
+            "message": None if passed else "the vehicle's pose fails the verifier: " + "; ".join(verification["problems"]),
+            "j_star": 0.0 if passed else None,
+            "cpu_time_s": time.process_time() - cpu_started,
+            "wall_time_s": time.perf_counter() - wall_started,
+            "build_time_s": 0.0,
+            "stages": [],
+            "trajectory": trajectory,
+            "verification": verification,
+        }
+        return FloorResult.model_validate(standing).model_dump(by_alias=True)
     prep_cpu_s = time.process_time() - cpu_started
     stages: list[StageResult] = []
     guess_cpu_s = attempt_cpu_s = 0.0

@@ -77,27 +77,35 @@ def verify_trajectory(
 
     ``start``/``goal`` are optional poses ``{"x", "y", "heading"?, "phi"?}``. Returns
     ``collision_free, max_defect, bounds_ok, at_rest, poses_ok, min_clearance_m, samples, problems``;
-    ``passed`` is the conjunction (with ``max_defect <= 1e-3``).
+    ``passed`` is the conjunction (with ``max_defect <= 1e-3``). A trajectory of the single node
+    ``t = [0]`` (no intervals: the vehicle stays where it is) has no dynamics to replay; its pose is
+    checked like any sample.
     """
     t = np.asarray(trajectory["t"], dtype=float)
     states = np.column_stack([np.asarray(trajectory[name], dtype=float) for name in ("x", "y", "v", "a", "theta", "phi")])
     controls = np.column_stack([np.asarray(trajectory[name], dtype=float) for name in ("jerk", "omega")])
     problems: list[str] = []
     n_intervals = len(controls)
-    dt_s = float(t[-1] - t[0]) / n_intervals
-    is_evenly_spaced = bool(np.max(np.abs(np.diff(t) - dt_s)) <= 1e-6 * max(1.0, t[-1]))
-    if not is_evenly_spaced:
-        problems.append("node times are not evenly spaced")
-
-    # Dynamics: a coarse replay sizes the dense one so that samples are close enough.
-    coarse = _replay(states, controls, dt_s, vehicle.wheelbase_m, substeps)
-    max_defect = float(np.max(np.abs(coarse[:, -1, :] - states[1:])))
-    if max_defect > DEFECT_TOLERANCE:
-        problems.append(f"dynamics defect {max_defect:.2e} exceeds {DEFECT_TOLERANCE:g}")
-    step_m = np.max(np.abs(coarse[:, :, 2]), axis=1) * dt_s
-    turn_rad = np.max(np.abs(coarse[:, :, 4] - coarse[:, :1, 4]), axis=1)
-    dense_steps = int(max(substeps, math.ceil(max(np.max(step_m) / spacing_m, np.max(turn_rad) / heading_step_rad, 1.0))))
-    dense = _replay(states, controls, dt_s, vehicle.wheelbase_m, dense_steps) if dense_steps > substeps else coarse
+    if n_intervals == 0:
+        # One node and no motion (a floor with nothing to drive): the pose itself is the only sample.
+        dt_s, is_evenly_spaced, max_defect = 0.0, bool(len(t) == 1 and t[0] == 0.0), 0.0
+        if not is_evenly_spaced:
+            problems.append("a trajectory without intervals must be the single node t = [0]")
+        dense = states[None, :1, :]
+    else:
+        dt_s = float(t[-1] - t[0]) / n_intervals
+        is_evenly_spaced = bool(np.max(np.abs(np.diff(t) - dt_s)) <= 1e-6 * max(1.0, t[-1]))
+        if not is_evenly_spaced:
+            problems.append("node times are not evenly spaced")
+        # Dynamics: a coarse replay sizes the dense one so that samples are close enough.
+        coarse = _replay(states, controls, dt_s, vehicle.wheelbase_m, substeps)
+        max_defect = float(np.max(np.abs(coarse[:, -1, :] - states[1:])))
+        if max_defect > DEFECT_TOLERANCE:
+            problems.append(f"dynamics defect {max_defect:.2e} exceeds {DEFECT_TOLERANCE:g}")
+        step_m = np.max(np.abs(coarse[:, :, 2]), axis=1) * dt_s
+        turn_rad = np.max(np.abs(coarse[:, :, 4] - coarse[:, :1, 4]), axis=1)
+        dense_steps = int(max(substeps, math.ceil(max(np.max(step_m) / spacing_m, np.max(turn_rad) / heading_step_rad, 1.0))))
+        dense = _replay(states, controls, dt_s, vehicle.wheelbase_m, dense_steps) if dense_steps > substeps else coarse
 
     tol = BOUND_TOLERANCE
     limits = {
@@ -115,10 +123,10 @@ def verify_trajectory(
             bounds_ok = False
             problems.append(f"state {('x', 'y', 'v', 'a', 'theta', 'phi')[column]} leaves [{low:g}, {high:g}]")
     for column, name, high in ((0, "jerk", vehicle.jerk_max_m_s3), (1, "omega", vehicle.omega_max_rad_s)):
-        if np.max(np.abs(controls[:, column])) > high + tol:
+        if n_intervals and np.max(np.abs(controls[:, column])) > high + tol:
             bounds_ok = False
             problems.append(f"control {name} exceeds {high:g}")
-    if t[-1] <= 0:
+    if n_intervals and t[-1] <= 0:
         bounds_ok = False
         problems.append("final time is not positive")
 
@@ -153,7 +161,7 @@ def verify_trajectory(
     min_clearance_m = float(np.min(wall_clearance))
     collision_free = min_clearance_m >= 0.0
     if raw_parts:
-        hull_points = np.concatenate([corners[:-1], corners[1:]], axis=1)
+        hull_points = np.concatenate([corners[:-1], corners[1:]], axis=1) if len(corners) > 1 else corners
         hulls = shapely.convex_hull(shapely.multipoints(hull_points))
         obstacles = shapely.union_all([Polygon(np.asarray(part, dtype=float)) for part in raw_parts])
         distances = shapely.distance(hulls, obstacles)

@@ -113,15 +113,27 @@ def test_a_floor_infeasible_only_for_the_grids_final_time_cap_is_solved_again_on
 
 
 def test_a_mission_starting_on_an_exits_stop_is_planned():
-    """The first leg is zero-length (it was a few centimetres to the GVD and back, which crashed the warm start)."""
+    """The first leg is zero-length (it was a few centimetres to the GVD and back, which crashed the warm start).
+
+    Nothing is driven there: J* is 0 (it was the OCP's least t_f, 0.1 s) and the trajectory is the one node.
+    """
     building, mission = _scenario("scenario-1")
     stop = building.connector("exit-1").stop_on(mission.start.level)
     mission = mission.model_copy(update={"start": mission.start.model_copy(update={"x": stop.x, "y": stop.y, "heading": stop.heading})})
     result = plan_mission(building, mission)
     first = result["floors"][0]
     assert first["status"] == "optimal" and first["verification"]["passed"], first["message"]
-    assert first["j_star"] < 1.0
-    assert math.hypot(first["trajectory"]["x"][-1] - stop.x, first["trajectory"]["y"][-1] - stop.y) < 1e-6
+    assert first["j_star"] == 0.0 == first["trajectory"]["t"][-1] and first["stages"] == []
+    assert first["trajectory"]["x"] == [stop.x] and first["trajectory"]["y"] == [stop.y] and first["trajectory"]["jerk"] == []
+    assert all(floor["status"] == "optimal" for floor in result["floors"][1:])
+    assert result["j_star_total"] == pytest.approx(sum(floor["j_star"] for floor in result["floors"]))
+
+
+def test_a_start_on_its_goal_with_another_heading_is_driven():
+    """Same point, a quarter turn: a car cannot turn on the spot, so this is a real manoeuvre, not a standing floor."""
+    result = solve_floor(floor_task(EASY_OBSTACLES, [(2.0, 4.0), (2.0, 4.0)], start_heading=0.0, goal_heading=math.pi / 2))
+    assert result["status"] == "optimal" and result["verification"]["passed"], result["message"]
+    assert result["j_star"] > 1.0 and len(result["trajectory"]["t"]) > 1
 
 
 @pytest.mark.parametrize("name", ["warehouse-one-floor", "hospital-upward", "tower-30"])

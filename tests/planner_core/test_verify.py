@@ -67,3 +67,29 @@ def test_a_wrong_goal_pose_is_caught():
         trajectory, vehicle=VEHICLE, raw_parts=[], bounds=BOUNDS, goal={"x": trajectory["x"][-1] + 0.1, "y": 1.0, "heading": 0.0}
     )
     assert not report["poses_ok"] and not report["passed"]
+
+
+def _standing(x_m: float, y_m: float, heading_rad: float, **changes) -> dict:
+    """The single-node trajectory of a vehicle that stays where it is."""
+    return {"t": [0.0], "x": [x_m], "y": [y_m], "v": [0.0], "a": [0.0], "theta": [heading_rad], "phi": [0.0], "jerk": [], "omega": [], **changes}
+
+
+def test_a_vehicle_standing_on_its_goal_passes_and_its_footprint_is_still_checked():
+    pose = {"x": 2.0, "y": 2.0, "heading": 0.5}
+    report = verify_trajectory(_standing(2.0, 2.0, 0.5), vehicle=VEHICLE, raw_parts=[], bounds=BOUNDS, start=pose, goal=pose)
+    assert report["passed"], report["problems"]
+    assert report["max_defect"] == 0.0 and report["samples"] == 1
+    wall = np.array([[2.3, 1.0], [3.0, 1.0], [3.0, 3.0], [2.3, 3.0]])  # under the footprint's front
+    report = verify_trajectory(_standing(2.0, 2.0, 0.5), vehicle=VEHICLE, raw_parts=[wall], bounds=BOUNDS, start=pose, goal=pose)
+    assert not report["passed"] and not report["collision_free"]
+
+
+def test_a_single_node_that_is_not_the_goal_or_not_at_rest_or_not_at_time_zero_fails():
+    start, goal = {"x": 2.0, "y": 2.0, "heading": 0.0}, {"x": 3.0, "y": 2.0, "heading": 0.0}
+    assert "trajectory does not reach the goal position" in verify_trajectory(
+        _standing(2.0, 2.0, 0.0), vehicle=VEHICLE, raw_parts=[], bounds=BOUNDS, start=start, goal=goal
+    )["problems"]
+    moving = verify_trajectory(_standing(2.0, 2.0, 0.0, v=[0.3]), vehicle=VEHICLE, raw_parts=[], bounds=BOUNDS, start=start, goal=start)
+    assert not moving["passed"] and not moving["at_rest"]
+    late = verify_trajectory(_standing(2.0, 2.0, 0.0, t=[1.0]), vehicle=VEHICLE, raw_parts=[], bounds=BOUNDS, start=start, goal=start)
+    assert not late["passed"] and "single node t = [0]" in late["problems"][0]
