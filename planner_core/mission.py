@@ -33,6 +33,7 @@ from pydantic import BaseModel, ConfigDict
 
 from planner_core.building import Building, Mission
 from planner_core.corridor import corridor_box, path_clearance_m, relevant_parts
+from planner_core.errors import InvalidMissionError
 from planner_core.exits import evaluate_plan, select_exits
 from planner_core.floor_map import inflation_radius_m, prepare_floor
 from planner_core.floor_task import FloorResult, FloorTask, GoalState, SolverOptions, StageResult, StartState
@@ -51,6 +52,8 @@ MAX_INTERVALS = 400
 # The t_f cap N * dt_max must exceed the path's time guess by this factor: the optimum was up to
 # 1.6x the guess on the benchmark floors (slow steering makes turns long).
 T_F_HEADROOM = 2.0
+# Directions tried for a vehicle that stays on its start with both headings free.
+STANDING_HEADINGS = 16
 
 
 def choose_intervals(path_xy: np.ndarray, vehicle: VehicleProfile, options: SolverOptions) -> tuple[int, int]:
@@ -135,6 +138,11 @@ def prepare_mission(
 ) -> MissionPlan:
     """Choose (or evaluate the given) exits and build one :class:`FloorTask` per driven leg."""
     vehicle = vehicle or VehicleProfile()
+    if abs(mission.start.phi) > vehicle.phi_max_rad + BOUND_TOLERANCE:
+        raise InvalidMissionError(
+            f"the start's steering angle phi = {mission.start.phi:.6g} rad is beyond the vehicle's phi_max_rad = {vehicle.phi_max_rad:.6g}",
+            subject="start.phi",
+        )
     if exits is None:
         selection = select_exits(building, mission, vehicle=vehicle, openness=openness, rule=rule)
         option, chosen_case = selection.chosen_option(), selection.chosen
@@ -203,10 +211,26 @@ def _nothing_to_drive(start: StartState, goal: GoalState) -> bool:
     return abs((goal.heading - start.heading + math.pi) % (2.0 * math.pi) - math.pi) <= HEADING_TOLERANCE_RAD
 
 
-def _standing_trajectory(start: StartState, goal: GoalState) -> dict:
+def _standing_heading(
+    start: StartState, goal: GoalState, free_box: tuple[float, float, float, float], inflated: list[np.ndarray], vehicle: VehicleProfile
+) -> float | None:
+    """The heading of a vehicle staying on its start: the poses', else the first of ``STANDING_HEADINGS`` directions that fits.
+
+    With both headings free the vehicle may stand in any direction the footprint fits (heading 0
+    put it through a wall next to it); None when none fits, and the OCP decides.
+    """
+    given = next((heading for heading in (start.heading, goal.heading) if heading is not None), None)
+    if given is not None:
+        return given
+    for heading in np.linspace(0.0, 2.0 * math.pi, STANDING_HEADINGS, endpoint=False):
+        if _centre_is_free(start.model_copy(update={"heading": float(heading)}), free_box, inflated, vehicle):
+            return float(heading)
+    return None
+
+
+def _standing_trajectory(start: StartState, heading_rad: float) -> dict:
     """The one-node trajectory of a vehicle at rest on its start pose (``t = [0]``, no intervals)."""
-    heading = next((h for h in (start.heading, goal.heading) if h is not None), 0.0)
-    return {"t": [0.0], "x": [start.x], "y": [start.y], "v": [0.0], "a": [0.0], "theta": [heading], "phi": [start.phi], "jerk": [], "omega": []}
+    return {"t": [0.0], "x": [start.x], "y": [start.y], "v": [0.0], "a": [0.0], "theta": [heading_rad], "phi": [start.phi], "jerk": [], "omega": []}
 
 
 def _pose(level: int, state: StartState | GoalState) -> dict:
@@ -277,21 +301,17 @@ def _verify(task: FloorTask, vehicle: VehicleProfile, trajectory: dict) -> dict:
 DEFECT_SHRINK_EXPONENT = 3.0
 
 
-def _coarse_grid(task: FloorTask, solution: OcpSolution, verification: dict, cpu_after_next_s: float) -> str | None:
+def _coarse_grid(task: FloorTask, solution: OcpSolution, verification: dict) -> str | None:
     """Why this floor's answer is the grid's fault rather than the floor's, or None.
 
     Two cases: an optimal trajectory the verifier refused for its RK4 defect (a fast vehicle covers
     more ground per step; twice the intervals cut the defect about 30x), and an ``infeasible`` that
     ended with t_f held at the cap ``N * dt_max_s`` (a vehicle slower than the time guess assumes,
     e.g. reversing slowly or steering little, needs longer than the grid allows). A floor that is
-    infeasible for another reason can end at the cap too, and then pays for the longer grids: not
-    at ``MAX_INTERVALS``, and not when the floor's CPU time with the next attempt's (guessed in
-    proportion to N) would exceed one stage-2 budget (``stage2.max_cpu_time_s``), which bounds
-    that waste.
+    infeasible for another reason can end at the cap too, and then pays for the longer grids,
+    which :func:`_refinement_refused` bounds.
     """
     options, n = task.solver, solution.controls.shape[1]
-    if n >= MAX_INTERVALS or cpu_after_next_s > options.stage2.max_cpu_time_s:
-        return None
     problems = verification["problems"]
     if solution.status == "optimal" and any(problem.startswith("dynamics defect") for problem in problems):
         return f"RK4 defect over the verifier's tolerance at N = {n}"
@@ -299,6 +319,21 @@ def _coarse_grid(task: FloorTask, solution: OcpSolution, verification: dict, cpu
     at_cap = solution.t_f_s >= (1.0 - 1e-3) * grid_cap_s and grid_cap_s < options.t_f_max_s
     if solution.status == "infeasible" and at_cap:
         return f"infeasible with t_f at the grid's cap N * dt_max_s = {grid_cap_s:.3g} s"
+    return None
+
+
+def _refinement_refused(task: FloorTask, n_intervals: int, cpu_after_next_s: float) -> str | None:
+    """Why the floor is not solved again on a longer grid, or None.
+
+    Not beyond ``MAX_INTERVALS``, and not when the floor's CPU time with the next attempt's
+    (guessed in proportion to N) would exceed one stage-2 budget (``stage2.max_cpu_time_s``): that
+    bounds what a floor infeasible for another reason pays for longer grids.
+    """
+    if n_intervals >= MAX_INTERVALS:
+        return f"N = {n_intervals} is the most intervals allowed"
+    budget_s = task.solver.stage2.max_cpu_time_s
+    if cpu_after_next_s > budget_s:
+        return f"with N = {min(MAX_INTERVALS, 2 * n_intervals)} the floor's CPU time would pass one stage-2 budget (solver.stage2.max_cpu_time_s = {budget_s:g} s)"
     return None
 
 
@@ -348,11 +383,14 @@ def solve_floor(task: dict) -> dict:
         }
         return FloorResult.model_validate(result).model_dump(by_alias=True)
 
+    if abs(start.phi) > vehicle.phi_max_rad + BOUND_TOLERANCE:
+        return refused(f"the start's steering angle phi = {start.phi:.6g} rad is beyond the vehicle's phi_max_rad = {vehicle.phi_max_rad:.6g}")
     for label, pose in (("start", start), ("goal", goal)):
         if not _centre_is_free(pose, free_box, inflated, vehicle):
             return refused(f"the {label} pose puts the footprint centre inside an inflated obstacle or too close to a wall")
-    if _nothing_to_drive(start, goal):
-        trajectory = _standing_trajectory(start, goal)
+    standing_heading = _standing_heading(start, goal, free_box, inflated, vehicle) if _nothing_to_drive(start, goal) else None
+    if standing_heading is not None:
+        trajectory = _standing_trajectory(start, standing_heading)
         verification = _verify(task_model, vehicle, trajectory)
         passed = verification["passed"]
         standing = {
@@ -391,7 +429,7 @@ def solve_floor(task: dict) -> dict:
             obstacles, tags = inflated, ["all obstacles", *tags]
             base["obstacles"]["used"] = len(inflated)
 
-    model_error = None
+    model_error = grid_note = None
     try:
         outcome, trajectory, verification = attempt(task_model, None)
         grid_task = task_model
@@ -399,10 +437,14 @@ def solve_floor(task: dict) -> dict:
         while options.auto_intervals:
             n_before = outcome.solution.controls.shape[1]
             refined_n = min(MAX_INTERVALS, 2 * n_before)
+            reason = _coarse_grid(grid_task, outcome.solution, verification)
+            if reason is None:
+                break
             # The CPU time spent so far plus the next attempt's, guessed in proportion to N from the last one.
             cpu_after_next_s = time.process_time() - cpu_started + attempt_cpu_s * refined_n / n_before
-            reason = _coarse_grid(grid_task, outcome.solution, verification, cpu_after_next_s)
-            if reason is None:
+            refusal = _refinement_refused(grid_task, n_before, cpu_after_next_s)
+            if refusal is not None:
+                grid_note = f"{reason}, not solved again on a longer grid: {refusal}"
                 break
             # The grid, not the floor, stopped the solve: solve again with twice the intervals.
             logger.info("level %s: %s; solving again at N = %d", task_model.level, reason, refined_n)
@@ -411,7 +453,10 @@ def solve_floor(task: dict) -> dict:
             outcome, trajectory, verification = attempt(grid_task, f"N = {refined_n}")
             shrink = defect_before / max(verification["max_defect"], 1e-300)
             expected = (refined_n / n_before) ** DEFECT_SHRINK_EXPONENT
-            if reason.startswith("RK4 defect") and outcome.solution.status == "optimal" and shrink < expected:
+            # Only a refined answer the verifier still refuses can be the model's fault: one it passes
+            # is a valid trajectory, however the defect's maximum moved between two local optima.
+            refused_again = not verification["passed"]
+            if reason.startswith("RK4 defect") and outcome.solution.status == "optimal" and refused_again and shrink < expected:
                 model_error = (
                     f"the RK4 defect shrank only {shrink:.1f}x ({defect_before:.2e} -> {verification['max_defect']:.2e}) "
                     f"from N = {n_before} to {refined_n}: not a grid effect"
@@ -427,6 +472,8 @@ def solve_floor(task: dict) -> dict:
         status, message = "error", "IPOPT converged but the verifier refused the trajectory: " + "; ".join(verification["problems"])
     elif status != "optimal":
         message = f"stage 2 ended with IPOPT status {solution.ipopt_status}"
+    if message and grid_note:
+        message = f"{message} ({grid_note})"
     if message:
         logger.info("level %s: %s", task_model.level, message)
     result = FloorResult.model_validate(

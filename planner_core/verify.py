@@ -8,8 +8,10 @@ margins or smoothing. It checks what a user relies on:
   the next node over all states;
 * **bounds** of Eqs. (3)-(4) with a small tolerance at the nodes, where the optimiser imposes
   them; between nodes ``a`` and ``phi`` are linear and stay within, ``v`` may pass its bound by
-  at most ``jerk_max * dt^2 / 8`` (1.6 cm/s at dt = 0.5 s), which is allowed; rest at both ends (``v = a = 0``, ``phi = 0``
-  at the goal) and the poses when given (heading modulo 2*pi);
+  at most ``jerk_max * dt^2 / 8`` (1.6 cm/s at dt = 0.5 s), which is allowed, and the replay may
+  pass a bound by as much as it misses the next node (the interval's defect, at most 1e-3); rest
+  at both ends (``v = a = 0``, ``phi = 0`` at the goal) and the poses when given (heading modulo
+  2*pi);
 * **collision**: the true footprint rectangle (:meth:`VehicleProfile.footprint_corners`) at dense
   samples of the replayed motion (no more than ``spacing_m`` apart along the path and
   ``heading_step_rad`` in heading), against the *raw* convex obstacles and the floor's bounds.
@@ -91,7 +93,7 @@ def verify_trajectory(
         dt_s, is_evenly_spaced, max_defect = 0.0, bool(len(t) == 1 and t[0] == 0.0), 0.0
         if not is_evenly_spaced:
             problems.append("a trajectory without intervals must be the single node t = [0]")
-        dense = states[None, :1, :]
+        dense, interval_defects = states[None, :1, :], np.zeros(1)
     else:
         dt_s = float(t[-1] - t[0]) / n_intervals
         is_evenly_spaced = bool(np.max(np.abs(np.diff(t) - dt_s)) <= 1e-6 * max(1.0, t[-1]))
@@ -99,7 +101,8 @@ def verify_trajectory(
             problems.append("node times are not evenly spaced")
         # Dynamics: a coarse replay sizes the dense one so that samples are close enough.
         coarse = _replay(states, controls, dt_s, vehicle.wheelbase_m, substeps)
-        max_defect = float(np.max(np.abs(coarse[:, -1, :] - states[1:])))
+        interval_defects = np.max(np.abs(coarse[:, -1, :] - states[1:]), axis=1)
+        max_defect = float(np.max(interval_defects))
         if max_defect > DEFECT_TOLERANCE:
             problems.append(f"dynamics defect {max_defect:.2e} exceeds {DEFECT_TOLERANCE:g}")
         step_m = np.max(np.abs(coarse[:, :, 2]), axis=1) * dt_s
@@ -116,10 +119,12 @@ def verify_trajectory(
     bounds_ok = True
     for column, (low, high) in limits.items():
         # Nodes must meet the bound. Between nodes a and phi are linear (controls are held), so
-        # only v, quadratic, can pass its bound there: by at most jerk_max * dt^2 / 8.
-        slack = tol + (vehicle.jerk_max_m_s3 * dt_s**2 / 8.0 if column == 2 else 0.0)
+        # only v, quadratic, can pass its bound there: by at most jerk_max * dt^2 / 8. The replay
+        # from a node ends as far from the next node as that interval's defect (accepted up to
+        # DEFECT_TOLERANCE), so the motion between may pass a bound by that much too.
+        slack = tol + interval_defects[:, None] + (vehicle.jerk_max_m_s3 * dt_s**2 / 8.0 if column == 2 else 0.0)
         nodes, between = states[:, column], dense[:, :, column]
-        if nodes.min() < low - tol or nodes.max() > high + tol or between.min() < low - slack or between.max() > high + slack:
+        if nodes.min() < low - tol or nodes.max() > high + tol or np.any(between < low - slack) or np.any(between > high + slack):
             bounds_ok = False
             problems.append(f"state {('x', 'y', 'v', 'a', 'theta', 'phi')[column]} leaves [{low:g}, {high:g}]")
     for column, name, high in ((0, "jerk", vehicle.jerk_max_m_s3), (1, "omega", vehicle.omega_max_rad_s)):

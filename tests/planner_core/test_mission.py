@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from planner_core.building import load_scenario
+from planner_core.errors import InvalidMissionError
 from planner_core.floor_task import SolverOptions, StageCaps
 from planner_core.mission import choose_intervals, plan_mission, prepare_mission, solve_floor
 from planner_core.verify import verify_trajectory
@@ -101,6 +102,39 @@ def test_a_defect_that_does_not_shrink_with_the_grid_is_an_error_not_refined_awa
     assert names[-1] == f"stage-2 (N = {len(result['trajectory']['t']) - 1})" and sum("(N = " in name for name in names) == 2  # refined once
 
 
+def test_an_infeasible_floor_not_refined_further_says_why(monkeypatch):
+    """Steering at most 0.2 rad needs N = 140 on scenario-2 level 3; allowed no more than 70, the floor says so."""
+    import planner_core.mission as mission_module
+
+    monkeypatch.setattr(mission_module, "MAX_INTERVALS", 70)
+    building, mission = _scenario("scenario-2")
+    plan = prepare_mission(building, mission, vehicle=VehicleProfile(phi_max_rad=0.2))
+    task = next(task for task in plan.floor_tasks if task.level == 3)
+    result = solve_floor(task.model_dump())
+    assert result["status"] == "infeasible"
+    assert "t_f at the grid's cap" in result["message"] and "N = 70 is the most intervals allowed" in result["message"]
+
+
+def test_a_refined_answer_the_verifier_passes_is_kept_however_little_its_defect_shrank(monkeypatch):
+    """2.9e-3 at N = 60, 7.5e-4 at 120 (3.9x, less than 2^3): between two local optima the maximum moves; the answer is valid."""
+    import planner_core.mission as mission_module
+
+    real_verify = mission_module.verify_trajectory
+    grids = []
+
+    def verify_refusing_the_first_grid(trajectory, **kwargs):
+        verification = real_verify(trajectory, **kwargs)
+        grids.append(len(trajectory["t"]) - 1)
+        if len(grids) == 1:
+            return {**verification, "passed": False, "max_defect": 2.9e-3, "problems": ["dynamics defect 2.90e-03 exceeds 0.001"]}
+        return {**verification, "max_defect": 7.5e-4}
+
+    monkeypatch.setattr(mission_module, "verify_trajectory", verify_refusing_the_first_grid)
+    result = solve_floor(floor_task(EASY_OBSTACLES, EASY_PATH))
+    assert result["status"] == "optimal" and result["verification"]["passed"], result["message"]
+    assert grids == [grids[0], 2 * grids[0]] and result["stages"][-1]["name"] == f"stage-2 (N = {2 * grids[0]})"
+
+
 def test_a_floor_infeasible_only_for_the_grids_final_time_cap_is_solved_again_on_a_longer_grid():
     """Steering at most 0.2 rad, scenario-2 level 3 ended ``infeasible`` with t_f at the cap N * dt_max_s = 42 s (N = 70)."""
     building, mission = _scenario("scenario-2")
@@ -127,6 +161,26 @@ def test_a_mission_starting_on_an_exits_stop_is_planned():
     assert first["trajectory"]["x"] == [stop.x] and first["trajectory"]["y"] == [stop.y] and first["trajectory"]["jerk"] == []
     assert all(floor["status"] == "optimal" for floor in result["floors"][1:])
     assert result["j_star_total"] == pytest.approx(sum(floor["j_star"] for floor in result["floors"]))
+
+
+def test_a_start_steering_angle_beyond_the_vehicles_limit_is_refused_with_its_name():
+    """Just over phi_max it was an ``error`` from the verifier, well over an ``infeasible`` quoting IPOPT."""
+    task = floor_task(EASY_OBSTACLES, EASY_PATH)
+    task["start"]["phi"] = VehicleProfile().phi_max_rad + 1e-4
+    result = solve_floor(task)
+    assert result["status"] == "infeasible" and result["stages"] == [] and "phi_max_rad" in result["message"]
+    building, mission = _scenario("scenario-1")
+    mission = mission.model_copy(update={"start": mission.start.model_copy(update={"phi": -0.7})})
+    with pytest.raises(InvalidMissionError, match="steering angle") as refusal:
+        prepare_mission(building, mission)
+    assert refusal.value.subject == "start.phi"
+
+
+def test_a_vehicle_standing_with_both_headings_free_faces_where_it_fits():
+    """Next to the east wall, heading 0 would put the footprint through it (the floor was an ``error``)."""
+    result = solve_floor(floor_task(EASY_OBSTACLES, [(11.5, 1.5), (11.5, 1.5)], start_heading=None, goal_heading=None))
+    assert result["status"] == "optimal" and result["verification"]["passed"], result["message"]
+    assert result["j_star"] == 0.0 and result["trajectory"]["theta"][0] != 0.0 and result["verification"]["min_clearance_m"] >= 0.0
 
 
 def test_a_start_on_its_goal_with_another_heading_is_driven():

@@ -1,6 +1,7 @@
 import math
 
 import numpy as np
+import pytest
 
 from planner_core.dynamics import rk4_step_numpy
 from planner_core.verify import verify_trajectory
@@ -93,3 +94,25 @@ def test_a_single_node_that_is_not_the_goal_or_not_at_rest_or_not_at_time_zero_f
     assert not moving["passed"] and not moving["at_rest"]
     late = verify_trajectory(_standing(2.0, 2.0, 0.0, t=[1.0]), vehicle=VEHICLE, raw_parts=[], bounds=BOUNDS, start=start, goal=start)
     assert not late["passed"] and "single node t = [0]" in late["problems"][0]
+
+
+def _steering_at_the_limit(first_interval_omega_rad_s: float) -> dict:
+    """At rest with the wheel at phi_max, held for 12 s, then straightened over 12 s."""
+    phi_max = VEHICLE.phi_max_rad
+    return {
+        "t": [0.0, 12.0, 24.0],
+        "x": [2.0] * 3, "y": [2.0] * 3, "v": [0.0] * 3, "a": [0.0] * 3, "theta": [0.0] * 3,
+        "phi": [phi_max, phi_max, 0.0],
+        "jerk": [0.0, 0.0],
+        "omega": [first_interval_omega_rad_s, -phi_max / 12.0],
+    }
+
+
+def test_the_motion_between_nodes_may_pass_a_bound_by_its_own_accepted_defect_only():
+    """A replay 2e-5 rad past phi_max that misses its node by those 2e-5 (a defect well under 1e-3) passes; 1e-3 past it fails."""
+    start = {"x": 2.0, "y": 2.0, "heading": 0.0, "phi": VEHICLE.phi_max_rad}
+    small = verify_trajectory(_steering_at_the_limit(2e-5 / 12.0), vehicle=VEHICLE, raw_parts=[], bounds=BOUNDS, start=start)
+    assert small["passed"], small["problems"]
+    assert small["max_defect"] == pytest.approx(2e-5)
+    large = verify_trajectory(_steering_at_the_limit(2e-3 / 12.0), vehicle=VEHICLE, raw_parts=[], bounds=BOUNDS, start=start)
+    assert not large["passed"] and any(problem.startswith("dynamics defect") for problem in large["problems"])

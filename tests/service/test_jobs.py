@@ -63,6 +63,10 @@ def test_domain_errors_are_refused_before_queueing(client, building_1, mission_1
     mission = copy.deepcopy(mission_1)
     mission["goal"]["level"] = 7
     assert_problem(client.post("/v1/trajectory-jobs", json=job_body(building_1, mission)), 422, "invalid-mission")
+    mission = copy.deepcopy(mission_1)
+    mission["start"]["phi"] = 0.7  # beyond Table I's 33 deg (0.576 rad); it was queued, then infeasible
+    body = assert_problem(client.post("/v1/trajectory-jobs", json=job_body(building_1, mission)), 422, "invalid-mission")
+    assert body["subject"] == "start.phi" and "phi_max_rad" in body["detail"]
     body = assert_problem(client.post("/v1/trajectory-jobs", json=job_body(building_1, mission_1, method="fastest")), 422, "validation-error")
     assert body["errors"][0]["location"] == "body.method"
     body = assert_problem(client.post("/v1/trajectory-jobs", json=job_body(building_1, mission_1, solver={"n_intervals": 1})), 422, "validation-error")
