@@ -32,6 +32,18 @@ MAX_COORDINATE_M = 1e10
 # (TPCAP case 18 has an obstacle 0.88 of its planning area's size outside it).
 MIN_OBSTACLE_REACH_M = 100.0
 Coordinate = Annotated[float, Field(ge=-MAX_COORDINATE_M, le=MAX_COORDINATE_M)]
+# Vertices per polygon obstacle and per floor, which bound what one request's convex decomposition
+# can cost: about 0.3 s for a 500-vertex star (before the merge followed shared edges, a 200-vertex
+# star kept a request busy for minutes); rectangles count 4.
+MAX_POLYGON_VERTICES = 500
+MAX_FLOOR_VERTICES = 5000
+# Headings [rad] are angles modulo 2*pi, written as any real within 1e4 rad: 1e308 made the warm
+# start's unwrapping NaN (a 500), and beyond about 1e15 rad a float no longer resolves a degree.
+MAX_HEADING_RAD = 1e4
+Heading = Annotated[float, Field(ge=-MAX_HEADING_RAD, le=MAX_HEADING_RAD)]
+# A steering angle [rad] is within a quarter turn (each vehicle's own phi_max_rad is checked where
+# vehicle and mission meet, in planner_core.mission.prepare_mission).
+SteeringAngle = Annotated[float, Field(gt=-math.pi / 2, lt=math.pi / 2)]
 
 
 def _validate_naming_owner(owner: str, field: str, validate: Callable[[Any], Any], value: Any) -> None:
@@ -119,6 +131,8 @@ class Obstacle(StrictModel):
             if x_max <= x_min or y_max <= y_min:
                 raise ValueError(f"obstacle '{self.id}': rect must be [x_min, y_min, x_max, y_max] with positive size")
             return self
+        if len(self.polygon or []) > MAX_POLYGON_VERTICES:
+            raise ValueError(f"obstacle '{self.id}': polygon has {len(self.polygon or [])} vertices, more than {MAX_POLYGON_VERTICES}")
         vertices = _drop_repeated_vertices(list(self.polygon or []))
         if len(vertices) < 3:
             raise ValueError(f"obstacle '{self.id}': polygon needs at least 3 distinct vertices")
@@ -160,7 +174,11 @@ class Floor(StrictModel):
         return data
 
     @model_validator(mode="after")
-    def _check_unique_obstacles(self) -> Self:
+    def _check_obstacles(self) -> Self:
+        """Refuse more obstacle vertices than ``MAX_FLOOR_VERTICES`` and repeated obstacle ids."""
+        vertex_count = sum(4 if obstacle.rect is not None else len(obstacle.polygon or []) for obstacle in self.obstacles)
+        if vertex_count > MAX_FLOOR_VERTICES:
+            raise ValueError(f"level {self.level}: {vertex_count} obstacle vertices, more than {MAX_FLOOR_VERTICES}")
         seen: set[str] = set()
         for obstacle in self.obstacles:
             if obstacle.id in seen:
@@ -194,7 +212,7 @@ class Stop(StrictModel):
     level: Level
     x: Coordinate
     y: Coordinate
-    heading: float | None = None
+    heading: Heading | None = None
 
 
 class Connector(StrictModel):
@@ -280,13 +298,13 @@ class Pose(StrictModel):
     level: Level
     x: Coordinate
     y: Coordinate
-    heading: float | None = None
+    heading: Heading | None = None
 
 
 class StartPose(Pose):
     """The mission's start; it may carry the initial steering angle ``phi`` [rad] (the Monte Carlo perturbs it)."""
 
-    phi: float = 0.0
+    phi: SteeringAngle = 0.0
 
 
 class Mission(StrictModel):

@@ -11,7 +11,11 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from planner_core.building import Heading, SteeringAngle
+
 Status = Literal["optimal", "infeasible", "iteration-limit", "time-limit", "error"]
+# The most iterations a stage may be given: far beyond any useful solve, well inside IPOPT's int.
+MAX_IPOPT_ITERATIONS = 1_000_000
 
 
 class _Plain(BaseModel):
@@ -22,7 +26,7 @@ class StageCaps(_Plain):
     """IPOPT's tolerance and caps for one stage."""
 
     tol: float = Field(gt=0)
-    max_iter: int = Field(gt=0)
+    max_iter: int = Field(gt=0, le=MAX_IPOPT_ITERATIONS, description="IPOPT's max_iter (a 32-bit integer there; 2^31 was refused and 2^40 wrapped round).")
     max_cpu_time_s: float = Field(gt=0)
     max_wall_time_s: float = Field(gt=0)
 
@@ -57,8 +61,8 @@ class StartState(_Plain):
 
     x: float
     y: float
-    heading: float | None = None
-    phi: float = 0.0
+    heading: Heading | None = None
+    phi: SteeringAngle = 0.0
 
 
 class GoalState(_Plain):
@@ -66,7 +70,7 @@ class GoalState(_Plain):
 
     x: float
     y: float
-    heading: float | None = None
+    heading: Heading | None = None
 
 
 class FloorTask(_Plain):

@@ -71,21 +71,43 @@ def convex_decomposition(vertices: list[tuple[float, float]] | np.ndarray) -> li
     if is_convex(ring):
         return [ring]
     triangles = shapely.constrained_delaunay_triangles(ShapelyPolygon(ring))
-    parts = [_ccw(np.asarray(t.exterior.coords)[:-1]) for t in shapely.get_parts(triangles) if t.area > 0]
-    merged = True
+    return _merged_across_diagonals([_ccw(np.asarray(t.exterior.coords)[:-1]) for t in shapely.get_parts(triangles) if t.area > 0])
+
+
+def _directed_edges(ring: np.ndarray) -> list[tuple[tuple[float, float], tuple[float, float]]]:
+    return [(tuple(ring[k]), tuple(ring[(k + 1) % len(ring)])) for k in range(len(ring))]
+
+
+def _merged_across_diagonals(triangles: list[np.ndarray]) -> list[np.ndarray]:
+    """Hertel-Mehlhorn's merge: join parts across shared edges while the union stays convex.
+
+    The parts sharing an edge are found through a map of directed edges (a shared edge is (a, b)
+    in one part and (b, a) in the other: the triangulation gives both the same coordinates), so
+    each pass costs in proportion to the edges. Trying every pair of parts after every merge cost
+    the cube of the vertex count: 23 s for a 100-vertex star, minutes for 200.
+    """
+    parts = dict(enumerate(triangles))
+    owner = {edge: index for index, part in parts.items() for edge in _directed_edges(part)}
+    refused: set[tuple[int, int]] = set()  # pairs whose union is not convex (parts never change, only go)
+    next_index, merged = len(parts), True
     while merged:
         merged = False
-        for i in range(len(parts)):
-            for j in range(i + 1, len(parts)):
-                union = _merge_if_convex(parts[i], parts[j])
-                if union is not None:
-                    parts[i] = union
-                    del parts[j]
-                    merged = True
-                    break
-            if merged:
-                break
-    return parts
+        for (a, b), index in list(owner.items()):
+            other = owner.get((b, a))
+            if owner.get((a, b)) != index or other is None or other == index or (index, other) in refused:
+                continue
+            union = _merge_if_convex(parts[index], parts[other], (a, b))
+            if union is None:
+                refused.update({(index, other), (other, index)})
+                continue
+            for old in (index, other):
+                for edge in _directed_edges(parts.pop(old)):
+                    if owner.get(edge) == old:
+                        del owner[edge]
+            parts[next_index] = union
+            owner.update((edge, next_index) for edge in _directed_edges(union))
+            next_index, merged = next_index + 1, True
+    return list(parts.values())
 
 
 def _ccw(ring: np.ndarray) -> np.ndarray:
@@ -93,19 +115,24 @@ def _ccw(ring: np.ndarray) -> np.ndarray:
     return ring if signed_area(ring) > 0 else ring[::-1]
 
 
-def _merge_if_convex(first: np.ndarray, second: np.ndarray) -> np.ndarray | None:
-    """The union of two convex parts sharing a full edge, or None when it is not convex."""
-    for i in range(len(first)):
-        a, b = first[i], first[(i + 1) % len(first)]
-        for j in range(len(second)):
-            c, d = second[j], second[(j + 1) % len(second)]
-            if np.allclose(a, d, rtol=0.0, atol=1e-9) and np.allclose(b, c, rtol=0.0, atol=1e-9):
-                # Walk first from b round to a, then second from a (= d) round to b (= c).
-                ring = [first[(i + 1 + k) % len(first)] for k in range(len(first))]
-                ring += [second[(j + 2 + k) % len(second)] for k in range(len(second) - 2)]
-                candidate = simplify_ring(np.array(ring))
-                return candidate if is_convex(candidate) else None
-    return None
+def _merge_if_convex(first: np.ndarray, second: np.ndarray, edge: tuple[tuple[float, float], tuple[float, float]]) -> np.ndarray | None:
+    """The union of two convex parts across their shared ``edge`` (a, b) of ``first``, or None when it is not convex."""
+    i = _directed_edges(first).index(edge)
+    j = _directed_edges(second).index((edge[1], edge[0]))
+    # Walk first from b round to a, then second from a round to b.
+    ring = np.array([first[(i + 1 + k) % len(first)] for k in range(len(first))] + [second[(j + 2 + k) % len(second)] for k in range(len(second) - 2)])
+    # Only the two ends of the shared edge turn differently than in their parts (b first, a at len(first) - 1).
+    junctions = (0, len(first) - 1)
+    straight = []
+    for index in junctions:
+        previous, current, following = ring[index - 1], ring[index], ring[(index + 1) % len(ring)]
+        turn = _cross(previous, current, following)
+        if turn < -_COLLINEAR_TOLERANCE:
+            return None
+        scale = max(float(np.linalg.norm(following - previous)), 1e-12)
+        if abs(turn) <= _COLLINEAR_TOLERANCE * scale * scale:
+            straight.append(index)
+    return np.delete(ring, straight, axis=0)
 
 
 def outward_normals(polygon: np.ndarray) -> np.ndarray:

@@ -40,6 +40,7 @@ from planner_core.floor_task import FloorResult, FloorTask, GoalState, SolverOpt
 from planner_core.hierarchical import MethodOutcome, solve_method, time_guess_s
 from planner_core.ocp import IpoptCaps, OcpInstance, OcpSolution
 from planner_core.openness import OpennessParameters
+from planner_core.pareto import RuleWeights
 from planner_core.verify import BOUND_TOLERANCE, HEADING_TOLERANCE_RAD, POSE_TOLERANCE_M, verify_trajectory
 from planner_core.vehicle import VehicleProfile
 
@@ -134,6 +135,7 @@ def prepare_mission(
     exits: list[str] | None = None,
     openness: OpennessParameters | None = None,
     rule: str = "utopia",
+    weights: RuleWeights | None = None,
     solver: SolverOptions | None = None,
 ) -> MissionPlan:
     """Choose (or evaluate the given) exits and build one :class:`FloorTask` per driven leg."""
@@ -144,7 +146,7 @@ def prepare_mission(
             subject="start.phi",
         )
     if exits is None:
-        selection = select_exits(building, mission, vehicle=vehicle, openness=openness, rule=rule)
+        selection = select_exits(building, mission, vehicle=vehicle, openness=openness, rule=rule, weights=weights)
         option, chosen_case = selection.chosen_option(), selection.chosen
     else:
         option, chosen_case = evaluate_plan(building, mission, exits, vehicle=vehicle, openness=openness), None
@@ -516,11 +518,12 @@ def plan_mission(
     exits: list[str] | None = None,
     openness: OpennessParameters | None = None,
     rule: str = "utopia",
+    weights: RuleWeights | None = None,
     solver: SolverOptions | None = None,
 ) -> dict:
     """Prepare, solve every floor in this process, and assemble the result (backend ``in-process``)."""
     plan = prepare_mission(
-        building, mission, vehicle=vehicle, method=method, exits=exits, openness=openness, rule=rule, solver=solver
+        building, mission, vehicle=vehicle, method=method, exits=exits, openness=openness, rule=rule, weights=weights, solver=solver
     )
     results = [solve_floor(task.model_dump()) for task in plan.floor_tasks]
     return assemble_result(plan, results, "in-process")

@@ -11,6 +11,10 @@ The reference point ``(x, y)`` is the rear-axle midpoint (paper, Eq. 1). The foo
 rectangle from ``rear_overhang_m`` behind it to ``wheelbase_m + front_overhang_m`` ahead,
 ``width_m`` wide. Its half-diagonal is the inflation radius that turns the vehicle into a point
 at the footprint's centre (paper, Sec. II-D).
+
+Every limit has a range far beyond any ground vehicle's (speeds up to 100 m/s, a footprint up to
+100 m, down to 1 mm/s and 1 mm): values such as 1e308 m/s passed the old bounds and overflowed
+in the time guess, a 500 from a job instead of a 422 naming the field.
 """
 
 from __future__ import annotations
@@ -26,16 +30,16 @@ class VehicleProfile(BaseModel):
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
-    wheelbase_m: float = Field(0.4, gt=0, description="Distance between rear and front axles (Table I, L).")
-    front_overhang_m: float = Field(0.1, ge=0, description="Footprint ahead of the front axle (Table I, M).")
-    rear_overhang_m: float = Field(0.1, ge=0, description="Footprint behind the rear axle (Table I, M).")
-    width_m: float = Field(0.3, gt=0, description="Footprint width (Table I, W).")
-    v_max_m_s: float = Field(0.6, gt=0, description="Forward speed limit.")
-    v_min_m_s: float | None = Field(None, lt=0, description="Reverse speed limit (negative); default -v_max_m_s.")
-    a_max_m_s2: float = Field(0.25, gt=0, description="|a| limit.")
-    jerk_max_m_s3: float = Field(0.5, gt=0, description="|jerk| limit (not in Table I; documented choice).")
+    wheelbase_m: float = Field(0.4, ge=1e-3, le=100, description="Distance between rear and front axles (Table I, L).")
+    front_overhang_m: float = Field(0.1, ge=0, le=100, description="Footprint ahead of the front axle (Table I, M).")
+    rear_overhang_m: float = Field(0.1, ge=0, le=100, description="Footprint behind the rear axle (Table I, M).")
+    width_m: float = Field(0.3, ge=1e-3, le=100, description="Footprint width (Table I, W).")
+    v_max_m_s: float = Field(0.6, ge=1e-3, le=100, description="Forward speed limit.")
+    v_min_m_s: float | None = Field(None, ge=-100, le=-1e-3, description="Reverse speed limit (negative); default -v_max_m_s.")
+    a_max_m_s2: float = Field(0.25, ge=1e-4, le=100, description="|a| limit.")
+    jerk_max_m_s3: float = Field(0.5, ge=1e-4, le=1e4, description="|jerk| limit (not in Table I; documented choice).")
     phi_max_rad: float = Field(math.radians(33.0), gt=0, lt=math.pi / 2, description="|steering angle| limit.")
-    omega_max_rad_s: float = Field(math.radians(3.0), gt=0, description="|steering rate| limit.")
+    omega_max_rad_s: float = Field(math.radians(3.0), ge=1e-5, le=100, description="|steering rate| limit.")
 
     @model_validator(mode="after")
     def _resolve_reverse_limit(self) -> Self:

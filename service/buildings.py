@@ -5,13 +5,14 @@ from __future__ import annotations
 import base64
 import hashlib
 import json
+import re
 from typing import Any
 
 from pydantic import ValidationError
 
 from planner_core.building import Scenario
 from service.jobs.store import BuildingRecord, JobStore
-from service.models import BuildingSource, StoredBuilding
+from service.models import BUILDING_ID_PATTERN, BuildingSource, StoredBuilding
 from service.problems import ProblemError, validation_detail, validation_errors
 
 
@@ -42,10 +43,10 @@ def get_building(*, store: JobStore, building_id: str) -> StoredBuilding:
 
 def list_buildings(*, store: JobStore, limit: int, cursor: str | None) -> tuple[list[StoredBuilding], str | None]:
     """A page of buildings and the cursor of the next one."""
-    after_id = _decode_cursor(cursor) if cursor else None
+    after_id = decode_cursor(cursor, BUILDING_ID_PATTERN) if cursor else None
     records = store.list_buildings(limit=limit + 1, after_id=after_id)
     page = records[:limit]
-    next_cursor = _encode_cursor(page[-1].id) if len(records) > limit else None
+    next_cursor = encode_cursor(page[-1].id) if len(records) > limit else None
     return [stored_view(record, with_body=False) for record in page], next_cursor
 
 
@@ -101,15 +102,24 @@ def _not_found(building_id: str) -> ProblemError:
     return ProblemError(404, "building-not-found", "Building not found", f"no building with id '{building_id}'", subject=building_id)
 
 
-def _encode_cursor(value: str) -> str:
-    return base64.urlsafe_b64encode(value.encode()).decode().rstrip("=")
+def encode_cursor(text: str) -> str:
+    """An opaque page cursor for ``text`` (base64url without padding)."""
+    return base64.urlsafe_b64encode(text.encode()).decode().rstrip("=")
 
 
-def _decode_cursor(cursor: str) -> str:
+def decode_cursor(cursor: str, pattern: str) -> str:
+    """The text of a cursor this service handed out (``pattern`` matches it whole), else a 422 naming ``query.cursor``.
+
+    Only the canonical encoding of a well-formed text is one: ``!!!`` listed every building, and a
+    job cursor of 27 digits reached SQLite and a 500.
+    """
     try:
-        return base64.urlsafe_b64decode(cursor + "=" * (-len(cursor) % 4)).decode()
-    except (ValueError, UnicodeDecodeError) as error:
+        text = base64.urlsafe_b64decode(cursor + "=" * (-len(cursor) % 4)).decode()
+    except (ValueError, UnicodeDecodeError) as error:  # binascii.Error is a ValueError
         raise invalid_cursor(cursor) from error
+    if re.fullmatch(pattern, text) is None or encode_cursor(text) != cursor:
+        raise invalid_cursor(cursor)
+    return text
 
 
 def invalid_cursor(cursor: str) -> ProblemError:

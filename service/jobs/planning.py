@@ -31,13 +31,22 @@ def _as_dict(task: Any) -> dict[str, Any]:
 
 
 def prepare_mission_tasks(
-    *, building: Any, mission: Any, vehicle: Any, openness: Any, method: str, exits: list[str] | None, rule: str, solver: Any
+    *,
+    building: Any,
+    mission: Any,
+    vehicle: Any,
+    openness: Any,
+    method: str,
+    exits: list[str] | None,
+    rule: str,
+    weights: Any,
+    solver: Any,
 ) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     """Choose exits and build the floor tasks with ``planner_core.mission.prepare_mission``."""
     from planner_core.mission import prepare_mission
 
     plan = prepare_mission(
-        building, mission, vehicle=vehicle, method=method, exits=exits, openness=openness, rule=rule, solver=solver
+        building, mission, vehicle=vehicle, method=method, exits=exits, openness=openness, rule=rule, weights=weights, solver=solver
     )
     return plan.model_dump(mode="json"), [_as_dict(task) for task in plan.floor_tasks]
 

@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import base64
-import binascii
 import hashlib
 import json
 import uuid
 
-from service.buildings import invalid_cursor, request_defaults
+from service.buildings import decode_cursor, encode_cursor, request_defaults
 from service.jobs.planning import JobPlanner
 from service.jobs.runner import JobRunner
 from service.jobs.store import IdempotencyConflict, JobRecord, JobStore
@@ -33,7 +31,7 @@ def submit_job(
             if existing is not None:
                 return existing, False
         inputs = request_defaults(store=store, source=request)
-        plan, tasks = planner.prepare(**inputs, method=request.method, exits=request.exits, rule=request.rule, solver=request.solver)
+        plan, tasks = planner.prepare(**inputs, method=request.method, exits=request.exits, rule=request.rule, weights=request.weights, solver=request.solver)
         job, created = store.create_job(
             job_id=str(uuid.uuid4()),
             request=request.model_dump(mode="json", exclude_unset=True),
@@ -103,16 +101,13 @@ def _not_found(job_id: str) -> ProblemError:
     return ProblemError(404, "job-not-found", "Job not found", f"no trajectory job with id '{job_id}'", subject=job_id)
 
 
+# A job cursor is the sequence number of the last job on its page (SQLite's 64-bit rowid).
+_JOB_CURSOR_PATTERN = r"seq:[1-9][0-9]{0,17}"
+
+
 def _encode_cursor(seq: int) -> str:
-    return base64.urlsafe_b64encode(f"seq:{seq}".encode()).decode().rstrip("=")
+    return encode_cursor(f"seq:{seq}")
 
 
 def _decode_cursor(cursor: str) -> int:
-    try:
-        text = base64.urlsafe_b64decode(cursor + "=" * (-len(cursor) % 4)).decode()
-        prefix, _, number = text.partition(":")
-        if prefix != "seq":
-            raise ValueError(cursor)
-        return int(number)
-    except (ValueError, UnicodeDecodeError, binascii.Error) as error:
-        raise invalid_cursor(cursor) from error
+    return int(decode_cursor(cursor, _JOB_CURSOR_PATTERN).removeprefix("seq:"))

@@ -14,6 +14,8 @@ from shapely.geometry import Polygon as ShapelyPolygon
 
 from planner_core.building import (
     MAX_COORDINATE_M,
+    MAX_FLOOR_VERTICES,
+    MAX_POLYGON_VERTICES,
     Bounds,
     Building,
     Floor,
@@ -193,6 +195,11 @@ def with_obstacle(obstacle: dict, level: int = 2) -> dict:
         # Inflating this one divided by zero (a 500 from the service) before coordinates were bounded.
         ({"id": "huge-rect", "rect": [1, 1, 1e300, 2]}, f"less than or equal to {MAX_COORDINATE_M:.0f}"),
         ({"id": "huge-polygon", "polygon": [[0, 0], [1, 0], [0, -2 * MAX_COORDINATE_M]]}, f"greater than or equal to -{MAX_COORDINATE_M:.0f}"),
+        # 200 vertices kept a request busy for minutes when the convex decomposition tried every pair of parts.
+        (
+            {"id": "star", "polygon": [[6 + math.cos(2 * math.pi * i / 501), 4 + math.sin(2 * math.pi * i / 501)] for i in range(MAX_POLYGON_VERTICES + 1)]},
+            f"more than {MAX_POLYGON_VERTICES}",
+        ),
     ],
 )
 def test_a_bad_obstacle_is_refused_naming_its_id(obstacle, expected):
@@ -207,6 +214,16 @@ def test_an_obstacle_far_outside_its_floor_is_refused_naming_it_and_one_over_the
     assert Building.model_validate(with_obstacle({"id": "yard-post", "rect": [100, 1, 101, 2]}))
     near = Building.model_validate(with_obstacle({"id": "wall-stub", "rect": [11, 1, 13, 2]}))
     assert [obstacle.id for obstacle in near.floor(2).obstacles] == ["fine", "wall-stub"]
+
+
+def test_a_floor_with_more_obstacle_vertices_than_allowed_is_refused_naming_its_level():
+    grid = [{"id": f"post-{i}", "rect": [0.1 * (i % 100), 0.05 * (i // 100), 0.1 * (i % 100) + 0.05, 0.05 * (i // 100) + 0.02]} for i in range(MAX_FLOOR_VERTICES // 4 + 1)]
+    data = copy.deepcopy(DESIGN_EXAMPLE)
+    data["floors"][1]["obstacles"] = grid
+    message = refusal(data)
+    assert "level 2" in message and f"more than {MAX_FLOOR_VERTICES}" in message
+    data["floors"][1]["obstacles"] = grid[:-1]
+    assert Building.model_validate(data)
 
 
 def test_an_obstacle_with_an_unknown_key_is_refused_naming_the_key():

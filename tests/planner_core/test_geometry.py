@@ -261,6 +261,30 @@ def test_a_convex_polygon_comes_back_whole(polygon, clockwise):
     assert_decomposes(vertices, parts)
 
 
+def _spiky_star(spikes: int) -> list[tuple[float, float]]:
+    return [
+        (6.5 + (0.5 if i % 2 == 0 else 0.2) * math.cos(math.pi * i / spikes), 4.0 + (0.5 if i % 2 == 0 else 0.2) * math.sin(math.pi * i / spikes))
+        for i in range(2 * spikes)
+    ]
+
+
+def test_a_many_vertex_star_decomposes_and_no_two_neighbouring_parts_could_be_merged():
+    """250 spikes (500 vertices, the most a polygon may have): trying every pair of parts after each merge took minutes at 200."""
+    vertices = _spiky_star(250)
+    parts = convex_decomposition(vertices)
+    assert_decomposes(vertices, parts)
+    assert len(parts) == 251  # one per spike and the core: no diagonal left that a convex union could drop
+    edges = {}
+    for index, part in enumerate(parts):
+        for k in range(len(part)):
+            edges[(tuple(part[k]), tuple(part[(k + 1) % len(part)]))] = index
+    for (a, b), index in edges.items():
+        other = edges.get((b, a))
+        if other is not None:
+            union = shapely.union_all([ShapelyPolygon(parts[index]), ShapelyPolygon(parts[other])])
+            assert union.convex_hull.area > union.area * (1 + 1e-9), "two neighbours form a convex part"
+
+
 def test_an_l_shape_with_repeats_and_collinear_points_splits_into_two_parts():
     l_shape = [(0, 0), (1, 0), (2, 0), (2, 0), (2, 1), (1, 1), (1, 2), (0, 2), (0, 1), (0, 0)]
     parts = convex_decomposition(l_shape)

@@ -52,6 +52,9 @@ def test_building_put_get_list_delete(client, scenario_1):
     assert [item["id"] for item in listing["items"]] == ["another"] and listing["items"][0]["building"] is None
     second = client.get("/v1/buildings", params={"limit": 1, "cursor": listing["next_cursor"]}).json()
     assert [item["id"] for item in second["items"]] == ["scenario-1"] and second["next_cursor"] is None
+    for cursor in ("!!!", "AAAA", "Li4vZXRj"):  # junk, a NUL byte, '../etc': each listed every building
+        body = assert_problem(client.get("/v1/buildings", params={"cursor": cursor}), 422, "validation-error")
+        assert body["errors"][0]["location"] == "query.cursor"
     assert client.delete("/v1/buildings/scenario-1").status_code == 204
     assert_problem(client.get("/v1/buildings/scenario-1"), 404, "building-not-found")
     assert_problem(client.delete("/v1/buildings/scenario-1"), 404, "building-not-found")

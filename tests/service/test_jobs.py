@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import base64
 import copy
 import time
 
+import pytest
+
+from tests.service.conftest import load
 from tests.service.test_api import assert_problem
 
 def job_body(building, mission, **extra):
@@ -56,6 +60,45 @@ def test_explicit_exits_and_method_are_what_the_job_plans(client, building_1, mi
     assert [task["level"] for task in plan["floor_tasks"]] == [3, 1]
     assert {task["method"] for task in plan["floor_tasks"]} == {"direct"}
     assert response.json()["progress"] == {"floors_done": 0, "floors_total": 2}
+
+
+def test_a_job_chooses_its_exits_by_the_rule_and_weights_it_was_given(client):
+    """Scenario 2 by length alone stays in exit-3 (the utopia choice leaves level 2 by exit-2); the weights were ignored."""
+    client.app.state.runner.stop()
+    scenario = load("scenario-2.json")
+    building = {key: value for key, value in scenario.items() if key not in ("mission", "vehicle", "openness")}
+    choices = set()
+    for weights in ({"length": 1.0, "openness": 0.0}, {"length": 0.0, "openness": 1.0}):
+        body = {"building": building, "mission": scenario["mission"], "rule": "weighted", "weights": weights}
+        selection = client.post("/v1/exit-selections", json=body).json()
+        expected = next(option["exits"] for option in selection["options"] if option["case"] == selection["chosen"])
+        response = client.post("/v1/trajectory-jobs", json=body)
+        assert response.status_code == 202, response.text
+        assert client.app.state.store.get_job(response.json()["id"]).plan["exits"] == expected
+        choices.add(tuple(expected))
+    assert len(choices) == 2
+
+
+@pytest.mark.parametrize(
+    ("change", "location"),
+    [
+        # Each was a 202 and then a job failed with an internal 'solve-failed' (NaN or overflow inside the solve).
+        (lambda body: body["mission"]["start"].update(heading=1e308), "body.mission.start.heading"),
+        (lambda body: body["mission"]["goal"].update(heading=-1e308), "body.mission.goal.heading"),
+        (lambda body: body.update(vehicle={"v_max_m_s": 1e308}), "body.vehicle.v_max_m_s"),
+        (lambda body: body.update(vehicle={"a_max_m_s2": 1e308, "jerk_max_m_s3": 1e308}), "body.vehicle.a_max_m_s2"),
+        (lambda body: body.update(vehicle={"v_max_m_s": 1e-300}), "body.vehicle.v_max_m_s"),
+        # IPOPT's max_iter is a 32-bit int: 2^31 was refused by IPOPT, 2^40 wrapped round to an instant iteration-limit.
+        (lambda body: body.update(solver={"stage1": {"tol": 1e-3, "max_iter": 2**31, "max_cpu_time_s": 5, "max_wall_time_s": 10}}), "body.solver.stage1.max_iter"),
+        (lambda body: body["mission"]["start"].update(phi=2.0), "body.mission.start.phi"),
+    ],
+)
+def test_numbers_beyond_any_vehicle_or_solver_are_refused_by_name(client, building_1, mission_1, change, location):
+    body = job_body(building_1, copy.deepcopy(mission_1))
+    change(body)
+    problem = assert_problem(client.post("/v1/trajectory-jobs", json=body), 422, "validation-error")
+    assert problem["errors"][0]["location"] == location
+    assert client.get("/v1/trajectory-jobs").json()["items"] == []
 
 
 def test_domain_errors_are_refused_before_queueing(client, building_1, mission_1):
@@ -128,6 +171,11 @@ def test_job_list_filters_by_status_and_pages_with_a_cursor(client, building_1, 
     assert [job["id"] for job in client.get("/v1/trajectory-jobs", params={"status": "queued"}).json()["items"]] == [ids[2], ids[0]]
     assert_problem(client.get("/v1/trajectory-jobs", params={"status": "done"}), 422, "validation-error")
     assert_problem(client.get("/v1/trajectory-jobs", params={"cursor": "garbage!"}), 422, "validation-error")
+    # Well-formed base64 of texts this service never hands out: 27 digits reached SQLite (a 500), '-1' and ' 1' were read.
+    for text in ("seq:99999999999999999999999999", "seq:-999999999999999999999", "seq:-1", "seq: 1", "seq:1_000", "seq:007", "page:3"):
+        cursor = base64.urlsafe_b64encode(text.encode()).decode().rstrip("=")
+        body = assert_problem(client.get("/v1/trajectory-jobs", params={"cursor": cursor}), 422, "validation-error")
+        assert body["errors"][0]["location"] == "query.cursor"
     assert_problem(client.get("/v1/trajectory-jobs", params={"limit": 0}), 422, "validation-error")
     assert_problem(client.get("/v1/trajectory-jobs/unknown"), 404, "job-not-found")
 
