@@ -100,6 +100,17 @@ _PLANNER_PROBLEMS: list[tuple[type[PlannerError], int, str, str]] = [
 ]
 
 
+def malformed_body_problem(reason: str) -> dict[str, Any]:
+    """A 400 for a body that is not decodable JSON at all, located at ``body``."""
+    return problem(
+        400,
+        "malformed-body",
+        "Malformed request body",
+        f"body: {reason}; send JSON text in UTF-8",
+        errors=[{"location": "body", "loc": ["body"], "message": reason, "type": "json_invalid"}],
+    )
+
+
 def planner_problem(error: PlannerError) -> dict[str, Any]:
     """A 4xx naming the object the planner refused."""
     status, slug, title = 422, "planning-refused", "Planning request refused"
@@ -135,6 +146,10 @@ def install_problem_handlers(app: FastAPI) -> None:
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(_request: Request, exc: StarletteHTTPException) -> JSONResponse:
+        if exc.status_code == 400:
+            # FastAPI's own refusal of a body it cannot decode (not UTF-8, too deep, an integer of
+            # thousands of digits); JSON syntax errors are validation errors with a position.
+            return problem_response(malformed_body_problem(str(exc.detail)))
         slug = _HTTP_SLUGS.get(exc.status_code, "http-error")
         title = slug.replace("-", " ").capitalize()
         detail = exc.detail if isinstance(exc.detail, str) else title

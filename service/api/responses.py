@@ -12,6 +12,7 @@ _PROBLEM_CONTENT = {"application/problem+json": {"schema": {"$ref": "#/component
 def problems(*statuses: int) -> dict[int | str, dict[str, Any]]:
     """``responses=`` entries documenting problem+json answers."""
     descriptions = {
+        400: "The body is not decodable JSON (not UTF-8, nested too deep, a number too long) (problem+json).",
         404: "Unknown id (problem+json).",
         409: "The job already finished (problem+json).",
         422: "Invalid input: each field with its location, or the planner's refusal naming the object (problem+json).",

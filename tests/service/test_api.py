@@ -83,6 +83,10 @@ def test_malformed_json_and_bad_ids_are_4xx(client):
     assert_problem(client.put("/v1/buildings/bad id!", json={}), 422, "validation-error")
     assert_problem(client.get("/v1/nothing-here"), 404, "not-found")
     assert_problem(client.patch("/v1/buildings/x", json={}), 405, "method-not-allowed")
+    # Bodies FastAPI cannot decode at all: a 400 located at the body (it named no field).
+    for content in (b"\xff\xfe{", b"[" * 100_000 + b"]" * 100_000, b'{"a": ' + b"9" * 5000 + b"}"):
+        body = assert_problem(client.post("/v1/exit-selections", content=content, headers={"content-type": "application/json"}), 400, "malformed-body")
+        assert body["errors"][0]["location"] == "body"
 
 
 def test_exit_selection_with_stored_building_uses_its_mission(client, scenario_1):

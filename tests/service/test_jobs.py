@@ -130,6 +130,10 @@ def test_idempotency_key_returns_the_same_job_and_refuses_another_body(client, b
     problem = assert_problem(other, 422, "idempotency-key-reused")
     assert problem["job_id"] == first.json()["id"]
     assert len(client.get("/v1/trajectory-jobs").json()["items"]) == 1
+    # An empty key was stored as a real one, shared by every caller who sent the header empty.
+    empty = assert_problem(client.post("/v1/trajectory-jobs", json=body, headers={"Idempotency-Key": ""}), 422, "validation-error")
+    assert empty["errors"][0]["location"] == "header.idempotency-key"
+    assert len(client.get("/v1/trajectory-jobs").json()["items"]) == 1
 
 
 def test_cancel_stops_floors_that_have_not_started(client, building_1, mission_1):

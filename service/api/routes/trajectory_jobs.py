@@ -37,7 +37,7 @@ def _poll_headers(response: Response, job: JobRecord, retry_after_s: int) -> Non
     summary="Submit a trajectory job",
     responses={
         202: {"description": "Queued (or the job an Idempotency-Key already made).", "headers": {"Location": {"description": "The job's URL.", "schema": {"type": "string"}}, **_UNFINISHED_HEADERS}},
-        **problems(404, 422),
+        **problems(400, 404, 422),
     },
 )
 def post_trajectory_job(
@@ -47,7 +47,7 @@ def post_trajectory_job(
     planner: PlannerDep,
     settings: SettingsDep,
     response: Response,
-    idempotency_key: Annotated[str | None, Header(max_length=200, description="Retrying with the same key and body returns the same job; another body is 422.")] = None,
+    idempotency_key: Annotated[str | None, Header(min_length=1, max_length=200, pattern=r"^\S(.*\S)?$", description="Retrying with the same key and body returns the same job; another body is 422. 1-200 characters, no leading or trailing space.")] = None,
 ) -> Job:
     """Validate the request, choose the exits and queue one solve per driven floor."""
     job, _created = jobs.submit_job(store=store, runner=runner, planner=planner, request=request, idempotency_key=idempotency_key)
@@ -71,7 +71,7 @@ def list_trajectory_jobs(
     "/{job_id}",
     response_model=Job,
     summary="Read a trajectory job",
-    responses={200: {"description": "The job; `result` once it succeeded.", "headers": _UNFINISHED_HEADERS}, **problems(404)},
+    responses={200: {"description": "The job; `result` once it succeeded.", "headers": _UNFINISHED_HEADERS}, **problems(404, 422)},
 )
 def get_trajectory_job(job_id: JobId, store: StoreDep, settings: SettingsDep) -> Response:
     """The job's status, progress and, when finished, its result or error."""
@@ -85,7 +85,7 @@ def get_trajectory_job(job_id: JobId, store: StoreDep, settings: SettingsDep) ->
     "/{job_id}/cancel",
     response_model=Job,
     summary="Cancel a trajectory job",
-    responses={200: {"description": "Cancelled, or cancelling once its running floors return.", "headers": _UNFINISHED_HEADERS}, **problems(404, 409)},
+    responses={200: {"description": "Cancelled, or cancelling once its running floors return.", "headers": _UNFINISHED_HEADERS}, **problems(404, 409, 422)},
 )
 def cancel_trajectory_job(job_id: JobId, store: StoreDep, runner: RunnerDep, settings: SettingsDep, response: Response) -> Job:
     """Floors not yet started are not solved; floors already running finish and are discarded."""
