@@ -12,7 +12,7 @@ from service.api.routes import buildings, exit_selections, health, trajectory_jo
 from service.jobs.executors import FloorExecutor, make_executor
 from service.jobs.planning import JobPlanner, mission_planner
 from service.jobs.runner import JobRunner, worker_lost_problem
-from service.jobs.store import JobStore
+from service.jobs.store import JobStore, owned_database
 from service.problems import install_problem_handlers
 from service.settings import Settings
 
@@ -35,35 +35,37 @@ def create_app(settings: Settings | None = None, *, planner: JobPlanner | None =
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        store = JobStore(settings.db)
-        store.recover(
-            max_attempts=settings.max_job_attempts,
-            worker_lost_problem=worker_lost_problem("the worker running this job was lost (the server stopped while it ran)"),
-        )
-        job_planner = planner or mission_planner()
-        job_executor = executor or make_executor(
-            workers=settings.workers,
-            dask_scheduler=settings.dask_scheduler,
-            pool_context=settings.pool_context,
-            worker_niceness=settings.worker_niceness,
-        )
-        runner = JobRunner(
-            store=store,
-            executor=job_executor,
-            task_function=job_planner.solve_floor,
-            assemble_function=job_planner.assemble,
-            max_floor_attempts=settings.max_floor_attempts,
-        )
-        app.state.store, app.state.runner, app.state.planner, app.state.executor = store, runner, job_planner, job_executor
-        runner.start()
-        logger.info("serving with db %s and backend %s", settings.db, job_executor.backend)
-        try:
-            yield
-        finally:
-            runner.stop()
-            job_executor.shutdown()
-            store.release_running()
-            store.close()
+        # Owned before recovery: a second server on the same file must not touch its running jobs.
+        with owned_database(settings.db):
+            store = JobStore(settings.db)
+            store.recover(
+                max_attempts=settings.max_job_attempts,
+                worker_lost_problem=worker_lost_problem("the worker running this job was lost (the server stopped while it ran)"),
+            )
+            job_planner = planner or mission_planner()
+            job_executor = executor or make_executor(
+                workers=settings.workers,
+                dask_scheduler=settings.dask_scheduler,
+                pool_context=settings.pool_context,
+                worker_niceness=settings.worker_niceness,
+            )
+            runner = JobRunner(
+                store=store,
+                executor=job_executor,
+                task_function=job_planner.solve_floor,
+                assemble_function=job_planner.assemble,
+                max_floor_attempts=settings.max_floor_attempts,
+            )
+            app.state.store, app.state.runner, app.state.planner, app.state.executor = store, runner, job_planner, job_executor
+            runner.start()
+            logger.info("serving with db %s and backend %s", settings.db, job_executor.backend)
+            try:
+                yield
+            finally:
+                runner.stop()
+                job_executor.shutdown()
+                store.release_running()
+                store.close()
 
     app = FastAPI(title="AGV multi-floor planner", version=API_VERSION, description=DESCRIPTION.strip(), lifespan=lifespan)
     app.state.settings = settings

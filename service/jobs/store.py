@@ -13,6 +13,7 @@ back to ``pending`` (bounded by its attempts).
 
 from __future__ import annotations
 
+import fcntl
 import json
 import logging
 import sqlite3
@@ -169,6 +170,32 @@ def _job(row: sqlite3.Row) -> JobRecord:
         error=_decode(row["error"]),
         result_text=row["result"],
     )
+
+
+class DatabaseInUse(RuntimeError):
+    """Another server process owns this database."""
+
+
+@contextmanager
+def owned_database(path: str | Path) -> Iterator[None]:
+    """Hold the database's lock file for a server's lifetime; refuse when another process holds it.
+
+    Start-up recovery re-queues every ``running`` job, and a clean stop releases them: a second
+    server on the same file (even one that then failed to bind its port) did both to the jobs
+    the first one was running. The lock is an ``flock`` on ``<db>.lock``, released by the
+    kernel however the process ends, so a killed server does not block its successor.
+    """
+    lock_path = Path(f"{path}.lock")
+    lock_path.parent.mkdir(parents=True, exist_ok=True)
+    with open(lock_path, "a") as lock_file:
+        try:
+            fcntl.flock(lock_file, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError as error:
+            raise DatabaseInUse(f"another server process is using {path} (one server per database)") from error
+        try:
+            yield
+        finally:
+            fcntl.flock(lock_file, fcntl.LOCK_UN)
 
 
 class JobStore:

@@ -202,3 +202,21 @@ def test_a_job_left_running_beyond_its_attempts_fails_as_worker_lost_at_start_up
     assert job["status"] == "failed"
     assert job["error"]["type"] == "urn:agv-planner:problem:worker-lost"
     assert "lost" in job["error"]["detail"] and job["finished_at"]
+
+
+def test_a_second_server_on_the_same_database_refuses_to_start_and_leaves_the_running_job_alone(client, settings, building_1, mission_1):
+    """It used to re-queue the first server's running jobs at start-up (and again when it stopped)."""
+    from fastapi.testclient import TestClient
+
+    from service.app import create_app
+    from service.jobs.store import DatabaseInUse
+
+    client.app.state.runner.stop()
+    job_id = client.post("/v1/trajectory-jobs", json=job_body(building_1, mission_1)).json()["id"]
+    store = client.app.state.store
+    claim = store.claim_next_floor()
+    assert claim is not None and store.get_job(job_id).status == "running"
+    with pytest.raises(DatabaseInUse, match="one server per database"):
+        with TestClient(create_app(settings)):
+            pass
+    assert store.get_job(job_id).status == "running" and store.get_job(job_id).attempts == 1
