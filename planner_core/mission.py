@@ -19,7 +19,8 @@ steering rate or a slow reverse. ``cpu_time_s`` is the process CPU time of the o
 (stages and warm starts, ``time.process_time``); the one-time NLP build is reported apart in
 ``build_time_s`` and the verifier's own time in ``verification.cpu_time_s``. A floor whose start
 already is its goal pose (a zero-length leg) is not solved: its trajectory is the single node
-``t = [0]`` and its J* is 0.
+``t = [0]``, optimal with J* 0 when the verifier passes it (with both headings free, facing the
+direction that fits best; the OCP decides when none does).
 """
 
 from __future__ import annotations
@@ -213,21 +214,23 @@ def _nothing_to_drive(start: StartState, goal: GoalState) -> bool:
     return abs((goal.heading - start.heading + math.pi) % (2.0 * math.pi) - math.pi) <= HEADING_TOLERANCE_RAD
 
 
-def _standing_heading(
-    start: StartState, goal: GoalState, free_box: tuple[float, float, float, float], inflated: list[np.ndarray], vehicle: VehicleProfile
-) -> float | None:
-    """The heading of a vehicle staying on its start: the poses', else the first of ``STANDING_HEADINGS`` directions that fits.
+def _standing(task: FloorTask, vehicle: VehicleProfile) -> tuple[dict, dict] | None:
+    """The one-node trajectory of a vehicle staying on its start, and its verification; None when it must drive.
 
-    With both headings free the vehicle may stand in any direction the footprint fits (heading 0
-    put it through a wall next to it); None when none fits, and the OCP decides.
+    Its heading is the poses' when one is given. With both free it is, of ``STANDING_HEADINGS``
+    directions, the one whose footprint the verifier passes with the most clearance from the raw
+    obstacles and the floor's edge (heading 0 put the vehicle through a wall, and a check of the
+    footprint centre proves nothing on a pre-inflated floor); when none fits, the OCP decides.
     """
+    start, goal = task.start, task.goal
     given = next((heading for heading in (start.heading, goal.heading) if heading is not None), None)
     if given is not None:
-        return given
-    for heading in np.linspace(0.0, 2.0 * math.pi, STANDING_HEADINGS, endpoint=False):
-        if _centre_is_free(start.model_copy(update={"heading": float(heading)}), free_box, inflated, vehicle):
-            return float(heading)
-    return None
+        trajectory = _standing_trajectory(start, given)
+        return trajectory, _verify(task, vehicle, trajectory)
+    candidates = [_standing_trajectory(start, heading) for heading in np.linspace(0.0, 2.0 * math.pi, STANDING_HEADINGS, endpoint=False)]
+    checked = [(trajectory, _verify(task, vehicle, trajectory)) for trajectory in candidates]
+    fitting = [pair for pair in checked if pair[1]["passed"]]
+    return max(fitting, key=lambda pair: pair[1]["min_clearance_m"]) if fitting else None
 
 
 def _standing_trajectory(start: StartState, heading_rad: float) -> dict:
@@ -390,12 +393,11 @@ def solve_floor(task: dict) -> dict:
     for label, pose in (("start", start), ("goal", goal)):
         if not _centre_is_free(pose, free_box, inflated, vehicle):
             return refused(f"the {label} pose puts the footprint centre inside an inflated obstacle or too close to a wall")
-    standing_heading = _standing_heading(start, goal, free_box, inflated, vehicle) if _nothing_to_drive(start, goal) else None
-    if standing_heading is not None:
-        trajectory = _standing_trajectory(start, standing_heading)
-        verification = _verify(task_model, vehicle, trajectory)
+    standing = _standing(task_model, vehicle) if _nothing_to_drive(start, goal) else None
+    if standing is not None:
+        trajectory, verification = standing
         passed = verification["passed"]
-        standing = {
+        standing_result = {
             **base,
             "status": "optimal" if passed else "error",
             "message": None if passed else "the vehicle's pose fails the verifier: " + "; ".join(verification["problems"]),
@@ -407,7 +409,7 @@ def solve_floor(task: dict) -> dict:
             "trajectory": trajectory,
             "verification": verification,
         }
-        return FloorResult.model_validate(standing).model_dump(by_alias=True)
+        return FloorResult.model_validate(standing_result).model_dump(by_alias=True)
     prep_cpu_s = time.process_time() - cpu_started
     stages: list[StageResult] = []
     guess_cpu_s = attempt_cpu_s = 0.0

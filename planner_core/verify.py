@@ -63,6 +63,21 @@ def _footprints(vehicle: VehicleProfile, samples: np.ndarray) -> np.ndarray:
     return np.stack([xs, ys], axis=2)
 
 
+def _refused_outright(problem: str) -> dict:
+    """The report on a trajectory too malformed to replay: every check failed, no measure known."""
+    return {
+        "passed": False,
+        "collision_free": False,
+        "max_defect": None,
+        "bounds_ok": False,
+        "at_rest": False,
+        "poses_ok": False,
+        "min_clearance_m": None,
+        "samples": 0,
+        "problems": [problem],
+    }
+
+
 def verify_trajectory(
     trajectory: dict,
     *,
@@ -84,10 +99,14 @@ def verify_trajectory(
     checked like any sample.
     """
     t = np.asarray(trajectory["t"], dtype=float)
-    states = np.column_stack([np.asarray(trajectory[name], dtype=float) for name in ("x", "y", "v", "a", "theta", "phi")])
-    controls = np.column_stack([np.asarray(trajectory[name], dtype=float) for name in ("jerk", "omega")])
+    node_rows = [np.asarray(trajectory[name], dtype=float) for name in ("x", "y", "v", "a", "theta", "phi")]
+    control_rows = [np.asarray(trajectory[name], dtype=float) for name in ("jerk", "omega")]
+    n_intervals = len(control_rows[0])
+    if any(len(row) != n_intervals for row in control_rows) or any(len(row) != n_intervals + 1 for row in [t, *node_rows]):
+        # Nothing else can be checked consistently (a one-node t with two states jumped through a wall unseen).
+        return _refused_outright("t and every state need N + 1 entries and jerk and omega N")
+    states, controls = np.column_stack(node_rows), np.column_stack(control_rows)
     problems: list[str] = []
-    n_intervals = len(controls)
     if n_intervals == 0:
         # One node and no motion (a floor with nothing to drive): the pose itself is the only sample.
         dt_s, is_evenly_spaced, max_defect = 0.0, bool(len(t) == 1 and t[0] == 0.0), 0.0

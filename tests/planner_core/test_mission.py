@@ -6,11 +6,12 @@ import pytest
 
 from planner_core.building import load_scenario
 from planner_core.errors import InvalidMissionError
-from planner_core.floor_task import SolverOptions, StageCaps
+from planner_core.floor_map import prepare_floor
+from planner_core.floor_task import FloorTask, SolverOptions, StageCaps
 from planner_core.mission import choose_intervals, plan_mission, prepare_mission, solve_floor
 from planner_core.verify import verify_trajectory
 from planner_core.vehicle import VehicleProfile
-from tests.planner_core.trajectory_cases import EASY_OBSTACLES, EASY_PATH, floor_task
+from tests.planner_core.trajectory_cases import EASY_OBSTACLES, EASY_PATH, floor_task, twelve_by_eight
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 
@@ -181,6 +182,26 @@ def test_a_vehicle_standing_with_both_headings_free_faces_where_it_fits():
     result = solve_floor(floor_task(EASY_OBSTACLES, [(11.5, 1.5), (11.5, 1.5)], start_heading=None, goal_heading=None))
     assert result["status"] == "optimal" and result["verification"]["passed"], result["message"]
     assert result["j_star"] == 0.0 and result["trajectory"]["theta"][0] != 0.0 and result["verification"]["min_clearance_m"] >= 0.0
+
+
+def test_a_vehicle_standing_on_a_pre_inflated_floor_faces_where_its_footprint_fits():
+    """Inflation radius 0 (obstacles_inflated): the footprint centre is free at heading 0, the footprint is not (it was an ``error``)."""
+    floor_map = prepare_floor(twelve_by_eight(EASY_OBSTACLES), 0.0)
+    point = {"x": 11.75, "y": 4.0, "heading": None}
+    task = FloorTask(
+        level=1,
+        bounds=floor_map.bounds,
+        raw_parts=[part.vertices.tolist() for part in floor_map.raw_parts],
+        inflated_parts=[part.vertices.tolist() for part in floor_map.inflated_parts],
+        inflation_radius_m=0.0,
+        start=point,
+        goal=point,
+        path=[(11.75, 4.0), (11.75, 4.0)],
+        vehicle=VehicleProfile().model_dump(),
+    ).model_dump()
+    result = solve_floor(task)
+    assert result["status"] == "optimal" and result["verification"]["passed"], result["message"]
+    assert result["j_star"] == 0.0 and result["trajectory"]["theta"][0] != 0.0
 
 
 def test_a_start_on_its_goal_with_another_heading_is_driven():

@@ -116,3 +116,14 @@ def test_the_motion_between_nodes_may_pass_a_bound_by_its_own_accepted_defect_on
     assert small["max_defect"] == pytest.approx(2e-5)
     large = verify_trajectory(_steering_at_the_limit(2e-3 / 12.0), vehicle=VEHICLE, raw_parts=[], bounds=BOUNDS, start=start)
     assert not large["passed"] and any(problem.startswith("dynamics defect") for problem in large["problems"])
+
+
+def test_a_trajectory_whose_node_counts_disagree_is_refused_outright():
+    """One time (t = [0]) and no controls, but two positions either side of a wall: it passed as a standing vehicle."""
+    wall = np.array([[5.0, 0.0], [6.0, 0.0], [6.0, 8.0], [5.0, 8.0]])
+    jump = _standing(1.0, 4.0, 0.0, x=[1.0, 10.0], y=[4.0, 4.0], v=[0.0, 0.0], a=[0.0, 0.0], theta=[0.0, 0.0], phi=[0.0, 0.0])
+    report = verify_trajectory(jump, vehicle=VEHICLE, raw_parts=[wall], bounds=BOUNDS, start={"x": 1.0, "y": 4.0}, goal={"x": 10.0, "y": 4.0})
+    assert not report["passed"] and not report["collision_free"] and "N + 1 entries" in report["problems"][0]
+    short = straight_trajectory(1.0, 1.0, 0.0)
+    short["omega"] = short["omega"][:-1]
+    assert not verify_trajectory(short, vehicle=VEHICLE, raw_parts=[], bounds=BOUNDS)["passed"]
