@@ -247,7 +247,7 @@ class Building(StrictModel):
 
     format: Literal["agv-building/1"] = BUILDING_FORMAT
     name: str = Field(default="building", max_length=200)
-    obstacles_inflated: bool = False
+    obstacles_inflated: Annotated[bool, Strict()] = False
     source: str | None = None
     description: str | None = None
     floors: list[Floor] = Field(min_length=1)

@@ -25,6 +25,8 @@ class _Plain(BaseModel):
 class StageCaps(_Plain):
     """IPOPT's tolerance and caps for one stage."""
 
+    model_config = ConfigDict(strict=True)
+
     tol: float = Field(gt=0)
     max_iter: int = Field(gt=0, le=MAX_IPOPT_ITERATIONS, description="IPOPT's max_iter (a 32-bit integer there; 2^31 was refused and 2^40 wrapped round).")
     max_cpu_time_s: float = Field(gt=0)
@@ -33,6 +35,9 @@ class StageCaps(_Plain):
 
 class SolverOptions(_Plain):
     """Solver options with documented defaults (chosen by the benchmark in docs/benchmarks.md)."""
+
+    # Strict: ``n_intervals: true`` was read as 1 and numbers given as strings were accepted.
+    model_config = ConfigDict(strict=True)
 
     n_intervals: int = Field(60, ge=10, le=400, description="Stage-2 intervals N (the smallest N when automatic).")
     n_intervals_stage1: int = Field(30, ge=5, le=400, description="Stage-1 (coarse) intervals, scaled with N.")

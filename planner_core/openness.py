@@ -16,7 +16,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 class OpennessParameters(BaseModel):
     """The thresholds ``E_l``, ``E_u`` [m], rate ``k`` [1/m] and centre ``x0`` [m] of the openness formula."""
 
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, strict=True)
 
     e_lower_m: float = Field(0.25, ge=0, description="E_l: clearance at or below which a node counts as closed.")
     e_upper_m: float = Field(1.5, gt=0, description="E_u: clearance above which a node counts as fully open.")

@@ -28,7 +28,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 class VehicleProfile(BaseModel):
     """Footprint [m] and limits [m/s, m/s^2, m/s^3, rad, rad/s]; every field optional."""
 
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, strict=True)
 
     wheelbase_m: float = Field(0.4, ge=1e-3, le=100, description="Distance between rear and front axles (Table I, L).")
     front_overhang_m: float = Field(0.1, ge=0, le=100, description="Footprint ahead of the front axle (Table I, M).")

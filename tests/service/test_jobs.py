@@ -91,6 +91,10 @@ def test_a_job_chooses_its_exits_by_the_rule_and_weights_it_was_given(client):
         # IPOPT's max_iter is a 32-bit int: 2^31 was refused by IPOPT, 2^40 wrapped round to an instant iteration-limit.
         (lambda body: body.update(solver={"stage1": {"tol": 1e-3, "max_iter": 2**31, "max_cpu_time_s": 5, "max_wall_time_s": 10}}), "body.solver.stage1.max_iter"),
         (lambda body: body["mission"]["start"].update(phi=2.0), "body.mission.start.phi"),
+        # Lax coercion: a boolean read as 1 interval, numbers as strings, "yes" as true.
+        (lambda body: body.update(solver={"n_intervals": True}), "body.solver.n_intervals"),
+        (lambda body: body.update(vehicle={"v_max_m_s": "1.2"}), "body.vehicle.v_max_m_s"),
+        (lambda body: body["building"].update(obstacles_inflated="yes"), "body.building.obstacles_inflated"),
     ],
 )
 def test_numbers_beyond_any_vehicle_or_solver_are_refused_by_name(client, building_1, mission_1, change, location):
