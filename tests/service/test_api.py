@@ -21,6 +21,7 @@ def assert_problem(response, status, type_suffix):
 
 
 def test_health(client):
+    assert client.head("/healthz").status_code == 200  # it was 405
     response = client.get("/healthz")
     assert response.status_code == 200 and response.json() == {"status": "ok"}
 

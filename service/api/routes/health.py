@@ -9,7 +9,8 @@ from service.models import Health
 router = APIRouter(tags=["health"])
 
 
+@router.head("/healthz", include_in_schema=False)
 @router.get("/healthz", response_model=Health, summary="Liveness check")
 def healthz() -> Health:
-    """Always `{"status": "ok"}` while the process serves requests."""
+    """Always `{"status": "ok"}` while the process serves requests (HEAD too, for probes that send it)."""
     return Health()
