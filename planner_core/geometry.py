@@ -24,6 +24,12 @@ def _cross(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
     return float((a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]))
 
 
+def _is_straight(previous: np.ndarray, current: np.ndarray, following: np.ndarray) -> bool:
+    """Whether the ring goes straight through ``current`` (collinear within a tolerance scaled by its neighbours)."""
+    scale = max(float(np.linalg.norm(following - previous)), 1e-12)
+    return abs(_cross(previous, current, following)) <= _COLLINEAR_TOLERANCE * scale * scale
+
+
 def simplify_ring(vertices: np.ndarray) -> np.ndarray:
     """Drop repeated and collinear vertices from a closed ring, keeping its orientation."""
     points = [np.asarray(p, dtype=float) for p in vertices]
@@ -34,8 +40,7 @@ def simplify_ring(vertices: np.ndarray) -> np.ndarray:
             previous, current, following = points[index - 1], points[index], points[(index + 1) % len(points)]
             scale = max(np.linalg.norm(following - previous), 1e-12)
             is_repeat = np.linalg.norm(current - previous) <= 1e-12 * max(1.0, scale)
-            is_collinear = abs(_cross(previous, current, following)) <= _COLLINEAR_TOLERANCE * scale * scale
-            if is_repeat or is_collinear:
+            if is_repeat or _is_straight(previous, current, following):
                 del points[index]
                 changed = True
                 break
@@ -122,16 +127,10 @@ def _merge_if_convex(first: np.ndarray, second: np.ndarray, edge: tuple[tuple[fl
     # Walk first from b round to a, then second from a round to b.
     ring = np.array([first[(i + 1 + k) % len(first)] for k in range(len(first))] + [second[(j + 2 + k) % len(second)] for k in range(len(second) - 2)])
     # Only the two ends of the shared edge turn differently than in their parts (b first, a at len(first) - 1).
-    junctions = (0, len(first) - 1)
-    straight = []
-    for index in junctions:
-        previous, current, following = ring[index - 1], ring[index], ring[(index + 1) % len(ring)]
-        turn = _cross(previous, current, following)
-        if turn < -_COLLINEAR_TOLERANCE:
-            return None
-        scale = max(float(np.linalg.norm(following - previous)), 1e-12)
-        if abs(turn) <= _COLLINEAR_TOLERANCE * scale * scale:
-            straight.append(index)
+    junctions = [(ring[index - 1], ring[index], ring[(index + 1) % len(ring)]) for index in (0, len(first) - 1)]
+    if any(_cross(*corner) < -_COLLINEAR_TOLERANCE for corner in junctions):
+        return None
+    straight = [index for index, corner in zip((0, len(first) - 1), junctions) if _is_straight(*corner)]
     return np.delete(ring, straight, axis=0)
 
 

@@ -371,22 +371,27 @@ def solve_floor(task: dict) -> dict:
     }
     start, goal = task_model.start, task_model.goal
 
-    def refused(message: str) -> dict:
-        """An ``infeasible`` result without a solve."""
-        logger.info("level %s: %s", task_model.level, message)
+    def without_solve(status: str, message: str | None, *, j_star: float | None = None, trajectory: dict | None = None, verification: dict | None = None) -> dict:
+        """A result reached without an OCP solve: a refusal, or a vehicle that stays where it is."""
+        if message:
+            logger.info("level %s: %s", task_model.level, message)
         result = {
             **base,
-            "status": "infeasible",
+            "status": status,
             "message": message,
-            "j_star": None,
+            "j_star": j_star,
             "cpu_time_s": time.process_time() - cpu_started,
             "wall_time_s": time.perf_counter() - wall_started,
             "build_time_s": 0.0,
             "stages": [],
-            "trajectory": None,
-            "verification": None,
+            "trajectory": trajectory,
+            "verification": verification,
         }
         return FloorResult.model_validate(result).model_dump(by_alias=True)
+
+    def refused(message: str) -> dict:
+        """An ``infeasible`` result without a solve."""
+        return without_solve("infeasible", message)
 
     if abs(start.phi) > vehicle.phi_max_rad + BOUND_TOLERANCE:
         return refused(f"the start's steering angle phi = {start.phi:.6g} rad is beyond the vehicle's phi_max_rad = {vehicle.phi_max_rad:.6g}")
@@ -396,20 +401,10 @@ def solve_floor(task: dict) -> dict:
     standing = _standing(task_model, vehicle) if _nothing_to_drive(start, goal) else None
     if standing is not None:
         trajectory, verification = standing
-        passed = verification["passed"]
-        standing_result = {
-            **base,
-            "status": "optimal" if passed else "error",
-            "message": None if passed else "the vehicle's pose fails the verifier: " + "; ".join(verification["problems"]),
-            "j_star": 0.0 if passed else None,
-            "cpu_time_s": time.process_time() - cpu_started,
-            "wall_time_s": time.perf_counter() - wall_started,
-            "build_time_s": 0.0,
-            "stages": [],
-            "trajectory": trajectory,
-            "verification": verification,
-        }
-        return FloorResult.model_validate(standing_result).model_dump(by_alias=True)
+        if verification["passed"]:
+            return without_solve("optimal", None, j_star=0.0, trajectory=trajectory, verification=verification)
+        message = "the vehicle's pose fails the verifier: " + "; ".join(verification["problems"])
+        return without_solve("error", message, trajectory=trajectory, verification=verification)
     prep_cpu_s = time.process_time() - cpu_started
     stages: list[StageResult] = []
     guess_cpu_s = attempt_cpu_s = 0.0

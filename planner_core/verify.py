@@ -109,10 +109,10 @@ def verify_trajectory(
     problems: list[str] = []
     if n_intervals == 0:
         # One node and no motion (a floor with nothing to drive): the pose itself is the only sample.
-        dt_s, is_evenly_spaced, max_defect = 0.0, bool(len(t) == 1 and t[0] == 0.0), 0.0
+        dt_s, is_evenly_spaced, max_defect = 0.0, bool(t[0] == 0.0), 0.0
         if not is_evenly_spaced:
             problems.append("a trajectory without intervals must be the single node t = [0]")
-        dense, interval_defects = states[None, :1, :], np.zeros(1)
+        dense, interval_defects = states[None], np.zeros(1)
     else:
         dt_s = float(t[-1] - t[0]) / n_intervals
         is_evenly_spaced = bool(np.max(np.abs(np.diff(t) - dt_s)) <= 1e-6 * max(1.0, t[-1]))
