@@ -9,6 +9,7 @@ from contextlib import asynccontextmanager
 from fastapi import FastAPI
 
 from service.api.routes import buildings, exit_selections, health, trajectory_jobs
+from service.body_limit import BodySizeLimit
 from service.jobs.executors import FloorExecutor, make_executor
 from service.jobs.planning import JobPlanner, mission_planner
 from service.jobs.runner import JobRunner, worker_lost_problem
@@ -70,6 +71,7 @@ def create_app(settings: Settings | None = None, *, planner: JobPlanner | None =
     app = FastAPI(title="AGV multi-floor planner", version=API_VERSION, description=DESCRIPTION.strip(), lifespan=lifespan)
     app.state.settings = settings
     install_problem_handlers(app)
+    app.add_middleware(BodySizeLimit, max_body_bytes=settings.max_body_bytes)
     for module in (health, buildings, exit_selections, trajectory_jobs):
         app.include_router(module.router)
     return app

@@ -33,4 +33,5 @@ class Settings(BaseSettings):
     max_job_attempts: int = Field(3, ge=1, description="Starts a job may have; a job found running at start-up beyond it fails (worker lost).")
     max_floor_attempts: int = Field(3, ge=1, description="Submissions a floor may have when pool workers die under it.")
     retry_after_s: int = Field(1, ge=0, description="Retry-After [s] sent while a job is unfinished.")
+    max_body_bytes: int = Field(16 * 2**20, ge=1024, description="Largest request body [bytes]; a larger one gets a 413 problem before it is parsed.")
     log_level: str = Field("info", description="Python logging level name.")

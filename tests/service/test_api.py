@@ -6,6 +6,10 @@ import copy
 import json
 
 import pytest
+from fastapi.testclient import TestClient
+
+from service.app import create_app
+from service.settings import Settings
 
 PROBLEM = "application/problem+json"
 
@@ -88,6 +92,24 @@ def test_malformed_json_and_bad_ids_are_4xx(client):
     for content in (b"\xff\xfe{", b"[" * 100_000 + b"]" * 100_000, b'{"a": ' + b"9" * 5000 + b"}"):
         body = assert_problem(client.post("/v1/exit-selections", content=content, headers={"content-type": "application/json"}), 400, "malformed-body")
         assert body["errors"][0]["location"] == "body"
+
+
+def test_bodies_over_the_size_limit_get_413_and_store_nothing(tmp_path, building_1):
+    settings = Settings(db=tmp_path / "small.sqlite3", workers=1, max_body_bytes=8192)
+    big = json.dumps({**building_1, "description": "x" * 10_000}).encode()
+    json_type = {"content-type": "application/json"}
+    with TestClient(create_app(settings)) as small:
+        # Announced by Content-Length: refused before a byte is read.
+        body = assert_problem(small.put("/v1/buildings/big", content=big, headers=json_type), 413, "too-large")
+        assert "8192 bytes" in body["detail"] and "AGV_PLANNER_MAX_BODY_BYTES" in body["detail"]
+        # Streamed without a length (chunked): reading stops once the count passes the limit.
+        assert_problem(small.put("/v1/buildings/big", content=iter([big[:5000], big[5000:]]), headers=json_type), 413, "too-large")
+        assert_problem(small.post("/v1/trajectory-jobs", content=iter([big]), headers=json_type), 413, "too-large")
+        assert_problem(small.get("/v1/buildings/big"), 404, "building-not-found")
+        assert small.get("/v1/trajectory-jobs").json()["items"] == []
+        # A body under the limit, streamed or not, is served as before.
+        assert small.put("/v1/buildings/big", json=building_1).status_code == 201
+        assert small.put("/v1/buildings/big", content=iter([json.dumps(building_1).encode()]), headers=json_type).status_code == 200
 
 
 def test_exit_selection_with_stored_building_uses_its_mission(client, scenario_1):

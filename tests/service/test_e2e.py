@@ -164,3 +164,17 @@ def test_twenty_jobs_submitted_at_once_all_finish_none_lost_or_duplicated(server
 def test_twenty_scenario_1_jobs_at_once(server):
     ids, jobs = _submit_many(server, 20, None)
     assert len(set(ids)) == 20 and [job["status"] for job in jobs] == ["succeeded"] * 20
+
+
+def test_a_real_server_refuses_an_oversized_body_and_keeps_serving(tmp_path, monkeypatch):
+    monkeypatch.setenv("AGV_PLANNER_MAX_BODY_BYTES", "65536")
+    building = {key: value for key, value in load("scenario-1.json").items() if key not in ("mission", "vehicle", "openness")}
+    oversized = httpx.Request("PUT", "/", json={**building, "description": "x" * 100_000}).read()
+    with ServerProcess(db=tmp_path / "agv.sqlite3", workers=1) as process, httpx.Client(base_url=process.url, timeout=30.0) as client:
+        json_type = {"content-type": "application/json"}
+        for content in (oversized, iter([oversized[:40_000], oversized[40_000:]])):  # announced, then chunked
+            response = client.put("/v1/buildings/big", content=content, headers=json_type)
+            assert response.status_code == 413 and response.headers["content-type"].startswith("application/problem+json")
+            assert response.json()["type"] == "urn:agv-planner:problem:too-large"
+        assert client.get("/v1/buildings/big").status_code == 404
+        assert client.put("/v1/buildings/big", json=building).status_code == 201

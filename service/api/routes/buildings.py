@@ -22,7 +22,7 @@ BuildingId = Annotated[str, Path(pattern=BUILDING_ID_PATTERN, description="Your 
     "/{building_id}",
     response_model=StoredBuilding,
     summary="Store a building (validated, GVDs computed)",
-    responses={200: {"description": "Replaced."}, 201: {"model": StoredBuilding, "description": "Created."}, **problems(400, 422)},
+    responses={200: {"description": "Replaced."}, 201: {"model": StoredBuilding, "description": "Created."}, **problems(400, 413, 422)},
 )
 def put_building(
     building_id: BuildingId,

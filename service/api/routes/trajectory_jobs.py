@@ -37,7 +37,7 @@ def _poll_headers(response: Response, job: JobRecord, retry_after_s: int) -> Non
     summary="Submit a trajectory job",
     responses={
         202: {"description": "Queued (or the job an Idempotency-Key already made).", "headers": {"Location": {"description": "The job's URL.", "schema": {"type": "string"}}, **_UNFINISHED_HEADERS}},
-        **problems(400, 404, 422),
+        **problems(400, 404, 413, 422),
     },
 )
 def post_trajectory_job(
