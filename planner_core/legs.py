@@ -20,6 +20,7 @@ from planner_core.gvd import Gvd, floor_gvd
 from planner_core.openness import OpennessParameters, node_openness
 from planner_core.search import GvdPath, connect_point, shortest_paths
 from planner_core.vehicle import VehicleProfile
+from planner_core.verify import BOUND_TOLERANCE
 
 # Terminal names that no connector id can take (ids are user strings, so plain words could clash).
 START, GOAL = "<start>", "<goal>"
@@ -118,14 +119,24 @@ def level_chain(building: Building, mission: Mission) -> list[int]:
     return chain if mission.start.level <= mission.goal.level else chain[::-1]
 
 
+def check_start_steering(mission: Mission, vehicle: VehicleProfile) -> None:
+    """Refuse a start whose steering angle the vehicle cannot have (no trajectory starts there)."""
+    if abs(mission.start.phi) > vehicle.phi_max_rad + BOUND_TOLERANCE:
+        raise InvalidMissionError(
+            f"the start's steering angle phi = {mission.start.phi:.6g} rad is beyond the vehicle's phi_max_rad = {vehicle.phi_max_rad:.6g}",
+            subject="start.phi",
+        )
+
+
 def build_leg_table(
     building: Building,
     mission: Mission,
     vehicle: VehicleProfile | None = None,
     openness: OpennessParameters | None = None,
 ) -> LegTable:
-    """Validate the mission against the building and prepare every floor of its level chain."""
+    """Validate the mission against the building and the vehicle, and prepare every floor of its level chain."""
     vehicle = vehicle or VehicleProfile()
+    check_start_steering(mission, vehicle)
     radius_m = inflation_radius_m(building, vehicle)
     chain = level_chain(building, mission)
     floor_maps = {level: prepare_floor(building.floor(level), radius_m) for level in chain}

@@ -141,11 +141,6 @@ def prepare_mission(
 ) -> MissionPlan:
     """Choose (or evaluate the given) exits and build one :class:`FloorTask` per driven leg."""
     vehicle = vehicle or VehicleProfile()
-    if abs(mission.start.phi) > vehicle.phi_max_rad + BOUND_TOLERANCE:
-        raise InvalidMissionError(
-            f"the start's steering angle phi = {mission.start.phi:.6g} rad is beyond the vehicle's phi_max_rad = {vehicle.phi_max_rad:.6g}",
-            subject="start.phi",
-        )
     if exits is None:
         selection = select_exits(building, mission, vehicle=vehicle, openness=openness, rule=rule, weights=weights)
         option, chosen_case = selection.chosen_option(), selection.chosen

@@ -6,6 +6,7 @@ import pytest
 
 from planner_core.building import load_scenario
 from planner_core.errors import InvalidMissionError
+from planner_core.exits import select_exits
 from planner_core.floor_map import prepare_floor
 from planner_core.floor_task import FloorTask, SolverOptions, StageCaps
 from planner_core.mission import choose_intervals, plan_mission, prepare_mission, solve_floor
@@ -175,6 +176,13 @@ def test_a_start_steering_angle_beyond_the_vehicles_limit_is_refused_with_its_na
     with pytest.raises(InvalidMissionError, match="steering angle") as refusal:
         prepare_mission(building, mission)
     assert refusal.value.subject == "start.phi"
+    # Exit selection alone refuses it too (it answered 200 for a start no trajectory can leave),
+    # and so does a given plan; a vehicle that can steer that far is served.
+    with pytest.raises(InvalidMissionError, match="steering angle"):
+        select_exits(building, mission)
+    with pytest.raises(InvalidMissionError, match="steering angle"):
+        prepare_mission(building, mission, exits=["exit-1", "exit-1"])
+    assert select_exits(building, mission, vehicle=VehicleProfile(phi_max_rad=0.8)).chosen >= 1
 
 
 def test_a_vehicle_standing_with_both_headings_free_faces_where_it_fits():

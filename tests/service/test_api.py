@@ -125,6 +125,15 @@ def test_exit_selection_with_stored_building_uses_its_mission(client, scenario_1
     assert [option["case"] for option in body["options"] if option["pareto_optimal"]] == body["pareto_front"]
 
 
+def test_exit_selection_refuses_a_start_steering_angle_beyond_the_vehicles_limit(client, building_1, mission_1):
+    mission = copy.deepcopy(mission_1)
+    mission["start"]["phi"] = 0.7  # beyond Table I's 33 deg (0.576 rad); trajectory jobs refused it, this answered 200
+    body = assert_problem(client.post("/v1/exit-selections", json={"building": building_1, "mission": mission}), 422, "invalid-mission")
+    assert body["subject"] == "start.phi" and "phi_max_rad" in body["detail"]
+    steerable = {"building": building_1, "mission": mission, "vehicle": {"phi_max_rad": 0.8}}
+    assert client.post("/v1/exit-selections", json=steerable).status_code == 200
+
+
 def test_exit_selection_inline_equals_stored(client, scenario_1, building_1, mission_1):
     client.put("/v1/buildings/scenario-1", json=scenario_1)
     stored = client.post("/v1/exit-selections", json={"building_id": "scenario-1", "mission": mission_1, "rule": "shortest"}).json()
