@@ -12,9 +12,10 @@ import hashlib
 import json
 import math
 from pathlib import Path
-from typing import Annotated, Any, Callable, Literal, Self
+from typing import Annotated, Any, Callable, Literal, NoReturn, Self
 
 from pydantic import BaseModel, ConfigDict, Field, Strict, TypeAdapter, ValidationError, model_validator
+from pydantic_core import InitErrorDetails, PydanticCustomError
 from shapely.geometry import Polygon as ShapelyPolygon
 
 from planner_core.openness import OpennessParameters
@@ -42,24 +43,47 @@ MAX_FLOOR_VERTICES = 5000
 MAX_HEADING_RAD = 1e4
 Heading = Annotated[float, Field(ge=-MAX_HEADING_RAD, le=MAX_HEADING_RAD)]
 # A steering angle [rad] is within a quarter turn (each vehicle's own phi_max_rad is checked where
-# vehicle and mission meet, in planner_core.mission.prepare_mission).
+# vehicle and mission meet, in planner_core.legs.check_start_steering).
 SteeringAngle = Annotated[float, Field(gt=-math.pi / 2, lt=math.pi / 2)]
 
 
-def _validate_naming_owner(owner: str, field: str, validate: Callable[[Any], Any], value: Any) -> None:
-    """Validate a part of a model's raw input; on failure, refuse it with a message naming ``owner``.
+Location = tuple[str | int, ...]
 
-    Pydantic's own messages locate a bad number by list index (``floors.0.bounds.x_max``); the
-    building format promises messages that name the object by id or level.
+
+def _dotted(loc: Location) -> str:
+    """``("stops", 3, "heading")`` -> ``stops[3].heading``."""
+    return "".join(f"[{part}]" if isinstance(part, int) else f".{part}" for part in loc).lstrip(".")
+
+
+def _line_error(loc: Location, message: str, value: Any, error_type: str = "value_error") -> InitErrorDetails:
+    """One error of a ValidationError: ``message`` verbatim, at ``loc`` below the model being validated."""
+    return InitErrorDetails(type=PydanticCustomError(error_type, "{message}", {"message": message}), loc=loc, input=value)
+
+
+def _refuse(loc: Location, message: str, value: Any) -> NoReturn:
+    """Refuse the model being validated at ``loc`` within it.
+
+    A ValueError from a model validator is located at the model itself (``floors[1]`` for a floor
+    whose ``bounds.x_max`` is wrong); a ValidationError keeps its locations, which pydantic
+    prefixes with the model's own.
+    """
+    raise ValidationError.from_exception_data("agv-building", [_line_error(loc, message, value)])
+
+
+def _validate_naming_owner(owner: str, loc: Location, validate: Callable[[Any], Any], value: Any) -> None:
+    """Validate a part of a model's raw input; on failure, refuse it with messages naming ``owner``.
+
+    Pydantic's own messages locate a bad number by list index only (``floors[0].bounds.x_max``); the
+    building format promises messages that name the object by id or level. Locations stay exact.
     """
     try:
         validate(value)
     except ValidationError as error:
-        details = []
-        for item in error.errors():
-            where = field + "".join(f"[{part}]" if isinstance(part, int) else f".{part}" for part in item["loc"])
-            details.append(f"{where}: {item['msg'].removeprefix('Value error, ')}")
-        raise ValueError(f"{owner}: {'; '.join(details)}") from None
+        errors = [
+            _line_error(loc + item["loc"], f"{owner}: {_dotted(loc + item['loc'])}: {item['msg']}", item["input"], item["type"])
+            for item in error.errors()
+        ]
+        raise ValidationError.from_exception_data(error.title, errors) from None
 
 
 class StrictModel(BaseModel):
@@ -79,9 +103,9 @@ class Bounds(StrictModel):
     @model_validator(mode="after")
     def _check_order(self) -> Self:
         if self.x_max <= self.x_min:
-            raise ValueError(f"x_max ({self.x_max}) must be greater than x_min ({self.x_min})")
+            _refuse(("x_max",), f"x_max ({self.x_max}) must be greater than x_min ({self.x_min})", self.x_max)
         if self.y_max <= self.y_min:
-            raise ValueError(f"y_max ({self.y_max}) must be greater than y_min ({self.y_min})")
+            _refuse(("y_max",), f"y_max ({self.y_max}) must be greater than y_min ({self.y_min})", self.y_max)
         return self
 
     def contains(self, x_m: float, y_m: float) -> bool:
@@ -119,32 +143,32 @@ class Obstacle(StrictModel):
             owner = f"obstacle '{data.get('id')}'"
             for field, adapter in (("rect", _RECT), ("polygon", _POLYGON)):
                 if data.get(field) is not None:
-                    _validate_naming_owner(owner, field, adapter.validate_python, data[field])
+                    _validate_naming_owner(owner, (field,), adapter.validate_python, data[field])
         return data
 
     @model_validator(mode="after")
     def _check_shape(self) -> Self:
         if (self.rect is None) == (self.polygon is None):
-            raise ValueError(f"obstacle '{self.id}' needs exactly one of 'rect' or 'polygon'")
+            _refuse((), f"obstacle '{self.id}' needs exactly one of 'rect' or 'polygon'", self.id)
         if self.rect is not None:
             x_min, y_min, x_max, y_max = self.rect
             if x_max <= x_min or y_max <= y_min:
-                raise ValueError(f"obstacle '{self.id}': rect must be [x_min, y_min, x_max, y_max] with positive size")
+                _refuse(("rect",), f"obstacle '{self.id}': rect must be [x_min, y_min, x_max, y_max] with positive size", list(self.rect))
             return self
         if len(self.polygon or []) > MAX_POLYGON_VERTICES:
-            raise ValueError(f"obstacle '{self.id}': polygon has {len(self.polygon or [])} vertices, more than {MAX_POLYGON_VERTICES}")
+            _refuse(("polygon",), f"obstacle '{self.id}': polygon has {len(self.polygon or [])} vertices, more than {MAX_POLYGON_VERTICES}", len(self.polygon or []))
         vertices = _drop_repeated_vertices(list(self.polygon or []))
         if len(vertices) < 3:
-            raise ValueError(f"obstacle '{self.id}': polygon needs at least 3 distinct vertices")
+            _refuse(("polygon",), f"obstacle '{self.id}': polygon needs at least 3 distinct vertices", self.polygon)
         shape = ShapelyPolygon(vertices)
         # GEOS calls a zero-area ring invalid too: test collinear outlines first, so they are
         # reported as degenerate rather than as self-intersecting.
         if shape.convex_hull.area <= 1e-12:
-            raise ValueError(f"obstacle '{self.id}': polygon is degenerate (zero area)")
+            _refuse(("polygon",), f"obstacle '{self.id}': polygon is degenerate (zero area)", self.polygon)
         if not shape.is_valid:
-            raise ValueError(f"obstacle '{self.id}': polygon is self-intersecting")
+            _refuse(("polygon",), f"obstacle '{self.id}': polygon is self-intersecting", self.polygon)
         if shape.area <= 1e-12:
-            raise ValueError(f"obstacle '{self.id}': polygon is degenerate (zero area)")
+            _refuse(("polygon",), f"obstacle '{self.id}': polygon is degenerate (zero area)", self.polygon)
         return self
 
     def vertices(self) -> list[tuple[float, float]]:
@@ -170,7 +194,7 @@ class Floor(StrictModel):
     @classmethod
     def _name_bad_bounds(cls, data: Any) -> Any:
         if isinstance(data, dict) and "bounds" in data:
-            _validate_naming_owner(f"level {data.get('level')}", "bounds", Bounds.model_validate, data["bounds"])
+            _validate_naming_owner(f"level {data.get('level')}", ("bounds",), Bounds.model_validate, data["bounds"])
         return data
 
     @model_validator(mode="after")
@@ -178,11 +202,11 @@ class Floor(StrictModel):
         """Refuse more obstacle vertices than ``MAX_FLOOR_VERTICES`` and repeated obstacle ids."""
         vertex_count = sum(4 if obstacle.rect is not None else len(obstacle.polygon or []) for obstacle in self.obstacles)
         if vertex_count > MAX_FLOOR_VERTICES:
-            raise ValueError(f"level {self.level}: {vertex_count} obstacle vertices, more than {MAX_FLOOR_VERTICES}")
+            _refuse(("obstacles",), f"level {self.level}: {vertex_count} obstacle vertices, more than {MAX_FLOOR_VERTICES}", vertex_count)
         seen: set[str] = set()
-        for obstacle in self.obstacles:
+        for index, obstacle in enumerate(self.obstacles):
             if obstacle.id in seen:
-                raise ValueError(f"level {self.level}: duplicate obstacle id '{obstacle.id}'")
+                _refuse(("obstacles", index, "id"), f"level {self.level}: duplicate obstacle id '{obstacle.id}'", obstacle.id)
             seen.add(obstacle.id)
         return self
 
@@ -191,12 +215,14 @@ class Floor(StrictModel):
         """Refuse an obstacle reaching farther outside the bounds than the floor is large (a unit slip and a precision trap)."""
         b = self.bounds
         reach_m = max(b.x_max - b.x_min, b.y_max - b.y_min, MIN_OBSTACLE_REACH_M)
-        for obstacle in self.obstacles:
+        for index, obstacle in enumerate(self.obstacles):
             for x_m, y_m in obstacle.vertices():
                 if not (b.x_min - reach_m <= x_m <= b.x_max + reach_m and b.y_min - reach_m <= y_m <= b.y_max + reach_m):
-                    raise ValueError(
+                    _refuse(
+                        ("obstacles", index),
                         f"level {self.level}: obstacle '{obstacle.id}' reaches ({x_m:g}, {y_m:g}), more than {reach_m:g} m "
-                        "outside the floor's bounds; are the units right?"
+                        "outside the floor's bounds; are the units right?",
+                        obstacle.id,
                     )
         return self
 
@@ -227,14 +253,16 @@ class Connector(StrictModel):
     def _name_bad_stops(cls, data: Any) -> Any:
         if isinstance(data, dict) and isinstance(data.get("stops"), list):
             for index, stop in enumerate(data["stops"]):
-                _validate_naming_owner(f"connector '{data.get('id')}'", f"stops[{index}]", Stop.model_validate, stop)
+                _validate_naming_owner(f"connector '{data.get('id')}'", ("stops", index), Stop.model_validate, stop)
         return data
 
     @model_validator(mode="after")
     def _check_stops(self) -> Self:
-        levels = [stop.level for stop in self.stops]
-        if len(set(levels)) != len(levels):
-            raise ValueError(f"connector '{self.id}' has two stops on one level")
+        seen: set[int] = set()
+        for index, stop in enumerate(self.stops):
+            if stop.level in seen:
+                _refuse(("stops", index, "level"), f"connector '{self.id}' has two stops on one level ({stop.level})", stop.level)
+            seen.add(stop.level)
         return self
 
     def stop_on(self, level: int) -> Stop | None:
@@ -255,22 +283,23 @@ class Building(StrictModel):
 
     @model_validator(mode="after")
     def _check_references(self) -> Self:
-        levels = [floor.level for floor in self.floors]
-        if len(set(levels)) != len(levels):
-            duplicate = next(level for level in levels if levels.count(level) > 1)
-            raise ValueError(f"duplicate floor level {duplicate}")
-        floors = {floor.level: floor for floor in self.floors}
+        floors: dict[int, Floor] = {}
+        for index, floor in enumerate(self.floors):
+            if floor.level in floors:
+                _refuse(("floors", index, "level"), f"duplicate floor level {floor.level}", floor.level)
+            floors[floor.level] = floor
         connector_ids: set[str] = set()
-        for connector in self.connectors:
+        for index, connector in enumerate(self.connectors):
             if connector.id in connector_ids:
-                raise ValueError(f"duplicate connector id '{connector.id}'")
+                _refuse(("connectors", index, "id"), f"duplicate connector id '{connector.id}'", connector.id)
             connector_ids.add(connector.id)
-            for stop in connector.stops:
+            for stop_index, stop in enumerate(connector.stops):
                 floor = floors.get(stop.level)
+                where: Location = ("connectors", index, "stops", stop_index)
                 if floor is None:
-                    raise ValueError(f"connector '{connector.id}' has a stop on level {stop.level}, which does not exist")
+                    _refuse(where + ("level",), f"connector '{connector.id}' has a stop on level {stop.level}, which does not exist", stop.level)
                 if not floor.bounds.contains(stop.x, stop.y):
-                    raise ValueError(f"connector '{connector.id}': stop ({stop.x}, {stop.y}) is outside level {stop.level}")
+                    _refuse(where, f"connector '{connector.id}': stop ({stop.x}, {stop.y}) is outside level {stop.level}", [stop.x, stop.y])
         return self
 
     def floor(self, level: int) -> Floor:

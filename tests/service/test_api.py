@@ -71,8 +71,34 @@ def test_invalid_building_lists_each_field_with_its_location(client, building_1)
     building["floors"][1]["obstacles"][0]["colour"] = "red"
     body = assert_problem(client.put("/v1/buildings/bad", json=building), 422, "validation-error")
     entries = {error["location"]: error["message"] for error in body["errors"]}
-    assert any(location.startswith("body.floors[0]") and "x_max" in location + message for location, message in entries.items())
-    assert any(location.startswith("body.floors[1]") and "colour" in location + message for location, message in entries.items())
+    assert "body.floors[0].bounds.x_max" in entries and "level 3" in entries["body.floors[0].bounds.x_max"]
+    assert "body.floors[1].obstacles[0].colour" in entries
+
+
+@pytest.mark.parametrize(
+    ("change", "location", "named"),
+    [
+        # Each was located at the enclosing object (``body.floors[1]``, ``body``); the message still names it.
+        (lambda b: b["floors"][1]["bounds"].update(x_max=-1.0), "body.floors[1].bounds.x_max", "level 2"),
+        (lambda b: b["floors"][1]["bounds"].update(y_max=1e11), "body.floors[1].bounds.y_max", "level 2"),
+        (lambda b: b["floors"][1]["obstacles"][0].update(rect=[5.0, 5.0, 4.0, 4.0]), "body.floors[1].obstacles[0].rect", "corridor-wall"),
+        (lambda b: b["floors"][1]["obstacles"][0].update(rect=[500.0, 500.0, 501.0, 501.0]), "body.floors[1].obstacles[0]", "corridor-wall"),
+        (lambda b: b["floors"][1]["obstacles"][1].update(id="corridor-wall"), "body.floors[1].obstacles[1].id", "corridor-wall"),
+        (lambda b: b["floors"][1].update(level=3), "body.floors[1].level", "level 3"),
+        (lambda b: b["connectors"][1].update(id="exit-1"), "body.connectors[1].id", "exit-1"),
+        (lambda b: b["connectors"][0]["stops"][0].update(level=9), "body.connectors[0].stops[0].level", "exit-1"),
+        (lambda b: b["connectors"][0]["stops"][1].update(level=3), "body.connectors[0].stops[1].level", "exit-1"),
+        (lambda b: b["connectors"][0]["stops"][0].update(x=100.0), "body.connectors[0].stops[0]", "exit-1"),
+        (lambda b: b["connectors"][0]["stops"][0].update(heading=1e5), "body.connectors[0].stops[0].heading", "exit-1"),
+    ],
+)
+def test_building_rule_violations_are_located_at_the_field(client, building_1, change, location, named):
+    building = copy.deepcopy(building_1)
+    change(building)
+    body = assert_problem(client.put("/v1/buildings/bad", json=building), 422, "validation-error")
+    assert [error["location"] for error in body["errors"]] == [location]
+    assert named in body["errors"][0]["message"] and body["detail"].startswith(location + ": ")
+    assert_problem(client.get("/v1/buildings/bad"), 404, "building-not-found")
 
 
 def test_building_rule_violation_names_the_object(client, building_1):
