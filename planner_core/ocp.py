@@ -731,7 +731,9 @@ def solve_ocp(structure: OcpStructure, instance: OcpInstance, guess: OcpGuess, c
     def states_of(values: np.ndarray) -> np.ndarray:
         return values[:n_state_values].reshape((nx, n + 1), order="F")
 
-    iterations, build_time_s = 0, 0.0
+    # The builds are timed apart on both clocks: their wall time exceeds their CPU time on a busy
+    # machine, and subtracting it from the CPU time made a floor's cpu_time_s negative.
+    iterations, build_time_s, build_cpu_s = 0, 0.0, 0.0
     cpu_started, wall_started = time.process_time(), time.perf_counter()
     active, round_caps = structure, caps
     d = vehicle.center_offset_m
@@ -740,8 +742,10 @@ def solve_ocp(structure: OcpStructure, instance: OcpInstance, guess: OcpGuess, c
     for round_index in range(SLOT_ROUNDS):
         if round_index == SLOT_ROUNDS - 1:
             active = replace(structure, n_slots=len(rows))
+        build_cpu_started = time.process_time()
         compiled, build_nlp_s = compiled_nlp(active)
         solver, build_solver_s = _solver_for(compiled, round_caps, cache=cache_solver and round_index == 0)
+        build_cpu_s += time.process_time() - build_cpu_started
         build_time_s += build_nlp_s + build_solver_s
         slots = nearest_slots(nearness, active.n_slots)
         lbg, ubg = _constraint_bounds(compiled, instance)
@@ -756,7 +760,7 @@ def solve_ocp(structure: OcpStructure, instance: OcpInstance, guess: OcpGuess, c
         if not meets_parts_outside_slots(answer, slots):
             break
         round_caps = caps.left_after(
-            iterations, time.process_time() - cpu_started - build_time_s, time.perf_counter() - wall_started - build_time_s
+            iterations, time.process_time() - cpu_started - build_cpu_s, time.perf_counter() - wall_started - build_time_s
         )
         if round_caps.exhausted_status() is not None:
             ipopt_status = round_caps.exhausted_status()
@@ -775,7 +779,7 @@ def solve_ocp(structure: OcpStructure, instance: OcpInstance, guess: OcpGuess, c
         status=ipopt_status_to_status(ipopt_status),
         ipopt_status=ipopt_status,
         iterations=iterations,
-        cpu_time_s=time.process_time() - cpu_started - build_time_s,
+        cpu_time_s=time.process_time() - cpu_started - build_cpu_s,
         wall_time_s=time.perf_counter() - wall_started - build_time_s,
         build_time_s=build_time_s,
     )

@@ -2,6 +2,7 @@ import logging
 import os
 import subprocess
 import sys
+import time
 
 import casadi as ca
 import numpy as np
@@ -71,6 +72,23 @@ def test_the_nlp_is_built_once_per_structure_and_reused():
     first = solve_ocp(structure, easy_instance(), easy_guess(40), STAGE2)
     second = solve_ocp(structure, easy_instance(), easy_guess(40), STAGE2)
     assert second.build_time_s == 0.0 and first.t_f_s == pytest.approx(second.t_f_s, abs=1e-6)
+
+
+def test_a_build_waiting_on_the_clock_is_not_taken_from_the_solves_cpu_time(monkeypatch):
+    """The build's wall time was subtracted from the CPU time: on a busy machine cpu_time_s went negative."""
+    real_pieces = ocp._pieces
+
+    def slow_pieces(structure):
+        time.sleep(0.5)  # wall time without CPU time within the build, as when it waits for a core
+        return real_pieces(structure)
+
+    monkeypatch.setattr(ocp, "_NLP_CACHE", ocp.OrderedDict())
+    monkeypatch.setattr(ocp, "_pieces", slow_pieces)
+    started = time.process_time()
+    solution = solve_ocp(OcpStructure("full", 60, 1, 4, "area"), easy_instance(), easy_guess(), STAGE2)
+    spent_s = time.process_time() - started
+    assert solution.status == "optimal" and solution.build_time_s >= 0.5
+    assert 0.0 < solution.cpu_time_s < spent_s and solution.wall_time_s > 0.0
 
 
 def test_a_cpu_cap_ends_in_time_limit():
