@@ -18,15 +18,19 @@ Departure: the paper samples ``m - 2`` interior GVD nodes; we sample ``m`` point
 ends uniformly along the whole path, which also covers the segments joining the poses to the GVD.
 When stage 1 does not end ``optimal`` it is tried once more, within what is left of its caps, from
 a guess whose speed profile allows ``GUESS_STEERING_RATE_FACTOR`` times the steering rate (the
-stage ``stage-1 (relaxed guess)``); when that fails too, its warm start is handed to stage 2
-instead of an iterate of unknown quality. The stage reports tell what happened.
+stage ``stage-1 (relaxed guess)``). When stage 1 still has no optimum, or needed more than
+``GEAR_RETRY_ITERATIONS`` for it, it is tried from the guess in the other gear too (``stage-1
+(reverse guess)`` or ``stage-1 (forward guess)``), with at most ``GEAR_RETRY_ITERATIONS`` and
+within what is left of its caps, and the optimum of the shorter ``t_f`` goes on to stage 2. When
+no stage-1 attempt is optimal, the first gear's last warm start is handed to stage 2 instead of
+an iterate of unknown quality. The stage reports tell what happened.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
@@ -61,6 +65,14 @@ GUESS_RELAXATION_STEPS = 12
 # The guess turns from the path's arrival heading into the goal heading over this fraction of its
 # nodes (the GVD path arrives 1.8 rad off it on Scenario 2 level 1; docs/benchmarks.md, session 5).
 GOAL_HEADING_BLEND_FRACTION = 0.2
+# The gear is chosen from the poses' headings alone (_drives_in_reverse), which misjudges starts
+# facing across the path: there stage 1 fails or labours (96-410 iterations on random starts) and
+# settles in the wrong gear's optimum (J* 2-80 % longer), while in the right gear it converged
+# within 26-62 iterations; on the nominal floors of the tuning and validation sets it needs at most
+# 57, except warehouse-one-floor (101; its retry finds nothing better). So a stage 1 that fails or
+# needs more iterations than this is tried in the other gear as well, with at most this many
+# (docs/benchmarks.md, session 6).
+GEAR_RETRY_ITERATIONS = 80
 
 
 @dataclass
@@ -220,6 +232,7 @@ def path_guess(
     m_points: int,
     t_f_max_s: float = math.inf,
     steering_rate_factor: float = 1.0,
+    reverse: bool | None = None,
 ) -> OcpGuess:
     """The stage-1 warm start (simplified model) from ``m_points`` sampled on the path.
 
@@ -234,6 +247,8 @@ def path_guess(
     the guess is only roughly consistent). The nodes are then placed uniformly in time, as the
     transcription's are. Given a goal heading, the last ``GOAL_HEADING_BLEND_FRACTION`` of the
     nodes turn into its equivalent nearest the path's arrival heading, which ends the guess.
+    The whole path is driven in reverse when ``reverse`` says so; ``None`` chooses the gear whose
+    headings fit the poses' best (:func:`_drives_in_reverse`).
     """
     samples = sample_path(path_xy, max(2, m_points))
     curve = smooth_path(samples, GUESS_STEP_M, SMOOTHING_SIGMA_M)
@@ -246,7 +261,7 @@ def path_guess(
     if length_m <= 1e-9:
         curve, arc = curve[[0, -1]], np.array([0.0, 1e-9])
     tangents = np.arctan2(np.gradient(curve[:, 1]), np.gradient(curve[:, 0]))
-    is_reverse = _drives_in_reverse(tangents[[0, -1]], start_heading_rad, goal_heading_rad)
+    is_reverse = _drives_in_reverse(tangents[[0, -1]], start_heading_rad, goal_heading_rad) if reverse is None else reverse
     gear = -1.0 if is_reverse else 1.0
     headings = tangents + (math.pi if is_reverse else 0.0)
     reference = start_heading_rad if start_heading_rad is not None else float(headings[0])
@@ -305,6 +320,16 @@ def full_guess_from_simple(simple: OcpGuess, n_intervals: int, vehicle: VehicleP
     return OcpGuess(np.vstack([x, y, v, a, theta, phi]), np.vstack([jerk, omega]), simple.t_f_s)
 
 
+def _guess_in_reverse(guess: OcpGuess) -> bool:
+    """The gear of a :func:`path_guess`: its node speeds all have the gear's sign."""
+    return bool(np.sum(guess.states[3]) < 0.0)
+
+
+def _left_after(caps: IpoptCaps, spent: list[OcpSolution]) -> IpoptCaps:
+    """What is left of a stage's caps after these attempts."""
+    return caps.left_after(sum(s.iterations for s in spent), sum(s.cpu_time_s for s in spent), sum(s.wall_time_s for s in spent))
+
+
 def _report(name: str, solution: OcpSolution) -> StageResult:
     """The result's ``stages[*]`` entry: the solution's statistics under the stage's name."""
     return StageResult(name=name, **{field: getattr(solution, field) for field in StageResult.model_fields if field != "name"})
@@ -335,7 +360,7 @@ def solve_method(
     guide = np.asarray(path_xy, dtype=float) if method == "hierarchical" else straight
     stages: list[StageResult] = []
 
-    def stage1_guess_at(steering_rate_factor: float) -> OcpGuess:
+    def stage1_guess_at(steering_rate_factor: float, reverse: bool | None = None) -> OcpGuess:
         guess = path_guess(
             guide,
             start_heading_rad=instance.start_heading_rad,
@@ -346,6 +371,7 @@ def solve_method(
             m_points=m_points if method == "hierarchical" else 2,
             t_f_max_s=instance.t_f_max_s,
             steering_rate_factor=steering_rate_factor,
+            reverse=reverse,
         )
         if instance.goal_heading_rad is not None:
             instance.goal_heading_rad = float(guess.states[2, -1])
@@ -359,15 +385,31 @@ def solve_method(
     else:
         first = solve_ocp(stage1, instance, stage1_guess, stage1_caps)
         stages.append(_report("stage-1", first))
-        left = stage1_caps.left_after(first.iterations, first.cpu_time_s, first.wall_time_s)
+        spent = [first]
         # Only the GVD path turns: a straight guide gives the same guess at any steering rate.
-        if first.status != "optimal" and left.exhausted_status() is None and method == "hierarchical":
+        if first.status != "optimal" and _left_after(stage1_caps, spent).exhausted_status() is None and method == "hierarchical":
             guess_cpu_started = time.process_time()
             stage1_guess = stage1_guess_at(GUESS_STEERING_RATE_FACTOR)
             guess_cpu_s += time.process_time() - guess_cpu_started
-            first = solve_ocp(stage1, instance, stage1_guess, left, cache_solver=False)
+            first = solve_ocp(stage1, instance, stage1_guess, _left_after(stage1_caps, spent), cache_solver=False)
             stages.append(_report("stage-1 (relaxed guess)", first))
-        chosen = OcpGuess(first.states, first.controls, first.t_f_s) if first.status == "optimal" else stage1_guess
+            spent.append(first)
+        best = first
+        left = _left_after(stage1_caps, spent)
+        spent_iterations = sum(s.iterations for s in spent)
+        if method == "hierarchical" and (first.status != "optimal" or spent_iterations > GEAR_RETRY_ITERATIONS) and left.exhausted_status() is None:
+            first_goal_heading_rad = instance.goal_heading_rad
+            reverse = not _guess_in_reverse(stage1_guess)
+            guess_cpu_started = time.process_time()
+            other_guess = stage1_guess_at(1.0, reverse=reverse)
+            guess_cpu_s += time.process_time() - guess_cpu_started
+            other = solve_ocp(stage1, instance, other_guess, replace(left, max_iter=min(left.max_iter, GEAR_RETRY_ITERATIONS)), cache_solver=False)
+            stages.append(_report(f"stage-1 ({'reverse' if reverse else 'forward'} guess)", other))
+            if other.status == "optimal" and (first.status != "optimal" or other.t_f_s < first.t_f_s):
+                best = other
+            else:
+                instance.goal_heading_rad = first_goal_heading_rad  # stage 2 goes on from the first gear
+        chosen = OcpGuess(best.states, best.controls, best.t_f_s) if best.status == "optimal" else stage1_guess
         guess_cpu_started = time.process_time()
         stage2_guess = full_guess_from_simple(chosen, n_intervals, vehicle)
         guess_cpu_s += time.process_time() - guess_cpu_started

@@ -1,9 +1,12 @@
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from planner_core.building import load_scenario
 from planner_core.hierarchical import (
+    GEAR_RETRY_ITERATIONS,
     GOAL_HEADING_BLEND_FRACTION,
     GUESS_CAP_FRACTION,
     GUESS_STEERING_RATE_FACTOR,
@@ -13,12 +16,13 @@ from planner_core.hierarchical import (
     speed_profile,
     unwrap_from,
 )
-from planner_core.mission import solve_floor
+from planner_core.mission import prepare_mission, solve_floor
 from planner_core.ocp import IpoptCaps
 from planner_core.vehicle import VehicleProfile
 from tests.planner_core.trajectory_cases import HARD_OBSTACLES, HARD_PATH, floor_task
 
 VEHICLE = VehicleProfile()
+SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 
 
 def test_samples_are_uniform_in_arc_length_and_keep_both_ends():
@@ -145,10 +149,41 @@ def test_a_slalom_between_pillars_is_solved_by_both_stages():
     result = solve_floor(floor_task(pillars, path, goal_heading=None))
     # At the true steering rate the guess crawls through the corners and stage 1 fails; it is
     # tried again from the guess that allows 10x the rate, within what is left of its caps.
+    # Having laboured, stage 1 is also tried in reverse (which cannot beat it here).
     stages = [(stage["name"], stage["status"]) for stage in result["stages"]]
-    assert stages[-2:] == [("stage-1 (relaxed guess)", "optimal"), ("stage-2", "optimal")], stages
+    assert stages[:2] == [("stage-1", "infeasible"), ("stage-1 (relaxed guess)", "optimal")], stages
+    assert [name for name, _ in stages[2:]] == ["stage-1 (reverse guess)", "stage-2"] and stages[-1][1] == "optimal", stages
     assert sum(stage["iterations"] for stage in result["stages"][:-1]) <= 500  # stage 1's max_iter
     assert result["status"] == "optimal" and result["verification"]["passed"]
+
+
+def test_a_gear_can_be_imposed_on_the_path_guess():
+    path = np.array([[1.0, 1.0], [5.0, 1.0], [9.0, 1.0]])
+    chosen = path_guess(path, start_heading_rad=math.pi, start_phi_rad=0.0, goal_heading_rad=math.pi, vehicle=VEHICLE, n_intervals=30, m_points=5)
+    assert np.all(chosen.states[3] <= 0.0)  # both poses face back along the path: reverse
+    forward = path_guess(path, start_heading_rad=math.pi, start_phi_rad=0.0, goal_heading_rad=math.pi, vehicle=VEHICLE, n_intervals=30, m_points=5, reverse=False)
+    assert np.all(forward.states[3] >= 0.0) and np.max(forward.states[3]) > 0.1
+    assert forward.states[2, 0] == math.pi and math.cos(forward.states[2, -1] - math.pi) == pytest.approx(1.0)  # the poses' headings kept
+    assert abs(forward.states[2, 15]) < 0.5  # facing along the path in between
+
+
+def test_a_start_facing_across_the_path_is_also_tried_in_the_other_gear():
+    """Scenario 2 level 3 from a start turned 2.1 rad: the poses' headings chose a forward guess, and
+    stage 1 laboured (320 iterations) to a 40.9 s trip; from the reverse guess it converges in 62 and
+    the trip takes 26.0 s, better than direct's 28.4 s."""
+    scenario = load_scenario(SCENARIOS / "scenario-2.json")
+    start = scenario.mission.start.model_copy(update={"x": 8.16, "y": 3.91, "heading": 2.136, "phi": 0.445})
+    plan = prepare_mission(scenario.building(), scenario.mission.model_copy(update={"start": start}))
+    task = plan.floor_tasks[0].model_dump()
+    result = solve_floor(task)
+    stages = [(stage["name"], stage["status"]) for stage in result["stages"]]
+    assert stages == [("stage-1", "optimal"), ("stage-1 (reverse guess)", "optimal"), ("stage-2", "optimal")], stages
+    assert result["stages"][0]["iterations"] > GEAR_RETRY_ITERATIONS >= result["stages"][1]["iterations"]
+    assert result["status"] == "optimal" and result["verification"]["passed"]
+    assert result["j_star"] == pytest.approx(result["trajectory"]["t"][-1]) and result["j_star"] < 30.0
+    assert min(result["trajectory"]["v"]) < -0.3  # it drives back along much of the path
+    direct = solve_floor({**task, "method": "direct"})
+    assert direct["status"] == "optimal" and result["j_star"] <= direct["j_star"]
 
 
 @pytest.mark.parametrize("length_m", [0.1, 0.3, 5.0])
