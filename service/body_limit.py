@@ -30,8 +30,9 @@ class BodySizeLimit:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
-        announced = dict(scope["headers"]).get(b"content-length")
-        if announced is not None and announced.isdigit() and int(announced) > self.max_body_bytes:
+        announced = dict(scope["headers"]).get(b"content-length", b"").strip()
+        # Compared by length first: int() refuses more than 4300 digits.
+        if announced.isdigit() and (len(announced) > len(str(self.max_body_bytes)) or int(announced) > self.max_body_bytes):
             body = problem(413, "too-large", "Too large", too_large_detail(self.max_body_bytes))
             await problem_response(body, {"Connection": "close"})(scope, receive, send)
             return
@@ -44,8 +45,9 @@ class BodySizeLimit:
                 received_bytes += len(message.get("body", b""))
                 if received_bytes > self.max_body_bytes:
                     # FastAPI passes an HTTPException raised while reading the body on to the
-                    # app's handler, which renders the same 413 problem.
-                    raise HTTPException(413, too_large_detail(self.max_body_bytes))
+                    # app's handler, which renders the same 413 problem. Closing the connection
+                    # stops the server reading (and discarding) the rest of the stream.
+                    raise HTTPException(413, too_large_detail(self.max_body_bytes), headers={"Connection": "close"})
             return message
 
         await self.app(scope, limited_receive, send)

@@ -129,7 +129,11 @@ def test_bodies_over_the_size_limit_get_413_and_store_nothing(tmp_path, building
         body = assert_problem(small.put("/v1/buildings/big", content=big, headers=json_type), 413, "too-large")
         assert "8192 bytes" in body["detail"] and "AGV_PLANNER_MAX_BODY_BYTES" in body["detail"]
         # Streamed without a length (chunked): reading stops once the count passes the limit.
-        assert_problem(small.put("/v1/buildings/big", content=iter([big[:5000], big[5000:]]), headers=json_type), 413, "too-large")
+        streamed = small.put("/v1/buildings/big", content=iter([big[:5000], big[5000:]]), headers=json_type)
+        assert_problem(streamed, 413, "too-large")
+        assert streamed.headers["connection"] == "close"  # or the server reads the rest of an endless stream
+        # A Content-Length of more digits than int() takes is refused the same way (it was a 500).
+        assert_problem(small.put("/v1/buildings/big", content=b"{}", headers={**json_type, "content-length": "9" * 5000}), 413, "too-large")
         assert_problem(small.post("/v1/trajectory-jobs", content=iter([big]), headers=json_type), 413, "too-large")
         assert_problem(small.get("/v1/buildings/big"), 404, "building-not-found")
         assert small.get("/v1/trajectory-jobs").json()["items"] == []

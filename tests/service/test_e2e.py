@@ -176,5 +176,6 @@ def test_a_real_server_refuses_an_oversized_body_and_keeps_serving(tmp_path, mon
             response = client.put("/v1/buildings/big", content=content, headers=json_type)
             assert response.status_code == 413 and response.headers["content-type"].startswith("application/problem+json")
             assert response.json()["type"] == "urn:agv-planner:problem:too-large"
+            assert response.headers["connection"] == "close"  # the server stops reading the stream
         assert client.get("/v1/buildings/big").status_code == 404
         assert client.put("/v1/buildings/big", json=building).status_code == 201
