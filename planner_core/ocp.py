@@ -708,7 +708,7 @@ def solve_ocp(structure: OcpStructure, instance: OcpInstance, guess: OcpGuess, c
     """Solve one OCP from ``guess``; build (or reuse) the NLP and its IPOPT instance first.
 
     ``cache_solver=False`` for one-off caps (what is left of a stage's budget): the IPOPT instance
-    made for them is not kept.
+    made for them is not kept, and the time spent making it counts as this solve's, not as a build.
 
     The obstacle slots of every check point are filled with its nearest parts at the guess. When
     the answer meets a part outside its slots, the problem is solved again from the guess with
@@ -744,9 +744,14 @@ def solve_ocp(structure: OcpStructure, instance: OcpInstance, guess: OcpGuess, c
             active = replace(structure, n_slots=len(rows))
         build_cpu_started = time.process_time()
         compiled, build_nlp_s = compiled_nlp(active)
-        solver, build_solver_s = _solver_for(compiled, round_caps, cache=cache_solver and round_index == 0)
         build_cpu_s += time.process_time() - build_cpu_started
-        build_time_s += build_nlp_s + build_solver_s
+        build_time_s += build_nlp_s
+        keep_solver = cache_solver and round_index == 0
+        solver_cpu_started = time.process_time()
+        solver, build_solver_s = _solver_for(compiled, round_caps, cache=keep_solver)
+        if keep_solver:  # made once for these caps and kept: a one-time build; a one-off instance is this solve's cost
+            build_cpu_s += time.process_time() - solver_cpu_started
+            build_time_s += build_solver_s
         slots = nearest_slots(nearness, active.n_slots)
         lbg, ubg = _constraint_bounds(compiled, instance)
         result = solver(x0=start_w, p=np.concatenate([global_parameters, _slot_parameters(rows, slots)]), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)

@@ -91,6 +91,15 @@ def test_a_build_waiting_on_the_clock_is_not_taken_from_the_solves_cpu_time(monk
     assert 0.0 < solution.cpu_time_s < spent_s and solution.wall_time_s > 0.0
 
 
+def test_a_one_off_ipopt_instance_is_part_of_the_solve_not_a_build():
+    """Retries on what is left of a stage's caps make their IPOPT instance anew each time: that is per-solve cost."""
+    structure = OcpStructure("full", 40, 1, 4, "area")
+    solve_ocp(structure, easy_instance(), easy_guess(40), STAGE2)  # the NLP is built and kept
+    left = IpoptCaps(tol=1e-6, max_iter=987, max_cpu_time_s=19.0, max_wall_time_s=39.0)
+    solution = solve_ocp(structure, easy_instance(), easy_guess(40), left, cache_solver=False)
+    assert solution.status == "optimal" and solution.build_time_s == 0.0 and solution.cpu_time_s > 0.0
+
+
 def test_a_cpu_cap_ends_in_time_limit():
     tiny = IpoptCaps(tol=1e-6, max_iter=1000, max_cpu_time_s=1e-3, max_wall_time_s=1e-3)
     solution = solve_ocp(OcpStructure("full", 60, 1, 4, "area"), easy_instance(), easy_guess(), tiny)
