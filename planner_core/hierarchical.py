@@ -221,6 +221,26 @@ def _drive(
     return speeds, np.concatenate([[0.0], np.cumsum(np.diff(arc_m) / np.maximum(mean_speeds, 1e-6))])
 
 
+def _guide_curve(path_xy: np.ndarray, m_points: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The smoothed polyline through ``m_points`` samples of the path: its points, arc length and tangent headings."""
+    samples = sample_path(path_xy, max(2, m_points))
+    curve = smooth_path(samples, GUESS_STEP_M, SMOOTHING_SIGMA_M)
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(curve, axis=0), axis=1))])
+    # Smoothing a path that doubles back on itself within a few centimetres (a pose on an exit's
+    # stop reaches the GVD and returns) repeats points; the derivatives along arc need distinct ones.
+    distinct = np.concatenate([[True], np.diff(arc) > 1e-12])
+    curve, arc = curve[distinct], arc[distinct]
+    if arc[-1] <= 1e-9:
+        curve, arc = curve[[0, -1]], np.array([0.0, 1e-9])
+    return curve, arc, np.arctan2(np.gradient(curve[:, 1]), np.gradient(curve[:, 0]))
+
+
+def guess_drives_in_reverse(path_xy: np.ndarray, m_points: int, start_heading_rad: float | None, goal_heading_rad: float | None) -> bool:
+    """The gear :func:`path_guess` chooses when not told: reverse when the poses' headings fit the path driven backwards better."""
+    tangents = _guide_curve(path_xy, m_points)[2]
+    return _drives_in_reverse(tangents[[0, -1]], start_heading_rad, goal_heading_rad)
+
+
 def path_guess(
     path_xy: np.ndarray,
     *,
@@ -248,19 +268,9 @@ def path_guess(
     transcription's are. Given a goal heading, the last ``GOAL_HEADING_BLEND_FRACTION`` of the
     nodes turn into its equivalent nearest the path's arrival heading, which ends the guess.
     The whole path is driven in reverse when ``reverse`` says so; ``None`` chooses the gear whose
-    headings fit the poses' best (:func:`_drives_in_reverse`).
+    headings fit the poses' best (:func:`guess_drives_in_reverse`).
     """
-    samples = sample_path(path_xy, max(2, m_points))
-    curve = smooth_path(samples, GUESS_STEP_M, SMOOTHING_SIGMA_M)
-    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(curve, axis=0), axis=1))])
-    # Smoothing a path that doubles back on itself within a few centimetres (a pose on an exit's
-    # stop reaches the GVD and returns) repeats points; the derivatives along arc need distinct ones.
-    distinct = np.concatenate([[True], np.diff(arc) > 1e-12])
-    curve, arc = curve[distinct], arc[distinct]
-    length_m = float(arc[-1])
-    if length_m <= 1e-9:
-        curve, arc = curve[[0, -1]], np.array([0.0, 1e-9])
-    tangents = np.arctan2(np.gradient(curve[:, 1]), np.gradient(curve[:, 0]))
+    curve, arc, tangents = _guide_curve(path_xy, m_points)
     is_reverse = _drives_in_reverse(tangents[[0, -1]], start_heading_rad, goal_heading_rad) if reverse is None else reverse
     gear = -1.0 if is_reverse else 1.0
     headings = tangents + (math.pi if is_reverse else 0.0)
@@ -320,11 +330,6 @@ def full_guess_from_simple(simple: OcpGuess, n_intervals: int, vehicle: VehicleP
     return OcpGuess(np.vstack([x, y, v, a, theta, phi]), np.vstack([jerk, omega]), simple.t_f_s)
 
 
-def _guess_in_reverse(guess: OcpGuess) -> bool:
-    """The gear of a :func:`path_guess`: its node speeds all have the gear's sign."""
-    return bool(np.sum(guess.states[3]) < 0.0)
-
-
 def _left_after(caps: IpoptCaps, spent: list[OcpSolution]) -> IpoptCaps:
     """What is left of a stage's caps after these attempts."""
     return caps.left_after(sum(s.iterations for s in spent), sum(s.cpu_time_s for s in spent), sum(s.wall_time_s for s in spent))
@@ -360,6 +365,8 @@ def solve_method(
     guide = np.asarray(path_xy, dtype=float) if method == "hierarchical" else straight
     stages: list[StageResult] = []
 
+    m_guide = m_points if method == "hierarchical" else 2
+
     def stage1_guess_at(steering_rate_factor: float, reverse: bool | None = None) -> OcpGuess:
         guess = path_guess(
             guide,
@@ -368,7 +375,7 @@ def solve_method(
             goal_heading_rad=instance.goal_heading_rad,
             vehicle=vehicle,
             n_intervals=n_intervals_stage1,
-            m_points=m_points if method == "hierarchical" else 2,
+            m_points=m_guide,
             t_f_max_s=instance.t_f_max_s,
             steering_rate_factor=steering_rate_factor,
             reverse=reverse,
@@ -399,7 +406,8 @@ def solve_method(
         spent_iterations = sum(s.iterations for s in spent)
         if method == "hierarchical" and (first.status != "optimal" or spent_iterations > GEAR_RETRY_ITERATIONS) and left.exhausted_status() is None:
             first_goal_heading_rad = instance.goal_heading_rad
-            reverse = not _guess_in_reverse(stage1_guess)
+            # The first gear from the poses, not from the guess's speeds: a leg that only turns has none.
+            reverse = not guess_drives_in_reverse(guide, m_guide, instance.start_heading_rad, instance.goal_heading_rad)
             guess_cpu_started = time.process_time()
             other_guess = stage1_guess_at(1.0, reverse=reverse)
             guess_cpu_s += time.process_time() - guess_cpu_started

@@ -4,12 +4,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from planner_core import hierarchical
 from planner_core.building import load_scenario
+from planner_core.floor_map import prepare_floor
 from planner_core.hierarchical import (
     GEAR_RETRY_ITERATIONS,
     GOAL_HEADING_BLEND_FRACTION,
     GUESS_CAP_FRACTION,
     GUESS_STEERING_RATE_FACTOR,
+    guess_drives_in_reverse,
     path_guess,
     sample_path,
     smooth_path,
@@ -17,9 +20,9 @@ from planner_core.hierarchical import (
     unwrap_from,
 )
 from planner_core.mission import prepare_mission, solve_floor
-from planner_core.ocp import IpoptCaps
+from planner_core.ocp import IpoptCaps, OcpInstance, OcpSolution
 from planner_core.vehicle import VehicleProfile
-from tests.planner_core.trajectory_cases import HARD_OBSTACLES, HARD_PATH, floor_task
+from tests.planner_core.trajectory_cases import HARD_OBSTACLES, HARD_PATH, floor_task, twelve_by_eight
 
 VEHICLE = VehicleProfile()
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
@@ -184,6 +187,64 @@ def test_a_start_facing_across_the_path_is_also_tried_in_the_other_gear():
     assert min(result["trajectory"]["v"]) < -0.3  # it drives back along much of the path
     direct = solve_floor({**task, "method": "direct"})
     assert direct["status"] == "optimal" and result["j_star"] <= direct["j_star"]
+
+
+@pytest.mark.parametrize("path", [[[3.0, 1.5], [3.0, 1.5]], [[1.0, 1.0], [5.0, 1.0], [9.0, 2.0]]])
+def test_the_gear_path_guess_chooses_is_the_one_guess_drives_in_reverse_names(path):
+    """The retry asks for the other gear by this name; a leg that only turns has no speeds to read it from."""
+    path = np.array(path)
+    poses = {"start_heading_rad": math.pi, "start_phi_rad": 0.0, "goal_heading_rad": math.pi / 2, "vehicle": VEHICLE, "n_intervals": 10, "m_points": 5}
+    reverse = guess_drives_in_reverse(path, 5, math.pi, math.pi / 2)
+    chosen = path_guess(path, **poses)
+    assert np.array_equal(chosen.states, path_guess(path, **poses, reverse=reverse).states)
+    assert not np.array_equal(chosen.states, path_guess(path, **poses, reverse=not reverse).states)
+
+
+def _scripted_stage_1(monkeypatch, stage_1_answers):
+    """``solve_ocp`` replaced: stage 1 answers from the script in turn, stage 2 records what it was given.
+
+    This pins solve_method's bookkeeping between attempts; the solves themselves are real elsewhere.
+    """
+    calls = []
+
+    def fake_solve(structure, instance, guess, caps, **_options):
+        calls.append({"stage": structure.stage, "goal_heading_rad": instance.goal_heading_rad, "guess_end_heading_rad": float(guess.states[-2 if structure.stage == "full" else 2, -1]), "max_iter": caps.max_iter})
+        status, t_f_s, iterations = stage_1_answers.pop(0) if structure.stage == "simplified" else ("optimal", guess.t_f_s, 10)
+        return OcpSolution(guess.states, guess.controls, t_f_s, status, "Solve_Succeeded" if status == "optimal" else "Infeasible_Problem_Detected", iterations, 0.01, 0.01, 0.0)
+
+    monkeypatch.setattr(hierarchical, "solve_ocp", fake_solve)
+    return calls
+
+
+@pytest.mark.parametrize(
+    ("first", "other", "stage_2_from"),
+    [
+        (("optimal", 20.0, 100), ("optimal", 25.0, 60), "first"),  # laboured, kept: the other gear is slower
+        (("optimal", 20.0, 100), ("optimal", 15.0, 60), "other"),
+        (("infeasible", 20.0, 100), ("optimal", 25.0, 60), "other"),
+        (("infeasible", 20.0, 100), ("infeasible", 25.0, 80), "first"),  # the first gear's guess goes on
+    ],
+)
+def test_stage_2_gets_the_goal_heading_its_warm_start_ends_on(monkeypatch, first, other, stage_2_from):
+    """The two gears end on goal headings 2 pi apart (1.87 and -4.41 rad): stage 2 must get the one of its start."""
+    floor_map = prepare_floor(twelve_by_eight([]), VEHICLE.half_diagonal_m)
+    instance = OcpInstance(
+        bounds=floor_map.bounds, free_box=floor_map.free_box, vehicle=VEHICLE, start_xy=(1.0, 4.0), start_heading_rad=-0.3, start_phi_rad=0.0,
+        goal_xy=(9.0, 4.0), goal_heading_rad=math.pi / 2 + 0.3, obstacles=[np.array([[5.0, 7.0], [6.0, 7.0], [6.0, 7.5], [5.0, 7.5]])], t_f_min_s=1.0, t_f_max_s=60.0,
+    )
+    answers = [first] if first[0] == "optimal" else [first, ("infeasible", 20.0, 100)]  # a failed first gets its relaxed retry
+    calls = _scripted_stage_1(monkeypatch, answers + [other])
+    caps = IpoptCaps(1e-3, 500, 5.0, 10.0)
+    outcome = hierarchical.solve_method(
+        "hierarchical", instance, np.array([[1.0, 4.0], [5.0, 4.0], [9.0, 4.0]]), n_intervals=40, n_intervals_stage1=20, m_points=5,
+        obstacle_model="area", obstacle_slots=1, stage1_caps=caps, stage2_caps=IpoptCaps(1e-6, 1000, 10.0, 20.0),
+    )
+    stage_1_calls, stage_2 = calls[:-1], calls[-1]
+    assert outcome.stages[-2].name == "stage-1 (reverse guess)" and stage_1_calls[-1]["max_iter"] == GEAR_RETRY_ITERATIONS
+    ends = {"first": stage_1_calls[0]["guess_end_heading_rad"], "other": stage_1_calls[-1]["guess_end_heading_rad"]}
+    assert abs(ends["first"] - ends["other"]) == pytest.approx(2 * math.pi, abs=1e-9)
+    assert stage_2["guess_end_heading_rad"] == pytest.approx(ends[stage_2_from])
+    assert stage_2["goal_heading_rad"] == pytest.approx(ends[stage_2_from])
 
 
 @pytest.mark.parametrize("length_m", [0.1, 0.3, 5.0])
