@@ -23,7 +23,8 @@ stage ``stage-1 (relaxed guess)``). When stage 1 still has no optimum, or needed
 (reverse guess)`` or ``stage-1 (forward guess)``), with at most ``GEAR_RETRY_ITERATIONS`` and
 within what is left of its caps, and the optimum of the shorter ``t_f`` goes on to stage 2. When
 no stage-1 attempt is optimal, the first gear's last warm start is handed to stage 2 instead of
-an iterate of unknown quality. The stage reports tell what happened.
+an iterate of unknown quality. The stage reports tell what happened. Both retries are the
+hierarchical method's: the baselines stay the paper's single attempts.
 """
 
 from __future__ import annotations
