@@ -60,13 +60,22 @@ def _line_error(loc: Location, message: str, value: Any, error_type: str = "valu
     return InitErrorDetails(type=PydanticCustomError(error_type, "{message}", {"message": message}), loc=loc, input=value)
 
 
-def _refuse(loc: Location, message: str, value: Any) -> NoReturn:
-    """Refuse the model being validated at ``loc`` within it.
+Problem = tuple[Location, str, Any]
+
+
+def _refuse_all(problems: list[Problem]) -> None:
+    """Refuse the model being validated, each problem (location within it, message, value) apiece; nothing when none.
 
     A ValueError from a model validator is located at the model itself (``floors[1]`` for a floor
     whose ``bounds.x_max`` is wrong); a ValidationError keeps its locations, which pydantic
     prefixes with the model's own.
     """
+    if problems:
+        raise ValidationError.from_exception_data("agv-building", [_line_error(loc, message, value) for loc, message, value in problems])
+
+
+def _refuse(loc: Location, message: str, value: Any) -> NoReturn:
+    """Refuse the model being validated at ``loc`` within it (see :func:`_refuse_all`)."""
     raise ValidationError.from_exception_data("agv-building", [_line_error(loc, message, value)])
 
 
@@ -102,10 +111,12 @@ class Bounds(StrictModel):
 
     @model_validator(mode="after")
     def _check_order(self) -> Self:
+        problems: list[Problem] = []
         if self.x_max <= self.x_min:
-            _refuse(("x_max",), f"x_max ({self.x_max}) must be greater than x_min ({self.x_min})", self.x_max)
+            problems.append((("x_max",), f"x_max ({self.x_max}) must be greater than x_min ({self.x_min})", self.x_max))
         if self.y_max <= self.y_min:
-            _refuse(("y_max",), f"y_max ({self.y_max}) must be greater than y_min ({self.y_min})", self.y_max)
+            problems.append((("y_max",), f"y_max ({self.y_max}) must be greater than y_min ({self.y_min})", self.y_max))
+        _refuse_all(problems)
         return self
 
     def contains(self, x_m: float, y_m: float) -> bool:
@@ -204,10 +215,12 @@ class Floor(StrictModel):
         if vertex_count > MAX_FLOOR_VERTICES:
             _refuse(("obstacles",), f"level {self.level}: {vertex_count} obstacle vertices, more than {MAX_FLOOR_VERTICES}", vertex_count)
         seen: set[str] = set()
+        problems: list[Problem] = []
         for index, obstacle in enumerate(self.obstacles):
             if obstacle.id in seen:
-                _refuse(("obstacles", index, "id"), f"level {self.level}: duplicate obstacle id '{obstacle.id}'", obstacle.id)
+                problems.append((("obstacles", index, "id"), f"level {self.level}: duplicate obstacle id '{obstacle.id}'", obstacle.id))
             seen.add(obstacle.id)
+        _refuse_all(problems)
         return self
 
     @model_validator(mode="after")
@@ -215,15 +228,19 @@ class Floor(StrictModel):
         """Refuse an obstacle reaching farther outside the bounds than the floor is large (a unit slip and a precision trap)."""
         b = self.bounds
         reach_m = max(b.x_max - b.x_min, b.y_max - b.y_min, MIN_OBSTACLE_REACH_M)
+        problems: list[Problem] = []
         for index, obstacle in enumerate(self.obstacles):
-            for x_m, y_m in obstacle.vertices():
-                if not (b.x_min - reach_m <= x_m <= b.x_max + reach_m and b.y_min - reach_m <= y_m <= b.y_max + reach_m):
-                    _refuse(
+            far = [(x_m, y_m) for x_m, y_m in obstacle.vertices() if not (b.x_min - reach_m <= x_m <= b.x_max + reach_m and b.y_min - reach_m <= y_m <= b.y_max + reach_m)]
+            if far:
+                problems.append(
+                    (
                         ("obstacles", index),
-                        f"level {self.level}: obstacle '{obstacle.id}' reaches ({x_m:g}, {y_m:g}), more than {reach_m:g} m "
+                        f"level {self.level}: obstacle '{obstacle.id}' reaches ({far[0][0]:g}, {far[0][1]:g}), more than {reach_m:g} m "
                         "outside the floor's bounds; are the units right?",
                         obstacle.id,
                     )
+                )
+        _refuse_all(problems)
         return self
 
     def content_hash(self) -> str:
@@ -259,10 +276,12 @@ class Connector(StrictModel):
     @model_validator(mode="after")
     def _check_stops(self) -> Self:
         seen: set[int] = set()
+        problems: list[Problem] = []
         for index, stop in enumerate(self.stops):
             if stop.level in seen:
-                _refuse(("stops", index, "level"), f"connector '{self.id}' has two stops on one level ({stop.level})", stop.level)
+                problems.append((("stops", index, "level"), f"connector '{self.id}' has two stops on one level ({stop.level})", stop.level))
             seen.add(stop.level)
+        _refuse_all(problems)
         return self
 
     def stop_on(self, level: int) -> Stop | None:
@@ -284,22 +303,24 @@ class Building(StrictModel):
     @model_validator(mode="after")
     def _check_references(self) -> Self:
         floors: dict[int, Floor] = {}
+        problems: list[Problem] = []
         for index, floor in enumerate(self.floors):
             if floor.level in floors:
-                _refuse(("floors", index, "level"), f"duplicate floor level {floor.level}", floor.level)
-            floors[floor.level] = floor
+                problems.append((("floors", index, "level"), f"duplicate floor level {floor.level}", floor.level))
+            floors.setdefault(floor.level, floor)
         connector_ids: set[str] = set()
         for index, connector in enumerate(self.connectors):
             if connector.id in connector_ids:
-                _refuse(("connectors", index, "id"), f"duplicate connector id '{connector.id}'", connector.id)
+                problems.append((("connectors", index, "id"), f"duplicate connector id '{connector.id}'", connector.id))
             connector_ids.add(connector.id)
             for stop_index, stop in enumerate(connector.stops):
                 floor = floors.get(stop.level)
                 where: Location = ("connectors", index, "stops", stop_index)
                 if floor is None:
-                    _refuse(where + ("level",), f"connector '{connector.id}' has a stop on level {stop.level}, which does not exist", stop.level)
-                if not floor.bounds.contains(stop.x, stop.y):
-                    _refuse(where, f"connector '{connector.id}': stop ({stop.x}, {stop.y}) is outside level {stop.level}", [stop.x, stop.y])
+                    problems.append((where + ("level",), f"connector '{connector.id}' has a stop on level {stop.level}, which does not exist", stop.level))
+                elif not floor.bounds.contains(stop.x, stop.y):
+                    problems.append((where, f"connector '{connector.id}': stop ({stop.x}, {stop.y}) is outside level {stop.level}", [stop.x, stop.y]))
+        _refuse_all(problems)
         return self
 
     def floor(self, level: int) -> Floor:

@@ -96,9 +96,26 @@ def test_building_rule_violations_are_located_at_the_field(client, building_1, c
     building = copy.deepcopy(building_1)
     change(building)
     body = assert_problem(client.put("/v1/buildings/bad", json=building), 422, "validation-error")
-    assert [error["location"] for error in body["errors"]] == [location]
+    assert body["errors"][0]["location"] == location  # a renumbered floor also strands the stops on its old level
     assert named in body["errors"][0]["message"] and body["detail"].startswith(location + ": ")
     assert_problem(client.get("/v1/buildings/bad"), 404, "building-not-found")
+
+
+def test_every_rule_violation_of_an_object_is_listed(client, building_1):
+    building = copy.deepcopy(building_1)
+    building["floors"][1]["bounds"].update(x_max=-1.0, y_max=-1.0)
+    body = assert_problem(client.put("/v1/buildings/bad", json=building), 422, "validation-error")
+    assert [error["location"] for error in body["errors"]] == ["body.floors[1].bounds.x_max", "body.floors[1].bounds.y_max"]
+    building = copy.deepcopy(building_1)
+    building["connectors"][1]["id"] = "exit-1"
+    building["connectors"][0]["stops"][0].update(level=9)
+    building["connectors"][1]["stops"][1].update(x=100.0)
+    body = assert_problem(client.put("/v1/buildings/bad", json=building), 422, "validation-error")
+    assert [error["location"] for error in body["errors"]] == [
+        "body.connectors[0].stops[0].level",
+        "body.connectors[1].id",
+        "body.connectors[1].stops[1]",
+    ]
 
 
 def test_building_rule_violation_names_the_object(client, building_1):
