@@ -74,6 +74,17 @@ def _refuse_all(problems: list[Problem]) -> None:
         raise ValidationError.from_exception_data("agv-building", [_line_error(loc, message, value) for loc, message, value in problems])
 
 
+def _repeats(keys: list[Any], problem: Callable[[int, Any], Problem]) -> list[Problem]:
+    """``problem(index, key)`` for every key that an earlier one already had (duplicate ids and levels)."""
+    seen: set[Any] = set()
+    problems = []
+    for index, key in enumerate(keys):
+        if key in seen:
+            problems.append(problem(index, key))
+        seen.add(key)
+    return problems
+
+
 def _refuse(loc: Location, message: str, value: Any) -> NoReturn:
     """Refuse the model being validated at ``loc`` within it (see :func:`_refuse_all`)."""
     raise ValidationError.from_exception_data("agv-building", [_line_error(loc, message, value)])
@@ -214,13 +225,12 @@ class Floor(StrictModel):
         vertex_count = sum(4 if obstacle.rect is not None else len(obstacle.polygon or []) for obstacle in self.obstacles)
         if vertex_count > MAX_FLOOR_VERTICES:
             _refuse(("obstacles",), f"level {self.level}: {vertex_count} obstacle vertices, more than {MAX_FLOOR_VERTICES}", vertex_count)
-        seen: set[str] = set()
-        problems: list[Problem] = []
-        for index, obstacle in enumerate(self.obstacles):
-            if obstacle.id in seen:
-                problems.append((("obstacles", index, "id"), f"level {self.level}: duplicate obstacle id '{obstacle.id}'", obstacle.id))
-            seen.add(obstacle.id)
-        _refuse_all(problems)
+        _refuse_all(
+            _repeats(
+                [obstacle.id for obstacle in self.obstacles],
+                lambda index, id_: (("obstacles", index, "id"), f"level {self.level}: duplicate obstacle id '{id_}'", id_),
+            )
+        )
         return self
 
     @model_validator(mode="after")
@@ -275,13 +285,12 @@ class Connector(StrictModel):
 
     @model_validator(mode="after")
     def _check_stops(self) -> Self:
-        seen: set[int] = set()
-        problems: list[Problem] = []
-        for index, stop in enumerate(self.stops):
-            if stop.level in seen:
-                problems.append((("stops", index, "level"), f"connector '{self.id}' has two stops on one level ({stop.level})", stop.level))
-            seen.add(stop.level)
-        _refuse_all(problems)
+        _refuse_all(
+            _repeats(
+                [stop.level for stop in self.stops],
+                lambda index, level: (("stops", index, "level"), f"connector '{self.id}' has two stops on one level ({level})", level),
+            )
+        )
         return self
 
     def stop_on(self, level: int) -> Stop | None:
@@ -302,17 +311,10 @@ class Building(StrictModel):
 
     @model_validator(mode="after")
     def _check_references(self) -> Self:
-        floors: dict[int, Floor] = {}
-        problems: list[Problem] = []
-        for index, floor in enumerate(self.floors):
-            if floor.level in floors:
-                problems.append((("floors", index, "level"), f"duplicate floor level {floor.level}", floor.level))
-            floors.setdefault(floor.level, floor)
-        connector_ids: set[str] = set()
+        problems = _repeats([floor.level for floor in self.floors], lambda index, level: (("floors", index, "level"), f"duplicate floor level {level}", level))
+        floors = {floor.level: floor for floor in reversed(self.floors)}  # the first of a repeated level
+        problems += _repeats([c.id for c in self.connectors], lambda index, id_: (("connectors", index, "id"), f"duplicate connector id '{id_}'", id_))
         for index, connector in enumerate(self.connectors):
-            if connector.id in connector_ids:
-                problems.append((("connectors", index, "id"), f"duplicate connector id '{connector.id}'", connector.id))
-            connector_ids.add(connector.id)
             for stop_index, stop in enumerate(connector.stops):
                 floor = floors.get(stop.level)
                 where: Location = ("connectors", index, "stops", stop_index)

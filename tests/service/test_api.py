@@ -112,8 +112,8 @@ def test_every_rule_violation_of_an_object_is_listed(client, building_1):
     building["connectors"][1]["stops"][1].update(x=100.0)
     body = assert_problem(client.put("/v1/buildings/bad", json=building), 422, "validation-error")
     assert [error["location"] for error in body["errors"]] == [
-        "body.connectors[0].stops[0].level",
         "body.connectors[1].id",
+        "body.connectors[0].stops[0].level",
         "body.connectors[1].stops[1]",
     ]
 
