@@ -19,7 +19,8 @@ ends uniformly along the whole path, which also covers the segments joining the 
 When stage 1 does not end ``optimal`` it is tried once more, within what is left of its caps, from
 a guess whose speed profile allows ``GUESS_STEERING_RATE_FACTOR`` times the steering rate (the
 stage ``stage-1 (relaxed guess)``). When stage 1 still has no optimum, or needed more than
-``GEAR_RETRY_ITERATIONS`` for it, it is tried from the guess in the other gear too (``stage-1
+``GEAR_RETRY_ITERATIONS`` for it in a gear whose headings miss the poses' by more than
+``GEAR_RETRY_MISFIT_RAD``, it is tried from the guess in the other gear too (``stage-1
 (reverse guess)`` or ``stage-1 (forward guess)``), with at most ``GEAR_RETRY_ITERATIONS`` and
 within what is left of its caps, and the optimum of the shorter ``t_f`` goes on to stage 2. When
 no stage-1 attempt is optimal, the first gear's last warm start is handed to stage 2 instead of
@@ -70,10 +71,13 @@ GOAL_HEADING_BLEND_FRACTION = 0.2
 # facing across the path: there stage 1 fails or labours (96-410 iterations on random starts) and
 # settles in the wrong gear's optimum (J* 2-80 % longer), while in the right gear it converged
 # within 26-62 iterations; on the nominal floors of the tuning and validation sets it needs at most
-# 57, except warehouse-one-floor (101; its retry finds nothing better). So a stage 1 that fails or
-# needs more iterations than this is tried in the other gear as well, with at most this many
-# (docs/benchmarks.md, session 6).
+# 57, except warehouse-one-floor (101). So a stage 1 that fails is tried in the other gear as well,
+# with at most GEAR_RETRY_ITERATIONS, and so is one that needs more than that in a gear whose
+# headings miss the poses' by more than GEAR_RETRY_MISFIT_RAD in total (the misjudged starts above
+# missed by 1.67-3.12 rad, warehouse-one-floor's nominal floor by 1.27 rad and there the retry found
+# nothing better; docs/benchmarks.md, session 6).
 GEAR_RETRY_ITERATIONS = 80
+GEAR_RETRY_MISFIT_RAD = math.pi / 2
 
 
 @dataclass
@@ -156,6 +160,16 @@ def _heading_gap_rad(a_rad: float, b_rad: float) -> float:
     return abs((a_rad - b_rad + math.pi) % (2.0 * math.pi) - math.pi)
 
 
+def _gear_misfits_rad(segment_headings: np.ndarray, start_heading_rad: float | None, goal_heading_rad: float | None) -> tuple[float, float]:
+    """How far the poses' headings are from the path's ends driven forward and in reverse (summed gaps)."""
+    forward = reverse = 0.0
+    for heading, tangent in ((start_heading_rad, segment_headings[0]), (goal_heading_rad, segment_headings[-1])):
+        if heading is not None:
+            forward += _heading_gap_rad(heading, tangent)
+            reverse += _heading_gap_rad(heading, tangent + math.pi)
+    return forward, reverse
+
+
 def _drives_in_reverse(segment_headings: np.ndarray, start_heading_rad: float | None, goal_heading_rad: float | None) -> bool:
     """Whether the poses' headings agree better with driving the whole path backwards.
 
@@ -163,11 +177,7 @@ def _drives_in_reverse(segment_headings: np.ndarray, start_heading_rad: float | 
     most cheaply in reverse; a forward guess would open with a heading jump of up to pi, a defect
     IPOPT spends hundreds of iterations closing.
     """
-    forward = reverse = 0.0
-    for heading, tangent in ((start_heading_rad, segment_headings[0]), (goal_heading_rad, segment_headings[-1])):
-        if heading is not None:
-            forward += _heading_gap_rad(heading, tangent)
-            reverse += _heading_gap_rad(heading, tangent + math.pi)
+    forward, reverse = _gear_misfits_rad(segment_headings, start_heading_rad, goal_heading_rad)
     return reverse < forward
 
 
@@ -236,10 +246,10 @@ def _guide_curve(path_xy: np.ndarray, m_points: int) -> tuple[np.ndarray, np.nda
     return curve, arc, np.arctan2(np.gradient(curve[:, 1]), np.gradient(curve[:, 0]))
 
 
-def guess_drives_in_reverse(path_xy: np.ndarray, m_points: int, start_heading_rad: float | None, goal_heading_rad: float | None) -> bool:
-    """The gear :func:`path_guess` chooses when not told: reverse when the poses' headings fit the path driven backwards better."""
+def path_gear_misfits_rad(path_xy: np.ndarray, m_points: int, start_heading_rad: float | None, goal_heading_rad: float | None) -> tuple[float, float]:
+    """The poses' summed heading gaps to the guess's path driven forward and in reverse; :func:`path_guess` takes the smaller when not told."""
     tangents = _guide_curve(path_xy, m_points)[2]
-    return _drives_in_reverse(tangents[[0, -1]], start_heading_rad, goal_heading_rad)
+    return _gear_misfits_rad(tangents[[0, -1]], start_heading_rad, goal_heading_rad)
 
 
 def path_guess(
@@ -269,7 +279,7 @@ def path_guess(
     transcription's are. Given a goal heading, the last ``GOAL_HEADING_BLEND_FRACTION`` of the
     nodes turn into its equivalent nearest the path's arrival heading, which ends the guess.
     The whole path is driven in reverse when ``reverse`` says so; ``None`` chooses the gear whose
-    headings fit the poses' best (:func:`guess_drives_in_reverse`).
+    headings fit the poses' best (:func:`path_gear_misfits_rad`).
     """
     curve, arc, tangents = _guide_curve(path_xy, m_points)
     is_reverse = _drives_in_reverse(tangents[[0, -1]], start_heading_rad, goal_heading_rad) if reverse is None else reverse
@@ -405,10 +415,12 @@ def solve_method(
         best = first
         left = _left_after(stage1_caps, spent)
         spent_iterations = sum(s.iterations for s in spent)
-        if method == "hierarchical" and (first.status != "optimal" or spent_iterations > GEAR_RETRY_ITERATIONS) and left.exhausted_status() is None:
+        # The first gear from the poses, not from the guess's speeds: a leg that only turns has none.
+        forward_rad, reverse_rad = path_gear_misfits_rad(guide, m_guide, instance.start_heading_rad, instance.goal_heading_rad)
+        laboured = spent_iterations > GEAR_RETRY_ITERATIONS and min(forward_rad, reverse_rad) > GEAR_RETRY_MISFIT_RAD
+        if method == "hierarchical" and (first.status != "optimal" or laboured) and left.exhausted_status() is None:
             first_goal_heading_rad = instance.goal_heading_rad
-            # The first gear from the poses, not from the guess's speeds: a leg that only turns has none.
-            reverse = not guess_drives_in_reverse(guide, m_guide, instance.start_heading_rad, instance.goal_heading_rad)
+            reverse = forward_rad <= reverse_rad  # the gear the first guess did not take
             guess_cpu_started = time.process_time()
             other_guess = stage1_guess_at(1.0, reverse=reverse)
             guess_cpu_s += time.process_time() - guess_cpu_started

@@ -12,7 +12,8 @@ from planner_core.hierarchical import (
     GOAL_HEADING_BLEND_FRACTION,
     GUESS_CAP_FRACTION,
     GUESS_STEERING_RATE_FACTOR,
-    guess_drives_in_reverse,
+    GEAR_RETRY_MISFIT_RAD,
+    path_gear_misfits_rad,
     path_guess,
     sample_path,
     smooth_path,
@@ -152,10 +153,9 @@ def test_a_slalom_between_pillars_is_solved_by_both_stages():
     result = solve_floor(floor_task(pillars, path, goal_heading=None))
     # At the true steering rate the guess crawls through the corners and stage 1 fails; it is
     # tried again from the guess that allows 10x the rate, within what is left of its caps.
-    # Having laboured, stage 1 is also tried in reverse (which cannot beat it here).
+    # It laboured, but in the gear the poses' headings fit: no retry in reverse.
     stages = [(stage["name"], stage["status"]) for stage in result["stages"]]
-    assert stages[:2] == [("stage-1", "infeasible"), ("stage-1 (relaxed guess)", "optimal")], stages
-    assert [name for name, _ in stages[2:]] == ["stage-1 (reverse guess)", "stage-2"] and stages[-1][1] == "optimal", stages
+    assert stages == [("stage-1", "infeasible"), ("stage-1 (relaxed guess)", "optimal"), ("stage-2", "optimal")], stages
     assert sum(stage["iterations"] for stage in result["stages"][:-1]) <= 500  # stage 1's max_iter
     assert result["status"] == "optimal" and result["verification"]["passed"]
 
@@ -190,11 +190,13 @@ def test_a_start_facing_across_the_path_is_also_tried_in_the_other_gear():
 
 
 @pytest.mark.parametrize("path", [[[3.0, 1.5], [3.0, 1.5]], [[1.0, 1.0], [5.0, 1.0], [9.0, 2.0]]])
-def test_the_gear_path_guess_chooses_is_the_one_guess_drives_in_reverse_names(path):
-    """The retry asks for the other gear by this name; a leg that only turns has no speeds to read it from."""
+def test_the_gear_path_guess_chooses_is_the_one_that_misses_the_poses_headings_least(path):
+    """The retry asks for the other gear from these misfits; a leg that only turns has no speeds to read it from."""
     path = np.array(path)
     poses = {"start_heading_rad": math.pi, "start_phi_rad": 0.0, "goal_heading_rad": math.pi / 2, "vehicle": VEHICLE, "n_intervals": 10, "m_points": 5}
-    reverse = guess_drives_in_reverse(path, 5, math.pi, math.pi / 2)
+    forward_rad, reverse_rad = path_gear_misfits_rad(path, 5, math.pi, math.pi / 2)
+    assert forward_rad + reverse_rad == pytest.approx(2 * math.pi)  # each pose's two gaps add up to pi
+    reverse = reverse_rad < forward_rad
     chosen = path_guess(path, **poses)
     assert np.array_equal(chosen.states, path_guess(path, **poses, reverse=reverse).states)
     assert not np.array_equal(chosen.states, path_guess(path, **poses, reverse=not reverse).states)
@@ -245,6 +247,24 @@ def test_stage_2_gets_the_goal_heading_its_warm_start_ends_on(monkeypatch, first
     assert abs(ends["first"] - ends["other"]) == pytest.approx(2 * math.pi, abs=1e-9)
     assert stage_2["guess_end_heading_rad"] == pytest.approx(ends[stage_2_from])
     assert stage_2["goal_heading_rad"] == pytest.approx(ends[stage_2_from])
+
+
+@pytest.mark.parametrize(("start_heading_rad", "retried"), [(0.0, False), (2.0, True)])
+def test_a_laboured_stage_1_is_retried_only_in_a_gear_that_misses_the_poses(monkeypatch, start_heading_rad, retried):
+    """100 iterations to an optimum: facing along the path (no misfit) that is the floor, 2 rad off it a misjudged gear."""
+    floor_map = prepare_floor(twelve_by_eight([]), VEHICLE.half_diagonal_m)
+    instance = OcpInstance(
+        bounds=floor_map.bounds, free_box=floor_map.free_box, vehicle=VEHICLE, start_xy=(1.0, 4.0), start_heading_rad=start_heading_rad, start_phi_rad=0.0,
+        goal_xy=(9.0, 4.0), goal_heading_rad=0.0, obstacles=[np.array([[5.0, 7.0], [6.0, 7.0], [6.0, 7.5], [5.0, 7.5]])], t_f_min_s=1.0, t_f_max_s=60.0,
+    )
+    path = np.array([[1.0, 4.0], [5.0, 4.0], [9.0, 4.0]])
+    assert (min(path_gear_misfits_rad(path, 5, start_heading_rad, 0.0)) > GEAR_RETRY_MISFIT_RAD) == retried
+    _scripted_stage_1(monkeypatch, [("optimal", 20.0, 100), ("optimal", 25.0, 60)])
+    outcome = hierarchical.solve_method(
+        "hierarchical", instance, path, n_intervals=40, n_intervals_stage1=20, m_points=5, obstacle_model="area", obstacle_slots=1,
+        stage1_caps=IpoptCaps(1e-3, 500, 5.0, 10.0), stage2_caps=IpoptCaps(1e-6, 1000, 10.0, 20.0),
+    )
+    assert [stage.name for stage in outcome.stages] == ["stage-1", *(["stage-1 (reverse guess)"] if retried else []), "stage-2"]
 
 
 @pytest.mark.parametrize("length_m", [0.1, 0.3, 5.0])
