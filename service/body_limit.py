@@ -31,8 +31,9 @@ class BodySizeLimit:
             await self.app(scope, receive, send)
             return
         announced = dict(scope["headers"]).get(b"content-length", b"").strip()
+        digits = announced.lstrip(b"0") or b"0"  # leading zeros are allowed
         # Compared by length first: int() refuses more than 4300 digits.
-        if announced.isdigit() and (len(announced) > len(str(self.max_body_bytes)) or int(announced) > self.max_body_bytes):
+        if announced.isdigit() and (len(digits) > len(str(self.max_body_bytes)) or int(digits) > self.max_body_bytes):
             body = problem(413, "too-large", "Too large", too_large_detail(self.max_body_bytes))
             await problem_response(body, {"Connection": "close"})(scope, receive, send)
             return
