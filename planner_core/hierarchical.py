@@ -378,7 +378,7 @@ def solve_method(
 
     m_guide = m_points if method == "hierarchical" else 2
 
-    def stage1_guess_at(steering_rate_factor: float, reverse: bool | None = None) -> OcpGuess:
+    def stage1_guess_at(steering_rate_factor: float, reverse: bool) -> OcpGuess:
         guess = path_guess(
             guide,
             start_heading_rad=instance.start_heading_rad,
@@ -396,7 +396,11 @@ def solve_method(
         return guess
 
     guess_cpu_started = time.process_time()
-    stage1_guess = stage1_guess_at(1.0)
+    # The gear is decided once, from the poses as given: each guess rewrites the goal heading to
+    # its equivalent, and on a tie the rounding of the rewritten one could flip a later decision.
+    forward_rad, reverse_rad = path_gear_misfits_rad(guide, m_guide, instance.start_heading_rad, instance.goal_heading_rad)
+    first_reverse = reverse_rad < forward_rad
+    stage1_guess = stage1_guess_at(1.0, first_reverse)
     guess_cpu_s = time.process_time() - guess_cpu_started
     if method == "direct":
         stage2_guess = full_guess_from_simple(stage1_guess, n_intervals, vehicle)
@@ -407,7 +411,7 @@ def solve_method(
         # Only the GVD path turns: a straight guide gives the same guess at any steering rate.
         if first.status != "optimal" and _left_after(stage1_caps, spent).exhausted_status() is None and method == "hierarchical":
             guess_cpu_started = time.process_time()
-            stage1_guess = stage1_guess_at(GUESS_STEERING_RATE_FACTOR)
+            stage1_guess = stage1_guess_at(GUESS_STEERING_RATE_FACTOR, first_reverse)
             guess_cpu_s += time.process_time() - guess_cpu_started
             first = solve_ocp(stage1, instance, stage1_guess, _left_after(stage1_caps, spent), cache_solver=False)
             stages.append(_report("stage-1 (relaxed guess)", first))
@@ -415,12 +419,10 @@ def solve_method(
         best = first
         left = _left_after(stage1_caps, spent)
         spent_iterations = sum(s.iterations for s in spent)
-        # The first gear from the poses, not from the guess's speeds: a leg that only turns has none.
-        forward_rad, reverse_rad = path_gear_misfits_rad(guide, m_guide, instance.start_heading_rad, instance.goal_heading_rad)
         laboured = spent_iterations > GEAR_RETRY_ITERATIONS and min(forward_rad, reverse_rad) > GEAR_RETRY_MISFIT_RAD
         if method == "hierarchical" and (first.status != "optimal" or laboured) and left.exhausted_status() is None:
             first_goal_heading_rad = instance.goal_heading_rad
-            reverse = forward_rad <= reverse_rad  # the gear the first guess did not take
+            reverse = not first_reverse
             guess_cpu_started = time.process_time()
             other_guess = stage1_guess_at(1.0, reverse=reverse)
             guess_cpu_s += time.process_time() - guess_cpu_started

@@ -210,7 +210,16 @@ def _scripted_stage_1(monkeypatch, stage_1_answers):
     calls = []
 
     def fake_solve(structure, instance, guess, caps, **_options):
-        calls.append({"stage": structure.stage, "goal_heading_rad": instance.goal_heading_rad, "guess_end_heading_rad": float(guess.states[-2 if structure.stage == "full" else 2, -1]), "max_iter": caps.max_iter})
+        speed_row = 2 if structure.stage == "full" else 3
+        calls.append(
+            {
+                "stage": structure.stage,
+                "goal_heading_rad": instance.goal_heading_rad,
+                "guess_end_heading_rad": float(guess.states[-2 if structure.stage == "full" else 2, -1]),
+                "gear": "reverse" if np.sum(guess.states[speed_row]) < 0 else "forward",
+                "max_iter": caps.max_iter,
+            }
+        )
         status, t_f_s, iterations = stage_1_answers.pop(0) if structure.stage == "simplified" else ("optimal", guess.t_f_s, 10)
         return OcpSolution(guess.states, guess.controls, t_f_s, status, "Solve_Succeeded" if status == "optimal" else "Infeasible_Problem_Detected", iterations, 0.01, 0.01, 0.0)
 
@@ -247,6 +256,42 @@ def test_stage_2_gets_the_goal_heading_its_warm_start_ends_on(monkeypatch, first
     assert abs(ends["first"] - ends["other"]) == pytest.approx(2 * math.pi, abs=1e-9)
     assert stage_2["guess_end_heading_rad"] == pytest.approx(ends[stage_2_from])
     assert stage_2["goal_heading_rad"] == pytest.approx(ends[stage_2_from])
+
+
+def _straight_instance(start_heading_rad, goal_heading_rad):
+    floor_map = prepare_floor(twelve_by_eight([]), VEHICLE.half_diagonal_m)
+    return OcpInstance(
+        bounds=floor_map.bounds, free_box=floor_map.free_box, vehicle=VEHICLE, start_xy=(1.0, 4.0), start_heading_rad=start_heading_rad, start_phi_rad=0.0,
+        goal_xy=(9.0, 4.0), goal_heading_rad=goal_heading_rad, obstacles=[np.array([[5.0, 7.0], [6.0, 7.0], [6.0, 7.5], [5.0, 7.5]])], t_f_min_s=1.0, t_f_max_s=60.0,
+    )
+
+
+def _solve_straight(instance, stage1_caps=IpoptCaps(1e-3, 500, 5.0, 10.0)):
+    return hierarchical.solve_method(
+        "hierarchical", instance, np.array([[1.0, 4.0], [5.0, 4.0], [9.0, 4.0]]), n_intervals=40, n_intervals_stage1=20, m_points=5,
+        obstacle_model="area", obstacle_slots=1, stage1_caps=stage1_caps, stage2_caps=IpoptCaps(1e-6, 1000, 10.0, 20.0),
+    )
+
+
+@pytest.mark.parametrize(
+    ("start_heading_rad", "goal_heading_rad", "answers"),
+    [
+        (None, None, [("infeasible", 20.0, 100), ("infeasible", 20.0, 100), ("optimal", 25.0, 60)]),  # no headings: forward first
+        (math.pi, -10 * math.pi, [("optimal", 20.0, 100), ("optimal", 25.0, 60)]),  # a tie, the goal written five turns away
+    ],
+)
+def test_the_retry_takes_the_gear_the_first_guess_did_not(monkeypatch, start_heading_rad, goal_heading_rad, answers):
+    calls = _scripted_stage_1(monkeypatch, answers)
+    outcome = _solve_straight(_straight_instance(start_heading_rad, goal_heading_rad))
+    stage_1_gears = [call["gear"] for call in calls if call["stage"] == "simplified"]
+    assert len(set(stage_1_gears[:-1])) == 1 and stage_1_gears[-1] != stage_1_gears[0], stage_1_gears
+    assert outcome.stages[-2].name == f"stage-1 ({stage_1_gears[-1]} guess)"
+
+
+def test_the_retry_gets_only_what_is_left_of_stage_1s_caps(monkeypatch):
+    calls = _scripted_stage_1(monkeypatch, [("infeasible", 20.0, 450), ("infeasible", 20.0, 20), ("optimal", 25.0, 30)])
+    _solve_straight(_straight_instance(0.0, 0.0))
+    assert [call["max_iter"] for call in calls if call["stage"] == "simplified"] == [500, 50, 30]
 
 
 @pytest.mark.parametrize(("start_heading_rad", "retried"), [(0.0, False), (2.0, True)])
