@@ -70,8 +70,7 @@ def _refuse_all(problems: list[Problem]) -> None:
     whose ``bounds.x_max`` is wrong); a ValidationError keeps its locations, which pydantic
     prefixes with the model's own.
     """
-    if problems:
-        raise ValidationError.from_exception_data("agv-building", [_line_error(loc, message, value) for loc, message, value in problems])
+    _raise_errors([_line_error(loc, message, value) for loc, message, value in problems])
 
 
 def _repeats(keys: list[Any], problem: Callable[[int, Any], Problem]) -> list[Problem]:
@@ -90,8 +89,8 @@ def _refuse(loc: Location, message: str, value: Any) -> NoReturn:
     raise ValidationError.from_exception_data("agv-building", [_line_error(loc, message, value)])
 
 
-def _validate_naming_owner(owner: str, loc: Location, validate: Callable[[Any], Any], value: Any) -> None:
-    """Validate a part of a model's raw input; on failure, refuse it with messages naming ``owner``.
+def _errors_naming_owner(owner: str, loc: Location, validate: Callable[[Any], Any], value: Any) -> list[InitErrorDetails]:
+    """Validate a part of a model's raw input; its errors, each with a message naming ``owner``.
 
     Pydantic's own messages locate a bad number by list index only (``floors[0].bounds.x_max``); the
     building format promises messages that name the object by id or level. Locations stay exact.
@@ -99,11 +98,17 @@ def _validate_naming_owner(owner: str, loc: Location, validate: Callable[[Any], 
     try:
         validate(value)
     except ValidationError as error:
-        errors = [
+        return [
             _line_error(loc + item["loc"], f"{owner}: {_dotted(loc + item['loc'])}: {item['msg']}", item["input"], item["type"])
             for item in error.errors()
         ]
-        raise ValidationError.from_exception_data(error.title, errors) from None
+    return []
+
+
+def _raise_errors(errors: list[InitErrorDetails]) -> None:
+    """Refuse the model being validated with these errors (nothing when there are none)."""
+    if errors:
+        raise ValidationError.from_exception_data("agv-building", errors)
 
 
 class StrictModel(BaseModel):
@@ -163,9 +168,14 @@ class Obstacle(StrictModel):
     def _name_bad_coordinates(cls, data: Any) -> Any:
         if isinstance(data, dict):
             owner = f"obstacle '{data.get('id')}'"
-            for field, adapter in (("rect", _RECT), ("polygon", _POLYGON)):
-                if data.get(field) is not None:
-                    _validate_naming_owner(owner, (field,), adapter.validate_python, data[field])
+            _raise_errors(
+                [
+                    error
+                    for field, adapter in (("rect", _RECT), ("polygon", _POLYGON))
+                    if data.get(field) is not None
+                    for error in _errors_naming_owner(owner, (field,), adapter.validate_python, data[field])
+                ]
+            )
         return data
 
     @model_validator(mode="after")
@@ -216,29 +226,24 @@ class Floor(StrictModel):
     @classmethod
     def _name_bad_bounds(cls, data: Any) -> Any:
         if isinstance(data, dict) and "bounds" in data:
-            _validate_naming_owner(f"level {data.get('level')}", ("bounds",), Bounds.model_validate, data["bounds"])
+            _raise_errors(_errors_naming_owner(f"level {data.get('level')}", ("bounds",), Bounds.model_validate, data["bounds"]))
         return data
 
     @model_validator(mode="after")
     def _check_obstacles(self) -> Self:
-        """Refuse more obstacle vertices than ``MAX_FLOOR_VERTICES`` and repeated obstacle ids."""
+        """Refuse more obstacle vertices than ``MAX_FLOOR_VERTICES``, repeated obstacle ids, and
+        obstacles reaching farther outside the bounds than the floor is large (a unit slip and a
+        precision trap); all of them at once."""
+        problems: list[Problem] = []
         vertex_count = sum(4 if obstacle.rect is not None else len(obstacle.polygon or []) for obstacle in self.obstacles)
         if vertex_count > MAX_FLOOR_VERTICES:
-            _refuse(("obstacles",), f"level {self.level}: {vertex_count} obstacle vertices, more than {MAX_FLOOR_VERTICES}", vertex_count)
-        _refuse_all(
-            _repeats(
-                [obstacle.id for obstacle in self.obstacles],
-                lambda index, id_: (("obstacles", index, "id"), f"level {self.level}: duplicate obstacle id '{id_}'", id_),
-            )
+            problems.append((("obstacles",), f"level {self.level}: {vertex_count} obstacle vertices, more than {MAX_FLOOR_VERTICES}", vertex_count))
+        problems += _repeats(
+            [obstacle.id for obstacle in self.obstacles],
+            lambda index, id_: (("obstacles", index, "id"), f"level {self.level}: duplicate obstacle id '{id_}'", id_),
         )
-        return self
-
-    @model_validator(mode="after")
-    def _check_obstacles_near(self) -> Self:
-        """Refuse an obstacle reaching farther outside the bounds than the floor is large (a unit slip and a precision trap)."""
         b = self.bounds
         reach_m = max(b.x_max - b.x_min, b.y_max - b.y_min, MIN_OBSTACLE_REACH_M)
-        problems: list[Problem] = []
         for index, obstacle in enumerate(self.obstacles):
             far = [(x_m, y_m) for x_m, y_m in obstacle.vertices() if not (b.x_min - reach_m <= x_m <= b.x_max + reach_m and b.y_min - reach_m <= y_m <= b.y_max + reach_m)]
             if far:
@@ -279,8 +284,8 @@ class Connector(StrictModel):
     @classmethod
     def _name_bad_stops(cls, data: Any) -> Any:
         if isinstance(data, dict) and isinstance(data.get("stops"), list):
-            for index, stop in enumerate(data["stops"]):
-                _validate_naming_owner(f"connector '{data.get('id')}'", ("stops", index), Stop.model_validate, stop)
+            owner = f"connector '{data.get('id')}'"
+            _raise_errors([error for index, stop in enumerate(data["stops"]) for error in _errors_naming_owner(owner, ("stops", index), Stop.model_validate, stop)])
         return data
 
     @model_validator(mode="after")

@@ -86,10 +86,17 @@ def validation_detail(entries: list[dict[str, Any]]) -> str:
     return "; ".join(f"{entry['location'] or 'body'}: {entry['message']}" for entry in entries)
 
 
+# The most invalid fields one problem lists: 12,000 bad connectors in a 1 MB body made a 9 MB answer.
+MAX_LISTED_ERRORS = 100
+
+
 def validation_problem(errors: list[dict[str, Any]], prefix: tuple[Any, ...] = ()) -> dict[str, Any]:
-    """A 422 listing each invalid field."""
-    entries = validation_errors(errors, prefix)
-    return problem(422, "validation-error", "Request validation failed", validation_detail(entries) or "invalid request", errors=entries)
+    """A 422 listing each invalid field, the first ``MAX_LISTED_ERRORS`` of them."""
+    entries = validation_errors(errors[:MAX_LISTED_ERRORS], prefix)
+    detail = validation_detail(entries) or "invalid request"
+    if len(errors) > MAX_LISTED_ERRORS:
+        detail += f"; and {len(errors) - MAX_LISTED_ERRORS} more errors not listed"
+    return problem(422, "validation-error", "Request validation failed", detail, errors=entries)
 
 
 _PLANNER_PROBLEMS: list[tuple[type[PlannerError], int, str, str]] = [

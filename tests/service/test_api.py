@@ -101,6 +101,13 @@ def test_building_rule_violations_are_located_at_the_field(client, building_1, c
     assert_problem(client.get("/v1/buildings/bad"), 404, "building-not-found")
 
 
+def test_a_problem_lists_at_most_a_hundred_invalid_fields(client, building_1):
+    building = copy.deepcopy(building_1)
+    building["connectors"] = [{"id": "a", "stops": [{"level": 9, "x": 1, "y": 1}, {"level": 8, "x": 1, "y": 1}]}] * 300
+    body = assert_problem(client.put("/v1/buildings/bad", json=building), 422, "validation-error")
+    assert len(body["errors"]) == 100 and body["detail"].endswith("; and 799 more errors not listed")
+
+
 def test_every_rule_violation_of_an_object_is_listed(client, building_1):
     building = copy.deepcopy(building_1)
     building["floors"][1]["bounds"].update(x_max=-1.0, y_max=-1.0)
@@ -115,6 +122,18 @@ def test_every_rule_violation_of_an_object_is_listed(client, building_1):
         "body.connectors[1].id",
         "body.connectors[0].stops[0].level",
         "body.connectors[1].stops[1]",
+    ]
+    building = copy.deepcopy(building_1)
+    building["floors"][0]["obstacles"][1]["id"] = building["floors"][0]["obstacles"][0]["id"]
+    building["floors"][0]["obstacles"][2]["rect"] = [1e6, 1e6, 1e6 + 1, 1e6 + 1]
+    building["connectors"][0]["stops"][0]["x"] = "a"
+    building["connectors"][0]["stops"][1]["x"] = "b"
+    body = assert_problem(client.put("/v1/buildings/bad", json=building), 422, "validation-error")
+    assert [error["location"] for error in body["errors"]] == [
+        "body.floors[0].obstacles[1].id",
+        "body.floors[0].obstacles[2]",
+        "body.connectors[0].stops[0].x",
+        "body.connectors[0].stops[1].x",
     ]
 
 
@@ -154,8 +173,11 @@ def test_bodies_over_the_size_limit_get_413_and_store_nothing(tmp_path, building
         assert_problem(small.post("/v1/trajectory-jobs", content=iter([big]), headers=json_type), 413, "too-large")
         assert_problem(small.get("/v1/buildings/big"), 404, "building-not-found")
         assert small.get("/v1/trajectory-jobs").json()["items"] == []
-        # A body under the limit, streamed or not, is served as before.
+        # A body under the limit, streamed or not, is served as before, a zero-padded length too.
         assert small.put("/v1/buildings/big", json=building_1).status_code == 201
+        small_body = json.dumps(building_1).encode()
+        padded = {**json_type, "content-length": f"{len(small_body):012d}"}
+        assert small.put("/v1/buildings/big", content=small_body, headers=padded).status_code == 200
         assert small.put("/v1/buildings/big", content=iter([json.dumps(building_1).encode()]), headers=json_type).status_code == 200
 
 
