@@ -119,13 +119,18 @@ def level_chain(building: Building, mission: Mission) -> list[int]:
     return chain if mission.start.level <= mission.goal.level else chain[::-1]
 
 
+def start_steering_refusal(phi_rad: float, vehicle: VehicleProfile) -> str | None:
+    """Why no trajectory can start with this steering angle, or None when the vehicle can have it."""
+    if abs(phi_rad) > vehicle.phi_max_rad + BOUND_TOLERANCE:
+        return f"the start's steering angle phi = {phi_rad:.6g} rad is beyond the vehicle's phi_max_rad = {vehicle.phi_max_rad:.6g}"
+    return None
+
+
 def check_start_steering(mission: Mission, vehicle: VehicleProfile) -> None:
     """Refuse a start whose steering angle the vehicle cannot have (no trajectory starts there)."""
-    if abs(mission.start.phi) > vehicle.phi_max_rad + BOUND_TOLERANCE:
-        raise InvalidMissionError(
-            f"the start's steering angle phi = {mission.start.phi:.6g} rad is beyond the vehicle's phi_max_rad = {vehicle.phi_max_rad:.6g}",
-            subject="start.phi",
-        )
+    refusal = start_steering_refusal(mission.start.phi, vehicle)
+    if refusal is not None:
+        raise InvalidMissionError(refusal, subject="start.phi")
 
 
 def build_leg_table(

@@ -34,11 +34,11 @@ from pydantic import BaseModel, ConfigDict
 
 from planner_core.building import Building, Mission
 from planner_core.corridor import corridor_box, path_clearance_m, relevant_parts
-from planner_core.errors import InvalidMissionError
 from planner_core.exits import evaluate_plan, select_exits
 from planner_core.floor_map import inflation_radius_m, prepare_floor
 from planner_core.floor_task import FloorResult, FloorTask, GoalState, SolverOptions, StageResult, StartState
 from planner_core.hierarchical import MethodOutcome, solve_method, time_guess_s
+from planner_core.legs import start_steering_refusal
 from planner_core.ocp import IpoptCaps, OcpInstance, OcpSolution
 from planner_core.openness import OpennessParameters
 from planner_core.pareto import RuleWeights
@@ -388,8 +388,9 @@ def solve_floor(task: dict) -> dict:
         """An ``infeasible`` result without a solve."""
         return without_solve("infeasible", message)
 
-    if abs(start.phi) > vehicle.phi_max_rad + BOUND_TOLERANCE:
-        return refused(f"the start's steering angle phi = {start.phi:.6g} rad is beyond the vehicle's phi_max_rad = {vehicle.phi_max_rad:.6g}")
+    steering_refusal = start_steering_refusal(start.phi, vehicle)
+    if steering_refusal is not None:
+        return refused(steering_refusal)
     for label, pose in (("start", start), ("goal", goal)):
         if not _centre_is_free(pose, free_box, inflated, vehicle):
             return refused(f"the {label} pose puts the footprint centre inside an inflated obstacle or too close to a wall")
