@@ -377,8 +377,17 @@ def solve_method(
     stages: list[StageResult] = []
 
     m_guide = m_points if method == "hierarchical" else 2
+    guess_cpu_started = time.process_time()
+    # The gear is decided once, from the poses as given: each guess rewrites the goal heading to
+    # its equivalent, and on a tie the rounding of the rewritten one could flip a later decision.
+    forward_rad, reverse_rad = path_gear_misfits_rad(guide, m_guide, instance.start_heading_rad, instance.goal_heading_rad)
+    first_reverse = reverse_rad < forward_rad
+    guess_cpu_s = time.process_time() - guess_cpu_started
 
     def stage1_guess_at(steering_rate_factor: float, reverse: bool) -> OcpGuess:
+        """The stage-1 warm start in this gear; the goal heading becomes its end's equivalent, and its CPU time counts."""
+        nonlocal guess_cpu_s
+        started = time.process_time()
         guess = path_guess(
             guide,
             start_heading_rad=instance.start_heading_rad,
@@ -393,15 +402,10 @@ def solve_method(
         )
         if instance.goal_heading_rad is not None:
             instance.goal_heading_rad = float(guess.states[2, -1])
+        guess_cpu_s += time.process_time() - started
         return guess
 
-    guess_cpu_started = time.process_time()
-    # The gear is decided once, from the poses as given: each guess rewrites the goal heading to
-    # its equivalent, and on a tie the rounding of the rewritten one could flip a later decision.
-    forward_rad, reverse_rad = path_gear_misfits_rad(guide, m_guide, instance.start_heading_rad, instance.goal_heading_rad)
-    first_reverse = reverse_rad < forward_rad
     stage1_guess = stage1_guess_at(1.0, first_reverse)
-    guess_cpu_s = time.process_time() - guess_cpu_started
     if method == "direct":
         stage2_guess = full_guess_from_simple(stage1_guess, n_intervals, vehicle)
     else:
@@ -410,9 +414,7 @@ def solve_method(
         spent = [first]
         # Only the GVD path turns: a straight guide gives the same guess at any steering rate.
         if first.status != "optimal" and _left_after(stage1_caps, spent).exhausted_status() is None and method == "hierarchical":
-            guess_cpu_started = time.process_time()
             stage1_guess = stage1_guess_at(GUESS_STEERING_RATE_FACTOR, first_reverse)
-            guess_cpu_s += time.process_time() - guess_cpu_started
             first = solve_ocp(stage1, instance, stage1_guess, _left_after(stage1_caps, spent), cache_solver=False)
             stages.append(_report("stage-1 (relaxed guess)", first))
             spent.append(first)
@@ -423,9 +425,7 @@ def solve_method(
         if method == "hierarchical" and (first.status != "optimal" or laboured) and left.exhausted_status() is None:
             first_goal_heading_rad = instance.goal_heading_rad
             reverse = not first_reverse
-            guess_cpu_started = time.process_time()
-            other_guess = stage1_guess_at(1.0, reverse=reverse)
-            guess_cpu_s += time.process_time() - guess_cpu_started
+            other_guess = stage1_guess_at(1.0, reverse)
             other = solve_ocp(stage1, instance, other_guess, replace(left, max_iter=min(left.max_iter, GEAR_RETRY_ITERATIONS)), cache_solver=False)
             stages.append(_report(f"stage-1 ({'reverse' if reverse else 'forward'} guess)", other))
             if other.status == "optimal" and (first.status != "optimal" or other.t_f_s < first.t_f_s):
