@@ -14,8 +14,9 @@ is solved once more with every obstacle (its stages are reported with the suffix
 "(all obstacles)"). When the grid rather than the floor stopped the solve (:func:`_coarse_grid`:
 an RK4 defect over the verifier's tolerance, or ``infeasible`` with t_f at the grid's cap
 ``N * dt_max_s``), the floor is solved again with twice the intervals, up to ``MAX_INTERVALS``
-(suffix "(N = 2N)"): N is sized from a time guess that knows the speed limits but not the
-steering rate or a slow reverse. ``cpu_time_s`` is the process CPU time of the optimisation
+(suffix "(N = 2N)") and within a bound on its IPOPT iterations (:func:`refinement_refusal`, so that
+the same floor is decided alike on any machine): N is sized from a time guess that knows the
+speed limits but not the steering rate or a slow reverse. ``cpu_time_s`` is the process CPU time of the optimisation
 (stages and warm starts, ``time.process_time``); the one-time NLP build is reported apart in
 ``build_time_s`` and the verifier's own time in ``verification.cpu_time_s``. A floor whose start
 already is its goal pose (a zero-length leg) is not solved: its trajectory is the single node
@@ -309,7 +310,7 @@ def _coarse_grid(task: FloorTask, solution: OcpSolution, verification: dict) -> 
     ended with t_f held at the cap ``N * dt_max_s`` (a vehicle slower than the time guess assumes,
     e.g. reversing slowly or steering little, needs longer than the grid allows). A floor that is
     infeasible for another reason can end at the cap too, and then pays for the longer grids,
-    which :func:`_refinement_refused` bounds.
+    which :func:`refinement_refusal` bounds.
     """
     options, n = task.solver, solution.controls.shape[1]
     problems = verification["problems"]
@@ -322,18 +323,41 @@ def _coarse_grid(task: FloorTask, solution: OcpSolution, verification: dict) -> 
     return None
 
 
-def _refinement_refused(task: FloorTask, n_intervals: int, cpu_after_next_s: float) -> str | None:
+def interval_iterations(stages: list[StageResult]) -> int:
+    """The stages' IPOPT iterations, each weighted by its grid's intervals.
+
+    A measure of the optimisation's work that does not depend on the machine or its load (an
+    iteration costs about in proportion to N): the same floor gets the same decisions everywhere.
+    """
+    return sum(stage.iterations * stage.n_intervals for stage in stages)
+
+
+def refinement_refusal(task: FloorTask, n_intervals: int, stages: list[StageResult], last_attempt: list[StageResult]) -> str | None:
     """Why the floor is not solved again on a longer grid, or None.
 
-    Not beyond ``MAX_INTERVALS``, and not when the floor's CPU time with the next attempt's
-    (guessed in proportion to N) would exceed one stage-2 budget (``stage2.max_cpu_time_s``): that
-    bounds what a floor infeasible for another reason pays for longer grids.
+    Not beyond ``MAX_INTERVALS``, and not when the floor's work so far and the next attempt's,
+    guessed as the last attempt's iterations on twice the intervals, would pass the iteration
+    caps of one attempt (``stage1.max_iter`` and ``stage2.max_iter``) on twice the floor's first
+    grid, all weighted by :func:`interval_iterations`. That bounds what a floor infeasible for
+    another reason pays for longer grids (on this machine about as much as one stage-2 CPU budget
+    did before, docs/benchmarks.md), and unlike a CPU-time budget it decides alike on a busy machine.
     """
     if n_intervals >= MAX_INTERVALS:
         return f"N = {n_intervals} is the most intervals allowed"
-    budget_s = task.solver.stage2.max_cpu_time_s
-    if cpu_after_next_s > budget_s:
-        return f"with N = {min(MAX_INTERVALS, 2 * n_intervals)} the floor's CPU time would pass one stage-2 budget (solver.stage2.max_cpu_time_s = {budget_s:g} s)"
+    refined_n = min(MAX_INTERVALS, 2 * n_intervals)
+    work_after_next = interval_iterations(stages) + interval_iterations(last_attempt) * refined_n / n_intervals
+    # The first grid of each stage the method runs (``direct`` has no stage 1).
+    first_grid: dict[str, int] = {}
+    for stage in stages:
+        first_grid.setdefault(stage.name[: len("stage-1")], stage.n_intervals)
+    caps = {"stage-1": task.solver.stage1, "stage-2": task.solver.stage2}
+    budget = sum(caps[kind].max_iter * 2 * n for kind, n in first_grid.items())
+    if work_after_next > budget:
+        stated = ", ".join(f"solver.stage{kind[-1]}.max_iter = {caps[kind].max_iter} at N = {2 * n}" for kind, n in first_grid.items())
+        return (
+            f"with N = {refined_n} the floor's iterations, each weighted by its grid's intervals, would pass the "
+            f"iteration caps of one attempt on twice its first grid ({stated})"
+        )
     return None
 
 
@@ -403,12 +427,12 @@ def solve_floor(task: dict) -> dict:
         return without_solve("error", message, trajectory=trajectory, verification=verification)
     prep_cpu_s = time.process_time() - cpu_started
     stages: list[StageResult] = []
-    guess_cpu_s = attempt_cpu_s = 0.0
+    guess_cpu_s, attempt_first_stage = 0.0, 0
 
     def attempt(grid_task: FloorTask, grid_tag: str | None) -> tuple[MethodOutcome, dict, dict]:
         """Solve on this grid with the corridor's obstacles, then with every obstacle if the answer hit one left out."""
-        nonlocal guess_cpu_s, attempt_cpu_s
-        attempt_started = time.process_time()
+        nonlocal guess_cpu_s, attempt_first_stage
+        attempt_first_stage = len(stages)
         obstacles, tags = used, [grid_tag] if grid_tag else []
         while True:
             outcome, trajectory, verification = _solve_and_verify(grid_task, vehicle, free_box, obstacles, path_xy)
@@ -417,7 +441,6 @@ def solve_floor(task: dict) -> dict:
             guess_cpu_s += outcome.guess_cpu_time_s
             hit_obstacle = any(problem.startswith("footprint meets an obstacle") for problem in verification["problems"])
             if outcome.solution.status != "optimal" or not hit_obstacle or obstacles is inflated or len(used) == len(inflated):
-                attempt_cpu_s = time.process_time() - attempt_started
                 return outcome, trajectory, verification
             # An obstacle the corridor left out was hit: solve again with every obstacle constrained.
             logger.info("level %s: collision outside the corridor; solving again with all obstacles", task_model.level)
@@ -435,9 +458,7 @@ def solve_floor(task: dict) -> dict:
             reason = _coarse_grid(grid_task, outcome.solution, verification)
             if reason is None:
                 break
-            # The CPU time spent so far plus the next attempt's, guessed in proportion to N from the last one.
-            cpu_after_next_s = time.process_time() - cpu_started + attempt_cpu_s * refined_n / n_before
-            refusal = _refinement_refused(grid_task, n_before, cpu_after_next_s)
+            refusal = refinement_refusal(task_model, n_before, stages, stages[attempt_first_stage:])
             if refusal is not None:
                 grid_note = f"{reason}, not solved again on a longer grid: {refusal}"
                 break

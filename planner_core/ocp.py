@@ -208,6 +208,11 @@ class OcpSolution:
     wall_time_s: float
     build_time_s: float
 
+    @property
+    def n_intervals(self) -> int:
+        """The intervals of the grid it was solved on."""
+        return int(self.controls.shape[1])
+
 
 @dataclass
 class _CompiledNlp:

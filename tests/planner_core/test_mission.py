@@ -8,8 +8,8 @@ from planner_core.building import load_scenario
 from planner_core.errors import InvalidMissionError
 from planner_core.exits import select_exits
 from planner_core.floor_map import prepare_floor
-from planner_core.floor_task import FloorTask, SolverOptions, StageCaps
-from planner_core.mission import choose_intervals, plan_mission, prepare_mission, solve_floor
+from planner_core.floor_task import FloorTask, SolverOptions, StageCaps, StageResult
+from planner_core.mission import choose_intervals, plan_mission, prepare_mission, refinement_refusal, solve_floor
 from planner_core.verify import verify_trajectory
 from planner_core.vehicle import VehicleProfile
 from tests.planner_core.trajectory_cases import EASY_OBSTACLES, EASY_PATH, floor_task, twelve_by_eight
@@ -83,6 +83,7 @@ def test_a_fast_vehicle_whose_rk4_steps_are_too_coarse_is_solved_again_on_a_fine
         assert floor["status"] == "optimal" and floor["verification"]["passed"], floor["message"]
     refined = floors[3]
     assert [stage["name"] for stage in refined["stages"]][-2:] == ["stage-1 (N = 120)", "stage-2 (N = 120)"]
+    assert [stage["n_intervals"] for stage in refined["stages"]] == [30, 60, 60, 120]  # stage 1 on half stage 2's grid
     assert len(refined["trajectory"]["t"]) == 121 and refined["verification"]["max_defect"] <= 1e-3
     assert [stage["name"] for stage in floors[2]["stages"]] == ["stage-1", "stage-2"]  # fine on the first grid
 
@@ -115,6 +116,34 @@ def test_an_infeasible_floor_not_refined_further_says_why(monkeypatch):
     result = solve_floor(task.model_dump())
     assert result["status"] == "infeasible"
     assert "t_f at the grid's cap" in result["message"] and "N = 70 is the most intervals allowed" in result["message"]
+
+
+def _stage(name: str, iterations: int, n_intervals: int, cpu_time_s: float = 0.1) -> StageResult:
+    return StageResult(
+        name=name, status="infeasible", ipopt_status="Infeasible_Problem_Detected", iterations=iterations,
+        cpu_time_s=cpu_time_s, wall_time_s=cpu_time_s, build_time_s=0.0, n_intervals=n_intervals,
+    )
+
+
+def test_refinement_is_bounded_by_iterations_weighted_by_grid_not_by_the_machines_speed():
+    """Default caps 500 + 1000 iterations; on twice the first grid (35 / 70) they allow 2 * (500 * 35 + 1000 * 70) = 175000."""
+    task = FloorTask.model_validate(floor_task(EASY_OBSTACLES, EASY_PATH))
+    light = [_stage("stage-1", 500, 35), _stage("stage-2", 300, 70)]  # 38500 so far, 77000 more at N = 140
+    assert refinement_refusal(task, 70, light, light) is None
+    heavy = [_stage("stage-1", 500, 35), _stage("stage-2", 800, 70)]  # 73500 so far, 147000 more
+    refusal = refinement_refusal(task, 70, heavy, heavy)
+    assert refusal is not None and "with N = 140" in refusal and "solver.stage2.max_iter = 1000 at N = 140" in refusal
+    # The same iterations on a machine 100x slower decide alike.
+    slow = [stage.model_copy(update={"cpu_time_s": 100 * stage.cpu_time_s}) for stage in light]
+    assert refinement_refusal(task, 70, slow, slow) is None
+    # The work so far counts: after a first refinement (N = 140) the next one has less room.
+    refined = [_stage("stage-1 (N = 140)", 100, 70), _stage("stage-2 (N = 140)", 300, 140)]  # 49000 more, 98000 at N = 280
+    assert refinement_refusal(task, 140, light + refined, refined) is not None
+    # ``direct`` runs no stage 1: only stage 2's caps count (2 * 1000 * 70).
+    direct = [_stage("stage-2", 600, 70)]
+    assert refinement_refusal(task, 70, direct, direct) is None
+    assert "stage1" not in refinement_refusal(task, 70, [_stage("stage-2", 700, 70)], [_stage("stage-2", 700, 70)])
+    assert refinement_refusal(task, 400, light, light) == "N = 400 is the most intervals allowed"
 
 
 def test_a_refined_answer_the_verifier_passes_is_kept_however_little_its_defect_shrank(monkeypatch):
