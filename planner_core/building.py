@@ -50,8 +50,8 @@ SteeringAngle = Annotated[float, Field(gt=-math.pi / 2, lt=math.pi / 2)]
 Location = tuple[str | int, ...]
 
 
-def _dotted(loc: Location) -> str:
-    """``("stops", 3, "heading")`` -> ``stops[3].heading``."""
+def dotted_location(loc: Location) -> str:
+    """``("stops", 3, "heading")`` -> ``stops[3].heading``: a pydantic location as the problem responses write it."""
     return "".join(f"[{part}]" if isinstance(part, int) else f".{part}" for part in loc).lstrip(".")
 
 
@@ -99,7 +99,7 @@ def _errors_naming_owner(owner: str, loc: Location, validate: Callable[[Any], An
         validate(value)
     except ValidationError as error:
         return [
-            _line_error(loc + item["loc"], f"{owner}: {_dotted(loc + item['loc'])}: {item['msg']}", item["input"], item["type"])
+            _line_error(loc + item["loc"], f"{owner}: {dotted_location(loc + item['loc'])}: {item['msg']}", item["input"], item["type"])
             for item in error.errors()
         ]
     return []

@@ -339,8 +339,8 @@ def refinement_refusal(task: FloorTask, n_intervals: int, stages: list[StageResu
     guessed as the last attempt's iterations on twice the intervals, would pass the iteration
     caps of one attempt (``stage1.max_iter`` and ``stage2.max_iter``) on twice the floor's first
     grid, all weighted by :func:`interval_iterations`. That bounds what a floor infeasible for
-    another reason pays for longer grids (on this machine about as much as one stage-2 CPU budget
-    did before, docs/benchmarks.md), and unlike a CPU-time budget it decides alike on a busy machine.
+    another reason pays for longer grids, and unlike a CPU-time budget it decides alike on a busy
+    machine (docs/benchmarks.md, session 7: hard random starts solved and their cost).
     """
     if n_intervals >= MAX_INTERVALS:
         return f"N = {n_intervals} is the most intervals allowed"

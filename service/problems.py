@@ -17,6 +17,7 @@ from fastapi.responses import JSONResponse
 from pydantic import ValidationError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
+from planner_core.building import dotted_location
 from planner_core.errors import (
     InvalidBuildingError,
     InvalidMissionError,
@@ -57,22 +58,11 @@ def problem_response(body: dict[str, Any], headers: dict[str, str] | None = None
     return JSONResponse(body, status_code=body["status"], media_type=PROBLEM_MEDIA_TYPE, headers=headers)
 
 
-def _location(loc: tuple[Any, ...] | list[Any]) -> str:
-    """``("body", "building", "floors", 0, "bounds")`` -> ``body.building.floors[0].bounds``."""
-    text = ""
-    for part in loc:
-        if isinstance(part, int):
-            text += f"[{part}]"
-        else:
-            text += ("." if text else "") + str(part)
-    return text
-
-
 def validation_errors(errors: list[dict[str, Any]], prefix: tuple[Any, ...] = ()) -> list[dict[str, Any]]:
     """Pydantic error dicts as problem ``errors`` entries: location, message, error type."""
     return [
         {
-            "location": _location(prefix + tuple(error.get("loc", ()))),
+            "location": dotted_location(prefix + tuple(error.get("loc", ()))),
             "loc": list(prefix + tuple(error.get("loc", ()))),
             "message": error.get("msg", ""),
             "type": error.get("type", ""),
