@@ -100,7 +100,9 @@ class StageResult(_Plain):
     name: str = Field(
         description=(
             "'stage-1' or 'stage-2'; a stage solved again says why: ' (relaxed guess)' after a failed stage 1, "
-            "' (reverse guess)' or ' (forward guess)' for stage 1 tried in the other gear after it failed or laboured, "
+            "' (reverse guess)' or ' (forward guess)' for stage 1 tried in the other gear, ' (gear-change guess)' "
+            "from a guess that changes gear at the path's sharpest turn, ' (resumed)' for the first gear going on "
+            "after those (docs/trajectory.md), "
             "' (all obstacles)' after a collision with an obstacle outside the corridor, ' (N = 120)' on a grid with "
             "twice the intervals (at most 400) after an RK4 defect over the verifier's tolerance or an infeasible "
             "with t_f at the grid's cap N * dt_max_s; tags combine, e.g. ' (all obstacles, N = 120)'."

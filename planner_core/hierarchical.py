@@ -16,22 +16,29 @@ Methods (the paper's names in brackets):
 All three share stage 2's exact NLP (same N, obstacles, margin, caps), so the comparison is fair.
 Departure: the paper samples ``m - 2`` interior GVD nodes; we sample ``m`` points including both
 ends uniformly along the whole path, which also covers the segments joining the poses to the GVD.
-When stage 1 does not end ``optimal`` it is tried once more, within what is left of its caps, from
-a guess whose speed profile allows ``GUESS_STEERING_RATE_FACTOR`` times the steering rate (the
-stage ``stage-1 (relaxed guess)``). When stage 1 still has no optimum, or needed more than
-``GEAR_RETRY_ITERATIONS`` for it in a gear whose headings miss the poses' by more than
-``GEAR_RETRY_MISFIT_RAD``, it is tried from the guess in the other gear too (``stage-1
-(reverse guess)`` or ``stage-1 (forward guess)``), with at most ``GEAR_RETRY_ITERATIONS`` and
-within what is left of its caps, and the optimum of the shorter ``t_f`` goes on to stage 2. When
-no stage-1 attempt is optimal, the first gear's last warm start is handed to stage 2 instead of
-an iterate of unknown quality. The stage reports tell what happened. Both retries are the
-hierarchical method's: the baselines stay the paper's single attempts.
+Stage 1's retries, all within its caps (every attempt is a stage of its own in the report):
+* A gear whose headings miss the poses' by more than ``GEAR_RETRY_MISFIT_RAD`` in total is
+  doubtful. Stage 1 then gets ``GEAR_RETRY_ITERATIONS`` in it first; without an optimum by then it
+  is tried from the other gear's guess (``stage-1 (reverse guess)`` or ``(forward guess)``), then,
+  when the start's heading fits one gear and the goal's the other (a goal to be backed into), from
+  the gear-change guess (``stage-1 (gear-change guess)``, :func:`gear_change_guess`), each with at
+  most ``GEAR_RETRY_ITERATIONS``; then the first gear goes on from where it stopped (``stage-1
+  (resumed)``), as briefly when an alternative has an optimum to compare with, else with what is
+  left.
+* A stage 1 still without an optimum is tried from a guess whose speed profile allows
+  ``GUESS_STEERING_RATE_FACTOR`` times the steering rate (``stage-1 (relaxed guess)``), and, in a
+  gear that was not doubtful, then from the other gear's guess (at most ``GEAR_RETRY_ITERATIONS``).
+The optimum of the shortest ``t_f`` goes on to stage 2 (the stage-1 t_f ranked the final J*
+right wherever both gears converged, docs/benchmarks.md); when no attempt is optimal, the first
+gear's last warm start is handed to stage 2 instead of an iterate of unknown quality. The retries
+are the hierarchical method's: the baselines stay the paper's single attempts.
 """
 
 from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -71,13 +78,16 @@ GOAL_HEADING_BLEND_FRACTION = 0.2
 # facing across the path: there stage 1 fails or labours (96-410 iterations on random starts) and
 # settles in the wrong gear's optimum (J* 2-80 % longer), while in the right gear it converged
 # within 26-62 iterations; on the nominal floors of the tuning and validation sets it needs at most
-# 57, except warehouse-one-floor (101). So a stage 1 that fails is tried in the other gear as well,
-# with at most GEAR_RETRY_ITERATIONS, and so is one that needs more than that in a gear whose
-# headings miss the poses' by more than GEAR_RETRY_MISFIT_RAD in total (the misjudged starts above
-# missed by 1.67-3.12 rad, warehouse-one-floor's nominal floor by 1.27 rad and there the retry found
-# nothing better; docs/benchmarks.md, session 6).
+# 57, except warehouse-one-floor (101, in a gear that is not doubtful). So a gear whose headings
+# miss the poses' by more than GEAR_RETRY_MISFIT_RAD in total (the misjudged starts above missed by
+# 1.67-3.12 rad, warehouse-one-floor's nominal floor by 1.27 rad) gets GEAR_RETRY_ITERATIONS before
+# the alternatives are tried, each with as many (docs/benchmarks.md, sessions 6 and 7).
 GEAR_RETRY_ITERATIONS = 80
 GEAR_RETRY_MISFIT_RAD = math.pi / 2
+# The gear-change guess: the turn is found over this many path samples on each side of a sample,
+# and each of its two parts is driven on this many intervals before the whole is resampled.
+CUSP_WINDOW_SAMPLES = 2
+GEAR_CHANGE_PART_INTERVALS = 200
 
 
 @dataclass
@@ -160,14 +170,19 @@ def _heading_gap_rad(a_rad: float, b_rad: float) -> float:
     return abs((a_rad - b_rad + math.pi) % (2.0 * math.pi) - math.pi)
 
 
+def _end_gaps_rad(segment_headings: np.ndarray, start_heading_rad: float | None, goal_heading_rad: float | None) -> list[tuple[float, float]]:
+    """Each given pose's heading gap to the path's end tangent, driven forward and in reverse."""
+    return [
+        (_heading_gap_rad(heading, tangent), _heading_gap_rad(heading, tangent + math.pi))
+        for heading, tangent in ((start_heading_rad, segment_headings[0]), (goal_heading_rad, segment_headings[-1]))
+        if heading is not None
+    ]
+
+
 def _gear_misfits_rad(segment_headings: np.ndarray, start_heading_rad: float | None, goal_heading_rad: float | None) -> tuple[float, float]:
     """How far the poses' headings are from the path's ends driven forward and in reverse (summed gaps)."""
-    forward = reverse = 0.0
-    for heading, tangent in ((start_heading_rad, segment_headings[0]), (goal_heading_rad, segment_headings[-1])):
-        if heading is not None:
-            forward += _heading_gap_rad(heading, tangent)
-            reverse += _heading_gap_rad(heading, tangent + math.pi)
-    return forward, reverse
+    gaps = _end_gaps_rad(segment_headings, start_heading_rad, goal_heading_rad)
+    return sum(forward for forward, _ in gaps), sum(reverse for _, reverse in gaps)
 
 
 def _drives_in_reverse(segment_headings: np.ndarray, start_heading_rad: float | None, goal_heading_rad: float | None) -> bool:
@@ -250,6 +265,83 @@ def path_gear_misfits_rad(path_xy: np.ndarray, m_points: int, start_heading_rad:
     """The poses' summed heading gaps to the guess's path driven forward and in reverse; :func:`path_guess` takes the smaller when not told."""
     tangents = _guide_curve(path_xy, m_points)[2]
     return _gear_misfits_rad(tangents[[0, -1]], start_heading_rad, goal_heading_rad)
+
+
+def gear_change_start_reverse(path_xy: np.ndarray, m_points: int, start_heading_rad: float | None, goal_heading_rad: float | None) -> bool | None:
+    """When the start's heading fits one gear along the path and the goal's the other (a goal to be
+    backed into, say), whether the start's is reverse; None when one gear fits both or a heading is free."""
+    gaps = _end_gaps_rad(_guide_curve(path_xy, m_points)[2], start_heading_rad, goal_heading_rad)
+    if len(gaps) < 2 or (gaps[0][1] < gaps[0][0]) == (gaps[1][1] < gaps[1][0]):
+        return None
+    return bool(gaps[0][1] < gaps[0][0])
+
+
+def sharpest_turn_index(samples_xy: np.ndarray) -> int:
+    """The interior sample where the polyline turns most, direction over ``CUSP_WINDOW_SAMPLES`` before against after it."""
+    best_index, best_turn_rad = 1, -1.0
+    last = len(samples_xy) - 1
+    for index in range(1, last):
+        before = samples_xy[index] - samples_xy[max(0, index - CUSP_WINDOW_SAMPLES)]
+        after = samples_xy[min(last, index + CUSP_WINDOW_SAMPLES)] - samples_xy[index]
+        turn_rad = _heading_gap_rad(math.atan2(after[1], after[0]), math.atan2(before[1], before[0]))
+        if turn_rad > best_turn_rad:
+            best_index, best_turn_rad = index, turn_rad
+    return best_index
+
+
+def gear_change_guess(
+    path_xy: np.ndarray,
+    *,
+    start_heading_rad: float,
+    start_phi_rad: float,
+    goal_heading_rad: float,
+    vehicle: VehicleProfile,
+    n_intervals: int,
+    m_points: int,
+    t_f_max_s: float = math.inf,
+    start_reverse: bool,
+) -> OcpGuess:
+    """The stage-1 warm start for poses that want different gears: one gear to the path's sharpest turn, the other after it.
+
+    A goal facing back along the path's arrival (a dock or an aisle to be backed into) is met by
+    no single-gear guess; the vehicle stops at the turn (a cusp) and changes gear there, which is
+    where a driver would. Each part is :func:`path_guess`'s drive at a fine resolution; the two are
+    joined, the second's headings made continuous with the first's (the jump left at the cusp,
+    pi less the turn, is stage 1's to remove), and the whole is sped up uniformly to fit
+    ``GUESS_CAP_FRACTION`` of ``t_f_max_s`` and resampled onto ``n_intervals`` equal intervals.
+    """
+    samples = sample_path(path_xy, max(3, m_points))
+    cusp = sharpest_turn_index(samples)
+    parts = []
+    for piece, heading_rad, phi_rad, goal_rad, reverse in (
+        (samples[: cusp + 1], start_heading_rad, start_phi_rad, None, start_reverse),
+        (samples[cusp:], None, 0.0, goal_heading_rad, not start_reverse),
+    ):
+        parts.append(
+            path_guess(
+                piece, start_heading_rad=heading_rad, start_phi_rad=phi_rad, goal_heading_rad=goal_rad, vehicle=vehicle,
+                n_intervals=GEAR_CHANGE_PART_INTERVALS, m_points=len(piece), reverse=reverse,
+            )
+        )
+    first, second = parts
+    second_states = second.states.copy()
+    second_states[2] += 2.0 * math.pi * round((first.states[2, -1] - second_states[2, 0]) / (2.0 * math.pi))
+    times = np.concatenate([np.linspace(0.0, first.t_f_s, GEAR_CHANGE_PART_INTERVALS + 1), first.t_f_s + np.linspace(0.0, second.t_f_s, GEAR_CHANGE_PART_INTERVALS + 1)[1:]])
+    rows = np.hstack([first.states, second_states[:, 1:]])
+    drive_s = first.t_f_s + second.t_f_s
+    speed_up = max(1.0, drive_s / (GUESS_CAP_FRACTION * t_f_max_s))
+    t_f_s = drive_s / speed_up
+    states = np.vstack([np.interp(np.linspace(0.0, drive_s, n_intervals + 1), times, row) for row in rows])
+    states[3] = np.clip(states[3] * speed_up, vehicle.v_min_m_s, vehicle.v_max_m_s)
+    states[3, 0] = states[3, -1] = 0.0
+    dt_s = t_f_s / n_intervals
+    controls = np.vstack(
+        [
+            np.clip(np.diff(states[3]) / dt_s, -vehicle.a_max_m_s2, vehicle.a_max_m_s2),
+            np.clip(np.diff(states[4]) / dt_s, -vehicle.omega_max_rad_s, vehicle.omega_max_rad_s),
+        ]
+    )
+    return OcpGuess(states, controls, t_f_s)
 
 
 def path_guess(
@@ -384,55 +476,101 @@ def solve_method(
     first_reverse = reverse_rad < forward_rad
     guess_cpu_s = time.process_time() - guess_cpu_started
 
-    def stage1_guess_at(steering_rate_factor: float, reverse: bool) -> OcpGuess:
-        """The stage-1 warm start in this gear; the goal heading becomes its end's equivalent, and its CPU time counts."""
+    def timed_guess(build: Callable[[], OcpGuess]) -> OcpGuess:
+        """A stage-1 warm start; the goal heading becomes its end's equivalent, and its CPU time counts."""
         nonlocal guess_cpu_s
         started = time.process_time()
-        guess = path_guess(
-            guide,
-            start_heading_rad=instance.start_heading_rad,
-            start_phi_rad=instance.start_phi_rad,
-            goal_heading_rad=instance.goal_heading_rad,
-            vehicle=vehicle,
-            n_intervals=n_intervals_stage1,
-            m_points=m_guide,
-            t_f_max_s=instance.t_f_max_s,
-            steering_rate_factor=steering_rate_factor,
-            reverse=reverse,
-        )
+        guess = build()
         if instance.goal_heading_rad is not None:
             instance.goal_heading_rad = float(guess.states[2, -1])
         guess_cpu_s += time.process_time() - started
         return guess
 
+    def stage1_guess_at(steering_rate_factor: float, reverse: bool) -> OcpGuess:
+        """The warm start along the guide in one gear."""
+        return timed_guess(
+            lambda: path_guess(
+                guide,
+                start_heading_rad=instance.start_heading_rad,
+                start_phi_rad=instance.start_phi_rad,
+                goal_heading_rad=instance.goal_heading_rad,
+                vehicle=vehicle,
+                n_intervals=n_intervals_stage1,
+                m_points=m_guide,
+                t_f_max_s=instance.t_f_max_s,
+                steering_rate_factor=steering_rate_factor,
+                reverse=reverse,
+            )
+        )
+
     stage1_guess = stage1_guess_at(1.0, first_reverse)
     if method == "direct":
         stage2_guess = full_guess_from_simple(stage1_guess, n_intervals, vehicle)
     else:
-        first = solve_ocp(stage1, instance, stage1_guess, stage1_caps)
-        stages.append(_report("stage-1", first))
-        spent = [first]
+        retries = method == "hierarchical"  # the baselines stay the paper's single attempts
+        doubtful = retries and min(forward_rad, reverse_rad) > GEAR_RETRY_MISFIT_RAD
+        first_gear_goal_rad = instance.goal_heading_rad
+        answers: list[tuple[OcpSolution, float | None]] = []  # each attempt's answer and the goal heading its guess ended on
+
+        def attempt(name: str, guess: OcpGuess, max_iter: int | None = None) -> None:
+            caps = _left_after(stage1_caps, [answer for answer, _ in answers])
+            if max_iter is not None:
+                caps = replace(caps, max_iter=min(caps.max_iter, max_iter))
+            # Only the first attempt's caps recur from floor to floor: its IPOPT instance is kept.
+            answer = solve_ocp(stage1, instance, guess, caps, cache_solver=not answers)
+            stages.append(_report(name, answer))
+            answers.append((answer, instance.goal_heading_rad))
+
+        def go_on() -> bool:
+            """Whether no attempt has an optimum yet and stage 1's caps leave room for another."""
+            spent = [answer for answer, _ in answers]
+            return all(answer.status != "optimal" for answer in spent) and _left_after(stage1_caps, spent).exhausted_status() is None
+
+        other_gear = f"stage-1 ({'forward' if first_reverse else 'reverse'} guess)"
+        attempt("stage-1", stage1_guess, GEAR_RETRY_ITERATIONS if doubtful else None)
+        if doubtful and go_on():
+            # The gear was doubtful and gave no quick optimum: the other gear, then (for poses that
+            # want different gears at the two ends) the gear-change guess, then the first gear resumed.
+            first = answers[0][0]
+            attempt(other_gear, stage1_guess_at(1.0, not first_reverse), GEAR_RETRY_ITERATIONS)
+            start_reverse = gear_change_start_reverse(guide, m_guide, instance.start_heading_rad, first_gear_goal_rad)
+            if go_on() and start_reverse is not None:
+                instance.goal_heading_rad = first_gear_goal_rad
+                change = timed_guess(
+                    lambda: gear_change_guess(
+                        guide,
+                        start_heading_rad=instance.start_heading_rad,
+                        start_phi_rad=instance.start_phi_rad,
+                        goal_heading_rad=instance.goal_heading_rad,
+                        vehicle=vehicle,
+                        n_intervals=n_intervals_stage1,
+                        m_points=m_guide,
+                        t_f_max_s=instance.t_f_max_s,
+                        start_reverse=start_reverse,
+                    )
+                )
+                attempt("stage-1 (gear-change guess)", change, GEAR_RETRY_ITERATIONS)
+            # The first gear goes on from where it stopped: as briefly as the others when one of them
+            # has an optimum to compare with (it may be slower but better), else with all that is left.
+            if _left_after(stage1_caps, [answer for answer, _ in answers]).exhausted_status() is None:
+                instance.goal_heading_rad = first_gear_goal_rad
+                compared = any(answer.status == "optimal" for answer, _ in answers)
+                attempt("stage-1 (resumed)", OcpGuess(first.states, first.controls, first.t_f_s), GEAR_RETRY_ITERATIONS if compared else None)
         # Only the GVD path turns: a straight guide gives the same guess at any steering rate.
-        if first.status != "optimal" and _left_after(stage1_caps, spent).exhausted_status() is None and method == "hierarchical":
+        if retries and go_on():
+            instance.goal_heading_rad = first_gear_goal_rad
             stage1_guess = stage1_guess_at(GUESS_STEERING_RATE_FACTOR, first_reverse)
-            first = solve_ocp(stage1, instance, stage1_guess, _left_after(stage1_caps, spent), cache_solver=False)
-            stages.append(_report("stage-1 (relaxed guess)", first))
-            spent.append(first)
-        best = first
-        left = _left_after(stage1_caps, spent)
-        spent_iterations = sum(s.iterations for s in spent)
-        laboured = spent_iterations > GEAR_RETRY_ITERATIONS and min(forward_rad, reverse_rad) > GEAR_RETRY_MISFIT_RAD
-        if method == "hierarchical" and (first.status != "optimal" or laboured) and left.exhausted_status() is None:
-            first_goal_heading_rad = instance.goal_heading_rad
-            reverse = not first_reverse
-            other_guess = stage1_guess_at(1.0, reverse)
-            other = solve_ocp(stage1, instance, other_guess, replace(left, max_iter=min(left.max_iter, GEAR_RETRY_ITERATIONS)), cache_solver=False)
-            stages.append(_report(f"stage-1 ({'reverse' if reverse else 'forward'} guess)", other))
-            if other.status == "optimal" and (first.status != "optimal" or other.t_f_s < first.t_f_s):
-                best = other
-            else:
-                instance.goal_heading_rad = first_goal_heading_rad  # stage 2 goes on from the first gear
-        chosen = OcpGuess(best.states, best.controls, best.t_f_s) if best.status == "optimal" else stage1_guess
+            first_gear_goal_rad = instance.goal_heading_rad
+            attempt("stage-1 (relaxed guess)", stage1_guess)
+        if retries and not doubtful and go_on():
+            attempt(other_gear, stage1_guess_at(1.0, not first_reverse), GEAR_RETRY_ITERATIONS)
+        optimal = [(answer, goal_rad) for answer, goal_rad in answers if answer.status == "optimal"]
+        if optimal:
+            best, instance.goal_heading_rad = min(optimal, key=lambda item: item[0].t_f_s)  # the earliest among equals
+            chosen = OcpGuess(best.states, best.controls, best.t_f_s)
+        else:
+            # No optimum: the first gear's last warm start goes on rather than an iterate of unknown quality.
+            chosen, instance.goal_heading_rad = stage1_guess, first_gear_goal_rad
         guess_cpu_started = time.process_time()
         stage2_guess = full_guess_from_simple(chosen, n_intervals, vehicle)
         guess_cpu_s += time.process_time() - guess_cpu_started

@@ -13,9 +13,12 @@ from planner_core.hierarchical import (
     GUESS_CAP_FRACTION,
     GUESS_STEERING_RATE_FACTOR,
     GEAR_RETRY_MISFIT_RAD,
+    gear_change_guess,
+    gear_change_start_reverse,
     path_gear_misfits_rad,
     path_guess,
     sample_path,
+    sharpest_turn_index,
     smooth_path,
     speed_profile,
     unwrap_from,
@@ -172,21 +175,84 @@ def test_a_gear_can_be_imposed_on_the_path_guess():
 
 def test_a_start_facing_across_the_path_is_also_tried_in_the_other_gear():
     """Scenario 2 level 3 from a start turned 2.1 rad: the poses' headings chose a forward guess, and
-    stage 1 laboured (320 iterations) to a 40.9 s trip; from the reverse guess it converges in 62 and
-    the trip takes 26.0 s, better than direct's 28.4 s."""
+    stage 1 laboured in it (320 iterations to a 40.9 s trip); from the reverse guess it converges in
+    62 and the trip takes 26.0 s, better than direct's 28.4 s. The doubtful gear gets 80 iterations
+    first, and is resumed as briefly to compare."""
     scenario = load_scenario(SCENARIOS / "scenario-2.json")
     start = scenario.mission.start.model_copy(update={"x": 8.16, "y": 3.91, "heading": 2.136, "phi": 0.445})
     plan = prepare_mission(scenario.building(), scenario.mission.model_copy(update={"start": start}))
     task = plan.floor_tasks[0].model_dump()
     result = solve_floor(task)
     stages = [(stage["name"], stage["status"]) for stage in result["stages"]]
-    assert stages == [("stage-1", "optimal"), ("stage-1 (reverse guess)", "optimal"), ("stage-2", "optimal")], stages
-    assert result["stages"][0]["iterations"] > GEAR_RETRY_ITERATIONS >= result["stages"][1]["iterations"]
+    assert stages[:2] == [("stage-1", "iteration-limit"), ("stage-1 (reverse guess)", "optimal")], stages
+    assert stages[2:] == [("stage-1 (resumed)", stages[2][1]), ("stage-2", "optimal")], stages
+    assert [stage["iterations"] for stage in result["stages"][:3]] <= [GEAR_RETRY_ITERATIONS] * 3
+    assert result["stages"][0]["iterations"] == GEAR_RETRY_ITERATIONS
     assert result["status"] == "optimal" and result["verification"]["passed"]
     assert result["j_star"] == pytest.approx(result["trajectory"]["t"][-1]) and result["j_star"] < 30.0
     assert min(result["trajectory"]["v"]) < -0.3  # it drives back along much of the path
     direct = solve_floor({**task, "method": "direct"})
     assert direct["status"] == "optimal" and result["j_star"] <= direct["j_star"]
+
+
+L_PATH = np.array([[1.0, 1.0], [5.0, 1.0], [9.0, 1.0], [9.0, 4.0], [9.0, 7.0]])  # east along an aisle, then north into another
+
+
+def test_the_cusp_is_placed_at_the_paths_sharpest_turn():
+    samples = sample_path(L_PATH, 15)
+    assert np.allclose(samples[sharpest_turn_index(samples)], [9.0, 1.0])
+
+
+@pytest.mark.parametrize(
+    ("start_heading_rad", "goal_heading_rad", "expected"),
+    [
+        (0.0, -math.pi / 2, False),  # facing along the path, the goal backed into: forward first
+        (math.pi, math.pi / 2, True),  # facing away from the path, the goal driven into head first: reverse first
+        (0.0, math.pi / 2, None),  # forward fits both
+        (math.pi, -math.pi / 2, None),  # reverse fits both
+        (None, -math.pi / 2, None),  # a free heading fits any gear
+    ],
+)
+def test_a_gear_change_is_asked_for_only_when_the_ends_want_different_gears(start_heading_rad, goal_heading_rad, expected):
+    assert gear_change_start_reverse(L_PATH, 15, start_heading_rad, goal_heading_rad) is expected
+
+
+def test_the_gear_change_guess_drives_forward_to_the_turn_and_backs_into_the_goal():
+    t_f_max_s = 30.0
+    guess = gear_change_guess(
+        L_PATH, start_heading_rad=0.0, start_phi_rad=0.1, goal_heading_rad=-math.pi / 2, vehicle=VEHICLE, n_intervals=60, m_points=15,
+        t_f_max_s=t_f_max_s, start_reverse=False,
+    )
+    x, y, theta, v, phi = guess.states
+    assert guess.states.shape == (5, 61) and guess.controls.shape == (2, 60)
+    assert (x[0], y[0], theta[0], phi[0]) == (1.0, 1.0, 0.0, 0.1) and (x[-1], y[-1]) == pytest.approx((9.0, 7.0))
+    assert math.cos(theta[-1] + math.pi / 2) == pytest.approx(1.0)  # the goal's heading, facing back along the arrival
+    assert v[0] == v[-1] == 0.0 and guess.t_f_s <= GUESS_CAP_FRACTION * t_f_max_s + 1e-9
+    moving = np.sign(v[np.abs(v) > 1e-9])
+    assert list(moving) == sorted(moving, reverse=True) and max(v) > 0.3 and min(v) < -0.3  # one gear change, forward first
+    cusp = int(np.flatnonzero(v > 0.0)[-1])
+    assert np.hypot(x[cusp] - 9.0, y[cusp] - 1.0) < 0.3 and abs(v[cusp]) < 0.1  # at the turn, nearly at rest
+    assert np.all(v <= VEHICLE.v_max_m_s) and np.all(v >= VEHICLE.v_min_m_s)
+    # Facing east before the turn and south after it (backing north); the one jump left is at the cusp.
+    assert abs(theta[cusp // 2]) < 0.2 and math.cos(theta[(cusp + 60) // 2] + math.pi / 2) > 0.95
+    assert np.sum(np.abs(np.diff(theta)) > 0.3) <= 2
+
+
+def test_a_goal_to_be_backed_into_is_reached_by_changing_gear():
+    """warehouse-one-floor from (0.35, 0.46) facing east along the bottom aisle; the goal aisle is to
+    be entered backwards (facing south). One gear fits neither pose (forward ends facing north,
+    reverse starts facing west): both fail within 80 iterations, the gear-change guess converges
+    in 28. The floor was infeasible before it (7.1 s); two-stage takes 33.7 s, direct fails."""
+    scenario = load_scenario(SCENARIOS / "warehouse-one-floor.json")
+    start = scenario.mission.start.model_copy(update={"x": 0.35, "y": 0.46, "heading": -0.1})
+    plan = prepare_mission(scenario.building(), scenario.mission.model_copy(update={"start": start}))
+    result = solve_floor(plan.floor_tasks[0].model_dump())
+    stages = {stage["name"]: stage for stage in result["stages"]}
+    assert stages["stage-1 (gear-change guess)"]["status"] == "optimal", result["stages"]
+    assert result["status"] == "optimal" and result["verification"]["passed"], result["message"]
+    assert result["j_star"] < 33.0
+    speeds = np.array(result["trajectory"]["v"])
+    assert speeds.max() > 0.3 and speeds.min() < -0.3  # forward along the aisle, then backwards into the goal
 
 
 @pytest.mark.parametrize("path", [[[3.0, 1.5], [3.0, 1.5]], [[1.0, 1.0], [5.0, 1.0], [9.0, 2.0]]])
@@ -227,35 +293,42 @@ def _scripted_stage_1(monkeypatch, stage_1_answers):
     return calls
 
 
+FAILED, SLOW = ("infeasible", 20.0, 80), ("iteration-limit", 20.0, 80)
+
+
 @pytest.mark.parametrize(
-    ("first", "other", "stage_2_from"),
+    ("answers", "names", "stage_2_from"),
     [
-        (("optimal", 20.0, 100), ("optimal", 25.0, 60), "first"),  # laboured, kept: the other gear is slower
-        (("optimal", 20.0, 100), ("optimal", 15.0, 60), "other"),
-        (("infeasible", 20.0, 100), ("optimal", 25.0, 60), "other"),
-        (("infeasible", 20.0, 100), ("infeasible", 25.0, 80), "first"),  # the first gear's guess goes on
+        # The doubtful first gear stops at 80; the other gear converges, and the first, resumed as briefly, is faster.
+        ([SLOW, ("optimal", 25.0, 60), ("optimal", 20.0, 50)], ["stage-1", "stage-1 (reverse guess)", "stage-1 (resumed)"], 2),
+        ([SLOW, ("optimal", 15.0, 60), ("optimal", 20.0, 50)], ["stage-1", "stage-1 (reverse guess)", "stage-1 (resumed)"], 1),
+        # Neither gear converges: the poses want different gears, so the gear-change guess is tried.
+        ([SLOW, FAILED, ("optimal", 25.0, 40), SLOW], ["stage-1", "stage-1 (reverse guess)", "stage-1 (gear-change guess)", "stage-1 (resumed)"], 2),
+        # Nothing converges: the first gear's last warm start (the relaxed one) goes on.
+        ([SLOW, FAILED, FAILED, ("infeasible", 20.0, 200), FAILED], ["stage-1", "stage-1 (reverse guess)", "stage-1 (gear-change guess)", "stage-1 (resumed)", "stage-1 (relaxed guess)"], 4),
     ],
 )
-def test_stage_2_gets_the_goal_heading_its_warm_start_ends_on(monkeypatch, first, other, stage_2_from):
-    """The two gears end on goal headings 2 pi apart (1.87 and -4.41 rad): stage 2 must get the one of its start."""
+def test_stage_2_gets_the_goal_heading_its_warm_start_ends_on(monkeypatch, answers, names, stage_2_from):
+    """The gears end on goal headings 2 pi apart (1.87 and -4.41 rad): stage 2 must get the one of its start."""
     floor_map = prepare_floor(twelve_by_eight([]), VEHICLE.half_diagonal_m)
     instance = OcpInstance(
         bounds=floor_map.bounds, free_box=floor_map.free_box, vehicle=VEHICLE, start_xy=(1.0, 4.0), start_heading_rad=-0.3, start_phi_rad=0.0,
         goal_xy=(9.0, 4.0), goal_heading_rad=math.pi / 2 + 0.3, obstacles=[np.array([[5.0, 7.0], [6.0, 7.0], [6.0, 7.5], [5.0, 7.5]])], t_f_min_s=1.0, t_f_max_s=60.0,
     )
-    answers = [first] if first[0] == "optimal" else [first, ("infeasible", 20.0, 100)]  # a failed first gets its relaxed retry
-    calls = _scripted_stage_1(monkeypatch, answers + [other])
-    caps = IpoptCaps(1e-3, 500, 5.0, 10.0)
+    calls = _scripted_stage_1(monkeypatch, list(answers))
     outcome = hierarchical.solve_method(
         "hierarchical", instance, np.array([[1.0, 4.0], [5.0, 4.0], [9.0, 4.0]]), n_intervals=40, n_intervals_stage1=20, m_points=5,
-        obstacle_model="area", obstacle_slots=1, stage1_caps=caps, stage2_caps=IpoptCaps(1e-6, 1000, 10.0, 20.0),
+        obstacle_model="area", obstacle_slots=1, stage1_caps=IpoptCaps(1e-3, 500, 5.0, 10.0), stage2_caps=IpoptCaps(1e-6, 1000, 10.0, 20.0),
     )
     stage_1_calls, stage_2 = calls[:-1], calls[-1]
-    assert outcome.stages[-2].name == "stage-1 (reverse guess)" and stage_1_calls[-1]["max_iter"] == GEAR_RETRY_ITERATIONS
-    ends = {"first": stage_1_calls[0]["guess_end_heading_rad"], "other": stage_1_calls[-1]["guess_end_heading_rad"]}
-    assert abs(ends["first"] - ends["other"]) == pytest.approx(2 * math.pi, abs=1e-9)
-    assert stage_2["guess_end_heading_rad"] == pytest.approx(ends[stage_2_from])
-    assert stage_2["goal_heading_rad"] == pytest.approx(ends[stage_2_from])
+    assert [stage.name for stage in outcome.stages] == [*names, "stage-2"]
+    # Each alternative gets at most 80 iterations; the first gear resumed with no optimum to compare gets what is left.
+    assert [call["max_iter"] for call in stage_1_calls[:3]] == [GEAR_RETRY_ITERATIONS] * min(3, len(stage_1_calls))
+    ends = {stage_1_calls[0]["guess_end_heading_rad"], stage_1_calls[1]["guess_end_heading_rad"]}
+    assert max(ends) - min(ends) == pytest.approx(2 * math.pi, abs=1e-9)  # the two gears' equivalents
+    assert stage_2["guess_end_heading_rad"] == pytest.approx(stage_1_calls[stage_2_from]["guess_end_heading_rad"])
+    assert stage_2["goal_heading_rad"] == pytest.approx(stage_1_calls[stage_2_from]["guess_end_heading_rad"])
+    assert stage_2["gear"] == stage_1_calls[stage_2_from]["gear"]
 
 
 def _straight_instance(start_heading_rad, goal_heading_rad):
@@ -277,15 +350,18 @@ def _solve_straight(instance, stage1_caps=IpoptCaps(1e-3, 500, 5.0, 10.0)):
     ("start_heading_rad", "goal_heading_rad", "answers"),
     [
         (None, None, [("infeasible", 20.0, 100), ("infeasible", 20.0, 100), ("optimal", 25.0, 60)]),  # no headings: forward first
-        (math.pi, -10 * math.pi, [("optimal", 20.0, 100), ("optimal", 25.0, 60)]),  # a tie, the goal written five turns away
+        # A tie (each gear misses one pose by pi), the goal written five turns away: doubtful, so the retry comes second.
+        (math.pi, -10 * math.pi, [("iteration-limit", 20.0, 80), ("optimal", 25.0, 60), ("optimal", 30.0, 80)]),
     ],
 )
 def test_the_retry_takes_the_gear_the_first_guess_did_not(monkeypatch, start_heading_rad, goal_heading_rad, answers):
     calls = _scripted_stage_1(monkeypatch, answers)
     outcome = _solve_straight(_straight_instance(start_heading_rad, goal_heading_rad))
-    stage_1_gears = [call["gear"] for call in calls if call["stage"] == "simplified"]
-    assert len(set(stage_1_gears[:-1])) == 1 and stage_1_gears[-1] != stage_1_gears[0], stage_1_gears
-    assert outcome.stages[-2].name == f"stage-1 ({stage_1_gears[-1]} guess)"
+    names = [stage.name for stage in outcome.stages]
+    gears = {name: call["gear"] for name, call in zip(names, calls)}
+    retry = next(name for name in names if name in ("stage-1 (forward guess)", "stage-1 (reverse guess)"))
+    assert gears[retry] != gears["stage-1"] and retry == f"stage-1 ({gears[retry]} guess)", gears
+    assert all(gear == gears["stage-1"] for name, gear in gears.items() if name not in (retry, "stage-2")), gears
 
 
 def test_the_retry_gets_only_what_is_left_of_stage_1s_caps(monkeypatch):
@@ -295,8 +371,9 @@ def test_the_retry_gets_only_what_is_left_of_stage_1s_caps(monkeypatch):
 
 
 @pytest.mark.parametrize(("start_heading_rad", "retried"), [(0.0, False), (2.0, True)])
-def test_a_laboured_stage_1_is_retried_only_in_a_gear_that_misses_the_poses(monkeypatch, start_heading_rad, retried):
-    """100 iterations to an optimum: facing along the path (no misfit) that is the floor, 2 rad off it a misjudged gear."""
+def test_only_a_gear_that_misses_the_poses_is_given_a_short_first_attempt(monkeypatch, start_heading_rad, retried):
+    """Facing along the path (no misfit) stage 1 has all its caps; 2 rad off it the gear is doubtful:
+    80 iterations, then the other gear, then the first resumed as briefly to compare."""
     floor_map = prepare_floor(twelve_by_eight([]), VEHICLE.half_diagonal_m)
     instance = OcpInstance(
         bounds=floor_map.bounds, free_box=floor_map.free_box, vehicle=VEHICLE, start_xy=(1.0, 4.0), start_heading_rad=start_heading_rad, start_phi_rad=0.0,
@@ -304,12 +381,15 @@ def test_a_laboured_stage_1_is_retried_only_in_a_gear_that_misses_the_poses(monk
     )
     path = np.array([[1.0, 4.0], [5.0, 4.0], [9.0, 4.0]])
     assert (min(path_gear_misfits_rad(path, 5, start_heading_rad, 0.0)) > GEAR_RETRY_MISFIT_RAD) == retried
-    _scripted_stage_1(monkeypatch, [("optimal", 20.0, 100), ("optimal", 25.0, 60)])
+    answers = [("iteration-limit", 20.0, 80), ("optimal", 25.0, 60), ("optimal", 20.0, 30)] if retried else [("optimal", 20.0, 100)]
+    calls = _scripted_stage_1(monkeypatch, answers)
     outcome = hierarchical.solve_method(
         "hierarchical", instance, path, n_intervals=40, n_intervals_stage1=20, m_points=5, obstacle_model="area", obstacle_slots=1,
         stage1_caps=IpoptCaps(1e-3, 500, 5.0, 10.0), stage2_caps=IpoptCaps(1e-6, 1000, 10.0, 20.0),
     )
-    assert [stage.name for stage in outcome.stages] == ["stage-1", *(["stage-1 (reverse guess)"] if retried else []), "stage-2"]
+    names = [stage.name for stage in outcome.stages]
+    assert names == ["stage-1", *(["stage-1 (reverse guess)", "stage-1 (resumed)"] if retried else []), "stage-2"]
+    assert calls[0]["max_iter"] == (GEAR_RETRY_ITERATIONS if retried else 500)
 
 
 @pytest.mark.parametrize("length_m", [0.1, 0.3, 5.0])
