@@ -22,9 +22,9 @@ Stage 1's retries, all within its caps (every attempt is a stage of its own in t
   is tried from the other gear's guess (``stage-1 (reverse guess)`` or ``(forward guess)``), then,
   when the start's heading fits one gear and the goal's the other (a goal to be backed into), from
   the gear-change guess (``stage-1 (gear-change guess)``, :func:`gear_change_guess`), each with at
-  most ``GEAR_RETRY_ITERATIONS``; then the first gear goes on from where it stopped (``stage-1
-  (resumed)``), as briefly when an alternative has an optimum to compare with, else with what is
-  left.
+  most ``GEAR_RETRY_ITERATIONS``; then a first gear stopped by its iteration cap goes on from its
+  last iterate (``stage-1 (resumed)``), as briefly when an alternative has an optimum to compare
+  with, else with what is left.
 * A stage 1 still without an optimum is tried from a guess whose speed profile allows
   ``GUESS_STEERING_RATE_FACTOR`` times the steering rate (``stage-1 (relaxed guess)``), and, in a
   gear that was not doubtful, then from the other gear's guess (at most ``GEAR_RETRY_ITERATIONS``).
@@ -88,6 +88,10 @@ GEAR_RETRY_MISFIT_RAD = math.pi / 2
 # and each of its two parts is driven on this many intervals before the whole is resampled.
 CUSP_WINDOW_SAMPLES = 2
 GEAR_CHANGE_PART_INTERVALS = 200
+# No gear change where the path turns less than this (warehouse-one-floor's aisle corners turn
+# 1.3-1.4 rad over the window; on hospital-upward's gentle bends, 0.7-0.8 rad, the gear-change
+# guess led to longer trips than a single gear: docs/benchmarks.md, session 7).
+CUSP_MIN_TURN_RAD = math.pi / 3
 
 
 @dataclass
@@ -276,8 +280,9 @@ def gear_change_start_reverse(path_xy: np.ndarray, m_points: int, start_heading_
     return bool(gaps[0][1] < gaps[0][0])
 
 
-def sharpest_turn_index(samples_xy: np.ndarray) -> int:
-    """The interior sample where the polyline turns most, direction over ``CUSP_WINDOW_SAMPLES`` before against after it."""
+def sharpest_turn(samples_xy: np.ndarray) -> tuple[int, float]:
+    """The interior sample (of at least 3) where the polyline turns most, and that turn [rad]: the
+    direction over ``CUSP_WINDOW_SAMPLES`` before it against the one after it."""
     best_index, best_turn_rad = 1, -1.0
     last = len(samples_xy) - 1
     for index in range(1, last):
@@ -286,32 +291,38 @@ def sharpest_turn_index(samples_xy: np.ndarray) -> int:
         turn_rad = _heading_gap_rad(math.atan2(after[1], after[0]), math.atan2(before[1], before[0]))
         if turn_rad > best_turn_rad:
             best_index, best_turn_rad = index, turn_rad
-    return best_index
+    return best_index, best_turn_rad
 
 
 def gear_change_guess(
     path_xy: np.ndarray,
     *,
-    start_heading_rad: float,
+    start_heading_rad: float | None,
     start_phi_rad: float,
-    goal_heading_rad: float,
+    goal_heading_rad: float | None,
     vehicle: VehicleProfile,
     n_intervals: int,
     m_points: int,
     t_f_max_s: float = math.inf,
-    start_reverse: bool,
-) -> OcpGuess:
-    """The stage-1 warm start for poses that want different gears: one gear to the path's sharpest turn, the other after it.
+) -> OcpGuess | None:
+    """The stage-1 warm start for poses that want different gears: the start's gear to the path's
+    sharpest turn, the other gear after it; None when one gear fits both poses or the path never
+    turns by ``CUSP_MIN_TURN_RAD``.
 
     A goal facing back along the path's arrival (a dock or an aisle to be backed into) is met by
     no single-gear guess; the vehicle stops at the turn (a cusp) and changes gear there, which is
-    where a driver would. Each part is :func:`path_guess`'s drive at a fine resolution; the two are
-    joined, the second's headings made continuous with the first's (the jump left at the cusp,
-    pi less the turn, is stage 1's to remove), and the whole is sped up uniformly to fit
-    ``GUESS_CAP_FRACTION`` of ``t_f_max_s`` and resampled onto ``n_intervals`` equal intervals.
+    where a driver would (on a straight path the cusp would leave a half turn on the spot). Each
+    part is :func:`path_guess`'s drive at a fine resolution; the two are joined, the second's
+    headings made continuous with the first's (the jump left at the cusp, pi less the turn, is
+    stage 1's to remove), and the whole is sped up uniformly to fit ``GUESS_CAP_FRACTION`` of
+    ``t_f_max_s``, resampled onto ``n_intervals`` equal intervals, and its steering rate-limited
+    again at the final step.
     """
+    start_reverse = gear_change_start_reverse(path_xy, m_points, start_heading_rad, goal_heading_rad)
     samples = sample_path(path_xy, max(3, m_points))
-    cusp = sharpest_turn_index(samples)
+    cusp, turn_rad = sharpest_turn(samples)
+    if start_reverse is None or turn_rad < CUSP_MIN_TURN_RAD:
+        return None
     parts = []
     for piece, heading_rad, phi_rad, goal_rad, reverse in (
         (samples[: cusp + 1], start_heading_rad, start_phi_rad, None, start_reverse),
@@ -330,11 +341,12 @@ def gear_change_guess(
     rows = np.hstack([first.states, second_states[:, 1:]])
     drive_s = first.t_f_s + second.t_f_s
     speed_up = max(1.0, drive_s / (GUESS_CAP_FRACTION * t_f_max_s))
-    t_f_s = drive_s / speed_up
+    t_f_s = max(drive_s / speed_up, 1e-3)
     states = np.vstack([np.interp(np.linspace(0.0, drive_s, n_intervals + 1), times, row) for row in rows])
     states[3] = np.clip(states[3] * speed_up, vehicle.v_min_m_s, vehicle.v_max_m_s)
     states[3, 0] = states[3, -1] = 0.0
     dt_s = t_f_s / n_intervals
+    states[4] = _rate_limited(states[4], start_phi_rad, 0.0, vehicle.omega_max_rad_s * dt_s)
     controls = np.vstack(
         [
             np.clip(np.diff(states[3]) / dt_s, -vehicle.a_max_m_s2, vehicle.a_max_m_s2),
@@ -476,12 +488,12 @@ def solve_method(
     first_reverse = reverse_rad < forward_rad
     guess_cpu_s = time.process_time() - guess_cpu_started
 
-    def timed_guess(build: Callable[[], OcpGuess]) -> OcpGuess:
-        """A stage-1 warm start; the goal heading becomes its end's equivalent, and its CPU time counts."""
+    def timed_guess(build: Callable[[], OcpGuess | None]) -> OcpGuess | None:
+        """A stage-1 warm start (or None); the goal heading becomes its end's equivalent, and its CPU time counts."""
         nonlocal guess_cpu_s
         started = time.process_time()
         guess = build()
-        if instance.goal_heading_rad is not None:
+        if guess is not None and instance.goal_heading_rad is not None:
             instance.goal_heading_rad = float(guess.states[2, -1])
         guess_cpu_s += time.process_time() - started
         return guess
@@ -533,8 +545,7 @@ def solve_method(
             # want different gears at the two ends) the gear-change guess, then the first gear resumed.
             first = answers[0][0]
             attempt(other_gear, stage1_guess_at(1.0, not first_reverse), GEAR_RETRY_ITERATIONS)
-            start_reverse = gear_change_start_reverse(guide, m_guide, instance.start_heading_rad, first_gear_goal_rad)
-            if go_on() and start_reverse is not None:
+            if go_on():
                 instance.goal_heading_rad = first_gear_goal_rad
                 change = timed_guess(
                     lambda: gear_change_guess(
@@ -546,13 +557,15 @@ def solve_method(
                         n_intervals=n_intervals_stage1,
                         m_points=m_guide,
                         t_f_max_s=instance.t_f_max_s,
-                        start_reverse=start_reverse,
                     )
                 )
-                attempt("stage-1 (gear-change guess)", change, GEAR_RETRY_ITERATIONS)
-            # The first gear goes on from where it stopped: as briefly as the others when one of them
+                if change is not None:
+                    attempt("stage-1 (gear-change guess)", change, GEAR_RETRY_ITERATIONS)
+            # A first gear stopped by its 80 iterations (not refused by IPOPT) goes on from its last
+            # iterate (IPOPT restarts its barrier there): as briefly as the others when one of them
             # has an optimum to compare with (it may be slower but better), else with all that is left.
-            if _left_after(stage1_caps, [answer for answer, _ in answers]).exhausted_status() is None:
+            stopped = first.ipopt_status == "Maximum_Iterations_Exceeded"
+            if stopped and _left_after(stage1_caps, [answer for answer, _ in answers]).exhausted_status() is None:
                 instance.goal_heading_rad = first_gear_goal_rad
                 compared = any(answer.status == "optimal" for answer, _ in answers)
                 attempt("stage-1 (resumed)", OcpGuess(first.states, first.controls, first.t_f_s), GEAR_RETRY_ITERATIONS if compared else None)

@@ -340,7 +340,7 @@ def refinement_refusal(task: FloorTask, n_intervals: int, stages: list[StageResu
     caps of one attempt (``stage1.max_iter`` and ``stage2.max_iter``) on twice the floor's first
     grid, all weighted by :func:`interval_iterations`. That bounds what a floor infeasible for
     another reason pays for longer grids, and unlike a CPU-time budget it decides alike on a busy
-    machine (docs/benchmarks.md, session 7: hard random starts solved and their cost).
+    machine, unless a stage stopped at its CPU or wall-time cap (docs/benchmarks.md, session 7).
     """
     if n_intervals >= MAX_INTERVALS:
         return f"N = {n_intervals} is the most intervals allowed"

@@ -18,7 +18,7 @@ from planner_core.hierarchical import (
     path_gear_misfits_rad,
     path_guess,
     sample_path,
-    sharpest_turn_index,
+    sharpest_turn,
     smooth_path,
     speed_profile,
     unwrap_from,
@@ -186,7 +186,7 @@ def test_a_start_facing_across_the_path_is_also_tried_in_the_other_gear():
     stages = [(stage["name"], stage["status"]) for stage in result["stages"]]
     assert stages[:2] == [("stage-1", "iteration-limit"), ("stage-1 (reverse guess)", "optimal")], stages
     assert stages[2:] == [("stage-1 (resumed)", stages[2][1]), ("stage-2", "optimal")], stages
-    assert [stage["iterations"] for stage in result["stages"][:3]] <= [GEAR_RETRY_ITERATIONS] * 3
+    assert all(stage["iterations"] <= GEAR_RETRY_ITERATIONS for stage in result["stages"][:3])
     assert result["stages"][0]["iterations"] == GEAR_RETRY_ITERATIONS
     assert result["status"] == "optimal" and result["verification"]["passed"]
     assert result["j_star"] == pytest.approx(result["trajectory"]["t"][-1]) and result["j_star"] < 30.0
@@ -200,7 +200,15 @@ L_PATH = np.array([[1.0, 1.0], [5.0, 1.0], [9.0, 1.0], [9.0, 4.0], [9.0, 7.0]]) 
 
 def test_the_cusp_is_placed_at_the_paths_sharpest_turn():
     samples = sample_path(L_PATH, 15)
-    assert np.allclose(samples[sharpest_turn_index(samples)], [9.0, 1.0])
+    index, turn_rad = sharpest_turn(samples)
+    assert np.allclose(samples[index], [9.0, 1.0]) and turn_rad == pytest.approx(math.pi / 2)
+
+
+def test_no_gear_change_is_guessed_where_one_gear_fits_or_the_path_does_not_turn():
+    poses = {"start_phi_rad": 0.0, "vehicle": VEHICLE, "n_intervals": 30, "m_points": 15}
+    assert gear_change_guess(L_PATH, start_heading_rad=0.0, goal_heading_rad=math.pi / 2, **poses) is None  # forward fits both
+    straight = np.array([[1.0, 1.0], [9.0, 1.0]])  # facing back at the start, along at the goal: but no turn to change gear at
+    assert gear_change_guess(straight, start_heading_rad=math.pi, goal_heading_rad=0.0, **poses) is None
 
 
 @pytest.mark.parametrize(
@@ -221,7 +229,7 @@ def test_the_gear_change_guess_drives_forward_to_the_turn_and_backs_into_the_goa
     t_f_max_s = 30.0
     guess = gear_change_guess(
         L_PATH, start_heading_rad=0.0, start_phi_rad=0.1, goal_heading_rad=-math.pi / 2, vehicle=VEHICLE, n_intervals=60, m_points=15,
-        t_f_max_s=t_f_max_s, start_reverse=False,
+        t_f_max_s=t_f_max_s,
     )
     x, y, theta, v, phi = guess.states
     assert guess.states.shape == (5, 61) and guess.controls.shape == (2, 60)
@@ -236,6 +244,8 @@ def test_the_gear_change_guess_drives_forward_to_the_turn_and_backs_into_the_goa
     # Facing east before the turn and south after it (backing north); the one jump left is at the cusp.
     assert abs(theta[cusp // 2]) < 0.2 and math.cos(theta[(cusp + 60) // 2] + math.pi / 2) > 0.95
     assert np.sum(np.abs(np.diff(theta)) > 0.3) <= 2
+    dt_s = guess.t_f_s / 60  # sped up to fit the cap, the steering still turns within its rate
+    assert np.all(np.abs(np.diff(phi)) <= VEHICLE.omega_max_rad_s * dt_s + 1e-12) and phi[-1] == 0.0
 
 
 def test_a_goal_to_be_backed_into_is_reached_by_changing_gear():
@@ -287,7 +297,8 @@ def _scripted_stage_1(monkeypatch, stage_1_answers):
             }
         )
         status, t_f_s, iterations = stage_1_answers.pop(0) if structure.stage == "simplified" else ("optimal", guess.t_f_s, 10)
-        return OcpSolution(guess.states, guess.controls, t_f_s, status, "Solve_Succeeded" if status == "optimal" else "Infeasible_Problem_Detected", iterations, 0.01, 0.01, 0.0)
+        ipopt_status = {"optimal": "Solve_Succeeded", "infeasible": "Infeasible_Problem_Detected", "iteration-limit": "Maximum_Iterations_Exceeded"}[status]
+        return OcpSolution(guess.states, guess.controls, t_f_s, status, ipopt_status, iterations, 0.01, 0.01, 0.0)
 
     monkeypatch.setattr(hierarchical, "solve_ocp", fake_solve)
     return calls
@@ -306,24 +317,29 @@ FAILED, SLOW = ("infeasible", 20.0, 80), ("iteration-limit", 20.0, 80)
         ([SLOW, FAILED, ("optimal", 25.0, 40), SLOW], ["stage-1", "stage-1 (reverse guess)", "stage-1 (gear-change guess)", "stage-1 (resumed)"], 2),
         # Nothing converges: the first gear's last warm start (the relaxed one) goes on.
         ([SLOW, FAILED, FAILED, ("infeasible", 20.0, 200), FAILED], ["stage-1", "stage-1 (reverse guess)", "stage-1 (gear-change guess)", "stage-1 (resumed)", "stage-1 (relaxed guess)"], 4),
+        # A first gear IPOPT refused (not stopped by its cap) is not resumed.
+        ([FAILED, ("optimal", 25.0, 60)], ["stage-1", "stage-1 (reverse guess)"], 1),
     ],
 )
 def test_stage_2_gets_the_goal_heading_its_warm_start_ends_on(monkeypatch, answers, names, stage_2_from):
-    """The gears end on goal headings 2 pi apart (1.87 and -4.41 rad): stage 2 must get the one of its start."""
+    """East, then north into the goal, to be reached facing south: the start fits forward, the goal
+    reverse. The gears end on goal headings 2 pi apart (-1.27 and 5.01 rad): stage 2 must get the one of its start."""
     floor_map = prepare_floor(twelve_by_eight([]), VEHICLE.half_diagonal_m)
     instance = OcpInstance(
-        bounds=floor_map.bounds, free_box=floor_map.free_box, vehicle=VEHICLE, start_xy=(1.0, 4.0), start_heading_rad=-0.3, start_phi_rad=0.0,
-        goal_xy=(9.0, 4.0), goal_heading_rad=math.pi / 2 + 0.3, obstacles=[np.array([[5.0, 7.0], [6.0, 7.0], [6.0, 7.5], [5.0, 7.5]])], t_f_min_s=1.0, t_f_max_s=60.0,
+        bounds=floor_map.bounds, free_box=floor_map.free_box, vehicle=VEHICLE, start_xy=(1.0, 2.0), start_heading_rad=0.2, start_phi_rad=0.0,
+        goal_xy=(9.0, 6.0), goal_heading_rad=-math.pi / 2 + 0.3, obstacles=[np.array([[5.0, 7.0], [6.0, 7.0], [6.0, 7.5], [5.0, 7.5]])], t_f_min_s=1.0, t_f_max_s=60.0,
     )
     calls = _scripted_stage_1(monkeypatch, list(answers))
     outcome = hierarchical.solve_method(
-        "hierarchical", instance, np.array([[1.0, 4.0], [5.0, 4.0], [9.0, 4.0]]), n_intervals=40, n_intervals_stage1=20, m_points=5,
+        "hierarchical", instance, np.array([[1.0, 2.0], [5.0, 2.0], [9.0, 2.0], [9.0, 6.0]]), n_intervals=40, n_intervals_stage1=20, m_points=9,
         obstacle_model="area", obstacle_slots=1, stage1_caps=IpoptCaps(1e-3, 500, 5.0, 10.0), stage2_caps=IpoptCaps(1e-6, 1000, 10.0, 20.0),
     )
     stage_1_calls, stage_2 = calls[:-1], calls[-1]
     assert [stage.name for stage in outcome.stages] == [*names, "stage-2"]
     # Each alternative gets at most 80 iterations; the first gear resumed with no optimum to compare gets what is left.
     assert [call["max_iter"] for call in stage_1_calls[:3]] == [GEAR_RETRY_ITERATIONS] * min(3, len(stage_1_calls))
+    if "stage-1 (relaxed guess)" in names:
+        assert stage_1_calls[3]["max_iter"] == 500 - 3 * 80  # resumed with what is left
     ends = {stage_1_calls[0]["guess_end_heading_rad"], stage_1_calls[1]["guess_end_heading_rad"]}
     assert max(ends) - min(ends) == pytest.approx(2 * math.pi, abs=1e-9)  # the two gears' equivalents
     assert stage_2["guess_end_heading_rad"] == pytest.approx(stage_1_calls[stage_2_from]["guess_end_heading_rad"])

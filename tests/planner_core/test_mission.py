@@ -133,7 +133,7 @@ def test_refinement_is_bounded_by_iterations_weighted_by_grid_not_by_the_machine
     heavy = [_stage("stage-1", 500, 35), _stage("stage-2", 800, 70)]  # 73500 so far, 147000 more
     refusal = refinement_refusal(task, 70, heavy, heavy)
     assert refusal is not None and "with N = 140" in refusal and "solver.stage2.max_iter = 1000 at N = 140" in refusal
-    # The same iterations on a machine 100x slower decide alike.
+    # The same iterations on a machine 100x slower decide alike (a guard against a CPU-time rule coming back).
     slow = [stage.model_copy(update={"cpu_time_s": 100 * stage.cpu_time_s}) for stage in light]
     assert refinement_refusal(task, 70, slow, slow) is None
     # The work so far counts: after a first refinement (N = 140) the next one has less room.
