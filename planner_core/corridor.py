@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner_core.geometry import points_in_convex, polygon_edges, segment_distances
+from planner_core.geometry import ConvexSet, polygon_edges, segment_distances
 
 DEFAULT_PAD_M = 0.5
 Box = tuple[float, float, float, float]
@@ -33,10 +33,10 @@ def path_clearance_m(path_xy: np.ndarray, inflated_parts: list[np.ndarray], free
     walls = np.column_stack([path_xy[:, 0] - x_min, x_max - path_xy[:, 0], path_xy[:, 1] - y_min, y_max - path_xy[:, 1]])
     distance = np.maximum(walls.min(axis=1), 0.0)
     if inflated_parts:
-        starts, ends = polygon_edges([np.asarray(part, dtype=float) for part in inflated_parts])
+        parts = [np.asarray(part, dtype=float) for part in inflated_parts]
+        starts, ends = polygon_edges(parts)
         distance = np.minimum(distance, segment_distances(path_xy, starts, ends).min(axis=1))
-        for part in inflated_parts:
-            distance[points_in_convex(path_xy, np.asarray(part, dtype=float))] = 0.0
+        distance[ConvexSet(parts).inside(path_xy).any(axis=1)] = 0.0
     return distance
 
 

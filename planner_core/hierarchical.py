@@ -230,9 +230,20 @@ def speed_profile(
     (times ``steering_rate_factor``); the acceleration bound is then met by the usual
     forward and backward passes on ``v^2``.
     """
+    return _fastest_speeds(arc_m, _steering_change_per_m(arc_m, steering_rad), speed_max_m_s, vehicle, steering_rate_factor)
+
+
+def _steering_change_per_m(arc_m: np.ndarray, steering_rad: np.ndarray) -> np.ndarray:
+    """``|dphi/ds|`` along the path [rad/m]: what the steering-rate bound caps the speed by."""
+    return np.abs(np.gradient(steering_rad, arc_m)) if len(arc_m) > 1 else np.zeros_like(arc_m)
+
+
+def _fastest_speeds(
+    arc_m: np.ndarray, steering_per_m: np.ndarray, speed_max_m_s: float, vehicle: VehicleProfile, steering_rate_factor: float
+) -> np.ndarray:
+    """:func:`speed_profile` from the path's ``|dphi/ds|``, which the relaxation search reuses."""
     ds_m = np.diff(arc_m)
-    dphi_ds = np.abs(np.gradient(steering_rad, arc_m)) if len(arc_m) > 1 else np.zeros_like(arc_m)
-    cap = np.minimum(speed_max_m_s, steering_rate_factor * vehicle.omega_max_rad_s / np.maximum(dphi_ds, 1e-9))
+    cap = np.minimum(speed_max_m_s, steering_rate_factor * vehicle.omega_max_rad_s / np.maximum(steering_per_m, 1e-9))
     cap[0] = cap[-1] = 0.0
     # In v^2 both passes are running minima: v_k^2 = min(cap_k^2, v_(k-1)^2 + 2 a ds) becomes
     # v_k^2 - S_k = min over j <= k of (cap_j^2 - S_j), S the running sum of 2 a ds (and mirrored).
@@ -243,10 +254,10 @@ def speed_profile(
 
 
 def _drive(
-    arc_m: np.ndarray, steering_rad: np.ndarray, speed_max_m_s: float, vehicle: VehicleProfile, steering_rate_factor: float
+    arc_m: np.ndarray, steering_per_m: np.ndarray, speed_max_m_s: float, vehicle: VehicleProfile, steering_rate_factor: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """The speed profile along the path and the time at each of its points."""
-    speeds = speed_profile(arc_m, steering_rad, speed_max_m_s, vehicle, steering_rate_factor)
+    speeds = _fastest_speeds(arc_m, steering_per_m, speed_max_m_s, vehicle, steering_rate_factor)
     mean_speeds = 0.5 * (speeds[:-1] + speeds[1:])
     return speeds, np.concatenate([[0.0], np.cumsum(np.diff(arc_m) / np.maximum(mean_speeds, 1e-6))])
 
@@ -394,15 +405,16 @@ def path_guess(
     curvature = np.gradient(headings, arc)
     steering = np.clip(np.arctan(gear * vehicle.wheelbase_m * curvature), -vehicle.phi_max_rad, vehicle.phi_max_rad)
     speed_max = vehicle.v_max_m_s if not is_reverse else -vehicle.v_min_m_s
-    speeds, times = _drive(arc, steering, speed_max, vehicle, steering_rate_factor)
+    steering_per_m = _steering_change_per_m(arc, steering)
+    speeds, times = _drive(arc, steering_per_m, speed_max, vehicle, steering_rate_factor)
     longest_s = GUESS_CAP_FRACTION * t_f_max_s
     top = max(steering_rate_factor, GUESS_STEERING_RATE_FACTOR)
     if times[-1] > longest_s and top > steering_rate_factor:
         low, high = steering_rate_factor, top
         for _ in range(GUESS_RELAXATION_STEPS):
             middle = math.sqrt(low * high)
-            low, high = (middle, high) if _drive(arc, steering, speed_max, vehicle, middle)[1][-1] > longest_s else (low, middle)
-        speeds, times = _drive(arc, steering, speed_max, vehicle, high)
+            low, high = (middle, high) if _drive(arc, steering_per_m, speed_max, vehicle, middle)[1][-1] > longest_s else (low, middle)
+        speeds, times = _drive(arc, steering_per_m, speed_max, vehicle, high)
     speed_up = max(1.0, float(times[-1]) / longest_s)
     times, speeds = times / speed_up, np.minimum(speeds * speed_up, speed_max)
     t_f_s = max(float(times[-1]), 1e-3)
