@@ -510,22 +510,21 @@ def solve_method(
         guess_cpu_s += time.process_time() - started
         return guess
 
+    def along_guide() -> dict:
+        """What every stage-1 guess along the guide is built from (the goal heading as it stands now)."""
+        return {
+            "start_heading_rad": instance.start_heading_rad,
+            "start_phi_rad": instance.start_phi_rad,
+            "goal_heading_rad": instance.goal_heading_rad,
+            "vehicle": vehicle,
+            "n_intervals": n_intervals_stage1,
+            "m_points": m_guide,
+            "t_f_max_s": instance.t_f_max_s,
+        }
+
     def stage1_guess_at(steering_rate_factor: float, reverse: bool) -> OcpGuess:
         """The warm start along the guide in one gear."""
-        return timed_guess(
-            lambda: path_guess(
-                guide,
-                start_heading_rad=instance.start_heading_rad,
-                start_phi_rad=instance.start_phi_rad,
-                goal_heading_rad=instance.goal_heading_rad,
-                vehicle=vehicle,
-                n_intervals=n_intervals_stage1,
-                m_points=m_guide,
-                t_f_max_s=instance.t_f_max_s,
-                steering_rate_factor=steering_rate_factor,
-                reverse=reverse,
-            )
-        )
+        return timed_guess(lambda: path_guess(guide, **along_guide(), steering_rate_factor=steering_rate_factor, reverse=reverse))
 
     stage1_guess = stage1_guess_at(1.0, first_reverse)
     if method == "direct":
@@ -559,18 +558,7 @@ def solve_method(
             attempt(other_gear, stage1_guess_at(1.0, not first_reverse), GEAR_RETRY_ITERATIONS)
             if go_on():
                 instance.goal_heading_rad = first_gear_goal_rad
-                change = timed_guess(
-                    lambda: gear_change_guess(
-                        guide,
-                        start_heading_rad=instance.start_heading_rad,
-                        start_phi_rad=instance.start_phi_rad,
-                        goal_heading_rad=instance.goal_heading_rad,
-                        vehicle=vehicle,
-                        n_intervals=n_intervals_stage1,
-                        m_points=m_guide,
-                        t_f_max_s=instance.t_f_max_s,
-                    )
-                )
+                change = timed_guess(lambda: gear_change_guess(guide, **along_guide()))
                 if change is not None:
                     attempt("stage-1 (gear-change guess)", change, GEAR_RETRY_ITERATIONS)
             # A first gear stopped by its 80 iterations (not refused by IPOPT) goes on from its last
