@@ -103,12 +103,13 @@ class StageResult(_Plain):
             "' (reverse guess)' or ' (forward guess)' for stage 1 tried in the other gear, ' (gear-change guess)' "
             "from a guess that changes gear at the path's sharpest turn, ' (resumed)' for the first gear going on "
             "after those (docs/trajectory.md), "
-            "' (all obstacles)' after a collision with an obstacle outside the corridor, ' (N = 120)' on a grid with "
-            "twice the intervals (at most 400) after an RK4 defect over the verifier's tolerance or an infeasible "
-            "with t_f at the grid's cap N * dt_max_s; tags combine, e.g. ' (all obstacles, N = 120)'."
+            "' (all obstacles)' after a collision while the corridor had left obstacles out, ' (N = 120)' on a grid "
+            "with twice the intervals (at most 400) after an RK4 defect over the verifier's tolerance or an infeasible "
+            "with t_f at the grid's cap N * dt_max_s; these two combine after a stage's own tag, e.g. "
+            "'stage-1 (reverse guess) (all obstacles, N = 120)'."
         )
     )
-    n_intervals: int = Field(description="Intervals of the stage's time grid (stage 1's is coarser than stage 2's).")
+    n_intervals: int = Field(description="Intervals of the stage's time grid (stage 1's is coarser than stage 2's by default).")
     status: Status
     ipopt_status: str
     iterations: int

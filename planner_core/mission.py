@@ -9,15 +9,16 @@ Status of a floor: stage 2's IPOPT outcome (``optimal``, ``infeasible``, ``itera
 ``optimal``: it becomes ``error`` with the verifier's problems in ``message``. A start or goal
 whose footprint centre is not free (e.g. a heading facing a wall it is too close to) is
 ``infeasible`` before any solve. Only the obstacles near the path are constrained (see
-:mod:`planner_core.corridor`); when the verifier finds the footprint on one left out, the floor
-is solved once more with every obstacle (its stages are reported with the suffix
-"(all obstacles)"). When the grid rather than the floor stopped the solve (:func:`_coarse_grid`:
-an RK4 defect over the verifier's tolerance, or ``infeasible`` with t_f at the grid's cap
-``N * dt_max_s``), the floor is solved again with twice the intervals, up to ``MAX_INTERVALS``
-(suffix "(N = 2N)") and within a bound on its IPOPT iterations (:func:`refinement_refusal`, so that
-the same floor is decided alike on any machine): N is sized from a time guess that knows the
-speed limits but not the steering rate or a slow reverse. ``cpu_time_s`` is the process CPU time of the optimisation
-(stages and warm starts, ``time.process_time``); the one-time NLP build is reported apart in
+:mod:`planner_core.corridor`); when the verifier finds the footprint on an obstacle while the
+corridor had left some out, the floor is solved once more with every obstacle (its stages are
+reported with the suffix "(all obstacles)"). When the grid rather than the floor stopped the
+solve (:func:`_coarse_grid`: an RK4 defect over the verifier's tolerance, or ``infeasible`` with
+t_f at the grid's cap ``N * dt_max_s``), the floor is solved again with twice the intervals, up
+to ``MAX_INTERVALS`` (suffix e.g. "(N = 120)" after 60) and within a bound on its IPOPT
+iterations (:func:`refinement_refusal`, so that the same floor is decided alike on any machine):
+N is sized from a time guess that knows the speed limits but not the steering rate or a slow
+reverse. ``cpu_time_s`` is the process CPU time of the optimisation (preparation, stages and
+warm starts, ``time.process_time``); the one-time NLP build is reported apart in
 ``build_time_s`` and the verifier's own time in ``verification.cpu_time_s``. A floor whose start
 already is its goal pose (a zero-length leg) is not solved: its trajectory is the single node
 ``t = [0]``, optimal with J* 0 when the verifier passes it (with both headings free, facing the
