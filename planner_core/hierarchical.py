@@ -16,7 +16,7 @@ Methods (the paper's names in brackets):
 All three share stage 2's exact NLP (same N, obstacles, margin, caps), so the comparison is fair.
 Departure: the paper samples ``m - 2`` interior GVD nodes; we sample ``m`` points including both
 ends uniformly along the whole path, which also covers the segments joining the poses to the GVD.
-Stage 1's retries, all within its caps (every attempt is a stage of its own in the report):
+Stage 1's retries, within its caps but for the last (every attempt is a stage of its own in the report):
 * A gear whose headings miss the poses' by more than ``GEAR_RETRY_MISFIT_RAD`` in total is
   doubtful. Stage 1 then gets ``GEAR_RETRY_ITERATIONS`` in it first; without an optimum by then it
   is tried from the other gear's guess (``stage-1 (reverse guess)`` or ``(forward guess)``), then,
@@ -28,6 +28,9 @@ Stage 1's retries, all within its caps (every attempt is a stage of its own in t
 * A stage 1 still without an optimum is tried from a guess whose speed profile allows
   ``GUESS_STEERING_RATE_FACTOR`` times the steering rate (``stage-1 (relaxed guess)``), and, in a
   gear that was not doubtful, then from the other gear's guess (at most ``GEAR_RETRY_ITERATIONS``).
+* When no guess along the GVD path converged, stage 1 is tried once more from the straight
+  segment's guess (two-stage's), with stage 1's caps afresh (``stage-1 (straight guess)``): on
+  warehouse-one-floor it leads round the racks' far end, which the path passes the other way.
 The optimum of the shortest ``t_f`` goes on to stage 2 (the stage-1 t_f ranked the final J*
 right wherever both gears converged, docs/benchmarks.md); when no attempt is optimal, the first
 gear's last warm start is handed to stage 2 instead of an iterate of unknown quality. The retries
@@ -577,6 +580,17 @@ def solve_method(
             attempt("stage-1 (relaxed guess)", stage1_guess)
         if retries and not doubtful and go_on():
             attempt(other_gear, stage1_guess_at(1.0, not first_reverse), GEAR_RETRY_ITERATIONS)
+        if retries and all(answer.status != "optimal" for answer, _ in answers):
+            # Every guess along the GVD path failed: the straight segment's guess (two-stage's),
+            # which can lead round obstacles the path passes the other way, with a budget of its own.
+            instance.goal_heading_rad = first_gear_goal_rad
+            straight_forward_rad, straight_reverse_rad = path_gear_misfits_rad(straight, 2, instance.start_heading_rad, instance.goal_heading_rad)
+            straight_guess = timed_guess(
+                lambda: path_guess(straight, **{**along_guide(), "m_points": 2}, reverse=straight_reverse_rad < straight_forward_rad)
+            )
+            answer = solve_ocp(stage1, instance, straight_guess, stage1_caps, cache_solver=False)
+            stages.append(_report("stage-1 (straight guess)", answer))
+            answers.append((answer, instance.goal_heading_rad))
         optimal = [(answer, goal_rad) for answer, goal_rad in answers if answer.status == "optimal"]
         if optimal:
             best, instance.goal_heading_rad = min(optimal, key=lambda item: item[0].t_f_s)  # the earliest among equals

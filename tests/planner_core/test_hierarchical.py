@@ -315,8 +315,12 @@ FAILED, SLOW = ("infeasible", 20.0, 80), ("iteration-limit", 20.0, 80)
         ([SLOW, ("optimal", 15.0, 60), ("optimal", 20.0, 50)], ["stage-1", "stage-1 (reverse guess)", "stage-1 (resumed)"], 1),
         # Neither gear converges: the poses want different gears, so the gear-change guess is tried.
         ([SLOW, FAILED, ("optimal", 25.0, 40), SLOW], ["stage-1", "stage-1 (reverse guess)", "stage-1 (gear-change guess)", "stage-1 (resumed)"], 2),
-        # Nothing converges: the first gear's last warm start (the relaxed one) goes on.
-        ([SLOW, FAILED, FAILED, ("infeasible", 20.0, 200), FAILED], ["stage-1", "stage-1 (reverse guess)", "stage-1 (gear-change guess)", "stage-1 (resumed)", "stage-1 (relaxed guess)"], 4),
+        # Nothing converges, not even from the straight segment: the first gear's last warm start (the relaxed one) goes on.
+        (
+            [SLOW, FAILED, FAILED, ("infeasible", 20.0, 200), FAILED, FAILED],
+            ["stage-1", "stage-1 (reverse guess)", "stage-1 (gear-change guess)", "stage-1 (resumed)", "stage-1 (relaxed guess)", "stage-1 (straight guess)"],
+            4,
+        ),
         # A first gear IPOPT refused (not stopped by its cap) is not resumed.
         ([FAILED, ("optimal", 25.0, 60)], ["stage-1", "stage-1 (reverse guess)"], 1),
     ],
@@ -384,6 +388,39 @@ def test_the_retry_gets_only_what_is_left_of_stage_1s_caps(monkeypatch):
     calls = _scripted_stage_1(monkeypatch, [("infeasible", 20.0, 450), ("infeasible", 20.0, 20), ("optimal", 25.0, 30)])
     _solve_straight(_straight_instance(0.0, 0.0))
     assert [call["max_iter"] for call in calls if call["stage"] == "simplified"] == [500, 50, 30]
+
+
+def test_when_every_guess_along_the_path_fails_stage_1_is_tried_from_the_straight_segment(monkeypatch):
+    """Its own budget (stage 1's caps afresh), and stage 2 goes on from it."""
+    answers = [("infeasible", 20.0, 300), ("infeasible", 20.0, 150), ("infeasible", 20.0, 50), ("optimal", 30.0, 250)]
+    calls = _scripted_stage_1(monkeypatch, answers)
+    outcome = _solve_straight(_straight_instance(0.0, 0.0))
+    names = [stage.name for stage in outcome.stages]
+    assert names == ["stage-1", "stage-1 (relaxed guess)", "stage-1 (reverse guess)", "stage-1 (straight guess)", "stage-2"]
+    assert [call["max_iter"] for call in calls[:4]] == [500, 200, 50, 500]
+    assert calls[-1]["gear"] == calls[3]["gear"] and outcome.stages[-2].status == "optimal"
+
+
+def test_no_straight_attempt_when_a_guess_along_the_path_converged(monkeypatch):
+    calls = _scripted_stage_1(monkeypatch, [("infeasible", 20.0, 300), ("optimal", 25.0, 60)])
+    outcome = _solve_straight(_straight_instance(0.0, 0.0))
+    assert [stage.name for stage in outcome.stages] == ["stage-1", "stage-1 (relaxed guess)", "stage-2"] and len(calls) == 3
+
+
+def test_a_start_the_path_guesses_cannot_leave_is_solved_from_the_straight_segment():
+    """warehouse-one-floor from (1, 1) facing east, the goal aisle to be entered facing south: the
+    bottom aisle is too narrow for the gear change at its corner, and every guess along the GVD path
+    fails (the floor was infeasible after 11 s). From the straight segment stage 1 leads round the
+    racks' top end and enters the aisle forwards (31.9 s; two-stage 32.1 s; direct fails)."""
+    scenario = load_scenario(SCENARIOS / "warehouse-one-floor.json")
+    start = scenario.mission.start.model_copy(update={"x": 1.0, "y": 1.0, "heading": 0.0})
+    plan = prepare_mission(scenario.building(), scenario.mission.model_copy(update={"start": start}))
+    result = solve_floor(plan.floor_tasks[0].model_dump())
+    stages = {stage["name"]: stage for stage in result["stages"]}
+    assert stages["stage-1 (straight guess)"]["status"] == "optimal", result["stages"]
+    assert all(stage["status"] != "optimal" for name, stage in stages.items() if name.startswith("stage-1") and "straight" not in name)
+    assert result["status"] == "optimal" and result["verification"]["passed"], result["message"]
+    assert result["j_star"] < 33.0 and max(result["trajectory"]["y"]) > 6.5  # round the top of the racks
 
 
 @pytest.mark.parametrize(("start_heading_rad", "retried"), [(0.0, False), (2.0, True)])

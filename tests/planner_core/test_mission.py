@@ -173,7 +173,8 @@ def test_a_floor_infeasible_only_for_the_grids_final_time_cap_is_solved_again_on
     floor = floors[3]
     assert floor["status"] == "optimal" and floor["verification"]["passed"], floor["message"]
     names = [stage["name"] for stage in floor["stages"]]
-    assert names[:4] == ["stage-1", "stage-1 (relaxed guess)", "stage-1 (reverse guess)", "stage-2"] and names[-1] == "stage-2 (N = 140)"
+    first_grid = ["stage-1", "stage-1 (relaxed guess)", "stage-1 (reverse guess)", "stage-1 (straight guess)", "stage-2"]
+    assert names[:5] == first_grid and names[-1] == "stage-2 (N = 140)"
     assert len(floor["trajectory"]["t"]) == 141
 
 
