@@ -584,11 +584,8 @@ def solve_method(
             # Every guess along the GVD path failed: the straight segment's guess (two-stage's),
             # which can lead round obstacles the path passes the other way, with a budget of its own.
             instance.goal_heading_rad = first_gear_goal_rad
-            straight_forward_rad, straight_reverse_rad = path_gear_misfits_rad(straight, 2, instance.start_heading_rad, instance.goal_heading_rad)
-            straight_guess = timed_guess(
-                lambda: path_guess(straight, **{**along_guide(), "m_points": 2}, reverse=straight_reverse_rad < straight_forward_rad)
-            )
-            answer = solve_ocp(stage1, instance, straight_guess, stage1_caps, cache_solver=False)
+            straight_guess = timed_guess(lambda: path_guess(straight, **{**along_guide(), "m_points": 2}))  # its gear from its own misfits
+            answer = solve_ocp(stage1, instance, straight_guess, stage1_caps)
             stages.append(_report("stage-1 (straight guess)", answer))
             answers.append((answer, instance.goal_heading_rad))
         optimal = [(answer, goal_rad) for answer, goal_rad in answers if answer.status == "optimal"]
