@@ -585,9 +585,11 @@ def solve_method(
             # which can lead round obstacles the path passes the other way, with a budget of its own.
             instance.goal_heading_rad = first_gear_goal_rad
             straight_guess = timed_guess(lambda: path_guess(straight, **{**along_guide(), "m_points": 2}))  # its gear from its own misfits
-            answer = solve_ocp(stage1, instance, straight_guess, stage1_caps)
-            stages.append(_report("stage-1 (straight guess)", answer))
-            answers.append((answer, instance.goal_heading_rad))
+            # A path that is the straight segment (start and goal at one place) gave this guess already.
+            if not (np.array_equal(straight_guess.states, stage1_guess.states) and straight_guess.t_f_s == stage1_guess.t_f_s):
+                answer = solve_ocp(stage1, instance, straight_guess, stage1_caps)
+                stages.append(_report("stage-1 (straight guess)", answer))
+                answers.append((answer, instance.goal_heading_rad))
         optimal = [(answer, goal_rad) for answer, goal_rad in answers if answer.status == "optimal"]
         if optimal:
             best, instance.goal_heading_rad = min(optimal, key=lambda item: item[0].t_f_s)  # the earliest among equals

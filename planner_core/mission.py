@@ -338,8 +338,8 @@ def refinement_refusal(task: FloorTask, n_intervals: int, stages: list[StageResu
 
     Not beyond ``MAX_INTERVALS``, and not when the floor's work so far and the next attempt's,
     guessed as the last attempt's iterations on twice the intervals, would pass the iteration
-    caps of one attempt (``stage1.max_iter`` and ``stage2.max_iter``) on twice the floor's first
-    grid, all weighted by :func:`interval_iterations`. That bounds what a floor infeasible for
+    caps of one attempt (``stage1.max_iter``, twice when stage 1's straight-segment last resort ran,
+    and ``stage2.max_iter``) on twice the floor's first grid, all weighted by :func:`interval_iterations`. That bounds what a floor infeasible for
     another reason pays for longer grids, and unlike a CPU-time budget it decides alike on a busy
     machine, unless a stage stopped at its CPU or wall-time cap (docs/benchmarks.md, session 7).
     """
@@ -347,14 +347,22 @@ def refinement_refusal(task: FloorTask, n_intervals: int, stages: list[StageResu
         return f"N = {n_intervals} is the most intervals allowed"
     refined_n = min(MAX_INTERVALS, 2 * n_intervals)
     work_after_next = interval_iterations(stages) + interval_iterations(last_attempt) * refined_n / n_intervals
-    # The first grid of each stage the method runs (``direct`` has no stage 1).
+    # The first grid of each stage the method runs (``direct`` has no stage 1), and how many budgets
+    # each had there: stage 1's last resort from the straight segment has caps of its own.
     first_grid: dict[str, int] = {}
+    budgets = {"stage-1": 1, "stage-2": 1}
     for stage in stages:
-        first_grid.setdefault(stage.name[: len("stage-1")], stage.n_intervals)
+        kind = stage.name[: len("stage-1")]
+        first_grid.setdefault(kind, stage.n_intervals)
+        if stage.n_intervals == first_grid[kind] and "(straight guess)" in stage.name:
+            budgets[kind] = 2
     caps = {"stage-1": task.solver.stage1, "stage-2": task.solver.stage2}
-    budget = sum(caps[kind].max_iter * 2 * n for kind, n in first_grid.items())
+    budget = sum(budgets[kind] * caps[kind].max_iter * 2 * n for kind, n in first_grid.items())
     if work_after_next > budget:
-        stated = ", ".join(f"solver.stage{kind[-1]}.max_iter = {caps[kind].max_iter} at N = {2 * n}" for kind, n in first_grid.items())
+        stated = ", ".join(
+            f"{'twice ' if budgets[kind] == 2 else ''}solver.stage{kind[-1]}.max_iter = {caps[kind].max_iter} at N = {2 * n}"
+            for kind, n in first_grid.items()
+        )
         return (
             f"with N = {refined_n} the floor's iterations, each weighted by its grid's intervals, would pass the "
             f"iteration caps of one attempt on twice its first grid ({stated})"

@@ -294,6 +294,7 @@ def _scripted_stage_1(monkeypatch, stage_1_answers):
                 "guess_end_heading_rad": float(guess.states[-2 if structure.stage == "full" else 2, -1]),
                 "gear": "reverse" if np.sum(guess.states[speed_row]) < 0 else "forward",
                 "max_iter": caps.max_iter,
+                "t_f_s": guess.t_f_s,
             }
         )
         status, t_f_s, iterations = stage_1_answers.pop(0) if structure.stage == "simplified" else ("optimal", guess.t_f_s, 10)
@@ -391,20 +392,47 @@ def test_the_retry_gets_only_what_is_left_of_stage_1s_caps(monkeypatch):
 
 
 def test_when_every_guess_along_the_path_fails_stage_1_is_tried_from_the_straight_segment(monkeypatch):
-    """Its own budget (stage 1's caps afresh), and stage 2 goes on from it."""
+    """Its own budget (stage 1's caps afresh), and stage 2 goes on from it. (On a path that is the
+    straight segment the attempt would repeat the first: see the next test.)"""
     answers = [("infeasible", 20.0, 300), ("infeasible", 20.0, 150), ("infeasible", 20.0, 50), ("optimal", 30.0, 250)]
     calls = _scripted_stage_1(monkeypatch, answers)
-    outcome = _solve_straight(_straight_instance(0.0, 0.0))
+    outcome = hierarchical.solve_method(
+        "hierarchical", _straight_instance(0.0, 0.0), np.array([[1.0, 4.0], [5.0, 6.0], [9.0, 4.0]]), n_intervals=40, n_intervals_stage1=20,
+        m_points=5, obstacle_model="area", obstacle_slots=1, stage1_caps=IpoptCaps(1e-3, 500, 5.0, 10.0), stage2_caps=IpoptCaps(1e-6, 1000, 10.0, 20.0),
+    )
     names = [stage.name for stage in outcome.stages]
     assert names == ["stage-1", "stage-1 (relaxed guess)", "stage-1 (reverse guess)", "stage-1 (straight guess)", "stage-2"]
     assert [call["max_iter"] for call in calls[:4]] == [500, 200, 50, 500]
-    assert calls[-1]["gear"] == calls[3]["gear"] and outcome.stages[-2].status == "optimal"
+    assert calls[-1]["t_f_s"] == 30.0 and outcome.stages[-2].status == "optimal"  # stage 2 from the straight answer
 
 
-def test_no_straight_attempt_when_a_guess_along_the_path_converged(monkeypatch):
+def test_with_no_optimum_stage_2_gets_the_first_gears_heading_not_the_straight_guesss(monkeypatch):
+    """Facing 0.5 rad, the first gear (reverse) ends on 5.01 rad and the straight segment's guess on -1.27: 2 pi apart."""
+    floor_map = prepare_floor(twelve_by_eight([]), VEHICLE.half_diagonal_m)
+    instance = OcpInstance(
+        bounds=floor_map.bounds, free_box=floor_map.free_box, vehicle=VEHICLE, start_xy=(1.0, 2.0), start_heading_rad=0.5, start_phi_rad=0.0,
+        goal_xy=(9.0, 6.0), goal_heading_rad=-math.pi / 2 + 0.3, obstacles=[np.array([[5.0, 7.0], [6.0, 7.0], [6.0, 7.5], [5.0, 7.5]])], t_f_min_s=1.0, t_f_max_s=60.0,
+    )
+    calls = _scripted_stage_1(monkeypatch, [SLOW, FAILED, FAILED, ("infeasible", 20.0, 200), FAILED, FAILED])
+    outcome = hierarchical.solve_method(
+        "hierarchical", instance, np.array([[1.0, 2.0], [5.0, 2.0], [9.0, 2.0], [9.0, 6.0]]), n_intervals=40, n_intervals_stage1=20, m_points=9,
+        obstacle_model="area", obstacle_slots=1, stage1_caps=IpoptCaps(1e-3, 500, 5.0, 10.0), stage2_caps=IpoptCaps(1e-6, 1000, 10.0, 20.0),
+    )
+    names = [stage.name for stage in outcome.stages]
+    assert names[1] == "stage-1 (forward guess)" and names[-2:] == ["stage-1 (straight guess)", "stage-2"], names
+    relaxed, straight, stage_2 = calls[4], calls[5], calls[6]
+    assert abs(straight["guess_end_heading_rad"] - relaxed["guess_end_heading_rad"]) == pytest.approx(2 * math.pi, abs=1e-9)
+    assert stage_2["goal_heading_rad"] == pytest.approx(relaxed["guess_end_heading_rad"])
+    assert stage_2["guess_end_heading_rad"] == pytest.approx(relaxed["guess_end_heading_rad"])
+
+
+def test_no_straight_attempt_when_a_guess_along_the_path_converged_or_the_path_is_the_straight_segment(monkeypatch):
     calls = _scripted_stage_1(monkeypatch, [("infeasible", 20.0, 300), ("optimal", 25.0, 60)])
     outcome = _solve_straight(_straight_instance(0.0, 0.0))
     assert [stage.name for stage in outcome.stages] == ["stage-1", "stage-1 (relaxed guess)", "stage-2"] and len(calls) == 3
+    calls = _scripted_stage_1(monkeypatch, [("infeasible", 20.0, 300), ("infeasible", 20.0, 150), ("infeasible", 20.0, 50)])
+    outcome = _solve_straight(_straight_instance(0.0, 0.0))  # its path is the straight segment: the same guess again
+    assert [stage.name for stage in outcome.stages] == ["stage-1", "stage-1 (relaxed guess)", "stage-1 (reverse guess)", "stage-2"]
 
 
 def test_a_start_the_path_guesses_cannot_leave_is_solved_from_the_straight_segment():

@@ -144,6 +144,11 @@ def test_refinement_is_bounded_by_iterations_weighted_by_grid_not_by_the_machine
     assert refinement_refusal(task, 70, direct, direct) is None
     assert "stage1" not in refinement_refusal(task, 70, [_stage("stage-2", 700, 70)], [_stage("stage-2", 700, 70)])
     assert refinement_refusal(task, 400, light, light) == "N = 400 is the most intervals allowed"
+    # Stage 1's straight-segment last resort has caps of its own: the bound grants stage 1 twice (210000).
+    with_straight = [_stage("stage-1", 500, 35), _stage("stage-1 (straight guess)", 500, 35), _stage("stage-2", 300, 70)]
+    assert refinement_refusal(task, 70, with_straight, with_straight) is None  # 56000 so far, 112000 more
+    heavier = [*with_straight[:2], _stage("stage-2", 600, 70)]  # 77000 so far, 154000 more
+    assert "twice solver.stage1.max_iter = 500 at N = 70" in refinement_refusal(task, 70, heavier, heavier)
 
 
 def test_a_refined_answer_the_verifier_passes_is_kept_however_little_its_defect_shrank(monkeypatch):
