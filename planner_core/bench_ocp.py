@@ -10,18 +10,28 @@ one-time build, which is reported apart in ``build_time_s`` and excluded from ``
 
 from __future__ import annotations
 
+import math
+import random
 import statistics
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
 
-from planner_core.building import load_scenario
+from planner_core.building import Mission, load_scenario
+from planner_core.errors import PlannerError
 from planner_core.floor_task import FloorTask, SolverOptions
 from planner_core.hierarchical import METHODS
 from planner_core.mission import prepare_mission, solve_floor
 
 PERTURBED_STARTS_PER_FLOOR = 4
 PERTURBED_SEED = 7
+# Hard starts: the mission's start moved by U(-1, 1) m in x and y, its heading by U(-pi, pi) and
+# its steering angle set to U(-0.5, 0.5) rad; a draw the mission refuses is redrawn, at most
+# HARD_START_DRAWS times per scenario.
+HARD_START_SHIFT_M = 1.0
+HARD_START_PHI_RAD = 0.5
+HARD_START_DRAWS = 200
 
 
 def benchmark_floors(
@@ -77,6 +87,59 @@ def benchmark_perturbed(
                 row = _row(scenario.name, moved, method, solve_floor(moved.model_dump()), start=number)
                 rows.append({**row, "from": start.model_dump()})
     return rows
+
+
+def hard_start_tasks(scenario_paths: list[str | Path], *, starts_per_scenario: int, seed: int) -> list[tuple[str, int, FloorTask]]:
+    """Seeded hard starts: the first driven floor of each scenario's mission from a start moved far off its pose.
+
+    Starts facing across or against the path, or into a corner, are what a fleet robot meets and
+    what the nominal floors never test (docs/benchmarks.md, session 7). One generator for all
+    scenarios, in order, so the same seed gives the same starts; starts that the mission refuses
+    (a footprint centre in an obstacle, no GVD path) are redrawn.
+    """
+    rng = random.Random(seed)
+    tasks = []
+    for path in scenario_paths:
+        scenario = load_scenario(path)
+        building = scenario.building()
+        made = draws = 0
+        while made < starts_per_scenario and draws < HARD_START_DRAWS:
+            draws += 1
+            mission = scenario.mission.model_dump()
+            start = mission["start"]
+            start["x"] += rng.uniform(-HARD_START_SHIFT_M, HARD_START_SHIFT_M)
+            start["y"] += rng.uniform(-HARD_START_SHIFT_M, HARD_START_SHIFT_M)
+            start["heading"] = (start["heading"] or 0.0) + rng.uniform(-math.pi, math.pi)
+            start["phi"] = rng.uniform(-HARD_START_PHI_RAD, HARD_START_PHI_RAD)
+            try:
+                plan = prepare_mission(building, Mission.model_validate(mission), vehicle=scenario.vehicle)
+            except (PlannerError, ValueError):
+                continue
+            tasks.append((scenario.name, made, plan.floor_tasks[0]))
+            made += 1
+    return tasks
+
+
+def _solve_hard_start(item: tuple[str, int, FloorTask, str]) -> dict:
+    scenario_name, number, task, method = item
+    moved = task.model_copy(update={"method": method})
+    return {**_row(scenario_name, moved, method, solve_floor(moved.model_dump()), start=number), "from": task.start.model_dump()}
+
+
+def benchmark_hard_starts(
+    scenario_paths: list[str | Path],
+    *,
+    starts_per_scenario: int,
+    seed: int,
+    methods: tuple[str, ...] = METHODS,
+    workers: int = 1,
+) -> list[dict]:
+    """Every method on :func:`hard_start_tasks`, one row per start and method, over ``workers`` processes."""
+    items = [(name, number, task, method) for name, number, task in hard_start_tasks(scenario_paths, starts_per_scenario=starts_per_scenario, seed=seed) for method in methods]
+    if workers <= 1:
+        return [_solve_hard_start(item) for item in items]
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        return list(pool.map(_solve_hard_start, items))
 
 
 def _row(scenario_name: str, task: FloorTask, method: str, result: dict, **label: int) -> dict:

@@ -10,6 +10,7 @@ import argparse
 import json
 import logging
 import math
+import os
 import sys
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -84,9 +85,13 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--json", action="store_true", help="print the rows as JSON")
     bench.add_argument("--quick", action="store_true", help="service: a shorter run (fewer jobs, 3 s of load); paper: 20 Monte Carlo samples")
     bench.add_argument("--out", type=Path, default=Path("bench-out/paper"), help="paper: output directory (default bench-out/paper)")
-    bench.add_argument("--seed", type=int, default=0, help="paper: Monte Carlo and peer seed (default 0)")
+    bench.add_argument("--seed", type=int, default=0, help="paper: Monte Carlo and peer seed; ocp: the hard starts' seed (default 0)")
     bench.add_argument("--samples", type=int, help="paper: Monte Carlo samples (default 200, --quick 20)")
-    bench.add_argument("--workers", type=int, help="paper: worker processes (default: CPU count)")
+    bench.add_argument("--workers", type=int, help="paper, ocp --hard-starts: worker processes (default: CPU count)")
+    bench.add_argument(
+        "--hard-starts", type=int, default=0, metavar="N",
+        help="ocp: also solve N random hard starts per scenario with every method (docs/benchmarks.md; default 0, none)",
+    )
     bench.set_defaults(handler=_bench)
     return parser
 
@@ -291,6 +296,14 @@ def _bench(args: argparse.Namespace) -> int:
         report = {"floors": rows, "summary": summarise(rows), "perturbed": perturbed, "perturbed_summary": summarise(perturbed)}
         tables = [format_table(report[key]) for key in ("floors", "summary")]
         tables.append("perturbed starts (hierarchical):\n" + format_table(report["perturbed_summary"]))
+        if args.hard_starts > 0:
+            from planner_core.bench_ocp import benchmark_hard_starts
+
+            workers = args.workers or os.cpu_count() or 1
+            hard = benchmark_hard_starts(HARD_START_SCENARIOS, starts_per_scenario=args.hard_starts, seed=args.seed, workers=workers)
+            report.update({"hard_starts": hard, "hard_starts_summary": summarise(hard)})
+            title = f"hard starts ({args.hard_starts} per scenario, seed {args.seed}, {workers} workers):\n"
+            tables.append(title + format_table(report["hard_starts_summary"]))
         print(json.dumps(report, indent=2) if args.json else "\n\n".join(tables))
         return 0
     print(json.dumps(rows, indent=2) if args.json else format_table(rows))
@@ -299,6 +312,7 @@ def _bench(args: argparse.Namespace) -> int:
 
 SCENARIOS_DIR = Path(__file__).resolve().parent.parent / "scenarios"
 OCP_SCENARIOS = [SCENARIOS_DIR / "scenario-1.json", SCENARIOS_DIR / "scenario-2.json"]
+HARD_START_SCENARIOS = [SCENARIOS_DIR / f"{name}.json" for name in ("scenario-1", "scenario-2", "warehouse-one-floor", "hospital-upward", "tower-30")]
 
 
 def _bench_rows(suite: str, *, quick: bool) -> list[dict[str, Any]]:
