@@ -60,8 +60,10 @@ def test_inflated_obstacle_is_not_much_larger_than_the_exact_minkowski_sum(polyg
     exact_area = shape.area + shape.length * radius_m + math.pi * radius_m**2
     assert inflated.area <= shape.area + shape.length * radius_m + 1.34 * math.pi * radius_m**2 + 1e-9
     assert inflated.area >= exact_area - 1e-6
-    # No inflated point is further than 1.5 r from the obstacle.
-    assert shape.buffer(1.5 * radius_m + 1e-9, quad_segs=64).contains(inflated)
+    # No inflated point is further than 1.5 r from the obstacle: the distance to a convex shape is
+    # convex, so over the inflated polygon it peaks at a vertex. (A polygonal buffer of 1.5 r lies
+    # inside the true one by up to 1e-4 r, and a mitre capped at exactly 1.5 r failed against it.)
+    assert max(shape.distance(Point(vertex)) for vertex in inflate_convex(polygon, radius_m)) <= 1.5 * radius_m + 1e-9
 
 
 @FAST
@@ -316,7 +318,11 @@ def test_clipping_to_the_floor_keeps_exactly_the_part_inside_it(polygon, x_min, 
         return
     assert clipped is not None
     assert_convex_ccw(clipped)
-    assert ShapelyPolygon(clipped).symmetric_difference(expected).area <= 1e-9 * max(expected.area, 1.0)
+    # Exact, but for the collinear vertices simplify_ring drops: each one within 1e-9 of its
+    # neighbours' distance d off their chord, so the area moves by at most 1e-9 d^2 / 2 apiece (a cut
+    # 1.9e-9 m inside a vertex moved the area by 1.9e-9 m^2 on a 2.2 m edge).
+    perimeter_m = ShapelyPolygon(clipped).length
+    assert ShapelyPolygon(clipped).symmetric_difference(expected).area <= 1e-9 * max(expected.area, 1.0) + 1e-9 * perimeter_m**2
 
 
 def test_clipping_an_obstacle_outside_the_floor_leaves_nothing():
