@@ -95,6 +95,8 @@ GEAR_CHANGE_PART_INTERVALS = 200
 # 1.3-1.4 rad over the window; on hospital-upward's gentle bends, 0.7-0.8 rad, the gear-change
 # guess led to longer trips than a single gear: docs/benchmarks.md, session 7).
 CUSP_MIN_TURN_RAD = math.pi / 3
+# The name tag of stage 1's last resort, which has caps of its own (the grid refinement's bound counts them).
+STRAIGHT_GUESS_TAG = "(straight guess)"
 
 
 @dataclass
@@ -538,19 +540,26 @@ def solve_method(
         first_gear_goal_rad = instance.goal_heading_rad
         answers: list[tuple[OcpSolution, float | None]] = []  # each attempt's answer and the goal heading its guess ended on
 
-        def attempt(name: str, guess: OcpGuess, max_iter: int | None = None) -> None:
-            caps = _left_after(stage1_caps, [answer for answer, _ in answers])
+        def attempt(name: str, guess: OcpGuess, max_iter: int | None = None, *, afresh: bool = False) -> None:
+            """Stage 1 from ``guess`` within what is left of its caps (all of them ``afresh``), at most ``max_iter``."""
+            caps = stage1_caps if afresh else _left_after(stage1_caps, [answer for answer, _ in answers])
             if max_iter is not None:
                 caps = replace(caps, max_iter=min(caps.max_iter, max_iter))
-            # Only the first attempt's caps recur from floor to floor: its IPOPT instance is kept.
-            answer = solve_ocp(stage1, instance, guess, caps, cache_solver=not answers)
+            # Only caps that recur from floor to floor (the first attempt's, or all of them) keep their IPOPT instance.
+            answer = solve_ocp(stage1, instance, guess, caps, cache_solver=afresh or not answers)
             stages.append(_report(name, answer))
             answers.append((answer, instance.goal_heading_rad))
 
+        def has_optimum() -> bool:
+            return any(answer.status == "optimal" for answer, _ in answers)
+
+        def room_left() -> bool:
+            """Whether stage 1's caps leave room for another attempt."""
+            return _left_after(stage1_caps, [answer for answer, _ in answers]).exhausted_status() is None
+
         def go_on() -> bool:
             """Whether no attempt has an optimum yet and stage 1's caps leave room for another."""
-            spent = [answer for answer, _ in answers]
-            return all(answer.status != "optimal" for answer in spent) and _left_after(stage1_caps, spent).exhausted_status() is None
+            return not has_optimum() and room_left()
 
         other_gear = f"stage-1 ({'forward' if first_reverse else 'reverse'} guess)"
         attempt("stage-1", stage1_guess, GEAR_RETRY_ITERATIONS if doubtful else None)
@@ -567,11 +576,9 @@ def solve_method(
             # A first gear stopped by its 80 iterations (not refused by IPOPT) goes on from its last
             # iterate (IPOPT restarts its barrier there): as briefly as the others when one of them
             # has an optimum to compare with (it may be slower but better), else with all that is left.
-            stopped = first.ipopt_status == "Maximum_Iterations_Exceeded"
-            if stopped and _left_after(stage1_caps, [answer for answer, _ in answers]).exhausted_status() is None:
+            if first.ipopt_status == "Maximum_Iterations_Exceeded" and room_left():
                 instance.goal_heading_rad = first_gear_goal_rad
-                compared = any(answer.status == "optimal" for answer, _ in answers)
-                attempt("stage-1 (resumed)", OcpGuess(first.states, first.controls, first.t_f_s), GEAR_RETRY_ITERATIONS if compared else None)
+                attempt("stage-1 (resumed)", OcpGuess(first.states, first.controls, first.t_f_s), GEAR_RETRY_ITERATIONS if has_optimum() else None)
         # Only the GVD path turns: a straight guide gives the same guess at any steering rate.
         if retries and go_on():
             instance.goal_heading_rad = first_gear_goal_rad
@@ -580,16 +587,14 @@ def solve_method(
             attempt("stage-1 (relaxed guess)", stage1_guess)
         if retries and not doubtful and go_on():
             attempt(other_gear, stage1_guess_at(1.0, not first_reverse), GEAR_RETRY_ITERATIONS)
-        if retries and all(answer.status != "optimal" for answer, _ in answers):
+        if retries and not has_optimum():
             # Every guess along the GVD path failed: the straight segment's guess (two-stage's),
             # which can lead round obstacles the path passes the other way, with a budget of its own.
             instance.goal_heading_rad = first_gear_goal_rad
             straight_guess = timed_guess(lambda: path_guess(straight, **{**along_guide(), "m_points": 2}))  # its gear from its own misfits
             # A path that is the straight segment (start and goal at one place) gave this guess already.
             if not (np.array_equal(straight_guess.states, stage1_guess.states) and straight_guess.t_f_s == stage1_guess.t_f_s):
-                answer = solve_ocp(stage1, instance, straight_guess, stage1_caps)
-                stages.append(_report("stage-1 (straight guess)", answer))
-                answers.append((answer, instance.goal_heading_rad))
+                attempt(f"stage-1 {STRAIGHT_GUESS_TAG}", straight_guess, afresh=True)
         optimal = [(answer, goal_rad) for answer, goal_rad in answers if answer.status == "optimal"]
         if optimal:
             best, instance.goal_heading_rad = min(optimal, key=lambda item: item[0].t_f_s)  # the earliest among equals

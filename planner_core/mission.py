@@ -39,7 +39,7 @@ from planner_core.corridor import corridor_box, path_clearance_m, relevant_parts
 from planner_core.exits import evaluate_plan, select_exits
 from planner_core.floor_map import inflation_radius_m, prepare_floor
 from planner_core.floor_task import FloorResult, FloorTask, GoalState, SolverOptions, StageResult, StartState
-from planner_core.hierarchical import MethodOutcome, solve_method, time_guess_s
+from planner_core.hierarchical import STRAIGHT_GUESS_TAG, MethodOutcome, solve_method, time_guess_s
 from planner_core.legs import start_steering_refusal
 from planner_core.ocp import IpoptCaps, OcpInstance, OcpSolution
 from planner_core.openness import OpennessParameters
@@ -354,7 +354,7 @@ def refinement_refusal(task: FloorTask, n_intervals: int, stages: list[StageResu
     for stage in stages:
         kind = stage.name[: len("stage-1")]
         first_grid.setdefault(kind, stage.n_intervals)
-        if stage.n_intervals == first_grid[kind] and "(straight guess)" in stage.name:
+        if stage.n_intervals == first_grid[kind] and STRAIGHT_GUESS_TAG in stage.name:
             budgets[kind] = 2
     caps = {"stage-1": task.solver.stage1, "stage-2": task.solver.stage2}
     budget = sum(budgets[kind] * caps[kind].max_iter * 2 * n for kind, n in first_grid.items())
