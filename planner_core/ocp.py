@@ -525,6 +525,14 @@ def _solver_for(compiled: _CompiledNlp, caps: IpoptCaps, cache: bool = True) -> 
     started = time.perf_counter()
     options = {
         "print_time": False,
+        # Only the primal answer is read. CasADi's default recomputes f, g and the multipliers after
+        # IPOPT from a reverse-mode gradient of the Lagrangian in x and p, which it builds with
+        # every instance: 90 % of an instance's creation (0.12 -> 0.012 s at N = 90).
+        "no_nlp_grad": True,
+        "calc_f": False,
+        "calc_g": False,
+        "calc_lam_x": False,
+        "calc_lam_p": False,
         "ipopt": {
             "print_level": 0,
             "sb": "yes",
