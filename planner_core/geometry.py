@@ -260,11 +260,6 @@ class ConvexSet:
         return (t_exit - t_enter) * lengths[:, None] > 1e-9
 
 
-def points_in_convex(points: np.ndarray, polygon: np.ndarray, margin_m: float = 0.0) -> np.ndarray:
-    """Boolean mask of points strictly inside ``polygon`` shrunk by ``margin_m`` (negative grows it)."""
-    return ConvexSet([polygon]).inside(points, margin_m)[:, 0]
-
-
 def segment_distances(points: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
     """Distance from each point to each segment, shape ``(points, segments)``."""
     dx, dy = ends[:, 0] - starts[:, 0], ends[:, 1] - starts[:, 1]
@@ -273,14 +268,6 @@ def segment_distances(points: np.ndarray, starts: np.ndarray, ends: np.ndarray) 
     rel_y = points[:, 1:] - starts[None, :, 1]
     t = np.clip((rel_x * dx + rel_y * dy) / length_sq, 0.0, 1.0)
     return np.hypot(rel_x - t * dx, rel_y - t * dy)
-
-
-def segments_intersect_convex(starts: np.ndarray, ends: np.ndarray, polygon: np.ndarray) -> np.ndarray:
-    """Boolean mask of segments that pass through the interior of a convex polygon (Cyrus-Beck).
-
-    Touching an edge or a vertex does not count: free space is closed, obstacles are open.
-    """
-    return ConvexSet([polygon]).crossed(starts, ends)[:, 0]
 
 
 def polygon_edges(polygons: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:

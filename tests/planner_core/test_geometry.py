@@ -13,14 +13,13 @@ from shapely.geometry import LinearRing, LineString, Point, box
 from shapely.geometry import Polygon as ShapelyPolygon
 
 from planner_core.geometry import (
+    ConvexSet,
     clip_convex_to_box,
     convex_decomposition,
     inflate_convex,
     is_convex,
-    points_in_convex,
     sample_ring,
     segment_distances,
-    segments_intersect_convex,
     signed_area,
     simplify_ring,
 )
@@ -106,7 +105,7 @@ def test_inflating_an_obstacle_far_from_the_origin_still_contains_the_disc_sweep
 def test_points_inside_an_obstacle_agree_with_shapely(polygon, points):
     shape = ShapelyPolygon(polygon)
     points = np.array(points)
-    inside = points_in_convex(points, polygon)
+    inside = ConvexSet([polygon]).inside(points)[:, 0]
     for point, is_inside in zip(points, inside):
         if shape.exterior.distance(Point(point)) > 1e-7:
             assert is_inside == shape.contains(Point(point))
@@ -117,8 +116,8 @@ def test_points_inside_an_obstacle_agree_with_shapely(polygon, points):
 def test_a_margin_shrinks_or_grows_the_obstacle_by_that_distance(polygon, margin_m, points):
     shape = ShapelyPolygon(polygon)
     points = np.array(points)
-    shrunk = points_in_convex(points, polygon, margin_m=margin_m)
-    grown = points_in_convex(points, polygon, margin_m=-margin_m)
+    shrunk = ConvexSet([polygon]).inside(points, margin_m)[:, 0]
+    grown = ConvexSet([polygon]).inside(points, -margin_m)[:, 0]
     for point, in_shrunk, in_grown in zip(points, shrunk, grown):
         depth = shape.exterior.distance(Point(point)) * (1 if shape.contains(Point(point)) else -1)
         if depth > margin_m + 1e-7:
@@ -132,8 +131,8 @@ def test_a_margin_shrinks_or_grows_the_obstacle_by_that_distance(polygon, margin
 def test_a_point_on_an_obstacle_edge_is_not_inside_it():
     square = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
     on_boundary = np.array([[0.5, 0.0], [1.0, 1.0], [0.0, 0.3]])
-    assert not points_in_convex(on_boundary, square).any()
-    assert points_in_convex(np.array([[0.5, 0.5]]), square).all()
+    assert not ConvexSet([square]).inside(on_boundary)[:, 0].any()
+    assert ConvexSet([square]).inside(np.array([[0.5, 0.5]]))[:, 0].all()
 
 
 # --- distances ------------------------------------------------------------------------------------
@@ -172,7 +171,7 @@ def crosses_interior(start, end, shape: ShapelyPolygon) -> bool:
 def test_segments_through_an_obstacle_agree_with_shapely(polygon, segments):
     shape = ShapelyPolygon(polygon)
     segments = np.array(segments)
-    hits = segments_intersect_convex(segments[:, :2], segments[:, 2:], polygon)
+    hits = ConvexSet([polygon]).crossed(segments[:, :2], segments[:, 2:])[:, 0]
     for (x0, y0, x1, y1), hit in zip(segments, hits):
         line = LineString([(x0, y0), (x1, y1)])
         if line.length < 1e-6:
@@ -194,7 +193,7 @@ def test_segments_between_obstacle_vertices_cross_it_unless_they_are_edges(polyg
     assume(i != j)
     start, end = polygon[i], polygon[j]
     is_edge = (j - i) % count in (1, count - 1)
-    hit = segments_intersect_convex(start[None, :], end[None, :], polygon)[0]
+    hit = ConvexSet([polygon]).crossed(start[None, :], end[None, :])[0, 0]
     assert hit == (not is_edge)
     assert hit == crosses_interior(start, end, shape)
 
@@ -219,7 +218,7 @@ SQUARE = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]])
     ],
 )
 def test_touching_an_obstacle_is_not_passing_through_it(start, end, expected):
-    hit = segments_intersect_convex(np.array([start]), np.array([end]), SQUARE)[0]
+    hit = ConvexSet([SQUARE]).crossed(np.array([start]), np.array([end]))[0, 0]
     assert hit == expected
     if start != end:
         assert crosses_interior(start, end, ShapelyPolygon(SQUARE)) == expected
