@@ -16,6 +16,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from pydantic import ValidationError
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.routing import Match
 
 from planner_core.building import dotted_location
 from planner_core.errors import (
@@ -122,6 +123,19 @@ def planner_problem(error: PlannerError) -> dict[str, Any]:
 _HTTP_SLUGS = {404: "not-found", 405: "method-not-allowed", 409: "conflict", 413: "too-large", 415: "unsupported-media-type"}
 
 
+_HTTP_METHODS = ("GET", "HEAD", "POST", "PUT", "PATCH", "DELETE", "OPTIONS")
+
+
+def allowed_methods(request: Request) -> list[str]:
+    """Every method some route serves at the request's path.
+
+    Starlette's 405 names only the first route that matched the path, but FastAPI adds one route
+    per method (``GET`` and ``POST /v1/trajectory-jobs``), and a 405's ``Allow`` must list them all.
+    """
+    routes = request.app.router.routes
+    return [method for method in _HTTP_METHODS if any(route.matches({**request.scope, "method": method})[0] == Match.FULL for route in routes)]
+
+
 def install_problem_handlers(app: FastAPI) -> None:
     """Route every error the app can raise to a problem+json response."""
 
@@ -142,7 +156,7 @@ def install_problem_handlers(app: FastAPI) -> None:
         return problem_response(planner_problem(exc))
 
     @app.exception_handler(StarletteHTTPException)
-    async def _http(_request: Request, exc: StarletteHTTPException) -> JSONResponse:
+    async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
         if exc.status_code == 400:
             # FastAPI's own refusal of a body it cannot decode (not UTF-8, too deep, an integer of
             # thousands of digits); JSON syntax errors are validation errors with a position.
@@ -150,7 +164,12 @@ def install_problem_handlers(app: FastAPI) -> None:
         slug = _HTTP_SLUGS.get(exc.status_code, "http-error")
         title = slug.replace("-", " ").capitalize()
         detail = exc.detail if isinstance(exc.detail, str) else title
-        return problem_response(problem(exc.status_code, slug, title, detail), dict(exc.headers or {}) or None)
+        headers = dict(exc.headers or {})
+        if exc.status_code == 405:
+            allowed = allowed_methods(request)
+            headers["Allow"] = ", ".join(allowed)
+            detail = f"{request.method} is not allowed on {request.url.path}; allowed: {headers['Allow']}"
+        return problem_response(problem(exc.status_code, slug, title, detail), headers or None)
 
     @app.exception_handler(Exception)
     async def _unexpected(_request: Request, exc: Exception) -> JSONResponse:

@@ -149,7 +149,23 @@ def test_malformed_json_and_bad_ids_are_4xx(client):
     assert_problem(response, 422, "validation-error")
     assert_problem(client.put("/v1/buildings/bad id!", json={}), 422, "validation-error")
     assert_problem(client.get("/v1/nothing-here"), 404, "not-found")
-    assert_problem(client.patch("/v1/buildings/x", json={}), 405, "method-not-allowed")
+    body = assert_problem(client.patch("/v1/buildings/x", json={}), 405, "method-not-allowed")
+    assert "PATCH" in body["detail"]
+
+
+@pytest.mark.parametrize(
+    ("path", "methods"),
+    [
+        ("/v1/buildings/x", {"GET", "PUT", "DELETE"}),
+        ("/v1/trajectory-jobs", {"GET", "POST"}),
+        ("/v1/exit-selections", {"POST"}),
+    ],
+)
+def test_a_405_lists_every_method_of_the_resource(client, path, methods):
+    # Starlette named only the first route's methods (Allow: POST on a resource that also has GET).
+    response = client.request("PATCH", path, json={})
+    assert_problem(response, 405, "method-not-allowed")
+    assert {method.strip() for method in response.headers["allow"].split(",")} == methods
     # Bodies FastAPI cannot decode at all: a 400 located at the body (it named no field).
     for content in (b"\xff\xfe{", b"[" * 100_000 + b"]" * 100_000, b'{"a": ' + b"9" * 5000 + b"}"):
         body = assert_problem(client.post("/v1/exit-selections", content=content, headers={"content-type": "application/json"}), 400, "malformed-body")
