@@ -35,7 +35,7 @@ def tolerance(values: np.ndarray | float) -> np.ndarray | float:
 class RuleWeights(BaseModel):
     """Weights of the ``weighted`` rule on the normalised objectives."""
 
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, strict=True)
 
     length: float = Field(0.5, ge=0)
     openness: float = Field(0.5, ge=0)

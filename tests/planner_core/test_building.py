@@ -298,6 +298,9 @@ def test_duplicate_connector_ids_are_refused_naming_the_id():
         ([{"level": 1, "x": 1, "y": 1, "floor": 2}, {"level": 2, "x": 1, "y": 1}], "Extra inputs"),
         # Lax parsing read true as level 1.
         ([{"level": True, "x": 1, "y": 1}, {"level": 2, "x": 1, "y": 1}], "valid integer"),
+        # ... and true as 1 rad, "1.5" as 1.5 m.
+        ([{"level": 1, "x": 1, "y": 1, "heading": True}, {"level": 2, "x": 1, "y": 1}], "valid number"),
+        ([{"level": 1, "x": "1.5", "y": 1}, {"level": 2, "x": 1, "y": 1}], "valid number"),
     ],
 )
 def test_a_bad_connector_is_refused_naming_its_id(stops, expected):
@@ -357,6 +360,8 @@ def test_non_finite_json_numbers_in_a_coordinate_are_refused_naming_the_obstacle
         ({**DESIGN_MISSION, "start": {**DESIGN_MISSION["start"], "level": True}}, "start.level"),
         ({**DESIGN_MISSION, "goal": {**DESIGN_MISSION["goal"], "level": "1"}}, "goal.level"),
         ({**DESIGN_MISSION, "goal": {**DESIGN_MISSION["goal"], "x": 1e300}}, "goal.x"),
+        ({**DESIGN_MISSION, "goal": {**DESIGN_MISSION["goal"], "heading": False}}, "goal.heading"),
+        ({**DESIGN_MISSION, "start": {**DESIGN_MISSION["start"], "phi": "0.1"}}, "start.phi"),
     ],
 )
 def test_a_bad_mission_is_refused_naming_the_pose(mission, field):

@@ -320,6 +320,8 @@ def _odd_bodies(building, mission):
         {"building": building, "mission": mission, "vehicle": {"width_m": 0}},
         {"building": building, "mission": mission, "openness": {"e_lower_m": 2.0, "e_upper_m": 1.0}},
         {"building": building, "mission": mission, "rule": "weighted", "weights": {"length": -1}},
+        {"building": building, "mission": mission, "rule": "weighted", "weights": {"length": True}},
+        with_mission(goal__heading=False),
         {"building": building, "mission": mission, "exits": []},
         {"building": building, "mission": mission, "exits": ["exit-1", "exit-1", "exit-1"]},
         {"building": building, "mission": mission, "exits": "exit-1"},
