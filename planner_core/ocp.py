@@ -223,7 +223,7 @@ class _CompiledNlp:
     g_obstacles: int
     build_time_s: float
     derivatives: dict  # IPOPT's grad_f, jac_g and hess_lag functions
-    solvers: dict = field(default_factory=dict)
+    solvers: dict = field(default_factory=dict)  # IPOPT instances by thread and caps
 
 
 # The most recently used NLPs, at most NLP_CACHE_SIZE (an SX-assembled one holds 20-30 MB), behind
@@ -518,8 +518,10 @@ def _solver_for(compiled: _CompiledNlp, caps: IpoptCaps, cache: bool = True) -> 
     """The IPOPT instance for these caps and the time spent creating it now (0 when cached).
 
     ``cache=False`` for one-off caps (what is left of a stage's budget), which would only fill the cache.
+    Instances are kept per thread: one instance solving in two threads at once crashed the process
+    (a Dask worker runs floors in threads), while the NLP's functions are safe to share.
     """
-    key = (caps.tol, caps.max_iter, caps.max_cpu_time_s, caps.max_wall_time_s)
+    key = (threading.get_ident(), caps.tol, caps.max_iter, caps.max_cpu_time_s, caps.max_wall_time_s)
     if cache and key in compiled.solvers:
         return compiled.solvers[key], 0.0
     started = time.perf_counter()

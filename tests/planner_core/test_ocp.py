@@ -258,3 +258,33 @@ def test_the_nlp_cache_keeps_the_most_recently_used_structures(monkeypatch):
     ocp.compiled_nlp(third)
     assert list(ocp._NLP_CACHE) == [first, third]
     assert ocp.compiled_nlp(second)[1] > 0.0  # evicted, so built again
+
+
+def test_floors_of_one_structure_solve_in_threads_at_once():
+    """Two threads solving floors that share an NLP get the serial answers (one shared IPOPT instance crashed the process).
+
+    Run in a subprocess so that a crash fails this test instead of ending the test session.
+    """
+    code = (
+        "import threading\n"
+        "from planner_core.building import load_scenario\n"
+        "from planner_core.mission import prepare_mission, solve_floor\n"
+        "scenario = load_scenario('scenarios/scenario-1.json')\n"
+        "tasks = [t.model_dump() for t in prepare_mission(scenario.building(), scenario.mission).floor_tasks if t.level in (3, 1)]\n"
+        "def answer(task):\n"
+        "    result = solve_floor(task)\n"
+        "    return result['status'], result['j_star'], [s['iterations'] for s in result['stages']]\n"
+        "serial = [answer(task) for task in tasks]\n"
+        "for _ in range(3):\n"
+        "    answers = [None, None]\n"
+        "    def run(i):\n"
+        "        answers[i] = answer(tasks[i])\n"
+        "    threads = [threading.Thread(target=run, args=(i,)) for i in range(2)]\n"
+        "    [thread.start() for thread in threads]\n"
+        "    [thread.join() for thread in threads]\n"
+        "    assert answers == serial, (answers, serial)\n"
+        "print(serial[0][0], serial[1][0])\n"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert result.stdout.split() == ["optimal", "optimal"]
