@@ -547,12 +547,17 @@ def _solver_for(compiled: _CompiledNlp, caps: IpoptCaps, cache: bool = True) -> 
             "mumps_pivot_order": 0,
             "fast_step_computation": "yes",
             "tol": caps.tol,
-            "acceptable_tol": max(caps.tol, 1e-3) * 10,
-            # The low-precision stage stops at its own tolerance in every measure, not only the
-            # dual one (IPOPT's defaults keep 1e-4 for the constraint and complementarity ones).
+            # A stage stops at its own tolerance in every measure, not only the dual one (IPOPT's
+            # defaults keep 1e-4 for the constraint and complementarity ones), and not before:
+            # IPOPT's early stop after a few "acceptable" iterates (then within 1e-2) ended 5 of
+            # the 6 benchmark floors' stage 2 there. An acceptable point, reported only when IPOPT
+            # can make no more progress, must be within 10x the tolerance in every measure.
             "constr_viol_tol": caps.tol,
             "compl_inf_tol": caps.tol,
-            "acceptable_iter": 5,
+            "acceptable_iter": 0,
+            "acceptable_tol": 10 * caps.tol,
+            "acceptable_constr_viol_tol": 10 * caps.tol,
+            "acceptable_compl_inf_tol": 10 * caps.tol,
             "max_iter": caps.max_iter,
             "max_cpu_time": caps.max_cpu_time_s,
             "max_wall_time": caps.max_wall_time_s,

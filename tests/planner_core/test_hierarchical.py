@@ -62,7 +62,8 @@ def test_hierarchical_is_no_worse_than_direct_on_a_hard_floor():
     if direct["status"] == "optimal":
         assert hierarchical["j_star"] <= direct["j_star"] + 0.05
     assert [stage["name"] for stage in hierarchical["stages"]] == ["stage-1", "stage-2"]
-    assert [stage["name"] for stage in direct["stages"]] == ["stage-2"]
+    # Direct has no stage 1 (its failure may be tried again on longer grids: "stage-2 (N = 300)").
+    assert direct["stages"] and all(stage["name"].startswith("stage-2") for stage in direct["stages"])
 
 
 def test_a_start_facing_away_from_the_path_is_guessed_in_reverse():
