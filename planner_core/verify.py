@@ -105,6 +105,9 @@ def verify_trajectory(
     if any(len(row) != n_intervals for row in control_rows) or any(len(row) != n_intervals + 1 for row in [t, *node_rows]):
         # Nothing else can be checked consistently (a one-node t with two states jumped through a wall unseen).
         return _refused_outright("t and every state need N + 1 entries and jerk and omega N")
+    if not all(np.all(np.isfinite(row)) for row in [t, *node_rows, *control_rows]):
+        # NaN compares false with every bound, and a NaN control made the replay's step count NaN.
+        return _refused_outright("every time, state and control must be a finite number")
     states, controls = np.column_stack(node_rows), np.column_stack(control_rows)
     problems: list[str] = []
     if n_intervals == 0:

@@ -127,3 +127,13 @@ def test_a_trajectory_whose_node_counts_disagree_is_refused_outright():
     short = straight_trajectory(1.0, 1.0, 0.0)
     short["omega"] = short["omega"][:-1]
     assert not verify_trajectory(short, vehicle=VEHICLE, raw_parts=[], bounds=BOUNDS)["passed"]
+
+
+@pytest.mark.parametrize("name", ["t", "v", "theta", "jerk", "omega"])
+def test_a_trajectory_with_a_nan_is_refused_outright(name):
+    """A NaN state compared false with every bound and slipped through; a NaN control crashed the replay."""
+    trajectory = straight_trajectory(1.0, 1.0, 0.0)
+    trajectory[name] = list(trajectory[name])
+    trajectory[name][1] = math.nan
+    report = verify_trajectory(trajectory, vehicle=VEHICLE, raw_parts=[], bounds=BOUNDS)
+    assert not report["passed"] and not report["bounds_ok"] and "finite" in report["problems"][0]
