@@ -70,7 +70,8 @@ def test_every_driven_floor_of_scenario_1_is_optimal_and_verified():
         assert floor["status"] == "optimal", floor["message"]
         assert floor["verification"]["passed"]
         assert floor["j_star"] == floor["trajectory"]["t"][-1]
-        assert floor["j_star"] == floor["trajectory"]["t"][-1]
+        # Solved to stage 2's own tolerance (1e-6), not stopped early at IPOPT's "acceptable" level.
+        assert floor["stages"][-1]["ipopt_status"] == "Solve_Succeeded"
     assert result["j_star_total"] == pytest.approx(sum(floor["j_star"] for floor in result["floors"]))
 
 
