@@ -23,13 +23,17 @@ Constraints:
   solve whose answer meets a part outside a point's slots is repeated with the slots refilled
   (:func:`solve_ocp`), and the verifier still checks every raw obstacle. Two models:
   - ``"area"``, the paper's triangle-area condition (Eqs. 6/20) with each triangle's area
-    divided by its base (the obstacle edge): ``sum_i |S_i| / l_i >= H + margin_m``, ``H`` the
-    largest value of the sum inside the polygon (at a vertex; for a rectangle it is constant
-    inside, ``(width + height) / 2``). Departure, and why: with raw areas the excess of a point at
-    distance ``h`` outside edge ``e`` is ``l_e * h``, so a margin in area units means a different
-    distance at every edge (scaled by the longest edge it cost 9 cm at the short end of a thin
-    wall and closed narrow gaps); per unit base the excess is ``h`` itself, so ``margin_m`` is a
-    distance. ``|.|`` is smoothed as ``sqrt(.^2 + eps^2)`` so IPOPT sees a differentiable
+    divided by its base (the obstacle edge): ``sum_i (|h_i| - h_i) >= margin_m``, ``h_i = S_i / l_i``
+    the signed half height of the point over edge ``i`` (positive inside). Inside a convex part
+    every ``h_i >= 0`` and the sum is 0; outside, it is the sum of the distances beyond the
+    violated edges, so ``margin_m`` is a distance for every convex part. Departures, and why:
+    with raw areas the excess of a point at distance ``h`` outside edge ``e`` is ``l_e * h``, so a
+    margin in area units means a different distance at every edge (scaled by the longest edge it
+    cost 9 cm at the short end of a thin wall and closed narrow gaps); per unit base the excess is
+    ``h`` itself. The linear ``sum_i h_i`` is subtracted explicitly: it is constant only for
+    centrally symmetric parts (rectangles: ``(width + height) / 2``), and the earlier threshold at
+    its largest value, a vertex, kept a point 0.35 m away from a right triangle and 1.2 m from a
+    thin one. ``|.|`` is smoothed as ``sqrt(.^2 + eps^2)`` so IPOPT sees a differentiable
     function; that over-estimates each term by at most ``eps``, and the right-hand side adds
     ``V * eps``, keeping the condition conservative.
   - ``"lse"``, a smooth maximum of the half-plane distances ``n_i . p - b_i``,
@@ -265,7 +269,7 @@ def _obstacle_function_for(obstacle_model: str, v: int) -> ca.Function:
             # Half the signed height of P over edge i (the triangle's area divided by its base) is
             # linear in P: its three coefficients are precomputed per obstacle.
             half_height = data[3 * i] + data[3 * i + 1] * point[0] + data[3 * i + 2] * point[1]
-            total = total + ca.sqrt(half_height * half_height + eps_area**2)
+            total = total + ca.sqrt(half_height * half_height + eps_area**2) - half_height
         value = total - data[3 * v]
     else:
         scaled = ca.vertcat(*[kappa * (data[2 * i] * point[0] + data[2 * i + 1] * point[1] - data[2 * v + i]) for i in range(v)])
@@ -599,16 +603,13 @@ def _obstacle_rows(structure: OcpStructure, instance: OcpInstance) -> np.ndarray
         lengths = np.linalg.norm(edges, axis=1)
         normals = np.column_stack([edges[:, 1], -edges[:, 0]]) / lengths[:, None]
         if structure.obstacle_model == "area":
-            # Inside, the sum of half heights is linear, so its largest value is at a vertex.
-            heights = np.einsum("ij,ij->i", normals, part)[None, :] - part @ normals.T
-            inside_max = 0.5 * float(np.max(heights.sum(axis=1)))
             # (A - P) x (B - P) / (2 l) = (A x B - P x (B - A)) / (2 l): constant, x and y coefficients.
             coefficients = 0.5 * np.column_stack(
                 [part[:, 0] * ends[:, 1] - part[:, 1] * ends[:, 0], -edges[:, 1], edges[:, 0]]
             ) / lengths[:, None]
             # Padding edges have zero coefficients: each adds eps_area, which the right-hand side covers.
             coefficients = np.vstack([coefficients, np.zeros((v - len(part), 3))])
-            rhs = inside_max + instance.margin_m + v * instance.eps_area
+            rhs = instance.margin_m + v * instance.eps_area
             rows.append(np.concatenate([coefficients.ravel(), [rhs]]))
         else:
             offsets = np.einsum("ij,ij->i", normals, part)

@@ -356,3 +356,14 @@ def test_a_final_time_cap_below_the_least_time_is_refused_with_a_reason():
     result = solve_floor(floor_task([], [(1.0, 4.0), (10.0, 4.0)], solver=SolverOptions(t_f_max_s=5.0)))
     assert result["status"] == "infeasible" and result["stages"] == [] and result["j_star"] is None
     assert "capped at 5 s" in result["message"] and "15 s" in result["message"]
+
+
+@pytest.mark.parametrize("model", ["area", "lse"])
+def test_a_gap_beside_a_triangular_obstacle_is_driven_with_either_obstacle_model(model):
+    """A 2.4 m gap between a wall and the point of a wedge: the area model called it infeasible (it kept the vehicle 1.2 m from thin triangles)."""
+    obstacles = [{"id": "wedge", "polygon": [[4.0, 3.0], [11.0, 4.0], [4.0, 5.0]]}, {"id": "wall", "rect": [0.0, 3.5, 1.6, 4.5]}]
+    task = floor_task(obstacles, [(3.0, 1.0), (3.0, 4.0), (3.0, 7.0)], start_heading=math.pi / 2, goal_heading=math.pi / 2, solver=SolverOptions(obstacle_model=model))
+    result = solve_floor(task)
+    assert result["status"] == "optimal", result["message"]
+    assert result["verification"]["passed"]
+    assert result["j_star"] < 14.0  # about 12.9 s: straight through the gap

@@ -7,8 +7,10 @@ import time
 import casadi as ca
 import numpy as np
 import pytest
+import shapely
 
 from planner_core.floor_map import prepare_floor
+from planner_core.geometry import inflate_convex
 from planner_core.hierarchical import full_guess_from_simple, path_guess
 from planner_core.floor_task import SolverOptions
 from planner_core.mission import solve_floor
@@ -288,3 +290,36 @@ def test_floors_of_one_structure_solve_in_threads_at_once():
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr[-2000:]
     assert result.stdout.split() == ["optimal", "optimal"]
+
+
+@pytest.mark.parametrize(
+    "raw",
+    [
+        np.array([[0.0, 0.0], [2.0, 0.0], [0.0, 2.0]]),  # a right triangle
+        np.array([[0.0, 0.0], [3.0, 0.0], [0.0, 0.5]]),  # a thin one
+        np.array([[0.0, 0.0], [2.0, 0.0], [3.0, 1.0], [1.0, 2.5], [-0.5, 1.0]]),  # a pentagon
+    ],
+)
+def test_the_area_model_keeps_the_margin_from_any_inflated_part_and_little_more(raw):
+    """The constraint holds a few mm beyond the margin all round the part and fails within the margin of an edge.
+
+    Thresholding the sum of half heights at its largest value inside (a vertex) kept the vehicle
+    0.35 m from a right triangle and 1.2 m from a thin one: the sum is constant only for
+    centrally symmetric parts such as rectangles.
+    """
+    instance = easy_instance()
+    part = inflate_convex(raw, VEHICLE.half_diagonal_m)
+    instance.obstacles = [part]
+    structure = OcpStructure("full", 10, 1, len(part), "area")
+    rows = _obstacle_rows(structure, instance)
+    shape = shapely.Polygon(part)
+    beyond_m = instance.margin_m + structure.n_vertices * instance.eps_area + 5e-3
+    for distance_m in (beyond_m, 0.1, 0.5):
+        ring = np.array(shape.buffer(distance_m, quad_segs=32).exterior.coords)[:-1]
+        assert np.all(obstacle_values(structure, instance, rows, ring.T)[:, 0] >= 0.0), distance_m
+    # Half the margin out from the middle of each edge: too close.
+    middles = 0.5 * (part + np.roll(part, -1, axis=0))
+    edges = np.roll(part, -1, axis=0) - part
+    outward = np.column_stack([edges[:, 1], -edges[:, 0]]) / np.linalg.norm(edges, axis=1)[:, None]
+    near = middles + 0.5 * instance.margin_m * outward
+    assert np.all(obstacle_values(structure, instance, rows, near.T)[:, 0] < 0.0)
