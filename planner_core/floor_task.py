@@ -106,7 +106,7 @@ class StageResult(_Plain):
             "(docs/trajectory.md), "
             "' (all obstacles)' after a collision while the corridor had left obstacles out, ' (N = 120)' on a grid "
             "with twice the intervals (at most 400) after an RK4 defect over the verifier's tolerance or an infeasible "
-            "with t_f at the grid's cap N * dt_max_s; these two combine after a stage's own tag, e.g. "
+            "with t_f at the grid's cap (N * dt_max_s or the tunnelling bound); these two combine after a stage's own tag, e.g. "
             "'stage-1 (reverse guess) (all obstacles, N = 120)'."
         )
     )

@@ -13,7 +13,7 @@ whose footprint centre is not free (e.g. a heading facing a wall it is too close
 corridor had left some out, the floor is solved once more with every obstacle (its stages are
 reported with the suffix "(all obstacles)"). When the grid rather than the floor stopped the
 solve (:func:`_coarse_grid`: an RK4 defect over the verifier's tolerance, or ``infeasible`` with
-t_f at the grid's cap ``N * dt_max_s``), the floor is solved again with twice the intervals, up
+t_f at a cap that grows with N: ``N * dt_max_s`` or the tunnelling bound), the floor is solved again with twice the intervals, up
 to ``MAX_INTERVALS`` (suffix e.g. "(N = 120)" after 60) and within a bound on its IPOPT
 iterations (:func:`refinement_refusal`, so that the same floor is decided alike on any machine):
 N is sized from a time guess that knows the speed limits but not the steering rate or a slow
@@ -308,19 +308,20 @@ def _coarse_grid(task: FloorTask, solution: OcpSolution, verification: dict) -> 
 
     Two cases: an optimal trajectory the verifier refused for its RK4 defect (a fast vehicle covers
     more ground per step; twice the intervals cut the defect about 30x), and an ``infeasible`` that
-    ended with t_f held at the cap ``N * dt_max_s`` (a vehicle slower than the time guess assumes,
-    e.g. reversing slowly or steering little, needs longer than the grid allows). A floor that is
-    infeasible for another reason can end at the cap too, and then pays for the longer grids,
-    which :func:`refinement_refusal` bounds.
+    ended with t_f held at a cap that grows with N: ``N * dt_max_s`` (a vehicle slower than the
+    time guess assumes, e.g. reversing slowly or steering little, needs longer than the grid
+    allows) or the tunnelling bound (a fast vehicle: no step longer than 1.5 times the thinnest
+    part). A floor that is infeasible for another reason can end at the cap too, and then pays for
+    the longer grids, which :func:`refinement_refusal` bounds.
     """
     options, n = task.solver, solution.controls.shape[1]
     problems = verification["problems"]
     if solution.status == "optimal" and any(problem.startswith("dynamics defect") for problem in problems):
         return f"RK4 defect over the verifier's tolerance at N = {n}"
-    grid_cap_s = n * options.dt_max_s
+    grid_cap_s = solution.t_f_max_s
     at_cap = solution.t_f_s >= (1.0 - 1e-3) * grid_cap_s and grid_cap_s < options.t_f_max_s
     if solution.status == "infeasible" and at_cap:
-        return f"infeasible with t_f at the grid's cap N * dt_max_s = {grid_cap_s:.3g} s"
+        return f"infeasible with t_f at the grid's cap of {grid_cap_s:.3g} s (N * dt_max_s or the tunnelling bound, N = {n})"
     return None
 
 

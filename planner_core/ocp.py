@@ -211,6 +211,7 @@ class OcpSolution:
     cpu_time_s: float
     wall_time_s: float
     build_time_s: float
+    t_f_max_s: float = math.inf  # the upper bound of t_f it was solved under
 
     @property
     def n_intervals(self) -> int:
@@ -808,6 +809,7 @@ def solve_ocp(structure: OcpStructure, instance: OcpInstance, guess: OcpGuess, c
         cpu_time_s=time.process_time() - cpu_started - build_cpu_s,
         wall_time_s=time.perf_counter() - wall_started - build_time_s,
         build_time_s=build_time_s,
+        t_f_max_s=instance.t_f_max_s,
     )
 
 
