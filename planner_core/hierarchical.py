@@ -47,6 +47,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
+from planner_core.corridor import path_clearance_m
 from planner_core.floor_task import StageResult
 from planner_core.ocp import (
     IpoptCaps,
@@ -97,6 +98,13 @@ GEAR_CHANGE_PART_INTERVALS = 200
 CUSP_MIN_TURN_RAD = math.pi / 3
 # The name tag of stage 1's last resort, which has caps of its own (the grid refinement's bound counts them).
 STRAIGHT_GUESS_TAG = "(straight guess)"
+# A leg whose GVD path is shorter than this many least turning radii, and whose poses' headings
+# differ by more than TURN_GUIDE_MIN_TURN_RAD, is guided by a loop (:func:`turning_guide`) of
+# TURN_GUIDE_SIZE_RADII radii out and across, sampled at TURN_GUIDE_SAMPLES points.
+TURN_GUIDE_MAX_PATH_RADII = 2.0
+TURN_GUIDE_MIN_TURN_RAD = math.pi / 4
+TURN_GUIDE_SIZE_RADII = 2.0
+TURN_GUIDE_SAMPLES = 41
 
 
 @dataclass
@@ -308,6 +316,46 @@ def sharpest_turn(samples_xy: np.ndarray) -> tuple[int, float]:
         if turn_rad > best_turn_rad:
             best_index, best_turn_rad = index, turn_rad
     return best_index, best_turn_rad
+
+
+def turning_guide(
+    path_xy: np.ndarray,
+    start_xy: tuple[float, float],
+    start_heading_rad: float | None,
+    goal_xy: tuple[float, float],
+    goal_heading_rad: float | None,
+    vehicle: VehicleProfile,
+    inflated_parts: list[np.ndarray],
+    free_box: tuple[float, float, float, float],
+) -> np.ndarray | None:
+    """A loop to guide a leg too short to turn on, or None when the GVD path will do.
+
+    A vehicle that must turn round where it stands (a mission starting on the stop of the lift it
+    leaves by, facing away) has a GVD path of zero length: every guess along it sits on one
+    point and stage 1 declares the leg infeasible. The loop drives out along the start heading
+    (or back from it), swings to one side and returns to the goal arriving the other way:
+    ``q(s) = start + s (goal - start) + L sin(pi s) d + W sin^2(pi s) n`` for ``s`` in [0, 1],
+    ``d`` the direction of departure and ``n`` its side, both ``L`` and ``W`` twice the least
+    turning radius. Of the four loops (ahead or behind, left or right) the one farthest from the
+    inflated obstacles and the free box's walls is taken; None if every one meets them.
+    """
+    length_m = float(np.sum(np.linalg.norm(np.diff(np.asarray(path_xy, dtype=float), axis=0), axis=1)))
+    if start_heading_rad is None or goal_heading_rad is None or length_m > TURN_GUIDE_MAX_PATH_RADII * vehicle.min_turning_radius_m:
+        return None
+    if _heading_gap_rad(start_heading_rad, goal_heading_rad) < TURN_GUIDE_MIN_TURN_RAD:
+        return None
+    start, goal = np.asarray(start_xy, dtype=float), np.asarray(goal_xy, dtype=float)
+    reach_m = TURN_GUIDE_SIZE_RADII * vehicle.min_turning_radius_m
+    s = np.linspace(0.0, 1.0, TURN_GUIDE_SAMPLES)[:, None]
+    ahead = np.array([math.cos(start_heading_rad), math.sin(start_heading_rad)])
+    loops = []
+    for direction in (ahead, -ahead):
+        for side in (1.0, -1.0):
+            normal = side * np.array([-direction[1], direction[0]])
+            loop = start + s * (goal - start) + reach_m * np.sin(math.pi * s) * direction + reach_m * np.sin(math.pi * s) ** 2 * normal
+            loops.append((float(np.min(path_clearance_m(loop, inflated_parts, free_box))), loop))
+    clearance_m, loop = max(loops, key=lambda item: item[0])
+    return loop if clearance_m > 0.0 else None
 
 
 def gear_change_guess(

@@ -39,7 +39,7 @@ from planner_core.corridor import corridor_box, path_clearance_m, relevant_parts
 from planner_core.exits import evaluate_plan, select_exits
 from planner_core.floor_map import inflation_radius_m, prepare_floor
 from planner_core.floor_task import FloorResult, FloorTask, GoalState, SolverOptions, StageResult, StartState
-from planner_core.hierarchical import STRAIGHT_GUESS_TAG, MethodOutcome, solve_method, time_guess_s
+from planner_core.hierarchical import STRAIGHT_GUESS_TAG, MethodOutcome, solve_method, time_guess_s, turning_guide
 from planner_core.legs import start_steering_refusal
 from planner_core.ocp import IpoptCaps, OcpInstance, OcpSolution
 from planner_core.openness import OpennessParameters
@@ -390,6 +390,12 @@ def solve_floor(task: dict) -> dict:
     free_box = (x_min + r, y_min + r, x_max - r, y_max - r)
     inflated = [np.asarray(part, dtype=float) for part in task_model.inflated_parts]
     path_xy = np.asarray(task_model.path, dtype=float)
+    start, goal = task_model.start, task_model.goal
+    # A leg too short to turn on (turning round on a lift's stop) is guided by a loop instead.
+    loop = turning_guide(path_xy, (start.x, start.y), start.heading, (goal.x, goal.y), goal.heading, vehicle, inflated, free_box)
+    if loop is not None:
+        logger.info("level %s: the path is too short to turn round on; guided by a loop", task_model.level)
+        path_xy = loop
     box = corridor_box(path_xy, path_clearance_m(path_xy, inflated, free_box), options.corridor_pad_m)
     used = [inflated[i] for i in relevant_parts(inflated, box)]
     base = {
@@ -398,7 +404,6 @@ def solve_floor(task: dict) -> dict:
         "to": _pose(task_model.level, task_model.goal),
         "obstacles": {"total": len(inflated), "used": len(used)},
     }
-    start, goal = task_model.start, task_model.goal
 
     def without_solve(status: str, message: str | None, *, j_star: float | None = None, trajectory: dict | None = None, verification: dict | None = None) -> dict:
         """A result reached without an OCP solve: a refusal, or a vehicle that stays where it is."""

@@ -5,10 +5,12 @@ import numpy as np
 import pytest
 
 from planner_core.building import load_scenario
+from planner_core.corridor import path_clearance_m
 from planner_core.errors import InvalidMissionError
 from planner_core.exits import select_exits
 from planner_core.floor_map import prepare_floor
 from planner_core.floor_task import FloorTask, SolverOptions, StageCaps, StageResult
+from planner_core.hierarchical import turning_guide
 from planner_core.mission import choose_intervals, plan_mission, prepare_mission, refinement_refusal, solve_floor
 from planner_core.verify import verify_trajectory
 from planner_core.vehicle import VehicleProfile
@@ -253,6 +255,35 @@ def test_a_start_on_its_goal_with_another_heading_is_driven():
     result = solve_floor(floor_task(EASY_OBSTACLES, [(2.0, 4.0), (2.0, 4.0)], start_heading=0.0, goal_heading=math.pi / 2))
     assert result["status"] == "optimal" and result["verification"]["passed"], result["message"]
     assert result["j_star"] > 1.0 and len(result["trajectory"]["t"]) > 1
+
+
+def test_a_mission_starting_on_its_lift_stop_facing_away_turns_round_there():
+    """The first leg has zero length but a half turn: every guess sat on one point and the floor was ``infeasible``."""
+    building, mission = _scenario("scenario-1")
+    stop = building.connector("exit-1").stop_on(mission.start.level)
+    away = mission.start.model_copy(update={"x": stop.x, "y": stop.y, "heading": (stop.heading or 0.0) + math.pi})
+    result = plan_mission(building, mission.model_copy(update={"start": away}), exits=["exit-1", "exit-2"])
+    first = result["floors"][0]
+    assert first["status"] == "optimal" and first["verification"]["passed"], first["message"]
+    assert first["j_star"] > 5.0 and first["trajectory"]["x"][0] == stop.x and first["trajectory"]["x"][-1] == stop.x
+
+
+@pytest.mark.parametrize(
+    ("start_heading", "goal_heading", "expected"),
+    [(0.0, math.pi, True), (0.0, math.pi / 2, True), (0.0, 0.1, False), (None, math.pi, False)],
+)
+def test_a_loop_guides_a_leg_too_short_to_turn_on(start_heading, goal_heading, expected):
+    """The loop starts and ends on the poses, stays clear of the inflated parts and the walls, and is only made when needed."""
+    vehicle = VehicleProfile()
+    floor_map = prepare_floor(twelve_by_eight(EASY_OBSTACLES), vehicle.half_diagonal_m)
+    inflated = [part.vertices for part in floor_map.inflated_parts]
+    point = (2.0, 4.0)
+    loop = turning_guide(np.array([point, point]), point, start_heading, point, goal_heading, vehicle, inflated, floor_map.free_box)
+    assert (loop is not None) == expected
+    if loop is not None:
+        assert np.allclose(loop[0], point) and np.allclose(loop[-1], point)
+        assert np.all(path_clearance_m(loop, inflated, floor_map.free_box) > 0.0)
+        assert np.max(np.linalg.norm(loop - np.array(point), axis=1)) > 2.0 * vehicle.min_turning_radius_m
 
 
 @pytest.mark.parametrize("name", ["warehouse-one-floor", "hospital-upward", "tower-30"])
