@@ -98,10 +98,9 @@ GEAR_CHANGE_PART_INTERVALS = 200
 CUSP_MIN_TURN_RAD = math.pi / 3
 # The name tag of stage 1's last resort, which has caps of its own (the grid refinement's bound counts them).
 STRAIGHT_GUESS_TAG = "(straight guess)"
-# A leg whose GVD path is shorter than this many least turning radii, and whose poses' headings
-# differ by more than TURN_GUIDE_MIN_TURN_RAD, is guided by a loop (:func:`turning_guide`) of
-# TURN_GUIDE_SIZE_RADII radii out and across, sampled at TURN_GUIDE_SAMPLES points.
-TURN_GUIDE_MAX_PATH_RADII = 2.0
+# A leg too short to turn on, whose poses' headings differ by TURN_GUIDE_MIN_TURN_RAD or more, is
+# guided by a loop (:func:`turning_guide`) of TURN_GUIDE_SIZE_RADII least turning radii out and
+# across, sampled at TURN_GUIDE_SAMPLES points.
 TURN_GUIDE_MIN_TURN_RAD = math.pi / 4
 TURN_GUIDE_SIZE_RADII = 2.0
 TURN_GUIDE_SAMPLES = 41
@@ -332,17 +331,23 @@ def turning_guide(
 
     A vehicle that must turn round where it stands (a mission starting on the stop of the lift it
     leaves by, facing away) has a GVD path of zero length: every guess along it sits on one
-    point and stage 1 declares the leg infeasible. The loop drives out along the start heading
+    point and stage 1 declares the leg infeasible. A leg needs the loop when its poses' headings
+    differ by ``TURN_GUIDE_MIN_TURN_RAD`` or more and its path is shorter than the chord of the
+    tightest arc that turns by that much, ``2 R sin(turn / 2)`` (a longer leg may turn on one
+    arc; a loop made it 54-85 % slower there). The loop drives out along the start heading
     (or back from it), swings to one side and returns to the goal arriving the other way:
     ``q(s) = start + s (goal - start) + L sin(pi s) d + W sin^2(pi s) n`` for ``s`` in [0, 1],
     ``d`` the direction of departure and ``n`` its side, both ``L`` and ``W`` twice the least
-    turning radius. Of the four loops (ahead or behind, left or right) the one farthest from the
-    inflated obstacles and the free box's walls is taken; None if every one meets them.
+    turning radius ``R``. Of the four loops (ahead or behind, left or right) that keep clear of
+    the inflated obstacles and the free box's walls, the one whose middle passes farthest from
+    them is taken (near its ends every loop is as close as the poses themselves); None if every
+    one meets them.
     """
-    length_m = float(np.sum(np.linalg.norm(np.diff(np.asarray(path_xy, dtype=float), axis=0), axis=1)))
-    if start_heading_rad is None or goal_heading_rad is None or length_m > TURN_GUIDE_MAX_PATH_RADII * vehicle.min_turning_radius_m:
+    if start_heading_rad is None or goal_heading_rad is None:
         return None
-    if _heading_gap_rad(start_heading_rad, goal_heading_rad) < TURN_GUIDE_MIN_TURN_RAD:
+    turn_rad = _heading_gap_rad(start_heading_rad, goal_heading_rad)
+    length_m = float(np.sum(np.linalg.norm(np.diff(np.asarray(path_xy, dtype=float), axis=0), axis=1)))
+    if turn_rad < TURN_GUIDE_MIN_TURN_RAD or length_m >= 2.0 * vehicle.min_turning_radius_m * math.sin(turn_rad / 2.0):
         return None
     start, goal = np.asarray(start_xy, dtype=float), np.asarray(goal_xy, dtype=float)
     reach_m = TURN_GUIDE_SIZE_RADII * vehicle.min_turning_radius_m
@@ -353,9 +358,11 @@ def turning_guide(
         for side in (1.0, -1.0):
             normal = side * np.array([-direction[1], direction[0]])
             loop = start + s * (goal - start) + reach_m * np.sin(math.pi * s) * direction + reach_m * np.sin(math.pi * s) ** 2 * normal
-            loops.append((float(np.min(path_clearance_m(loop, inflated_parts, free_box))), loop))
-    clearance_m, loop = max(loops, key=lambda item: item[0])
-    return loop if clearance_m > 0.0 else None
+            clearance_m = path_clearance_m(loop, inflated_parts, free_box)
+            if np.all(clearance_m > 0.0):
+                middle = slice(TURN_GUIDE_SAMPLES // 4, -(TURN_GUIDE_SAMPLES // 4))
+                loops.append((float(np.min(clearance_m[middle])), loop))
+    return max(loops, key=lambda item: item[0])[1] if loops else None
 
 
 def gear_change_guess(

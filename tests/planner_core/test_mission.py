@@ -286,6 +286,34 @@ def test_a_loop_guides_a_leg_too_short_to_turn_on(start_heading, goal_heading, e
         assert np.max(np.linalg.norm(loop - np.array(point), axis=1)) > 2.0 * vehicle.min_turning_radius_m
 
 
+@pytest.mark.parametrize(
+    ("goal", "goal_heading"),
+    [
+        ((3.0 + math.sin(math.pi / 3), 2.0 + 1.0 - math.cos(math.pi / 3)), math.pi / 3),  # 60 degrees on an arc of 1 m
+        ((3.8, 2.8), math.pi / 2),  # 90 degrees on an arc of 0.8 m
+    ],
+)
+def test_a_short_leg_that_one_arc_can_turn_gets_no_loop(goal, goal_heading):
+    """Chords longer than the tightest arc's: a loop made these 54-85 % slower than the arc (review)."""
+    vehicle = VehicleProfile()
+    floor_map = prepare_floor(twelve_by_eight([]), vehicle.half_diagonal_m)
+    start = (3.0, 2.0)
+    assert turning_guide(np.array([start, goal]), start, 0.0, goal, goal_heading, vehicle, [], floor_map.free_box) is None
+    result = solve_floor(floor_task([], [start, goal], start_heading=0.0, goal_heading=goal_heading))
+    assert result["status"] == "optimal" and result["verification"]["passed"] and result["j_star"] < 15.0
+
+
+def test_the_loop_taken_is_the_one_whose_middle_keeps_clear():
+    """By a wall every loop is as close as its start, so the ends cannot rank them: a block above the loop ahead-left rules it out."""
+    vehicle = VehicleProfile()
+    floor_map = prepare_floor(twelve_by_eight([]), vehicle.half_diagonal_m)
+    start = (4.0, 0.8)
+    block = np.array([[5.0, 2.55], [6.0, 2.55], [6.0, 3.3], [5.0, 3.3]])
+    loop = turning_guide(np.array([start, start]), start, 0.0, start, math.pi, vehicle, [block], floor_map.free_box)
+    assert loop is not None
+    assert np.min(path_clearance_m(loop, [block], (-1e9, -1e9, 1e9, 1e9))) > 1.0
+
+
 @pytest.mark.parametrize("name", ["warehouse-one-floor", "hospital-upward", "tower-30"])
 def test_every_driven_floor_of_the_other_buildings_is_optimal_and_verified(name):
     scenario = load_scenario(SCENARIOS / f"{name}.json")
