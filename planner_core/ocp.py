@@ -26,7 +26,9 @@ Constraints:
     divided by its base (the obstacle edge): ``sum_i (|h_i| - h_i) >= margin_m``, ``h_i = S_i / l_i``
     the signed half height of the point over edge ``i`` (positive inside). Inside a convex part
     every ``h_i >= 0`` and the sum is 0; outside, it is the sum of the distances beyond the
-    violated edges, so ``margin_m`` is a distance for every convex part. Departures, and why:
+    violated edges, so ``margin_m`` is the distance beyond an edge for every convex part (near a
+    vertex of interior angle ``a`` two edges share it: the clearance there is
+    ``margin_m / (2 sin(a / 2))``, 0.71 of it at a rectangle's corner). Departures, and why:
     with raw areas the excess of a point at distance ``h`` outside edge ``e`` is ``l_e * h``, so a
     margin in area units means a different distance at every edge (scaled by the longest edge it
     cost 9 cm at the short end of a thin wall and closed narrow gaps); per unit base the excess is
@@ -524,7 +526,9 @@ def _solver_for(compiled: _CompiledNlp, caps: IpoptCaps, cache: bool = True) -> 
 
     ``cache=False`` for one-off caps (what is left of a stage's budget), which would only fill the cache.
     Instances are kept per thread: one instance solving in two threads at once crashed the process
-    (a Dask worker runs floors in threads), while the NLP's functions are safe to share.
+    (a Dask worker runs floors in threads), while the NLP's functions are safe to share. So memory
+    grows with the threads that solve, about 4 MB per instance; a finished thread's instances
+    stay until its NLP leaves the cache (a thread pool reuses its threads' identities).
     """
     key = (threading.get_ident(), caps.tol, caps.max_iter, caps.max_cpu_time_s, caps.max_wall_time_s)
     if cache and key in compiled.solvers:

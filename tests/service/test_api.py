@@ -151,6 +151,10 @@ def test_malformed_json_and_bad_ids_are_4xx(client):
     assert_problem(client.get("/v1/nothing-here"), 404, "not-found")
     body = assert_problem(client.patch("/v1/buildings/x", json={}), 405, "method-not-allowed")
     assert "PATCH" in body["detail"]
+    # Bodies FastAPI cannot decode at all: a 400 located at the body (it named no field).
+    for content in (b"\xff\xfe{", b"[" * 100_000 + b"]" * 100_000, b'{"a": ' + b"9" * 5000 + b"}"):
+        body = assert_problem(client.post("/v1/exit-selections", content=content, headers={"content-type": "application/json"}), 400, "malformed-body")
+        assert body["errors"][0]["location"] == "body"
 
 
 @pytest.mark.parametrize(
@@ -166,10 +170,6 @@ def test_a_405_lists_every_method_of_the_resource(client, path, methods):
     response = client.request("PATCH", path, json={})
     assert_problem(response, 405, "method-not-allowed")
     assert {method.strip() for method in response.headers["allow"].split(",")} == methods
-    # Bodies FastAPI cannot decode at all: a 400 located at the body (it named no field).
-    for content in (b"\xff\xfe{", b"[" * 100_000 + b"]" * 100_000, b'{"a": ' + b"9" * 5000 + b"}"):
-        body = assert_problem(client.post("/v1/exit-selections", content=content, headers={"content-type": "application/json"}), 400, "malformed-body")
-        assert body["errors"][0]["location"] == "body"
 
 
 def test_bodies_over_the_size_limit_get_413_and_store_nothing(tmp_path, building_1):
