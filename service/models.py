@@ -22,8 +22,14 @@ class _Request(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
 
+# What BuildingSource._one_building checks, for the OpenAPI document: exactly one of the two, not null.
+_ONE_BUILDING_SCHEMA = {"oneOf": [{"required": [name], "properties": {name: {"not": {"type": "null"}}}} for name in ("building", "building_id")]}
+
+
 class BuildingSource(_Request):
     """Exactly one of an inline ``building`` or a stored ``building_id``."""
+
+    model_config = ConfigDict(extra="forbid", json_schema_extra=_ONE_BUILDING_SCHEMA)
 
     building: Scenario | None = Field(None, description="The building inline (format agv-building/1; a scenario file's mission and vehicle are defaults).")
     building_id: str | None = Field(None, pattern=BUILDING_ID_PATTERN, description="Id of a building stored with PUT /v1/buildings/{building_id}.")

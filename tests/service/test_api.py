@@ -44,6 +44,33 @@ def test_openapi_examples_come_from_scenario_1(client, scenario_1):
     assert job_examples["stored-building"]["value"]["mission"] == scenario_1["mission"]
 
 
+def _matches_one_of_entry(body: dict, entry: dict) -> bool:
+    """The two keywords the request schemas' oneOf entries use: ``required``, and a property that is ``not`` null."""
+    return all(name in body for name in entry["required"]) and all(
+        body.get(name) is not None for name, rule in entry["properties"].items() if rule == {"not": {"type": "null"}}
+    )
+
+
+@pytest.mark.parametrize("schema_name", ["ExitSelectionRequest", "TrajectoryJobRequest"])
+def test_the_openapi_document_says_which_of_building_and_building_id_to_give(client, building_1, mission_1, schema_name):
+    """Exactly one, not null: the document and the server agree on all four combinations (the schema allowed both)."""
+    one_of = client.get("/openapi.json").json()["components"]["schemas"][schema_name]["oneOf"]
+    client.put("/v1/buildings/b1", json=building_1)
+    combinations = [
+        {"building": building_1, "building_id": "b1"},
+        {"building": building_1, "building_id": None},
+        {"building": None, "building_id": "b1"},
+        {},
+    ]
+    for combination in combinations:
+        body = {**combination, "mission": mission_1, "exits": ["exit-1", "exit-2"]} if schema_name == "TrajectoryJobRequest" else {**combination, "mission": mission_1}
+        schema_valid = sum(_matches_one_of_entry(body, entry) for entry in one_of) == 1
+        path = "/v1/trajectory-jobs" if schema_name == "TrajectoryJobRequest" else "/v1/exit-selections"
+        response = client.post(path, json=body)
+        refused = response.status_code == 422 and any(error["location"] == "body" for error in response.json().get("errors", []))
+        assert schema_valid != refused, (combination.keys(), response.status_code, response.text[:300])
+
+
 def test_building_put_get_list_delete(client, scenario_1):
     created = client.put("/v1/buildings/scenario-1", json=scenario_1)
     assert created.status_code == 201
