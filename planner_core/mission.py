@@ -445,10 +445,16 @@ def solve_floor(task: dict) -> dict:
     guess_cpu_s, attempt_first_stage = 0.0, 0
 
     def attempt(grid_task: FloorTask, grid_tag: str | None) -> tuple[MethodOutcome, dict, dict]:
-        """Solve on this grid with the corridor's obstacles, then with every obstacle if the answer hit one left out."""
-        nonlocal guess_cpu_s, attempt_first_stage
+        """Solve on this grid with the corridor's obstacles, then with every obstacle if the answer hit one left out.
+
+        Once the corridor has missed an obstacle, longer grids constrain every obstacle from the
+        start: each repeated the corridor's whole attempt and its miss, and one that then missed
+        nothing was reported with every obstacle used.
+        """
+        nonlocal guess_cpu_s, attempt_first_stage, used
         attempt_first_stage = len(stages)
-        obstacles, tags = used, [grid_tag] if grid_tag else []
+        obstacles = used
+        tags = (["all obstacles"] if used is inflated else []) + ([grid_tag] if grid_tag else [])
         while True:
             outcome, trajectory, verification = _solve_and_verify(grid_task, vehicle, free_box, obstacles, path_xy)
             suffix = f" ({', '.join(tags)})" if tags else ""
@@ -459,7 +465,8 @@ def solve_floor(task: dict) -> dict:
                 return outcome, trajectory, verification
             # An obstacle the corridor left out was hit: solve again with every obstacle constrained.
             logger.info("level %s: collision outside the corridor; solving again with all obstacles", task_model.level)
-            obstacles, tags = inflated, ["all obstacles", *tags]
+            obstacles = used = inflated
+            tags = ["all obstacles", *tags]
             base["obstacles"]["used"] = len(inflated)
 
     model_error = grid_note = None

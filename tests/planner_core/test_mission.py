@@ -441,3 +441,21 @@ def test_an_infeasible_at_the_tunnelling_cap_is_solved_again_on_a_longer_grid():
     first_stage_2 = next(stage for stage in result["stages"] if stage["name"] == "stage-2")
     assert first_stage_2["status"] == "infeasible" and first_stage_2["n_intervals"] == 60
     assert result["stages"][-1]["name"] == "stage-2 (N = 120)"
+
+
+def test_after_a_miss_outside_the_corridor_longer_grids_constrain_every_obstacle():
+    """A hard start whose swing hits an obstacle the corridor left out, then needs a longer grid (RK4 defect at 1.5 m/s).
+
+    The longer grid repeated the corridor's whole attempt and its miss before solving with every obstacle.
+    """
+    building, mission = _scenario("scenario-2")
+    start = mission.start.model_copy(update={"x": 7.6305544340311, "y": 3.459331803215811, "heading": -1.3255011034372366, "phi": -0.4297765004400741})
+    vehicle = VehicleProfile(v_max_m_s=1.5, a_max_m_s2=1.0, jerk_max_m_s3=2.0)
+    task = prepare_mission(building, mission.model_copy(update={"start": start}), vehicle=vehicle).floor_tasks[0]
+    result = solve_floor(task.model_dump())
+    assert result["status"] == "optimal" and result["verification"]["passed"], result["message"]
+    names = [stage["name"] for stage in result["stages"]]
+    refined = [name for name in names if "N = " in name]
+    assert "stage-2 (all obstacles)" in names and refined, names
+    assert all("all obstacles" in name for name in refined), names
+    assert result["obstacles"]["used"] == result["obstacles"]["total"]
