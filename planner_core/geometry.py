@@ -260,6 +260,11 @@ class ConvexSet:
         return (t_exit - t_enter) * lengths[:, None] > 1e-9
 
 
+def polyline_length_m(points: np.ndarray) -> float:
+    """Length of the polyline through ``points`` (shape (n, 2)) [m]."""
+    return float(np.sum(np.linalg.norm(np.diff(np.asarray(points, dtype=float), axis=0), axis=1)))
+
+
 def segment_distances(points: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
     """Distance from each point to each segment, shape ``(points, segments)``."""
     dx, dy = ends[:, 0] - starts[:, 0], ends[:, 1] - starts[:, 1]

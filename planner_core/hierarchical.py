@@ -49,6 +49,7 @@ from scipy.ndimage import gaussian_filter1d
 
 from planner_core.corridor import path_clearance_m
 from planner_core.floor_task import StageResult
+from planner_core.geometry import polyline_length_m
 from planner_core.ocp import (
     IpoptCaps,
     OcpGuess,
@@ -219,8 +220,7 @@ def smooth_path(path_xy: np.ndarray, step_m: float, sigma_m: float) -> np.ndarra
     bends the first and last segments.
     """
     path_xy = np.asarray(path_xy, dtype=float)
-    length_m = float(np.sum(np.linalg.norm(np.diff(path_xy, axis=0), axis=1)))
-    dense = sample_path(path_xy, max(3, math.ceil(length_m / step_m) + 1))
+    dense = sample_path(path_xy, max(3, math.ceil(polyline_length_m(path_xy) / step_m) + 1))
     pad = min(len(dense) - 1, math.ceil(3.0 * sigma_m / step_m))
     if pad < 1 or sigma_m <= 0.0:
         return dense
@@ -346,8 +346,7 @@ def turning_guide(
     if start_heading_rad is None or goal_heading_rad is None:
         return None
     turn_rad = _heading_gap_rad(start_heading_rad, goal_heading_rad)
-    length_m = float(np.sum(np.linalg.norm(np.diff(np.asarray(path_xy, dtype=float), axis=0), axis=1)))
-    if turn_rad < TURN_GUIDE_MIN_TURN_RAD or length_m >= 2.0 * vehicle.min_turning_radius_m * math.sin(turn_rad / 2.0):
+    if turn_rad < TURN_GUIDE_MIN_TURN_RAD or polyline_length_m(path_xy) >= 2.0 * vehicle.min_turning_radius_m * math.sin(turn_rad / 2.0):
         return None
     start, goal = np.asarray(start_xy, dtype=float), np.asarray(goal_xy, dtype=float)
     reach_m = TURN_GUIDE_SIZE_RADII * vehicle.min_turning_radius_m

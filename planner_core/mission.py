@@ -13,9 +13,9 @@ whose footprint centre is not free (e.g. a heading facing a wall it is too close
 corridor had left some out, the floor is solved once more with every obstacle (its stages are
 reported with the suffix "(all obstacles)"). When the grid rather than the floor stopped the
 solve (:func:`_coarse_grid`: an RK4 defect over the verifier's tolerance, or ``infeasible`` with
-t_f at a cap that grows with N: ``N * dt_max_s`` or the tunnelling bound), the floor is solved again with twice the intervals, up
-to ``MAX_INTERVALS`` (suffix e.g. "(N = 120)" after 60) and within a bound on its IPOPT
-iterations (:func:`refinement_refusal`, so that the same floor is decided alike on any machine):
+t_f at a cap that grows with N: ``N * dt_max_s`` or the tunnelling bound), the floor is solved
+again with twice the intervals, up to ``MAX_INTERVALS`` (suffix e.g. "(N = 120)" after 60) and
+within a bound on its IPOPT iterations (:func:`refinement_refusal`, so that the same floor is decided alike on any machine):
 N is sized from a time guess that knows the speed limits but not the steering rate or a slow
 reverse. ``cpu_time_s`` is the process CPU time of the optimisation (preparation, stages and
 warm starts, ``time.process_time``); the one-time NLP build is reported apart in
@@ -39,6 +39,7 @@ from planner_core.corridor import corridor_box, path_clearance_m, relevant_parts
 from planner_core.exits import evaluate_plan, select_exits
 from planner_core.floor_map import inflation_radius_m, prepare_floor
 from planner_core.floor_task import FloorResult, FloorTask, GoalState, SolverOptions, StageResult, StartState
+from planner_core.geometry import polyline_length_m
 from planner_core.hierarchical import STRAIGHT_GUESS_TAG, MethodOutcome, solve_method, time_guess_s, turning_guide
 from planner_core.legs import start_steering_refusal
 from planner_core.ocp import IpoptCaps, OcpInstance, OcpSolution
@@ -72,8 +73,7 @@ def choose_intervals(path_xy: np.ndarray, vehicle: VehicleProfile, options: Solv
     n_base, n_stage1 = options.n_intervals, options.n_intervals_stage1
     if not options.auto_intervals:
         return n_base, n_stage1
-    length_m = float(np.sum(np.linalg.norm(np.diff(np.asarray(path_xy, dtype=float), axis=0), axis=1)))
-    needed = math.ceil(T_F_HEADROOM * time_guess_s(length_m, vehicle) / options.dt_max_s / INTERVAL_STEP) * INTERVAL_STEP
+    needed = math.ceil(T_F_HEADROOM * time_guess_s(polyline_length_m(path_xy), vehicle) / options.dt_max_s / INTERVAL_STEP) * INTERVAL_STEP
     n = min(max(n_base, needed), MAX_INTERVALS)
     return n, _stage1_intervals(n, options)
 

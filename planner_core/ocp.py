@@ -606,7 +606,6 @@ def _obstacle_rows(structure: OcpStructure, instance: OcpInstance) -> np.ndarray
         ends = np.roll(part, -1, axis=0)
         edges = ends - part
         lengths = np.linalg.norm(edges, axis=1)
-        normals = np.column_stack([edges[:, 1], -edges[:, 0]]) / lengths[:, None]
         if structure.obstacle_model == "area":
             # (A - P) x (B - P) / (2 l) = (A x B - P x (B - A)) / (2 l): constant, x and y coefficients.
             coefficients = 0.5 * np.column_stack(
@@ -617,6 +616,7 @@ def _obstacle_rows(structure: OcpStructure, instance: OcpInstance) -> np.ndarray
             rhs = instance.margin_m + v * instance.eps_area
             rows.append(np.concatenate([coefficients.ravel(), [rhs]]))
         else:
+            normals = np.column_stack([edges[:, 1], -edges[:, 0]]) / lengths[:, None]
             offsets = np.einsum("ij,ij->i", normals, part)
             extra = v - len(part)
             normals = np.vstack([normals, np.repeat(normals[-1:], extra, axis=0)])

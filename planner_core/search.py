@@ -21,6 +21,7 @@ from scipy.sparse.csgraph import dijkstra
 
 from planner_core.errors import NoPathError
 from planner_core.floor_map import FloorMap
+from planner_core.geometry import polyline_length_m
 from planner_core.gvd import Gvd
 
 LINK_CANDIDATES = 12
@@ -106,8 +107,7 @@ def shortest_paths(
                 node = predecessors[node]
             nodes.reverse()
             points = np.vstack([source_point, gvd.positions[nodes], target_point])
-            length_m = float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
-            results.append(GvdPath(points, tuple(nodes), gvd.clearance_m[nodes], length_m))
+            results.append(GvdPath(points, tuple(nodes), gvd.clearance_m[nodes], polyline_length_m(points)))
     return results
 
 
