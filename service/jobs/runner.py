@@ -102,7 +102,7 @@ class JobRunner:
             if claim is None:
                 break
             self._submit(claim)
-        self._finish_jobs_without_floors()
+        self._assemble_finished_floors()
 
     def _submit(self, claim: FloorClaim) -> None:
         try:
@@ -186,7 +186,7 @@ class JobRunner:
             if job is not None and job.is_finished:
                 self._withdraw(job_id)
 
-    def _finish_jobs_without_floors(self) -> None:
-        for job in self._store.list_jobs(status="queued", limit=20):
-            if job.floors_total == 0:
-                self._assemble_job(job.id, job.plan)
+    def _assemble_finished_floors(self) -> None:
+        """Assemble jobs whose floors are all done but whose result is not stored (see ``jobs_to_assemble``)."""
+        for job in self._store.jobs_to_assemble():
+            self._assemble_job(job.id, job.plan)

@@ -400,6 +400,18 @@ class JobStore:
                 db.execute("UPDATE jobs SET floors_done = floors_done + 1 WHERE id = ?", (job_id,))
             return _job(db.execute("SELECT * FROM jobs WHERE id = ?", (job_id,)).fetchone())
 
+    def jobs_to_assemble(self, limit: int = 20) -> list[JobRecord]:
+        """Unfinished jobs with every floor done: no floors at all, or a result never assembled.
+
+        The second arises when the server stopped (or a store call failed) between the last
+        floor's commit and the job's; at start-up such a job is queued again with nothing to solve.
+        """
+        with self._lock:
+            rows = self._connection.execute(
+                "SELECT * FROM jobs WHERE status IN ('queued', 'running') AND floors_done >= floors_total ORDER BY seq LIMIT ?", (limit,)
+            ).fetchall()
+        return [_job(row) for row in rows]
+
     def requeue_floor(self, job_id: str, index: int) -> None:
         """Put a floor whose worker was lost back in line."""
         with self._transaction() as db:

@@ -7,7 +7,7 @@ import time
 import pytest
 
 from service.jobs.executors import ProcessPoolFloorExecutor
-from service.jobs.runner import JobRunner
+from service.jobs.runner import JobRunner, worker_lost_problem
 from service.jobs.store import JobStore
 from tests.service import tasks
 
@@ -59,6 +59,22 @@ def test_floors_run_in_worker_processes_and_results_keep_floor_order(store, pool
     assert [floor["index"] for floor in job.result["floors"]] == [0, 1, 2]
     assert job.result["backend"] == "process-pool"
     assert job.result["plan"] == {"exits": ["e1"]}
+
+
+def test_a_job_whose_floors_all_finished_before_a_crash_is_assembled_after_restart(store, pool):
+    store.create_job(job_id="j", request={}, plan={"exits": ["e1"]}, tasks=[{"index": i} for i in range(2)])
+    for _ in range(2):
+        claim = store.claim_next_floor()
+        store.finish_floor(claim.job_id, claim.index, {"index": claim.index, "solved": "before the crash"})
+    # The server died here, between the last floor's commit and the job's result.
+    assert store.recover(max_attempts=3, worker_lost_problem=worker_lost_problem("lost")) == (["j"], [])
+    runner = _runner(store, pool, tasks.failing_task)  # a floor solved again would fail the job
+    try:
+        job = _wait_for(lambda: _finished(store, "j"), timeout_s=10.0)
+    finally:
+        runner.stop()
+    assert job.status == "succeeded"
+    assert job.result["floors"] == [{"index": 0, "solved": "before the crash"}, {"index": 1, "solved": "before the crash"}]
 
 
 def test_a_worker_that_dies_breaks_the_pool_and_its_floor_is_requeued(store, tmp_path):
