@@ -54,10 +54,39 @@ class FloorExecutor(Protocol):
         ...
 
 
-def _lower_priority(niceness: int) -> None:
-    """Pool worker initializer: solves yield the CPU to the API process, so polling stays fast under load."""
+# How often a pool worker checks that the server that started it is still alive [s].
+ORPHAN_CHECK_INTERVAL_S = 1.0
+
+
+def _init_worker(niceness: int, server_pid: int) -> None:
+    """Pool worker initializer: a lower priority, and an exit when the server is gone.
+
+    Solves yield the CPU to the API process, so polling stays fast under load. A server killed
+    alone (``kill -9``, the OOM killer) left its workers behind for good: each finished its floor
+    and then waited on its task pipe forever. They now exit once their parent changes or the
+    server is gone (it may die before a new worker gets here), within a second when idle; a
+    running IPOPT call holds the interpreter until it returns.
+    """
     if niceness > 0:
         os.nice(niceness)
+    threading.Thread(target=_exit_when_orphaned, args=(os.getppid(), server_pid), name="orphan-watch", daemon=True).start()
+
+
+def _process_exists(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _exit_when_orphaned(parent_pid: int, server_pid: int) -> None:
+    while os.getppid() == parent_pid and _process_exists(server_pid):
+        time.sleep(ORPHAN_CHECK_INTERVAL_S)
+    logger.warning("pool worker %s: the server (pid %s) is gone; exiting", os.getpid(), server_pid)
+    os._exit(1)
 
 
 class ProcessPoolFloorExecutor:
@@ -76,7 +105,7 @@ class ProcessPoolFloorExecutor:
 
     def _new_pool(self) -> ProcessPoolExecutor:
         return ProcessPoolExecutor(
-            max_workers=self._workers, mp_context=self._context, initializer=_lower_priority, initargs=(self._niceness,)
+            max_workers=self._workers, mp_context=self._context, initializer=_init_worker, initargs=(self._niceness, os.getpid())
         )
 
     @property

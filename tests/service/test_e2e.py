@@ -6,8 +6,11 @@ killed during a solve, a Dask LocalCluster back-end, and 20 jobs submitted at on
 
 from __future__ import annotations
 
+import os
+import signal
 import time
 from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
 
 import httpx
 import numpy as np
@@ -96,10 +99,34 @@ def test_sigkill_mid_job_and_restart_on_the_same_database(tmp_path):
     assert job["progress"] == {"floors_done": 3, "floors_total": 3}
 
 
-def test_killing_a_pool_worker_mid_solve_does_not_lose_the_job(server):
-    import os
-    import signal
+def test_pool_workers_exit_when_the_server_alone_is_killed(tmp_path):
+    server = ServerProcess(db=tmp_path / "agv.sqlite3", workers=1).start()
+    try:
+        with httpx.Client(base_url=server.url, timeout=30) as client:
+            job_id = client.post("/v1/trajectory-jobs", json={"building": load("scenario-1.json")}).json()["id"]
+            poll(client, job_id, until=("running", "succeeded"), timeout_s=60)
+        deadline = time.monotonic() + 30
+        while not (workers := server.pool_worker_pids()) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert workers
+        os.kill(server.process.pid, signal.SIGKILL)  # the server only, not its session: an OOM kill
+        server.process.wait(timeout=30)
 
+        def alive(pid: int) -> bool:
+            try:
+                return Path(f"/proc/{pid}/stat").read_text().split(") ")[1][0] != "Z"
+            except (OSError, IndexError):
+                return False
+
+        deadline = time.monotonic() + 30
+        while any(alive(pid) for pid in workers) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert not any(alive(pid) for pid in workers), "pool workers outlived their server"
+    finally:
+        server.stop()
+
+
+def test_killing_a_pool_worker_mid_solve_does_not_lose_the_job(server):
     with httpx.Client(base_url=server.url, timeout=30) as client:
         job_id = client.post("/v1/trajectory-jobs", json={"building": load("scenario-1.json")}).json()["id"]
         poll(client, job_id, until=("running",), timeout_s=60)
