@@ -11,6 +11,7 @@ from typing import Any
 from pydantic import ValidationError
 
 from planner_core.building import Scenario
+from planner_core.errors import InvalidMissionError, NoFeasiblePlanError
 from service.jobs.store import BuildingRecord, JobStore
 from service.models import BUILDING_ID_PATTERN, BuildingSource, StoredBuilding
 from service.problems import ProblemError, validation_detail, validation_errors
@@ -29,9 +30,28 @@ def prepare_gvds(scenario: Scenario) -> None:
     prepare_building_gvds(scenario.building(), scenario.vehicle)
 
 
+def check_default_mission(scenario: Scenario) -> None:
+    """Refuse a default mission the building cannot serve: every request relying on it would fail.
+
+    Its poses are checked as a request's would be (levels, free space, start steering), and the
+    refusal names ``mission.<field>``; whether an exit plan exists is left to the requests.
+    """
+    if scenario.mission is None:
+        return
+    from planner_core.legs import build_leg_table
+
+    try:
+        build_leg_table(scenario.building(), scenario.mission, scenario.vehicle, scenario.openness)
+    except InvalidMissionError as error:
+        raise InvalidMissionError(f"the building's default mission: {error}", subject=f"mission.{error.subject}") from error
+    except NoFeasiblePlanError:
+        return
+
+
 def put_building(*, store: JobStore, building_id: str, scenario: Scenario) -> tuple[StoredBuilding, bool]:
     """Validate and store a building; returns it and whether it was new."""
     prepare_gvds(scenario)
+    check_default_mission(scenario)
     record, created = store.put_building(building_id, scenario.model_dump(mode="json", exclude_none=True), content_hash(scenario))
     return stored_view(record, with_body=True), created
 

@@ -92,6 +92,22 @@ def test_building_put_get_list_delete(client, scenario_1):
     assert_problem(client.delete("/v1/buildings/scenario-1"), 404, "building-not-found")
 
 
+@pytest.mark.parametrize("field", ["level", "inside-an-obstacle"])
+def test_a_building_whose_default_mission_cannot_be_served_is_refused_naming_the_mission(client, scenario_1, field):
+    scenario = copy.deepcopy(scenario_1)
+    start = scenario["mission"]["start"]
+    if field == "level":
+        start["level"] = 9
+    else:
+        floor = next(floor for floor in scenario["floors"] if floor["level"] == start["level"])
+        x_min, y_min, x_max, y_max = floor["obstacles"][0]["rect"]
+        start.update(x=(x_min + x_max) / 2, y=(y_min + y_max) / 2)
+    body = assert_problem(client.put("/v1/buildings/bad-mission", json=scenario), 422, "invalid-mission")
+    assert body["subject"] == "mission.start"
+    assert "default mission" in body["detail"]
+    assert client.get("/v1/buildings/bad-mission").status_code == 404
+
+
 def test_invalid_building_lists_each_field_with_its_location(client, building_1):
     building = copy.deepcopy(building_1)
     building["floors"][0]["bounds"]["x_max"] = "wide"
