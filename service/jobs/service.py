@@ -15,8 +15,9 @@ from service.problems import ProblemError
 
 
 def request_hash(request: TrajectoryJobRequest) -> str:
-    """A hash of the parsed body: key order and whitespace do not matter."""
-    payload = request.model_dump(mode="json", exclude_unset=True)
+    """A hash of the parsed body with its defaults filled in: key order, whitespace and a default
+    given explicitly or left out do not matter (``"method": "hierarchical"`` is the same request)."""
+    payload = request.model_dump(mode="json")
     return hashlib.sha256(json.dumps(payload, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
 
 

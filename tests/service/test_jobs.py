@@ -122,6 +122,17 @@ def test_domain_errors_are_refused_before_queueing(client, building_1, mission_1
     assert client.get("/v1/trajectory-jobs").json()["items"] == []
 
 
+def test_idempotency_key_treats_an_explicit_default_as_the_same_body(client, building_1, mission_1):
+    client.app.state.runner.stop()
+    body = job_body(building_1, mission_1)
+    body.pop("method", None)
+    first = client.post("/v1/trajectory-jobs", json=body, headers={"Idempotency-Key": "order-18"})
+    again = client.post("/v1/trajectory-jobs", json={**body, "method": "hierarchical"}, headers={"Idempotency-Key": "order-18"})
+    assert first.status_code == again.status_code == 202, again.text
+    assert again.json()["id"] == first.json()["id"]
+    assert len(client.get("/v1/trajectory-jobs").json()["items"]) == 1
+
+
 def test_idempotency_key_returns_the_same_job_and_refuses_another_body(client, building_1, mission_1):
     client.app.state.runner.stop()
     body = job_body(building_1, mission_1)
