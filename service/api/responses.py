@@ -14,7 +14,7 @@ def problems(*statuses: int) -> dict[int | str, dict[str, Any]]:
     descriptions = {
         400: "The body is not decodable JSON (not UTF-8, nested too deep, a number too long) (problem+json).",
         404: "Unknown id (problem+json).",
-        409: "The job already finished (problem+json).",
+        409: "The job already succeeded or failed (problem+json).",
         413: "The body is larger than the server's limit, `AGV_PLANNER_MAX_BODY_BYTES` (16 MiB by default); not parsed (problem+json).",
         422: "Invalid input: each field with its location, or the planner's refusal naming the object (problem+json).",
         503: "The executor is unavailable (problem+json).",

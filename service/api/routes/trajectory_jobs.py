@@ -85,7 +85,7 @@ def get_trajectory_job(job_id: JobId, store: StoreDep, settings: SettingsDep) ->
     "/{job_id}/cancel",
     response_model=Job,
     summary="Cancel a trajectory job",
-    responses={200: {"description": "Cancelled, or cancelling once its running floors return.", "headers": _UNFINISHED_HEADERS}, **problems(404, 409, 422)},
+    responses={200: {"description": "Cancelled (also when it was cancelled before); floors already running finish and are discarded.", "headers": _UNFINISHED_HEADERS}, **problems(404, 409, 422)},
 )
 def cancel_trajectory_job(job_id: JobId, store: StoreDep, runner: RunnerDep, settings: SettingsDep, response: Response) -> Job:
     """Floors not yet started are not solved; floors already running finish and are discarded."""
