@@ -20,7 +20,7 @@ from typing import Any
 
 from pydantic import ValidationError
 
-from planner_core.errors import PlannerError
+from planner_core.errors import InvalidMissionError, PlannerError
 
 EXIT_BAD_INPUT = 2
 DEFAULT_OPENAPI_PATH = Path("openapi/openapi.json")
@@ -123,9 +123,25 @@ def _serve(args: argparse.Namespace) -> int:
     from service.app import create_app
 
     settings = settings_from_args(args)
+    _check_database_free(settings.db)
     logging.basicConfig(level=settings.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level=settings.log_level.lower())
     return 0
+
+
+def _check_database_free(db: Path) -> None:
+    """Refuse at once, in one line, when another server owns the database.
+
+    The app takes the database's lock in its lifespan (and keeps it); refused there, uvicorn
+    printed a traceback. This probe takes and drops it first, so the usual case reads cleanly.
+    """
+    from service.jobs.store import DatabaseInUse, owned_database
+
+    try:
+        with owned_database(db):
+            pass
+    except DatabaseInUse as error:
+        raise CommandError(str(error)) from error
 
 
 # select-exits and plan -------------------------------------------------------------------------
@@ -165,19 +181,24 @@ def _planner_line(source: Path, error: PlannerError) -> str:
 
 
 @contextmanager
-def _planner_errors(source: Path) -> Iterator[None]:
-    """Report a planner refusal of the input read from ``source`` as a :class:`CommandError`."""
+def _planner_errors(building_path: Path, mission_path: Path | None) -> Iterator[None]:
+    """Report a planner refusal as a :class:`CommandError` naming the file it came from.
+
+    A refused mission is the ``--mission`` file's when one was given, else the building file's.
+    """
     try:
         yield
+    except InvalidMissionError as error:
+        raise CommandError(_planner_line(mission_path or building_path, error)) from error
     except PlannerError as error:
-        raise CommandError(_planner_line(source, error)) from error
+        raise CommandError(_planner_line(building_path, error)) from error
 
 
 def _select_exits(args: argparse.Namespace) -> int:
     from planner_core.exits import select_exits
 
     scenario, mission = _load_inputs(args.building, args.mission)
-    with _planner_errors(args.building):
+    with _planner_errors(args.building, args.mission):
         selection = select_exits(scenario.building(), mission, vehicle=scenario.vehicle, openness=scenario.openness, rule=args.rule)
     body = selection.model_dump(mode="json", by_alias=True)
     if args.json:
@@ -210,7 +231,7 @@ def _plan(args: argparse.Namespace) -> int:
     from planner_core.mission import assemble_result, prepare_mission, solve_floor
 
     scenario, mission = _load_inputs(args.building, args.mission)
-    with _planner_errors(args.building):
+    with _planner_errors(args.building, args.mission):
         plan = prepare_mission(scenario.building(), mission, vehicle=scenario.vehicle, method=args.method, openness=scenario.openness)
     tasks = [task.model_dump(mode="json") for task in plan.floor_tasks]
     print(f"exits {list(plan.exits)}, method {args.method}, {len(tasks)} floors to solve", file=sys.stderr)

@@ -9,6 +9,8 @@ import sys
 import pytest
 
 from service.cli import build_parser, format_table, settings_from_args
+from service.jobs.store import owned_database
+from service.server_process import free_loopback_port
 from tests.service.conftest import REPO, SCENARIOS
 
 
@@ -75,7 +77,16 @@ def test_plan_refuses_a_start_inside_an_obstacle_with_one_line_naming_it(tmp_pat
     done = run_cli("plan", str(SCENARIOS / "scenario-1.json"), "--mission", str(mission))
     lines = done.stderr.strip().splitlines()
     assert done.returncode == 2 and done.stdout == ""
-    assert len(lines) == 1 and "scenario-1.json" in lines[0] and "start" in lines[0], done.stderr
+    assert len(lines) == 1 and str(mission) in lines[0] and "start" in lines[0], done.stderr  # the mission file's fault
+
+
+def test_a_mission_error_names_the_mission_file_not_the_building_file(tmp_path):
+    mission = tmp_path / "m9.json"
+    mission.write_text(json.dumps({"start": {"level": 9, "x": 1.0, "y": 1.0}, "goal": {"level": 1, "x": 11.0, "y": 1.0}}))
+    done = run_cli("select-exits", str(SCENARIOS / "scenario-1.json"), "--mission", str(mission))
+    lines = done.stderr.strip().splitlines()
+    assert done.returncode == 2 and len(lines) == 1, done.stderr
+    assert lines[0].startswith(f"agv-planner: error: {mission}: ") and "level 9" in lines[0]
 
 
 def test_plan_solves_in_process_with_progress_and_a_summary(tmp_path):
@@ -109,6 +120,14 @@ def test_serve_flags_override_environment_variables(monkeypatch, tmp_path):
 def test_serve_refuses_bad_settings_with_one_line():
     done = run_cli("serve", "--workers", "0")
     assert done.returncode == 2 and "workers" in done.stderr and len(done.stderr.strip().splitlines()) == 1
+
+
+def test_serve_refuses_a_database_another_server_owns_with_one_line(tmp_path):
+    db = tmp_path / "owned.sqlite3"
+    with owned_database(db):
+        done = run_cli("serve", "--db", str(db), "--port", str(free_loopback_port()), timeout_s=60)
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.strip().splitlines() == [f"agv-planner: error: another server process is using {db} (one server per database)"]
 
 
 def test_default_database_is_under_var():
