@@ -10,7 +10,8 @@ import math
 from typing import Self
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic_core import InitErrorDetails, PydanticCustomError
 
 
 class OpennessParameters(BaseModel):
@@ -25,8 +26,11 @@ class OpennessParameters(BaseModel):
 
     @model_validator(mode="after")
     def _check_thresholds(self) -> Self:
+        # Located at e_upper_m (a ValueError here would locate it at the whole object).
         if self.e_upper_m <= self.e_lower_m:
-            raise ValueError(f"e_upper_m ({self.e_upper_m}) must be greater than e_lower_m ({self.e_lower_m})")
+            message = f"e_upper_m ({self.e_upper_m}) must be greater than e_lower_m ({self.e_lower_m})"
+            error = InitErrorDetails(type=PydanticCustomError("value_error", "{message}", {"message": message}), loc=("e_upper_m",), input=self.e_upper_m)
+            raise ValidationError.from_exception_data("OpennessParameters", [error])
         return self
 
 

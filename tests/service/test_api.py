@@ -303,6 +303,13 @@ def test_start_inside_an_obstacle_is_named(client, building_1, mission_1):
     assert "start" in (body.get("subject") or "") + body["detail"]
 
 
+def test_openness_thresholds_in_the_wrong_order_are_located_at_e_upper(client, building_1, mission_1):
+    body = {"building": building_1, "mission": mission_1, "openness": {"e_lower_m": 2.0, "e_upper_m": 1.0}}
+    problem = assert_problem(client.post("/v1/exit-selections", json=body), 422, "validation-error")
+    assert [error["location"] for error in problem["errors"]] == ["body.openness.e_upper_m"]
+    assert "must be greater than e_lower_m" in problem["detail"]
+
+
 def test_a_boolean_level_is_422_naming_the_field_not_read_as_level_1(client, building_1, mission_1):
     mission = copy.deepcopy(mission_1)
     mission["start"]["level"] = True
