@@ -10,9 +10,12 @@ Constraints:
 * boundary conditions (Eq. 2) as variable bounds: rest (``v = a = 0``) at both ends, ``phi`` the
   start's steering angle at the start (the paper fixes 0; a perturbed start may carry one) and 0
   at the goal; a heading is fixed only when the pose gives one;
-* state and control bounds (Eqs. 3-4), the rear axle inside the floor, and the footprint centre
-  ``(x + d cos(theta), y + d sin(theta))`` inside the free box (the floor shrunk by the inflation
-  radius), and ``margin_m`` inside it between the two fixed ends, as from obstacles;
+* state and control bounds (Eqs. 3-4); in the full model also the speed's middle Bernstein
+  coefficient ``v + a dt / 2`` per interval (:func:`_speed_control_point`), so that the speed,
+  quadratic between nodes, never passes its bounds there; the rear axle inside the floor, and
+  the footprint centre ``(x + d cos(theta), y + d sin(theta))`` inside the free box (the floor
+  shrunk by the inflation radius), and ``margin_m`` inside it between the two fixed ends, as
+  from obstacles;
 * obstacles for the footprint centre against the inflated convex parts, at every node and at the
   chord midpoint of every interval (nodes alone let the chord cut corners: 2 cm at N = 100 and
   7 cm at N = 50 in the feasibility study). Each of these check points is constrained against
@@ -227,6 +230,7 @@ class _CompiledNlp:
     nlp: dict
     n_w: int
     g_defects: int
+    g_speeds: int
     g_obstacles: int
     build_time_s: float
     derivatives: dict  # IPOPT's grad_f, jac_g and hess_lag functions
@@ -288,6 +292,7 @@ class _Pieces:
     centre: ca.Function  # (x, center_offset) -> footprint centre
     cost: ca.Function  # (x_k, u_k, x_k+1, t_f, p_global) -> the objective's share of interval k
     obstacle: ca.Function  # (point, part data, eps_area, kappa) -> clear when >= 0
+    speed: ca.Function  # (x, dt) -> the speed control point(s) of the interval from x (none in stage 1)
 
 
 def _global_symbols() -> tuple[ca.SX, dict[str, ca.SX]]:
@@ -319,7 +324,27 @@ def _pieces(structure: OcpStructure) -> _Pieces:
         centre=centre,
         cost=ca.Function("cost", [x0, u, x1, t_f, global_sym], [cost], _SX_OPTIONS),
         obstacle=_obstacle_function(structure),
+        speed=ca.Function("speed", [x0, dt], [_speed_control_point(structure, x0, dt)], _SX_OPTIONS),
     )
+
+
+def _speed_rows_per_interval(structure: OcpStructure) -> int:
+    """1 for the full model, whose speed is quadratic between nodes; 0 for stage 1's (linear)."""
+    return 1 if structure.stage == "full" else 0
+
+
+def _speed_control_point(structure: OcpStructure, x0: ca.SX, dt: ca.SX) -> ca.SX:
+    """The middle Bernstein coefficient of the interval's speed, ``v + a dt / 2`` (full model only).
+
+    With the jerk held, ``v`` is a quadratic over the interval, and a quadratic stays within the
+    hull of its Bernstein coefficients ``v_k``, ``v_k + a_k dt / 2`` and ``v_k+1``. The nodes bound
+    the outer two; bounding this one too keeps ``v`` within its bounds everywhere between them,
+    not only at the nodes (where it passed v_max by up to ``jerk_max dt^2 / 8``, 2 % on Scenario 2).
+    """
+    if not _speed_rows_per_interval(structure):
+        return ca.SX(0, 1)
+    names = structure.state_names
+    return x0[names.index("v")] + 0.5 * dt * x0[names.index("a")]
 
 
 @dataclass(frozen=True)
@@ -345,7 +370,8 @@ def _blocks(structure: OcpStructure, pieces: _Pieces) -> _Blocks:
     n, k_slots = structure.n_intervals, structure.n_slots
     nx, nu, width = len(structure.state_names), len(structure.control_names), _obstacle_width(structure)
     x0, u, x1, t_f = ca.SX.sym("x0", nx), ca.SX.sym("u", nu), ca.SX.sym("x1", nx), ca.SX.sym("tf")
-    sigma, lam_defect, mu = ca.SX.sym("sigma"), ca.SX.sym("lam_defect", nx), ca.SX.sym("mu", 2)
+    n_speed = _speed_rows_per_interval(structure)
+    sigma, lam_defect, mu, lam_speed = ca.SX.sym("sigma"), ca.SX.sym("lam_defect", nx), ca.SX.sym("mu", 2), ca.SX.sym("lam_speed", n_speed)
     data_node, data_mid = ca.SX.sym("data_node", width * k_slots), ca.SX.sym("data_mid", width * k_slots)
     global_sym, global_p = _global_symbols()
 
@@ -359,12 +385,13 @@ def _blocks(structure: OcpStructure, pieces: _Pieces) -> _Blocks:
     constraints = ca.vertcat(
         x1 - pieces.step(x0, u, t_f / n, global_p["wheelbase_m"]),
         c0,
+        pieces.speed(x0, t_f / n),
         obstacles(c0, data_node),
         obstacles(0.5 * (c0 + c1), data_mid),
     )
     final_constraints = ca.vertcat(c0, obstacles(c0, data_node))
     # The obstacle rows are left out of the Lagrangian's Hessian (see the module docstring).
-    lagrangian = sigma * cost + ca.dot(ca.vertcat(lam_defect, mu), constraints[: nx + 2])
+    lagrangian = sigma * cost + ca.dot(ca.vertcat(lam_defect, mu, lam_speed), constraints[: nx + 2 + n_speed])
     final_lagrangian = ca.dot(mu, c0)
     derivatives = {
         "cost_gradient": ca.gradient(cost, z),
@@ -377,7 +404,7 @@ def _blocks(structure: OcpStructure, pieces: _Pieces) -> _Blocks:
         "cost_gradient": [x0, u, x1, t_f, global_sym],
         "constraint_jacobian": [x0, u, x1, t_f, data_node, data_mid, global_sym],
         "final_jacobian": [x0, data_node, global_sym],
-        "lagrangian_hessian": [x0, u, x1, t_f, sigma, lam_defect, mu, global_sym],
+        "lagrangian_hessian": [x0, u, x1, t_f, sigma, lam_defect, mu, lam_speed, global_sym],
         "final_hessian": [x0, mu, global_sym],
     }
     # The gradient and Jacobian blocks return the values they differentiate first: IPOPT asks
@@ -425,7 +452,8 @@ def _build_nlp(structure: OcpStructure) -> _CompiledNlp:
     nx, nu = len(structure.state_names), len(structure.control_names)
     n_global, width, n_points = len(_GLOBAL_PARAMETERS), _obstacle_width(structure), 2 * n + 1
     n_w = nx * (n + 1) + nu * n + 1
-    n_g = nx * n + 2 * (n + 1) + k_slots * n_points
+    n_speed = _speed_rows_per_interval(structure) * n
+    n_g = nx * n + 2 * (n + 1) + n_speed + k_slots * n_points
     pieces = _pieces(structure)
     blocks = _blocks(structure, pieces)
 
@@ -443,23 +471,32 @@ def _build_nlp(structure: OcpStructure) -> _CompiledNlp:
         """Points first..last-1 of every slot, stacked: one column per point."""
         return ca.vertcat(*[data[:, first:last] for data in slot_data]) if k_slots else symbolic(0, last - first)
 
-    # The NLP: layout of g = (defects by interval, centres by node, obstacle values by slot then point).
+    # The NLP: layout of g = (defects by interval, centres by node, speed control points by
+    # interval (full model), obstacle values by slot then point).
     defects = ca.vec(states[:, 1:] - pieces.step.map(n)(states[:, :-1], controls, t_f / n, wheelbase))
+    speeds = ca.vec(pieces.speed.map(n)(states[:, :-1], t_f / n))
     centres = pieces.centre.map(n + 1)(states, offset)
     check_points = ca.horzcat(centres, 0.5 * (centres[:, :-1] + centres[:, 1:]))
     obstacle_values = [ca.vec(pieces.obstacle.map(n_points)(check_points, data, eps_area, kappa)) for data in slot_data]
     objective = ca.sum2(pieces.cost.map(n)(states[:, :-1], controls, states[:, 1:], t_f, global_p))
-    g = ca.vertcat(defects, ca.vec(centres), *obstacle_values)
+    g = ca.vertcat(defects, ca.vec(centres), speeds, *obstacle_values)
 
     # Global positions of every interval's variables and constraints.
-    obstacle_offset = nx * n + 2 * (n + 1)
+    speed_offset = nx * n + 2 * (n + 1)
+    obstacle_offset = speed_offset + n_speed
     variable_index = [
         np.concatenate([k * nx + np.arange(nx), nx * (n + 1) + k * nu + np.arange(nu), (k + 1) * nx + np.arange(nx), [n_w - 1]])
         for k in range(n)
     ]
     constraint_index = [
         np.concatenate(
-            [k * nx + np.arange(nx), nx * n + 2 * k + np.arange(2), obstacle_offset + np.arange(k_slots) * n_points + k, obstacle_offset + np.arange(k_slots) * n_points + n + 1 + k]
+            [
+                k * nx + np.arange(nx),
+                nx * n + 2 * k + np.arange(2),
+                speed_offset + k + np.arange(n_speed // n),
+                obstacle_offset + np.arange(k_slots) * n_points + k,
+                obstacle_offset + np.arange(k_slots) * n_points + n + 1 + k,
+            ]
         )
         for k in range(n)
     ]
@@ -491,11 +528,12 @@ def _build_nlp(structure: OcpStructure) -> _CompiledNlp:
     g_order = np.argsort(np.concatenate(constraint_index + [final_constraints]), kind="stable")
     g_from_blocks = ca.vertcat(ca.vec(interval_values), final_values)[g_order.tolist()]
     lam_defects = ca.reshape(lam_g[: nx * n], nx, n)
-    mus = ca.reshape(lam_g[nx * n : obstacle_offset], 2, n + 1)
+    mus = ca.reshape(lam_g[nx * n : speed_offset], 2, n + 1)
+    lam_speeds = ca.reshape(lam_g[speed_offset:obstacle_offset], n_speed // n, n)
     hessian = _scatter(
         [
             placed(
-                blocks.lagrangian_hessian.map(n)(*interval_z, lam_f, lam_defects, mus[:, :n], global_p),
+                blocks.lagrangian_hessian.map(n)(*interval_z, lam_f, lam_defects, mus[:, :n], lam_speeds, global_p),
                 "lagrangian_hessian",
                 variable_index,
                 variable_index,
@@ -515,6 +553,7 @@ def _build_nlp(structure: OcpStructure) -> _CompiledNlp:
         {"x": w, "p": p, "f": objective, "g": g},
         n_w=n_w,
         g_defects=nx * n,
+        g_speeds=n_speed,
         g_obstacles=k_slots * n_points,
         build_time_s=time.perf_counter() - started,
         derivatives=derivatives,
@@ -840,8 +879,10 @@ def _global_parameters(structure: OcpStructure, instance: OcpInstance) -> np.nda
 
 
 def _constraint_bounds(compiled: _CompiledNlp, instance: OcpInstance) -> tuple[np.ndarray, np.ndarray]:
-    """lbg and ubg: defects equal zero, centres inside the (shrunk) free box, obstacle values >= 0."""
+    """lbg and ubg: defects equal zero, centres inside the (shrunk) free box, speed control points
+    within the speed bounds, obstacle values >= 0."""
     box_lower, box_upper = _centre_box_bounds(instance, compiled.structure.n_intervals)
-    lbg = np.concatenate([np.zeros(compiled.g_defects), box_lower, np.zeros(compiled.g_obstacles)])
-    ubg = np.concatenate([np.zeros(compiled.g_defects), box_upper, np.full(compiled.g_obstacles, np.inf)])
+    vehicle = instance.vehicle
+    lbg = np.concatenate([np.zeros(compiled.g_defects), box_lower, np.full(compiled.g_speeds, vehicle.v_min_m_s), np.zeros(compiled.g_obstacles)])
+    ubg = np.concatenate([np.zeros(compiled.g_defects), box_upper, np.full(compiled.g_speeds, vehicle.v_max_m_s), np.full(compiled.g_obstacles, np.inf)])
     return lbg, ubg

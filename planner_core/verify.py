@@ -6,10 +6,9 @@ margins or smoothing. It checks what a user relies on:
 * **dynamics**: from every node, the interval's controls are integrated with a fine RK4 (the
   numpy model of Eq. 1, ``substeps`` steps per interval); ``max_defect`` is the largest gap to
   the next node over all states;
-* **bounds** of Eqs. (3)-(4) with a small tolerance at the nodes, where the optimiser imposes
-  them; between nodes ``a`` and ``phi`` are linear and stay within, ``v`` may pass its bound by
-  at most ``jerk_max * dt^2 / 8`` (1.6 cm/s at dt = 0.5 s), which is allowed, and the replay may
-  pass a bound by as much as it misses the next node (the interval's defect, at most 1e-3); rest
+* **bounds** of Eqs. (3)-(4) with a small tolerance, at the nodes and all along the replay (``v``
+  is quadratic between nodes and may peak there); the replay may pass a bound by as much as it
+  misses the next node (the interval's defect, at most 1e-3); rest
   at both ends (``v = a = 0``, ``phi = 0`` at the goal) and the poses when given (heading modulo
   2*pi);
 * **collision**: the true footprint rectangle (:meth:`VehicleProfile.footprint_corners`) at dense
@@ -140,11 +139,10 @@ def verify_trajectory(
     }
     bounds_ok = True
     for column, (low, high) in limits.items():
-        # Nodes must meet the bound. Between nodes a and phi are linear (controls are held), so
-        # only v, quadratic, can pass its bound there: by at most jerk_max * dt^2 / 8. The replay
-        # from a node ends as far from the next node as that interval's defect (accepted up to
-        # DEFECT_TOLERANCE), so the motion between may pass a bound by that much too.
-        slack = tol + interval_defects[:, None] + (vehicle.jerk_max_m_s3 * dt_s**2 / 8.0 if column == 2 else 0.0)
+        # Nodes must meet the bound, and so must the motion between them. The replay from a node
+        # ends as far from the next node as that interval's defect (accepted up to
+        # DEFECT_TOLERANCE), so the motion between may pass a bound by that much.
+        slack = tol + interval_defects[:, None]
         nodes, between = states[:, column], dense[:, :, column]
         if nodes.min() < low - tol or nodes.max() > high + tol or np.any(between < low - slack) or np.any(between > high + slack):
             bounds_ok = False

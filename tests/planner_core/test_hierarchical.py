@@ -177,8 +177,9 @@ def test_a_gear_can_be_imposed_on_the_path_guess():
 def test_a_start_facing_across_the_path_is_also_tried_in_the_other_gear():
     """Scenario 2 level 3 from a start turned 2.1 rad: the poses' headings chose a forward guess, and
     stage 1 laboured in it (320 iterations to a 40.9 s trip); from the reverse guess it converges in
-    62 and the trip takes 26.0 s, better than direct's 28.4 s. The doubtful gear gets 80 iterations
-    first, and is resumed as briefly to compare."""
+    62 and the trip takes 26.5 s, within 3 % of direct's 26.0 s (26.0 against 28.4 s before the
+    speed bound held between nodes). The doubtful gear gets 80 iterations first, and is resumed as
+    briefly to compare."""
     scenario = load_scenario(SCENARIOS / "scenario-2.json")
     start = scenario.mission.start.model_copy(update={"x": 8.16, "y": 3.91, "heading": 2.136, "phi": 0.445})
     plan = prepare_mission(scenario.building(), scenario.mission.model_copy(update={"start": start}))
@@ -193,7 +194,7 @@ def test_a_start_facing_across_the_path_is_also_tried_in_the_other_gear():
     assert result["j_star"] == pytest.approx(result["trajectory"]["t"][-1]) and result["j_star"] < 30.0
     assert min(result["trajectory"]["v"]) < -0.3  # it drives back along much of the path
     direct = solve_floor({**task, "method": "direct"})
-    assert direct["status"] == "optimal" and result["j_star"] <= direct["j_star"]
+    assert direct["status"] == "optimal" and result["j_star"] <= 1.03 * direct["j_star"]
 
 
 L_PATH = np.array([[1.0, 1.0], [5.0, 1.0], [9.0, 1.0], [9.0, 4.0], [9.0, 7.0]])  # east along an aisle, then north into another

@@ -432,11 +432,14 @@ def test_an_infeasible_at_the_tunnelling_cap_is_solved_again_on_a_longer_grid():
     """A fast vehicle's t_f is capped by the tunnelling bound (steps <= 1.5 x the thinnest part) before N * dt_max_s.
 
     Both caps grow with N, but only the second was recognised: the floor ended ``infeasible``.
+    Stage 2 on the longer grid takes about 1,270 iterations (three obstacle-slot rounds) since the
+    speed bound holds between nodes too (715 before), past the default cap of 1,000.
     """
     building, mission = _scenario("scenario-2")
     fast = VehicleProfile(phi_max_rad=0.2, v_max_m_s=3.0, a_max_m_s2=2.0, jerk_max_m_s3=5.0)
-    task = next(task for task in prepare_mission(building, mission, vehicle=fast).floor_tasks if task.level == 3)
-    result = solve_floor(task.model_dump())
+    task = next(task for task in prepare_mission(building, mission, vehicle=fast).floor_tasks if task.level == 3).model_dump()
+    task["solver"]["stage2"]["max_iter"] = 2000
+    result = solve_floor(task)
     assert result["status"] == "optimal" and result["verification"]["passed"], result["message"]
     first_stage_2 = next(stage for stage in result["stages"] if stage["name"] == "stage-2")
     assert first_stage_2["status"] == "infeasible" and first_stage_2["n_intervals"] == 60

@@ -50,6 +50,20 @@ def test_a_broken_bound_is_caught():
     assert not report["bounds_ok"] and not report["passed"]
 
 
+def test_a_speed_within_its_bound_at_every_node_but_past_it_between_them_is_caught():
+    """With the jerk held, v is quadratic over an interval: here it peaks at 0.609 m/s between two nodes at 0.594."""
+    dt_s, jerk = 0.5, [0.25] + [0.0] * 9 + [-0.5, 0.25]
+    states = [np.array([1.0, 1.0, 0.0, 0.0, 0.0, 0.0])]
+    for value in jerk:
+        states.append(rk4_step_numpy(states[-1], np.array([value, 0.0]), dt_s, VEHICLE.wheelbase_m))
+    states = np.array(states)
+    assert states[:, 2].max() < VEHICLE.v_max_m_s and np.abs(states[:, 3]).max() <= VEHICLE.a_max_m_s2
+    trajectory = {"t": (np.arange(len(states)) * dt_s).tolist(), **{name: states[:, i].tolist() for i, name in enumerate(("x", "y", "v", "a", "theta", "phi"))}}
+    trajectory |= {"jerk": jerk, "omega": [0.0] * len(jerk)}
+    report = verify_trajectory(trajectory, vehicle=VEHICLE, raw_parts=[], bounds=BOUNDS)
+    assert not report["bounds_ok"] and "state v leaves [-0.6, 0.6]" in report["problems"]
+
+
 def test_a_dynamics_defect_is_caught():
     trajectory = straight_trajectory(1.0, 1.0, 0.0)
     trajectory["x"][24] += 0.01
