@@ -2,7 +2,8 @@
 
 A :class:`FloorTask` holds only numbers and lists, so it pickles and serialises freely: the
 service ships it to a process pool or a Dask worker, which builds (or reuses) its CasADi problem
-there. :class:`FloorResult` is exactly one entry of the HTTP result's ``floors`` list.
+there. :class:`FloorResult` is exactly one entry of the HTTP result's ``floors`` list, and
+:class:`MissionResult` the whole ``result`` of a trajectory job (and of ``plan_mission``).
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from typing import Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from planner_core.building import Heading, SteeringAngle
+from planner_core.vehicle import VehicleProfile
 
 Status = Literal["optimal", "infeasible", "iteration-limit", "time-limit", "error"]
 # The most iterations a stage may be given: far beyond any useful solve, well inside IPOPT's int.
@@ -140,6 +142,21 @@ class Trajectory(_Plain):
     omega: list[float]
 
 
+class Verification(_Plain):
+    """The independent check of a floor's trajectory (:func:`planner_core.verify.verify_trajectory`)."""
+
+    passed: bool = Field(description="Every check below holds; a floor is never `optimal` without it.")
+    collision_free: bool = Field(description="The true footprint, swept between dense samples, meets no raw obstacle and stays on the floor.")
+    max_defect: float | None = Field(description="Largest gap between a fine RK4 replay from a node and the next node (at most 1e-3 to pass).")
+    bounds_ok: bool = Field(description="States within their bounds at the nodes and along the replay; controls within theirs.")
+    at_rest: bool = Field(description="v = a = 0 at both ends, phi = 0 at the goal.")
+    poses_ok: bool = Field(description="Start and goal positions and given headings reached (headings modulo 2 pi).")
+    min_clearance_m: float | None = Field(description="Smallest distance from the footprint to a raw obstacle or the floor's edge [m].")
+    samples: int = Field(description="Footprint samples checked.")
+    problems: list[str] = Field(description="What failed, one line each.")
+    cpu_time_s: float | None = Field(None, description="CPU time of the check [s], not counted in the floor's `cpu_time_s`.")
+
+
 class FloorResult(_Plain):
     """One entry of ``result.floors`` (DESIGN.md); ``message`` says why a floor is not optimal."""
 
@@ -155,4 +172,16 @@ class FloorResult(_Plain):
     stages: list[StageResult]
     obstacles: ObstacleCount
     trajectory: Trajectory | None
-    verification: dict | None
+    verification: Verification | None
+
+
+class MissionResult(_Plain):
+    """A trajectory job's ``result`` (DESIGN.md): the exits, and each driven floor's solve in travel order."""
+
+    exits: list[str] = Field(description="The connectors taken, one per level change.")
+    method: Literal["hierarchical", "direct", "two-stage"]
+    backend: Literal["process-pool", "dask", "in-process"] = Field(description="Where the floors were solved (`in-process`: `plan_mission` and `agv-planner plan`).")
+    j_star_total: float | None = Field(description="Sum of the floors' J* [s]; null unless every floor is `optimal`.")
+    cpu_time_s_total: float = Field(description="Sum of the floors' CPU times [s].")
+    vehicle: VehicleProfile = Field(description="The resolved vehicle profile the floors were solved for.")
+    floors: list[FloorResult]

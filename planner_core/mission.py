@@ -38,7 +38,7 @@ from planner_core.building import Building, Mission
 from planner_core.corridor import corridor_box, path_clearance_m, relevant_parts
 from planner_core.exits import evaluate_plan, select_exits
 from planner_core.floor_map import inflation_radius_m, prepare_floor
-from planner_core.floor_task import FloorResult, FloorTask, GoalState, SolverOptions, StageResult, StartState
+from planner_core.floor_task import FloorResult, FloorTask, GoalState, MissionResult, SolverOptions, StageResult, StartState
 from planner_core.geometry import polyline_length_m
 from planner_core.hierarchical import STRAIGHT_GUESS_TAG, MethodOutcome, solve_method, time_guess_s, turning_guide
 from planner_core.legs import start_steering_refusal
@@ -534,15 +534,16 @@ def solve_floor(task: dict) -> dict:
 def assemble_result(plan: MissionPlan, floor_results: list[dict], backend: str) -> dict:
     """The DESIGN.md ``result``; ``j_star_total`` is null unless every floor is optimal."""
     all_optimal = all(floor["status"] == "optimal" for floor in floor_results)
-    return {
-        "exits": plan.exits,
-        "method": plan.method,
-        "backend": backend,
-        "j_star_total": sum(floor["j_star"] for floor in floor_results) if all_optimal else None,
-        "cpu_time_s_total": sum(floor["cpu_time_s"] for floor in floor_results),
-        "vehicle": plan.vehicle,
-        "floors": floor_results,
-    }
+    result = MissionResult(
+        exits=list(plan.exits),
+        method=plan.method,
+        backend=backend,
+        j_star_total=sum(floor["j_star"] for floor in floor_results) if all_optimal else None,
+        cpu_time_s_total=sum(floor["cpu_time_s"] for floor in floor_results),
+        vehicle=VehicleProfile.model_validate(plan.vehicle),
+        floors=[FloorResult.model_validate(floor) for floor in floor_results],
+    )
+    return result.model_dump(mode="json", by_alias=True)
 
 
 def plan_mission(

@@ -7,7 +7,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from planner_core.building import Mission, Scenario
-from planner_core.floor_task import SolverOptions
+from planner_core.floor_task import MissionResult, SolverOptions
 from planner_core.openness import OpennessParameters
 from planner_core.pareto import Rule, RuleWeights
 from planner_core.vehicle import VehicleProfile
@@ -76,7 +76,7 @@ class Job(BaseModel):
     finished_at: str | None = None
     progress: Progress
     error: dict[str, Any] | None = Field(None, description="A problem object (RFC 9457) when the job failed.")
-    result: dict[str, Any] | None = Field(None, description="The planned trajectories once the job succeeded.")
+    result: MissionResult | None = Field(None, description="The planned trajectories once the job succeeded.")
 
 
 class JobList(BaseModel):

@@ -64,7 +64,7 @@ def list_jobs(*, store: JobStore, status: JobStatus | None, limit: int, cursor: 
     records = store.list_jobs(status=status, limit=limit + 1, before_seq=before_seq)
     page = records[:limit]
     next_cursor = _encode_cursor(page[-1].seq) if len(records) > limit else None
-    return JobList(items=[job_view(record, with_result=False) for record in page], next_cursor=next_cursor)
+    return JobList(items=[job_view(record) for record in page], next_cursor=next_cursor)
 
 
 def cancel_job(*, store: JobStore, runner: JobRunner, job_id: str) -> JobRecord:
@@ -78,8 +78,8 @@ def cancel_job(*, store: JobStore, runner: JobRunner, job_id: str) -> JobRecord:
     return job
 
 
-def job_view(job: JobRecord, *, with_result: bool = True) -> Job:
-    """A job as the API shows it."""
+def job_view(job: JobRecord) -> Job:
+    """A job as the API shows it, without its result (lists leave it out; :func:`job_json` splices it in)."""
     return Job(
         id=job.id,
         status=job.status,  # type: ignore[arg-type]
@@ -88,13 +88,12 @@ def job_view(job: JobRecord, *, with_result: bool = True) -> Job:
         finished_at=job.finished_at,
         progress=Progress(floors_done=job.floors_done, floors_total=job.floors_total),
         error=job.error,
-        result=job.result if with_result else None,
     )
 
 
 def job_json(job: JobRecord) -> bytes:
     """The job as JSON bytes, its stored result spliced in unparsed (a result is tens of kB: GET stays cheap)."""
-    head = job_view(job, with_result=False).model_dump_json(exclude={"result"})
+    head = job_view(job).model_dump_json(exclude={"result"})
     return (head[:-1] + ',"result":' + (job.result_text or "null") + "}").encode()
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import time
 import warnings
 from pathlib import Path
 
@@ -17,6 +18,20 @@ from service.settings import Settings  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
 SCENARIOS = REPO / "scenarios"
+FINISHED = ("succeeded", "failed", "cancelled")
+# A short drive on level 2 of Scenario 1: one cheap floor per job.
+SHORT_MISSION = {"start": {"level": 2, "x": 2.0, "y": 4.4, "heading": 0.0}, "goal": {"level": 2, "x": 5.0, "y": 4.6, "heading": 0.0}}
+
+
+def poll(client, job_id: str, *, until=FINISHED, timeout_s: float = 150.0) -> dict:
+    """GET the job until its status is one of ``until``."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        job = client.get(f"/v1/trajectory-jobs/{job_id}").json()
+        if job["status"] in until:
+            return job
+        time.sleep(0.2)
+    raise AssertionError(f"job {job_id} still {job['status']} after {timeout_s} s")
 
 
 def load(name: str) -> dict:

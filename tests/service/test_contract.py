@@ -13,6 +13,7 @@ Hypothesis profile of ``tests/conftest.py`` decides whether they are the same on
 
 from __future__ import annotations
 
+import httpx
 import pytest
 import schemathesis
 from hypothesis import HealthCheck, settings
@@ -27,7 +28,7 @@ from schemathesis.specs.openapi.checks import (
 
 from service.cli import DEFAULT_OPENAPI_PATH
 from service.server_process import ServerProcess
-from tests.service.conftest import REPO
+from tests.service.conftest import REPO, SHORT_MISSION, load, poll
 
 CHECKS = [
     not_a_server_error,
@@ -48,6 +49,19 @@ def live_server(tmp_path_factory):
 
 schema = schemathesis.openapi.from_path(REPO / DEFAULT_OPENAPI_PATH)
 schema.config.generation.update(modes=["positive", "negative"], max_examples=EXAMPLES_PER_OPERATION)
+
+
+def test_a_finished_jobs_result_is_the_documented_one(live_server):
+    """Random job ids are almost never real, so the fuzzing seldom sees a result: check one here."""
+    with httpx.Client(base_url=live_server.url, timeout=30) as client:
+        submitted = client.post("/v1/trajectory-jobs", json={"building": load("scenario-1.json"), "mission": SHORT_MISSION})
+        schema["/v1/trajectory-jobs"]["POST"].validate_response(submitted)
+        job = poll(client, submitted.json()["id"])
+        assert job["status"] == "succeeded" and job["result"]["floors"][0]["verification"]["passed"], job
+        schema["/v1/trajectory-jobs/{job_id}"]["GET"].validate_response(client.get(f"/v1/trajectory-jobs/{job['id']}"))
+        cancelled_late = client.post(f"/v1/trajectory-jobs/{job['id']}/cancel")
+        assert cancelled_late.status_code == 409
+        schema["/v1/trajectory-jobs/{job_id}/cancel"]["POST"].validate_response(cancelled_late)
 
 
 @schema.parametrize()

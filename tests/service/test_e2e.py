@@ -21,21 +21,8 @@ from planner_core.floor_map import inflation_radius_m, prepare_floor
 from planner_core.vehicle import VehicleProfile
 from planner_core.verify import verify_trajectory
 from service.server_process import ServerProcess
-from tests.service.conftest import load
+from tests.service.conftest import SHORT_MISSION, load, poll
 
-FINISHED = ("succeeded", "failed", "cancelled")
-# A short drive on level 2 of Scenario 1: one cheap floor per job.
-SHORT_MISSION = {"start": {"level": 2, "x": 2.0, "y": 4.4, "heading": 0.0}, "goal": {"level": 2, "x": 5.0, "y": 4.6, "heading": 0.0}}
-
-
-def poll(client: httpx.Client, job_id: str, *, until=FINISHED, timeout_s: float = 150.0) -> dict:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        job = client.get(f"/v1/trajectory-jobs/{job_id}").json()
-        if job["status"] in until:
-            return job
-        time.sleep(0.2)
-    raise AssertionError(f"job {job_id} still {job['status']} after {timeout_s} s")
 
 
 def verify_floors(building: Scenario, result: dict) -> None:

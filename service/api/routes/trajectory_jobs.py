@@ -25,9 +25,12 @@ def _location(job: JobRecord) -> str:
     return f"/v1/trajectory-jobs/{job.id}"
 
 
-def _poll_headers(response: Response, job: JobRecord, retry_after_s: int) -> None:
+def _job_response(job: JobRecord, retry_after_s: int, status_code: int = status.HTTP_200_OK, headers: dict[str, str] | None = None) -> Response:
+    """The job as JSON with its stored result spliced in unparsed (``response_model`` documents it)."""
+    response = Response(content=jobs.job_json(job), status_code=status_code, media_type="application/json", headers=headers)
     if not job.is_finished:
         response.headers["Retry-After"] = str(retry_after_s)
+    return response
 
 
 @router.post(
@@ -46,14 +49,11 @@ def post_trajectory_job(
     runner: RunnerDep,
     planner: PlannerDep,
     settings: SettingsDep,
-    response: Response,
     idempotency_key: Annotated[str | None, Header(min_length=1, max_length=200, pattern=r"^\S(.*\S)?$", description="Retrying with the same key and body returns the same job; another body is 422. 1-200 characters, no leading or trailing space.")] = None,
-) -> Job:
+) -> Response:
     """Validate the request, choose the exits and queue one solve per driven floor."""
     job, _created = jobs.submit_job(store=store, runner=runner, planner=planner, request=request, idempotency_key=idempotency_key)
-    response.headers["Location"] = _location(job)
-    _poll_headers(response, job, settings.retry_after_s)
-    return jobs.job_view(job)
+    return _job_response(job, settings.retry_after_s, status.HTTP_202_ACCEPTED, headers={"Location": _location(job)})
 
 
 @router.get("", response_model=JobList, summary="List trajectory jobs", responses=problems(422))
@@ -75,10 +75,7 @@ def list_trajectory_jobs(
 )
 def get_trajectory_job(job_id: JobId, store: StoreDep, settings: SettingsDep) -> Response:
     """The job's status, progress and, when finished, its result or error."""
-    job = jobs.get_job(store=store, job_id=job_id)
-    response = Response(content=jobs.job_json(job), media_type="application/json")
-    _poll_headers(response, job, settings.retry_after_s)
-    return response
+    return _job_response(jobs.get_job(store=store, job_id=job_id), settings.retry_after_s)
 
 
 @router.post(
@@ -87,8 +84,6 @@ def get_trajectory_job(job_id: JobId, store: StoreDep, settings: SettingsDep) ->
     summary="Cancel a trajectory job",
     responses={200: {"description": "Cancelled (also when it was cancelled before); floors already running finish and are discarded.", "headers": _UNFINISHED_HEADERS}, **problems(404, 409, 422)},
 )
-def cancel_trajectory_job(job_id: JobId, store: StoreDep, runner: RunnerDep, settings: SettingsDep, response: Response) -> Job:
+def cancel_trajectory_job(job_id: JobId, store: StoreDep, runner: RunnerDep, settings: SettingsDep) -> Response:
     """Floors not yet started are not solved; floors already running finish and are discarded."""
-    job = jobs.cancel_job(store=store, runner=runner, job_id=job_id)
-    _poll_headers(response, job, settings.retry_after_s)
-    return jobs.job_view(job)
+    return _job_response(jobs.cancel_job(store=store, runner=runner, job_id=job_id), settings.retry_after_s)
