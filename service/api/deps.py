@@ -9,6 +9,7 @@ from fastapi import Depends, Request
 from service.jobs.planning import JobPlanner
 from service.jobs.runner import JobRunner
 from service.jobs.store import JobStore
+from service.problems import ProblemError
 from service.settings import Settings
 
 
@@ -32,3 +33,27 @@ StoreDep = Annotated[JobStore, Depends(_store)]
 RunnerDep = Annotated[JobRunner, Depends(_runner)]
 PlannerDep = Annotated[JobPlanner, Depends(_planner)]
 SettingsDep = Annotated[Settings, Depends(_settings)]
+
+
+def require_json_body(request: Request) -> None:
+    """415 unless the body is declared JSON (``application/json`` or a ``+json`` type).
+
+    A form body (curl's default for ``-d``) or text was read as one string and refused with a 422
+    "Input should be a valid dictionary", about a body that held a JSON object.
+    """
+    content_type = request.headers.get("content-type")
+    media_type = (content_type or "").split(";")[0].strip().lower()
+    if media_type == "application/json" or (media_type.startswith("application/") and media_type.endswith("+json")):
+        return
+    sent = f"'{content_type}'" if content_type else "none"
+    message = f"the body must be sent as application/json (Content-Type was {sent})"
+    raise ProblemError(
+        415,
+        "unsupported-media-type",
+        "Unsupported media type",
+        f"header.content-type: {message}",
+        errors=[{"location": "header.content-type", "loc": ["header", "content-type"], "message": message, "type": "unsupported_media_type"}],
+    )
+
+
+JsonBody = Depends(require_json_body)

@@ -16,6 +16,7 @@ def problems(*statuses: int) -> dict[int | str, dict[str, Any]]:
         404: "Unknown id (problem+json).",
         409: "The job already succeeded or failed (problem+json).",
         413: "The body is larger than the server's limit, `AGV_PLANNER_MAX_BODY_BYTES` (16 MiB by default); not parsed (problem+json).",
+        415: "The body is not declared JSON: send `Content-Type: application/json` (problem+json).",
         422: "Invalid input: each field with its location, or the planner's refusal naming the object (problem+json).",
         503: "The executor is unavailable (problem+json).",
     }

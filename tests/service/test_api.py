@@ -303,6 +303,24 @@ def test_start_inside_an_obstacle_is_named(client, building_1, mission_1):
     assert "start" in (body.get("subject") or "") + body["detail"]
 
 
+@pytest.mark.parametrize("content_type", [None, "text/plain", "application/x-www-form-urlencoded"])
+@pytest.mark.parametrize("route", ["PUT /v1/buildings/b1", "POST /v1/exit-selections", "POST /v1/trajectory-jobs"])
+def test_a_body_not_declared_json_is_415_naming_the_header(client, building_1, mission_1, content_type, route):
+    method, path = route.split()
+    body = json.dumps(building_1 if method == "PUT" else {"building": building_1, "mission": mission_1})
+    headers = {} if content_type is None else {"content-type": content_type}  # curl -d sends the form type
+    problem = assert_problem(client.request(method, path, content=body, headers=headers), 415, "unsupported-media-type")
+    assert [error["location"] for error in problem["errors"]] == ["header.content-type"]
+    assert "application/json" in problem["detail"]
+    assert client.get("/v1/trajectory-jobs").json()["items"] == [] and client.get("/v1/buildings/b1").status_code == 404
+
+
+def test_a_json_media_type_with_parameters_or_a_json_suffix_is_accepted(client, building_1, mission_1):
+    body = json.dumps({"building": building_1, "mission": mission_1})
+    for content_type in ("application/json; charset=utf-8", "application/problem+json", "Application/JSON"):
+        assert client.post("/v1/exit-selections", content=body, headers={"content-type": content_type}).status_code == 200, content_type
+
+
 def test_openness_thresholds_in_the_wrong_order_are_located_at_e_upper(client, building_1, mission_1):
     body = {"building": building_1, "mission": mission_1, "openness": {"e_lower_m": 2.0, "e_upper_m": 1.0}}
     problem = assert_problem(client.post("/v1/exit-selections", json=body), 422, "validation-error")

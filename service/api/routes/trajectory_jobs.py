@@ -6,7 +6,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Body, Header, Path, Query, Response, status
 
-from service.api.deps import PlannerDep, RunnerDep, SettingsDep, StoreDep
+from service.api.deps import JsonBody, PlannerDep, RunnerDep, SettingsDep, StoreDep
 from service.api.responses import problems
 from service.examples import trajectory_job_examples
 from service.jobs import service as jobs
@@ -40,8 +40,9 @@ def _job_response(job: JobRecord, retry_after_s: int, status_code: int = status.
     summary="Submit a trajectory job",
     responses={
         202: {"description": "Queued (or the job an Idempotency-Key already made).", "headers": {"Location": {"description": "The job's URL.", "schema": {"type": "string"}}, **_UNFINISHED_HEADERS}},
-        **problems(400, 404, 413, 422),
+        **problems(400, 404, 413, 415, 422),
     },
+    dependencies=[JsonBody],
 )
 def post_trajectory_job(
     request: Annotated[TrajectoryJobRequest, Body(openapi_examples=trajectory_job_examples())],
