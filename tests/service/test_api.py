@@ -203,8 +203,8 @@ def test_malformed_json_and_bad_ids_are_4xx(client):
 @pytest.mark.parametrize(
     ("path", "methods"),
     [
-        ("/v1/buildings/x", {"GET", "PUT", "DELETE"}),
-        ("/v1/trajectory-jobs", {"GET", "POST"}),
+        ("/v1/buildings/x", {"GET", "HEAD", "PUT", "DELETE"}),
+        ("/v1/trajectory-jobs", {"GET", "HEAD", "POST"}),
         ("/v1/exit-selections", {"POST"}),
     ],
 )
@@ -213,6 +213,15 @@ def test_a_405_lists_every_method_of_the_resource(client, path, methods):
     response = client.request("PATCH", path, json={})
     assert_problem(response, 405, "method-not-allowed")
     assert {method.strip() for method in response.headers["allow"].split(",")} == methods
+
+
+def test_head_answers_wherever_get_does_with_the_same_status_and_headers_and_no_body(client, scenario_1):
+    client.put("/v1/buildings/scenario-1", json=scenario_1)
+    job_id = client.post("/v1/trajectory-jobs", json={"building_id": "scenario-1"}).json()["id"]
+    for path in ("/v1/buildings", "/v1/buildings/scenario-1", "/v1/buildings/nope", "/v1/trajectory-jobs", f"/v1/trajectory-jobs/{job_id}", "/v1/trajectory-jobs/nope"):
+        got, head = client.get(path), client.head(path)  # it was 405 (curl -I, link checkers)
+        assert head.status_code == got.status_code and head.content == b"", path
+        assert head.headers["content-type"] == got.headers["content-type"], path
 
 
 def test_bodies_over_the_size_limit_get_413_and_store_nothing(tmp_path, building_1):

@@ -37,12 +37,14 @@ def put_building(
     return stored
 
 
+@router.head("/{building_id}", include_in_schema=False)  # HEAD wherever GET (RFC 9110): curl -I, link checkers
 @router.get("/{building_id}", response_model=StoredBuilding, summary="Read a stored building", responses=problems(404, 422))
 def get_building(building_id: BuildingId, store: StoreDep) -> StoredBuilding:
     """The building as stored."""
     return buildings.get_building(store=store, building_id=building_id)
 
 
+@router.head("", include_in_schema=False)  # HEAD wherever GET (RFC 9110): curl -I, link checkers
 @router.get("", response_model=BuildingList, summary="List stored buildings", responses=problems(422))
 def list_buildings(
     store: StoreDep,

@@ -57,6 +57,7 @@ def post_trajectory_job(
     return _job_response(job, settings.retry_after_s, status.HTTP_202_ACCEPTED, headers={"Location": _location(job)})
 
 
+@router.head("", include_in_schema=False)  # HEAD wherever GET (RFC 9110): curl -I, link checkers
 @router.get("", response_model=JobList, summary="List trajectory jobs", responses=problems(422))
 def list_trajectory_jobs(
     store: StoreDep,
@@ -68,6 +69,7 @@ def list_trajectory_jobs(
     return jobs.list_jobs(store=store, status=status_filter, limit=limit, cursor=cursor)
 
 
+@router.head("/{job_id}", include_in_schema=False)
 @router.get(
     "/{job_id}",
     response_model=Job,
