@@ -298,6 +298,10 @@ def _verify(task: FloorTask, vehicle: VehicleProfile, trajectory: dict) -> dict:
     return verification
 
 
+FIXED_GRID_NOTE = "the grid is fixed (auto_intervals is false): raise n_intervals or dt_max_s"
+# IPOPT's "infeasible" means no feasible point near its iterates from this start, not a proof that none exists.
+LOCAL_INFEASIBILITY_NOTE = "a local verdict: IPOPT found no feasible point from its start; another method or start may find one"
+
 # An RK4 step's error falls like dt^5 (32x when dt halves); a refinement by a factor r must cut the
 # verifier's defect by at least r^DEFECT_SHRINK_EXPONENT, or the defect is the model's, not the grid's.
 DEFECT_SHRINK_EXPONENT = 3.0
@@ -473,14 +477,14 @@ def solve_floor(task: dict) -> dict:
     try:
         outcome, trajectory, verification = attempt(task_model, None)
         grid_task = task_model
-        # A fixed grid (auto_intervals off) is the caller's choice, e.g. to compare methods at one N.
-        while options.auto_intervals:
+        while True:
             n_before = outcome.solution.controls.shape[1]
             refined_n = min(MAX_INTERVALS, 2 * n_before)
             reason = _coarse_grid(grid_task, outcome.solution, verification)
             if reason is None:
                 break
-            refusal = refinement_refusal(task_model, n_before, stages, stages[attempt_first_stage:])
+            # A fixed grid (auto_intervals off) is the caller's choice, e.g. to compare methods at one N.
+            refusal = FIXED_GRID_NOTE if not options.auto_intervals else refinement_refusal(task_model, n_before, stages, stages[attempt_first_stage:])
             if refusal is not None:
                 grid_note = f"{reason}, not solved again on a longer grid: {refusal}"
                 break
@@ -508,6 +512,10 @@ def solve_floor(task: dict) -> dict:
         status, message = "error", model_error
     elif status == "optimal" and not verification["passed"]:
         status, message = "error", "IPOPT converged but the verifier refused the trajectory: " + "; ".join(verification["problems"])
+    elif status == "infeasible":
+        # At the grid's cap the note below says why; otherwise the verdict is IPOPT's, from its start.
+        local = "" if grid_note else f" ({LOCAL_INFEASIBILITY_NOTE})"
+        message = f"stage 2 ended with IPOPT status {solution.ipopt_status}{local}"
     elif status != "optimal":
         message = f"stage 2 ended with IPOPT status {solution.ipopt_status}"
     if message and grid_note:

@@ -446,6 +446,16 @@ def test_an_infeasible_at_the_tunnelling_cap_is_solved_again_on_a_longer_grid():
     assert result["stages"][-1]["name"] == "stage-2 (N = 120)"
 
 
+def test_a_fixed_grid_whose_cap_stops_the_solve_says_so_and_how_to_lift_it():
+    """20 intervals of at most 0.6 s cap t_f at 12 s, below what Scenario 1 level 3 needs; the message said only "infeasible"."""
+    building, mission = _scenario("scenario-1")
+    plan = prepare_mission(building, mission, solver=SolverOptions(n_intervals=20, auto_intervals=False))
+    result = solve_floor(next(task for task in plan.floor_tasks if task.level == 3).model_dump())
+    assert result["status"] == "infeasible" and {stage["n_intervals"] for stage in result["stages"] if stage["name"].startswith("stage-2")} == {20}
+    assert "t_f at the grid's cap of 12 s" in result["message"] and "the grid is fixed" in result["message"], result["message"]
+    assert "local verdict" not in result["message"]
+
+
 def test_after_a_miss_outside_the_corridor_longer_grids_constrain_every_obstacle():
     """A hard start whose swing hits an obstacle the corridor left out, then needs a longer grid (RK4 defect at 1.5 m/s).
 
