@@ -335,13 +335,16 @@ def turning_guide(
     differ by ``TURN_GUIDE_MIN_TURN_RAD`` or more and its path is shorter than the chord of the
     tightest arc that turns by that much, ``2 R sin(turn / 2)`` (a longer leg may turn on one
     arc; a loop made it 54-85 % slower there). The loop drives out along the start heading
-    (or back from it), swings to one side and returns to the goal arriving the other way:
-    ``q(s) = start + s (goal - start) + L sin(pi s) d + W sin^2(pi s) n`` for ``s`` in [0, 1],
-    ``d`` the direction of departure and ``n`` its side, both ``L`` and ``W`` twice the least
-    turning radius ``R``. Of the four loops (ahead or behind, left or right) that keep clear of
-    the inflated obstacles and the free box's walls, the one whose middle passes farthest from
-    them is taken (near its ends every loop is as close as the poses themselves); None if every
-    one meets them.
+    (or back from it), swings round and returns to the goal arriving the other way:
+    ``q(s) = start + s (goal - start) + L sin(pi s) d + l(s) n`` for ``s`` in [0, 1], ``d`` the
+    direction of departure, ``n`` its side and ``L`` twice the least turning radius ``R``. The
+    loop to one side, ``l(s) = 2 R sin^2(pi s)``, needs ``2 R`` of room beside the poses; in a
+    corridor narrower than that on both sides (a 2-3 m hospital corridor with the vehicle in its
+    middle), the loop out on one side and back on the other, ``l(s) = -R sin(2 pi s)``, needs
+    ``R`` either side, and is used only when no loop to one side fits (it was 6 % slower in a
+    4 m corridor). Of the loops of a kind (ahead or behind, left or right) that keep clear of the
+    inflated obstacles and the free box's walls, the one whose middle passes farthest from them
+    is taken (near its ends every loop is as close as the poses themselves); None if none does.
     """
     if start_heading_rad is None or goal_heading_rad is None:
         return None
@@ -352,16 +355,19 @@ def turning_guide(
     reach_m = TURN_GUIDE_SIZE_RADII * vehicle.min_turning_radius_m
     s = np.linspace(0.0, 1.0, TURN_GUIDE_SAMPLES)[:, None]
     ahead = np.array([math.cos(start_heading_rad), math.sin(start_heading_rad)])
-    loops = []
-    for direction in (ahead, -ahead):
-        for side in (1.0, -1.0):
-            normal = side * np.array([-direction[1], direction[0]])
-            loop = start + s * (goal - start) + reach_m * np.sin(math.pi * s) * direction + reach_m * np.sin(math.pi * s) ** 2 * normal
-            clearance_m = path_clearance_m(loop, inflated_parts, free_box)
-            if np.all(clearance_m > 0.0):
-                middle = slice(TURN_GUIDE_SAMPLES // 4, -(TURN_GUIDE_SAMPLES // 4))
-                loops.append((float(np.min(clearance_m[middle])), loop))
-    return max(loops, key=lambda item: item[0])[1] if loops else None
+    middle = slice(TURN_GUIDE_SAMPLES // 4, -(TURN_GUIDE_SAMPLES // 4))
+    for lateral_m in (reach_m * np.sin(math.pi * s) ** 2, -0.5 * reach_m * np.sin(2.0 * math.pi * s)):
+        loops = []
+        for direction in (ahead, -ahead):
+            for side in (1.0, -1.0):
+                normal = side * np.array([-direction[1], direction[0]])
+                loop = start + s * (goal - start) + reach_m * np.sin(math.pi * s) * direction + lateral_m * normal
+                clearance_m = path_clearance_m(loop, inflated_parts, free_box)
+                if np.all(clearance_m > 0.0):
+                    loops.append((float(np.min(clearance_m[middle])), loop))
+        if loops:
+            return max(loops, key=lambda item: item[0])[1]
+    return None
 
 
 def gear_change_guess(

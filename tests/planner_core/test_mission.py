@@ -4,7 +4,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from planner_core.building import load_scenario
+from planner_core.building import Building, Mission, load_scenario
 from planner_core.corridor import path_clearance_m
 from planner_core.errors import InvalidMissionError
 from planner_core.exits import select_exits
@@ -312,6 +312,33 @@ def test_the_loop_taken_is_the_one_whose_middle_keeps_clear():
     loop = turning_guide(np.array([start, start]), start, 0.0, start, math.pi, vehicle, [block], floor_map.free_box)
     assert loop is not None
     assert np.min(path_clearance_m(loop, [block], (-1e9, -1e9, 1e9, 1e9))) > 1.0
+
+
+def _corridor(width_m: float) -> Building:
+    return Building.model_validate(
+        {"format": "agv-building/1", "name": "corridor", "floors": [{"level": 0, "bounds": {"x_min": 0, "y_min": 0, "x_max": 30, "y_max": width_m}, "obstacles": []}], "connectors": []}
+    )
+
+
+@pytest.mark.parametrize("width_m", [2.0, 3.0])
+def test_a_half_turn_on_the_spot_in_the_middle_of_a_narrow_corridor_is_driven(width_m):
+    """A loop to one side needs 2 R = 1.23 m beside the poses, more than either wall leaves: the floor was ``infeasible`` (review)."""
+    pose = {"level": 0, "x": 5.0, "y": width_m / 2}
+    mission = Mission.model_validate({"start": {**pose, "heading": 0.0}, "goal": {**pose, "heading": math.pi}})
+    floor = plan_mission(_corridor(width_m), mission)["floors"][0]
+    assert floor["status"] == "optimal" and floor["verification"]["passed"], floor["message"]
+    assert floor["j_star"] == pytest.approx(floor["trajectory"]["t"][-1]) and floor["j_star"] < 35.0
+
+
+def test_the_loop_out_and_back_on_both_sides_is_used_only_where_no_loop_to_one_side_fits():
+    vehicle = VehicleProfile()
+    for width_m, both_sides in ((4.0, False), (3.0, True)):
+        floor_map = prepare_floor(_corridor(width_m).floor(0), vehicle.half_diagonal_m)
+        point = (5.0, width_m / 2)
+        loop = turning_guide(np.array([point, point]), point, 0.0, point, math.pi, vehicle, [], floor_map.free_box)
+        assert loop is not None and np.all(path_clearance_m(loop, [], floor_map.free_box) > 0.0)
+        offsets = loop[:, 1] - point[1]
+        assert (offsets.min() < -0.1 and offsets.max() > 0.1) == both_sides, width_m
 
 
 @pytest.mark.parametrize("name", ["warehouse-one-floor", "hospital-upward", "tower-30"])
