@@ -60,7 +60,7 @@ class SolverOptions(_Plain):
     dt_max_s: float = Field(0.6, gt=0, description="Longest interval: keeps one RK4 step accurate to 1e-3.")
     stage1_time_weight: float = Field(10.0, ge=0, description="w_time of stage 1's objective [m/s].")
     stage1: StageCaps = StageCaps(tol=1e-3, max_iter=500, max_cpu_time_s=5.0, max_wall_time_s=10.0)
-    stage2: StageCaps = StageCaps(tol=1e-6, max_iter=1000, max_cpu_time_s=10.0, max_wall_time_s=20.0)
+    stage2: StageCaps = StageCaps(tol=1e-6, max_iter=1500, max_cpu_time_s=10.0, max_wall_time_s=20.0)
 
 
 class StartState(_Plain):

@@ -129,8 +129,9 @@ def _stage(name: str, iterations: int, n_intervals: int, cpu_time_s: float = 0.1
 
 
 def test_refinement_is_bounded_by_iterations_weighted_by_grid_not_by_the_machines_speed():
-    """Default caps 500 + 1000 iterations; on twice the first grid (35 / 70) they allow 2 * (500 * 35 + 1000 * 70) = 175000."""
-    task = FloorTask.model_validate(floor_task(EASY_OBSTACLES, EASY_PATH))
+    """Caps of 500 + 1000 iterations (stage 2's pinned here); on twice the first grid (35 / 70) they allow 2 * (500 * 35 + 1000 * 70) = 175000."""
+    stage2 = StageCaps(tol=1e-6, max_iter=1000, max_cpu_time_s=10.0, max_wall_time_s=20.0)
+    task = FloorTask.model_validate(floor_task(EASY_OBSTACLES, EASY_PATH, solver=SolverOptions(stage2=stage2)))
     light = [_stage("stage-1", 500, 35), _stage("stage-2", 300, 70)]  # 38500 so far, 77000 more at N = 140
     assert refinement_refusal(task, 70, light, light) is None
     heavy = [_stage("stage-1", 500, 35), _stage("stage-2", 800, 70)]  # 73500 so far, 147000 more
@@ -460,13 +461,12 @@ def test_an_infeasible_at_the_tunnelling_cap_is_solved_again_on_a_longer_grid():
 
     Both caps grow with N, but only the second was recognised: the floor ended ``infeasible``.
     Stage 2 on the longer grid takes about 1,270 iterations (three obstacle-slot rounds) since the
-    speed bound holds between nodes too (715 before), past the default cap of 1,000.
+    speed bound holds between nodes too (715 before): the reason stage 2's default cap is 1,500.
     """
     building, mission = _scenario("scenario-2")
     fast = VehicleProfile(phi_max_rad=0.2, v_max_m_s=3.0, a_max_m_s2=2.0, jerk_max_m_s3=5.0)
-    task = next(task for task in prepare_mission(building, mission, vehicle=fast).floor_tasks if task.level == 3).model_dump()
-    task["solver"]["stage2"]["max_iter"] = 2000
-    result = solve_floor(task)
+    task = next(task for task in prepare_mission(building, mission, vehicle=fast).floor_tasks if task.level == 3)
+    result = solve_floor(task.model_dump())
     assert result["status"] == "optimal" and result["verification"]["passed"], result["message"]
     first_stage_2 = next(stage for stage in result["stages"] if stage["name"] == "stage-2")
     assert first_stage_2["status"] == "infeasible" and first_stage_2["n_intervals"] == 60
