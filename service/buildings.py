@@ -11,7 +11,7 @@ from typing import Any
 from pydantic import ValidationError
 
 from planner_core.building import Scenario
-from planner_core.errors import InvalidMissionError, NoFeasiblePlanError
+from planner_core.errors import InvalidMissionError
 from service.jobs.store import BuildingRecord, JobStore
 from service.models import BUILDING_ID_PATTERN, BuildingSource, StoredBuilding
 from service.problems import ProblemError, validation_detail, validation_errors
@@ -31,21 +31,24 @@ def prepare_gvds(scenario: Scenario) -> None:
 
 
 def check_default_mission(scenario: Scenario) -> None:
-    """Refuse a default mission the building cannot serve: every request relying on it would fail.
-
-    Its poses are checked as a request's would be (levels, free space, start steering), and the
-    refusal names ``mission.<field>``; whether an exit plan exists is left to the requests.
+    """Refuse a default mission that no vehicle can start: a level the building lacks, a pose off
+    its floor or inside an obstacle. Every request relying on it would fail, naming a field the
+    client never sent. What depends on the vehicle (room from the walls by its half-diagonal, its
+    steering limit) is left to the requests, which may send a vehicle of their own.
     """
-    if scenario.mission is None:
+    mission = scenario.mission
+    if mission is None:
         return
-    from planner_core.legs import build_leg_table
+    from planner_core.floor_map import check_point_free, prepare_floor
+    from planner_core.legs import level_chain
 
+    building = scenario.building()
     try:
-        build_leg_table(scenario.building(), scenario.mission, scenario.vehicle, scenario.openness)
+        level_chain(building, mission)
+        for name, pose in (("start", mission.start), ("goal", mission.goal)):
+            check_point_free(prepare_floor(building.floor(pose.level), 0.0), pose.x, pose.y, what=name)
     except InvalidMissionError as error:
         raise InvalidMissionError(f"the building's default mission: {error}", subject=f"mission.{error.subject}") from error
-    except NoFeasiblePlanError:
-        return
 
 
 def put_building(*, store: JobStore, building_id: str, scenario: Scenario) -> tuple[StoredBuilding, bool]:

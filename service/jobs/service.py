@@ -6,6 +6,7 @@ import hashlib
 import json
 import uuid
 
+from planner_core.floor_task import SolverOptions
 from service.buildings import decode_cursor, encode_cursor, request_defaults
 from service.jobs.planning import JobPlanner
 from service.jobs.runner import JobRunner
@@ -16,8 +17,10 @@ from service.problems import ProblemError
 
 def request_hash(request: TrajectoryJobRequest) -> str:
     """A hash of the parsed body with its defaults filled in: key order, whitespace and a default
-    given explicitly or left out do not matter (``"method": "hierarchical"`` is the same request)."""
-    payload = request.model_dump(mode="json")
+    given explicitly or left out do not matter (``"method": "hierarchical"``, ``"solver": {}`` are
+    the same request). ``vehicle`` and ``openness`` stay as sent: left out, they are the building
+    file's, which need not be the defaults."""
+    payload = request.model_copy(update={"solver": request.solver or SolverOptions()}).model_dump(mode="json")
     return hashlib.sha256(json.dumps(payload, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
 
 

@@ -474,17 +474,18 @@ class JobStore:
         return released
 
     def recover(self, *, max_attempts: int, worker_lost_problem: dict[str, Any]) -> tuple[list[str], list[str]]:
-        """At start-up: re-queue jobs left ``running`` (bounded by attempts) or fail them.
+        """At start-up: re-queue jobs left ``running`` (bounded by attempts, unless every floor is done) or fail them.
 
         Returns the re-queued and the failed job ids.
         """
         requeued, failed = [], []
         with self._transaction() as db:
-            rows = db.execute("SELECT id, attempts FROM jobs WHERE status = 'running' ORDER BY seq").fetchall()
+            rows = db.execute("SELECT id, attempts, floors_done, floors_total FROM jobs WHERE status = 'running' ORDER BY seq").fetchall()
             now = utc_now()
             for row in rows:
                 db.execute("UPDATE job_floors SET status = 'pending' WHERE job_id = ? AND status = 'running'", (row["id"],))
-                if row["attempts"] >= max_attempts:
+                # A job with every floor done needs no worker, only its result assembled: never failed here.
+                if row["attempts"] >= max_attempts and row["floors_done"] < row["floors_total"]:
                     problem = dict(worker_lost_problem)
                     problem["detail"] = f"{problem['detail']} (the job was started {row['attempts']} times)"
                     db.execute("UPDATE jobs SET status = 'failed', finished_at = ?, error = ? WHERE id = ?", (now, _encode(problem), row["id"]))

@@ -108,6 +108,17 @@ def test_a_building_whose_default_mission_cannot_be_served_is_refused_naming_the
     assert client.get("/v1/buildings/bad-mission").status_code == 404
 
 
+def test_a_default_mission_only_some_vehicles_can_start_is_stored(client, scenario_1):
+    """0.25 m from a wall: too close for the default vehicle's 0.335 m half-diagonal, not for a request's smaller one (review)."""
+    scenario = copy.deepcopy(scenario_1)
+    scenario["mission"]["start"].update(x=0.25, y=1.0)
+    assert client.put("/v1/buildings/near-wall", json=scenario).status_code == 201
+    small = {"wheelbase_m": 0.2, "front_overhang_m": 0.05, "rear_overhang_m": 0.05, "width_m": 0.2}
+    assert client.post("/v1/exit-selections", json={"building_id": "near-wall", "vehicle": small}).status_code == 200
+    refused = assert_problem(client.post("/v1/exit-selections", json={"building_id": "near-wall"}), 422, "invalid-mission")
+    assert refused["subject"] == "start" and "half-diagonal" in refused["detail"]
+
+
 def test_invalid_building_lists_each_field_with_its_location(client, building_1):
     building = copy.deepcopy(building_1)
     building["floors"][0]["bounds"]["x_max"] = "wide"

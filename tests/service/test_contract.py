@@ -58,7 +58,15 @@ def test_a_finished_jobs_result_is_the_documented_one(live_server):
         schema["/v1/trajectory-jobs"]["POST"].validate_response(submitted)
         job = poll(client, submitted.json()["id"])
         assert job["status"] == "succeeded" and job["result"]["floors"][0]["verification"]["passed"], job
-        schema["/v1/trajectory-jobs/{job_id}"]["GET"].validate_response(client.get(f"/v1/trajectory-jobs/{job['id']}"))
+        got = client.get(f"/v1/trajectory-jobs/{job['id']}")
+        schema["/v1/trajectory-jobs/{job_id}"]["GET"].validate_response(got)
+        # The document is closed to keys it does not describe, so it would catch an undocumented one.
+        undocumented = got.json()
+        undocumented["result"]["floors"][0]["extra"] = 1
+        mutated = httpx.Response(200, json=undocumented, request=got.request)
+        mutated.elapsed = got.elapsed
+        with pytest.raises(Exception, match="extra"):
+            schema["/v1/trajectory-jobs/{job_id}"]["GET"].validate_response(mutated)
         cancelled_late = client.post(f"/v1/trajectory-jobs/{job['id']}/cancel")
         assert cancelled_late.status_code == 409
         schema["/v1/trajectory-jobs/{job_id}/cancel"]["POST"].validate_response(cancelled_late)

@@ -130,6 +130,8 @@ def test_idempotency_key_treats_an_explicit_default_as_the_same_body(client, bui
     again = client.post("/v1/trajectory-jobs", json={**body, "method": "hierarchical"}, headers={"Idempotency-Key": "order-18"})
     assert first.status_code == again.status_code == 202, again.text
     assert again.json()["id"] == first.json()["id"]
+    with_solver = client.post("/v1/trajectory-jobs", json={**body, "solver": {}}, headers={"Idempotency-Key": "order-18"})
+    assert with_solver.status_code == 202 and with_solver.json()["id"] == first.json()["id"], with_solver.text
     assert len(client.get("/v1/trajectory-jobs").json()["items"]) == 1
 
 

@@ -66,8 +66,9 @@ def test_a_job_whose_floors_all_finished_before_a_crash_is_assembled_after_resta
     for _ in range(2):
         claim = store.claim_next_floor()
         store.finish_floor(claim.job_id, claim.index, {"index": claim.index, "solved": "before the crash"})
-    # The server died here, between the last floor's commit and the job's result.
-    assert store.recover(max_attempts=3, worker_lost_problem=worker_lost_problem("lost")) == (["j"], [])
+    # The server died here, between the last floor's commit and the job's result; it had been
+    # started as often as allowed, but with nothing left to solve it is not counted as lost.
+    assert store.recover(max_attempts=1, worker_lost_problem=worker_lost_problem("lost")) == (["j"], [])
     runner = _runner(store, pool, tasks.failing_task)  # a floor solved again would fail the job
     try:
         job = _wait_for(lambda: _finished(store, "j"), timeout_s=10.0)
