@@ -352,7 +352,8 @@ class _Blocks:
     """Symbolic derivatives of one interval's terms, and where their entries go in the whole NLP's.
 
     Interval ``k`` owns the variables ``z = (x_k, u_k, x_k+1, t_f)`` and the constraints
-    ``(defect k, centre of node k, obstacles of node k, obstacles of midpoint k)``; node N's
+    ``(defect k, centre of node k, speed control point k (full model), obstacles of node k,
+    obstacles of midpoint k)``; node N's
     centre and obstacles form a last, smaller block in ``x_N``. Each block function returns the
     structural nonzeros of its derivative, the gradient and Jacobian blocks after the values they
     differentiate (cost, constraints); ``local[name]`` holds the nonzeros' (rows, columns) in the block.
@@ -493,7 +494,7 @@ def _build_nlp(structure: OcpStructure) -> _CompiledNlp:
             [
                 k * nx + np.arange(nx),
                 nx * n + 2 * k + np.arange(2),
-                speed_offset + k + np.arange(n_speed // n),
+                speed_offset + k * (n_speed // n) + np.arange(n_speed // n),
                 obstacle_offset + np.arange(k_slots) * n_points + k,
                 obstacle_offset + np.arange(k_slots) * n_points + n + 1 + k,
             ]
