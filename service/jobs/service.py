@@ -20,7 +20,15 @@ def request_hash(request: TrajectoryJobRequest) -> str:
     given explicitly or left out do not matter (``"method": "hierarchical"``, ``"solver": {}`` are
     the same request). ``vehicle`` and ``openness`` stay as sent: left out, they are the building
     file's, which need not be the defaults."""
-    payload = request.model_copy(update={"solver": request.solver or SolverOptions()}).model_dump(mode="json")
+    return _hash(request.model_copy(update={"solver": request.solver or SolverOptions()}).model_dump(mode="json"))
+
+
+def legacy_request_hash(request: TrajectoryJobRequest) -> str:
+    """The hash keys were stored with until session 9: the body as sent, defaults left out."""
+    return _hash(request.model_dump(mode="json", exclude_unset=True))
+
+
+def _hash(payload: dict) -> str:
     return hashlib.sha256(json.dumps(payload, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
 
 
@@ -31,7 +39,7 @@ def submit_job(
     body_hash = request_hash(request)
     try:
         if idempotency_key is not None:
-            existing = store.find_idempotent_job(idempotency_key, body_hash)
+            existing = store.find_idempotent_job(idempotency_key, body_hash, legacy_hashes=(legacy_request_hash(request),))
             if existing is not None:
                 return existing, False
         inputs = request_defaults(store=store, source=request)

@@ -327,13 +327,16 @@ class JobStore:
             job = db.execute("SELECT * FROM jobs WHERE id = ?", (job_id,)).fetchone()
         return _job(job), True
 
-    def find_idempotent_job(self, key: str, body_hash: str) -> JobRecord | None:
-        """The job an Idempotency-Key made for this body; None for a new key; :class:`IdempotencyConflict` for another body."""
+    def find_idempotent_job(self, key: str, body_hash: str, *, legacy_hashes: tuple[str, ...] = ()) -> JobRecord | None:
+        """The job an Idempotency-Key made for this body; None for a new key; :class:`IdempotencyConflict` for another body.
+
+        ``legacy_hashes``: the same body under an earlier hashing rule, for keys stored before it changed.
+        """
         with self._lock:
             row = self._connection.execute("SELECT body_hash, job_id FROM idempotency_keys WHERE key = ?", (key,)).fetchone()
             if row is None:
                 return None
-            if row["body_hash"] != body_hash:
+            if row["body_hash"] not in (body_hash, *legacy_hashes):
                 raise IdempotencyConflict(key, row["job_id"])
             job = self._connection.execute("SELECT * FROM jobs WHERE id = ?", (row["job_id"],)).fetchone()
         return _job(job)

@@ -8,6 +8,8 @@ import time
 
 import pytest
 
+from service.jobs.service import legacy_request_hash
+from service.models import TrajectoryJobRequest
 from tests.service.conftest import load
 from tests.service.test_api import assert_problem
 
@@ -120,6 +122,19 @@ def test_domain_errors_are_refused_before_queueing(client, building_1, mission_1
     assert body["errors"][0]["location"] == "body.solver.n_intervals"
     assert_problem(client.post("/v1/trajectory-jobs", json={"building_id": "missing", "mission": mission_1}), 404, "building-not-found")
     assert client.get("/v1/trajectory-jobs").json()["items"] == []
+
+
+def test_a_key_stored_under_the_earlier_hashing_rule_still_returns_its_job(client, building_1, mission_1):
+    """Keys were hashed from the body as sent until the defaults were filled in: a retry across the upgrade was a 422."""
+    client.app.state.runner.stop()
+    body = job_body(building_1, mission_1)
+    request = TrajectoryJobRequest.model_validate(body)
+    store = client.app.state.store
+    old, _ = store.create_job(job_id="old-job", request=body, plan={}, tasks=[], idempotency_key="order-19", body_hash=legacy_request_hash(request))
+    again = client.post("/v1/trajectory-jobs", json=body, headers={"Idempotency-Key": "order-19"})
+    assert again.status_code == 202 and again.json()["id"] == "old-job", again.text
+    other = client.post("/v1/trajectory-jobs", json={**body, "method": "direct"}, headers={"Idempotency-Key": "order-19"})
+    assert_problem(other, 422, "idempotency-key-reused")
 
 
 def test_idempotency_key_treats_an_explicit_default_as_the_same_body(client, building_1, mission_1):
