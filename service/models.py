@@ -66,6 +66,19 @@ class Progress(BaseModel):
     floors_total: int
 
 
+class ProblemDetails(BaseModel):
+    """RFC 9457 problem details (``application/problem+json``)."""
+
+    model_config = ConfigDict(extra="allow")
+
+    type: str = Field(examples=["urn:agv-planner:problem:validation-error"])
+    title: str
+    status: int
+    detail: str
+    errors: list[dict[str, Any]] | None = Field(None, description="Validation problems: one entry per field with its location.")
+    subject: str | None = Field(None, description="Planner refusals: the object named (level, obstacle, connector).")
+
+
 class Job(BaseModel):
     """A trajectory job as the API shows it."""
 
@@ -75,7 +88,7 @@ class Job(BaseModel):
     started_at: str | None = None
     finished_at: str | None = None
     progress: Progress
-    error: dict[str, Any] | None = Field(None, description="A problem object (RFC 9457) when the job failed.")
+    error: ProblemDetails | None = Field(None, description="A problem object (RFC 9457) when the job failed: worker-lost, solve-failed, assemble-failed or executor-unavailable.")
     result: MissionResult | None = Field(None, description="The planned trajectories once the job succeeded.")
 
 
@@ -109,16 +122,3 @@ class Health(BaseModel):
     """Liveness."""
 
     status: Literal["ok"] = "ok"
-
-
-class ProblemDetails(BaseModel):
-    """RFC 9457 problem details (``application/problem+json``)."""
-
-    model_config = ConfigDict(extra="allow")
-
-    type: str = Field(examples=["urn:agv-planner:problem:validation-error"])
-    title: str
-    status: int
-    detail: str
-    errors: list[dict[str, Any]] | None = Field(None, description="Validation problems: one entry per field with its location.")
-    subject: str | None = Field(None, description="Planner refusals: the object named (level, obstacle, connector).")
