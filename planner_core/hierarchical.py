@@ -343,9 +343,10 @@ def turning_guide(
     middle), the loop out on one side and back on the other, ``l(s) = -R sin(2 pi s)``, is ``R``
     wide either side, and is used only when no loop to one side fits (it was 6 % slower in a
     4 m corridor). It is a guide for stage 1, not a drivable path: it leaves and arrives 45
-    degrees off the poses' headings and bends at 0.42 R at its tip; stage 1 makes it drivable. Of the loops of a kind (ahead or behind, left or right) that keep clear of the
-    inflated obstacles and the free box's walls, the one whose middle passes farthest from them
-    is taken (near its ends every loop is as close as the poses themselves); None if none does.
+    degrees off the poses' headings and bends at 0.42 R at its tip; stage 1 makes it drivable.
+    Of the loops of a kind (ahead or behind, left or right) that keep clear of the inflated
+    obstacles and the free box's walls, the one whose middle passes farthest from them is taken
+    (near its ends every loop is as close as the poses themselves); None if none does.
     """
     if start_heading_rad is None or goal_heading_rad is None:
         return None

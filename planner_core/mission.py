@@ -512,12 +512,10 @@ def solve_floor(task: dict) -> dict:
         status, message = "error", model_error
     elif status == "optimal" and not verification["passed"]:
         status, message = "error", "IPOPT converged but the verifier refused the trajectory: " + "; ".join(verification["problems"])
-    elif status == "infeasible":
-        # At the grid's cap the note below says why; otherwise the verdict is IPOPT's, from its start.
-        local = "" if grid_note else f" ({LOCAL_INFEASIBILITY_NOTE})"
-        message = f"stage 2 ended with IPOPT status {solution.ipopt_status}{local}"
     elif status != "optimal":
-        message = f"stage 2 ended with IPOPT status {solution.ipopt_status}"
+        # An infeasible at the grid's cap has its grid note below; otherwise the verdict is IPOPT's, from its start.
+        local = f" ({LOCAL_INFEASIBILITY_NOTE})" if status == "infeasible" and not grid_note else ""
+        message = f"stage 2 ended with IPOPT status {solution.ipopt_status}{local}"
     if message and grid_note:
         message = f"{message} ({grid_note})"
     if message:

@@ -453,7 +453,8 @@ def _build_nlp(structure: OcpStructure) -> _CompiledNlp:
     nx, nu = len(structure.state_names), len(structure.control_names)
     n_global, width, n_points = len(_GLOBAL_PARAMETERS), _obstacle_width(structure), 2 * n + 1
     n_w = nx * (n + 1) + nu * n + 1
-    n_speed = _speed_rows_per_interval(structure) * n
+    speed_rows = _speed_rows_per_interval(structure)
+    n_speed = speed_rows * n
     n_g = nx * n + 2 * (n + 1) + n_speed + k_slots * n_points
     pieces = _pieces(structure)
     blocks = _blocks(structure, pieces)
@@ -494,7 +495,7 @@ def _build_nlp(structure: OcpStructure) -> _CompiledNlp:
             [
                 k * nx + np.arange(nx),
                 nx * n + 2 * k + np.arange(2),
-                speed_offset + k * (n_speed // n) + np.arange(n_speed // n),
+                speed_offset + k * speed_rows + np.arange(speed_rows),
                 obstacle_offset + np.arange(k_slots) * n_points + k,
                 obstacle_offset + np.arange(k_slots) * n_points + n + 1 + k,
             ]
@@ -530,7 +531,7 @@ def _build_nlp(structure: OcpStructure) -> _CompiledNlp:
     g_from_blocks = ca.vertcat(ca.vec(interval_values), final_values)[g_order.tolist()]
     lam_defects = ca.reshape(lam_g[: nx * n], nx, n)
     mus = ca.reshape(lam_g[nx * n : speed_offset], 2, n + 1)
-    lam_speeds = ca.reshape(lam_g[speed_offset:obstacle_offset], n_speed // n, n)
+    lam_speeds = ca.reshape(lam_g[speed_offset:obstacle_offset], speed_rows, n)
     hessian = _scatter(
         [
             placed(

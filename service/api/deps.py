@@ -9,7 +9,7 @@ from fastapi import Depends, Request
 from service.jobs.planning import JobPlanner
 from service.jobs.runner import JobRunner
 from service.jobs.store import JobStore
-from service.problems import ProblemError
+from service.problems import ProblemError, validation_detail, validation_errors
 from service.settings import Settings
 
 
@@ -47,13 +47,8 @@ def require_json_body(request: Request) -> None:
         return
     sent = f"'{content_type}'" if content_type else "none"
     message = f"the body must be sent as application/json (Content-Type was {sent})"
-    raise ProblemError(
-        415,
-        "unsupported-media-type",
-        "Unsupported media type",
-        f"header.content-type: {message}",
-        errors=[{"location": "header.content-type", "loc": ["header", "content-type"], "message": message, "type": "unsupported_media_type"}],
-    )
+    errors = validation_errors([{"loc": ("header", "content-type"), "msg": message, "type": "unsupported_media_type"}])
+    raise ProblemError(415, "unsupported-media-type", "Unsupported media type", validation_detail(errors), errors=errors)
 
 
 JsonBody = Depends(require_json_body)
