@@ -91,6 +91,11 @@ class FloorTask(_Plain):
     start: StartState
     goal: GoalState
     path: list[tuple[float, float]] = Field(min_length=2, description="The GVD path from start to goal.")
+    aligned_path: list[tuple[float, float]] | None = Field(
+        None,
+        min_length=2,
+        description="The GVD path that leaves and arrives along the poses' headings, where the shortest one does not (hierarchical's retry).",
+    )
     vehicle: dict = Field(description="A VehicleProfile dump.")
     method: Literal["hierarchical", "direct", "two-stage"] = "hierarchical"
     solver: SolverOptions = SolverOptions()

@@ -28,9 +28,14 @@ Stage 1's retries, within its caps but for the last (every attempt is a stage of
 * A stage 1 still without an optimum is tried from a guess whose speed profile allows
   ``GUESS_STEERING_RATE_FACTOR`` times the steering rate (``stage-1 (relaxed guess)``), and, in a
   gear that was not doubtful, then from the other gear's guess (at most ``GEAR_RETRY_ITERATIONS``).
-* When no guess along the GVD path converged, stage 1 is tried once more from the straight
-  segment's guess (two-stage's), with stage 1's caps afresh (``stage-1 (straight guess)``): on
-  warehouse-one-floor it leads round the racks' far end, which the path passes the other way.
+* When no guess along the GVD path converged, two last resorts are tried, each with stage 1's
+  caps afresh. Where the path leaves or reaches a pose against its heading, the GVD path held to
+  the headings (``stage-1 (aligned path)``, :func:`planner_core.search.aligned_path`): a goal
+  facing down an aisle that the shortest path enters from below is reached round the racks and
+  down the aisle (two of the four warehouse hard starts that failed for every method,
+  docs/benchmarks.md). Then the straight segment's guess (two-stage's, ``stage-1 (straight
+  guess)``): on warehouse-one-floor it leads round the racks' far end, which the path passes
+  the other way, and its route may be quicker than the shortest route held to the headings.
 The optimum of the shortest ``t_f`` goes on to stage 2 (the stage-1 t_f ranked the final J*
 right wherever both gears converged, docs/benchmarks.md); when no attempt is optimal, the first
 gear's last warm start is handed to stage 2 instead of an iterate of unknown quality. The retries
@@ -97,8 +102,10 @@ GEAR_CHANGE_PART_INTERVALS = 200
 # 1.3-1.4 rad over the window; on hospital-upward's gentle bends, 0.7-0.8 rad, the gear-change
 # guess led to longer trips than a single gear: docs/benchmarks.md, session 7).
 CUSP_MIN_TURN_RAD = math.pi / 3
-# The name tag of stage 1's last resort, which has caps of its own (the grid refinement's bound counts them).
+# The name tags of stage 1's last resorts, which have caps of their own (the grid refinement's bound counts them).
+ALIGNED_PATH_TAG = "(aligned path)"
 STRAIGHT_GUESS_TAG = "(straight guess)"
+FRESH_CAPS_TAGS = (ALIGNED_PATH_TAG, STRAIGHT_GUESS_TAG)
 # A leg too short to turn on, whose poses' headings differ by TURN_GUIDE_MIN_TURN_RAD or more, is
 # guided by a loop (:func:`turning_guide`) of TURN_GUIDE_SIZE_RADII least turning radii out and
 # across, sampled at TURN_GUIDE_SAMPLES points.
@@ -546,8 +553,10 @@ def solve_method(
     obstacle_slots: int,
     stage1_caps: IpoptCaps,
     stage2_caps: IpoptCaps,
+    aligned_xy: np.ndarray | None = None,
 ) -> MethodOutcome:
-    """Run ``method`` on one floor; ``path_xy`` is the GVD path (used by ``hierarchical`` only)."""
+    """Run ``method`` on one floor; ``path_xy`` is the GVD path and ``aligned_xy`` the one held to
+    the poses' headings (:func:`planner_core.search.aligned_path`), both used by ``hierarchical`` only."""
     if method not in METHODS:
         raise ValueError(f"unknown method '{method}'; expected one of {METHODS}")
     n_slots = n_slots_for(len(instance.obstacles), obstacle_slots)
@@ -650,8 +659,15 @@ def solve_method(
         if retries and not doubtful and go_on():
             attempt(other_gear, stage1_guess_at(1.0, not first_reverse), GEAR_RETRY_ITERATIONS)
         if retries and not has_optimum():
-            # Every guess along the GVD path failed: the straight segment's guess (two-stage's),
-            # which can lead round obstacles the path passes the other way, with a budget of its own.
+            # Every guess along the GVD path failed: two last resorts, each with a budget of its own,
+            # both tried (the shortest route held to the headings is not always the quickest). The
+            # path that leaves and arrives along the poses' headings (the aisle entered from its far end):
+            if aligned_xy is not None:
+                instance.goal_heading_rad = first_gear_goal_rad
+                aligned_guess = timed_guess(lambda: path_guess(aligned_xy, **along_guide()))
+                attempt(f"stage-1 {ALIGNED_PATH_TAG}", aligned_guess, afresh=True)
+            # and the straight segment's guess (two-stage's), which can lead round obstacles the path
+            # passes the other way.
             instance.goal_heading_rad = first_gear_goal_rad
             straight_guess = timed_guess(lambda: path_guess(straight, **{**along_guide(), "m_points": 2}))  # its gear from its own misfits
             # A path that is the straight segment (start and goal at one place) gave this guess already.

@@ -38,13 +38,15 @@ from planner_core.building import Building, Mission
 from planner_core.corridor import corridor_box, path_clearance_m, relevant_parts
 from planner_core.exits import evaluate_plan, select_exits
 from planner_core.floor_map import inflation_radius_m, prepare_floor
+from planner_core.gvd import floor_gvd
 from planner_core.floor_task import FloorResult, FloorTask, GoalState, MissionResult, SolverOptions, StageResult, StartState
 from planner_core.geometry import polyline_length_m
-from planner_core.hierarchical import STRAIGHT_GUESS_TAG, MethodOutcome, solve_method, time_guess_s, turning_guide
+from planner_core.hierarchical import FRESH_CAPS_TAGS, MethodOutcome, solve_method, time_guess_s, turning_guide
 from planner_core.legs import start_steering_refusal
 from planner_core.ocp import IpoptCaps, OcpInstance, OcpSolution
 from planner_core.openness import OpennessParameters
 from planner_core.pareto import RuleWeights
+from planner_core.search import aligned_path
 from planner_core.verify import BOUND_TOLERANCE, HEADING_TOLERANCE_RAD, POSE_TOLERANCE_M, verify_trajectory
 from planner_core.vehicle import VehicleProfile
 
@@ -152,6 +154,13 @@ def prepare_mission(
     tasks = []
     for leg in option.legs:
         floor_map = prepare_floor(building.floor(leg.level), radius_m)
+        aligned = None
+        if method == "hierarchical":  # the baselines stay the paper's single attempts
+            found = aligned_path(
+                floor_gvd(floor_map), floor_map, (leg.from_pose.x, leg.from_pose.y), leg.from_pose.heading,
+                (leg.to.x, leg.to.y), leg.to.heading, np.asarray(leg.path, dtype=float),
+            )
+            aligned = None if found is None else [tuple(point) for point in found.points.tolist()]
         tasks.append(
             FloorTask(
                 level=leg.level,
@@ -164,6 +173,7 @@ def prepare_mission(
                 ),
                 goal=GoalState(x=leg.to.x, y=leg.to.y, heading=leg.to.heading),
                 path=[tuple(point) for point in leg.path],
+                aligned_path=aligned,
                 vehicle=vehicle.model_dump(),
                 method=method,
                 solver=solver or SolverOptions(),
@@ -240,7 +250,12 @@ def _pose(level: int, state: StartState | GoalState) -> dict:
 
 
 def _solve_and_verify(
-    task: FloorTask, vehicle: VehicleProfile, free_box: tuple[float, float, float, float], obstacles: list[np.ndarray], path_xy: np.ndarray
+    task: FloorTask,
+    vehicle: VehicleProfile,
+    free_box: tuple[float, float, float, float],
+    obstacles: list[np.ndarray],
+    path_xy: np.ndarray,
+    aligned_xy: np.ndarray | None,
 ) -> tuple[MethodOutcome, dict, dict]:
     """Run the task's method with these (inflated) obstacles, then verify against the raw ones."""
     options, start, goal = task.solver, task.start, task.goal
@@ -272,6 +287,7 @@ def _solve_and_verify(
         obstacle_slots=options.obstacle_slots,
         stage1_caps=IpoptCaps(**options.stage1.model_dump()),
         stage2_caps=IpoptCaps(**options.stage2.model_dump()),
+        aligned_xy=aligned_xy,
     )
     solution = outcome.solution
     trajectory = {
@@ -338,13 +354,18 @@ def interval_iterations(stages: list[StageResult]) -> int:
     return sum(stage.iterations * stage.n_intervals for stage in stages)
 
 
+def _times(count: int) -> str:
+    """How often a cap is granted, for a message: '', 'twice ' or 'N times '."""
+    return {1: "", 2: "twice "}.get(count, f"{count} times ")
+
+
 def refinement_refusal(task: FloorTask, n_intervals: int, stages: list[StageResult], last_attempt: list[StageResult]) -> str | None:
     """Why the floor is not solved again on a longer grid, or None.
 
     Not beyond ``MAX_INTERVALS``, and not when the floor's work so far and the next attempt's,
     guessed as the last attempt's iterations on twice the intervals, would pass the iteration
-    caps of one attempt (``stage1.max_iter``, twice when stage 1's straight-segment last resort ran,
-    and ``stage2.max_iter``) on twice the floor's first grid, all weighted by :func:`interval_iterations`. That bounds what a floor infeasible for
+    caps of one attempt (``stage1.max_iter``, once more for each of stage 1's last resorts with caps
+    of their own that ran, and ``stage2.max_iter``) on twice the floor's first grid, all weighted by :func:`interval_iterations`. That bounds what a floor infeasible for
     another reason pays for longer grids, and unlike a CPU-time budget it decides alike on a busy
     machine, unless a stage stopped at its CPU or wall-time cap (docs/benchmarks.md, session 7).
     """
@@ -353,19 +374,20 @@ def refinement_refusal(task: FloorTask, n_intervals: int, stages: list[StageResu
     refined_n = min(MAX_INTERVALS, 2 * n_intervals)
     work_after_next = interval_iterations(stages) + interval_iterations(last_attempt) * refined_n / n_intervals
     # The first grid of each stage the method runs (``direct`` has no stage 1), and how many budgets
-    # each had there: stage 1's last resort from the straight segment has caps of its own.
+    # each had there: stage 1's last resorts (aligned path, straight segment) have caps of their own.
     first_grid: dict[str, int] = {}
-    budgets = {"stage-1": 1, "stage-2": 1}
+    fresh_tags: dict[str, set[str]] = {"stage-1": set(), "stage-2": set()}
     for stage in stages:
         kind = stage.name[: len("stage-1")]
         first_grid.setdefault(kind, stage.n_intervals)
-        if stage.n_intervals == first_grid[kind] and STRAIGHT_GUESS_TAG in stage.name:
-            budgets[kind] = 2
+        if stage.n_intervals == first_grid[kind]:
+            fresh_tags[kind].update(tag for tag in FRESH_CAPS_TAGS if tag in stage.name)
+    budgets = {kind: 1 + len(tags) for kind, tags in fresh_tags.items()}
     caps = {"stage-1": task.solver.stage1, "stage-2": task.solver.stage2}
     budget = sum(budgets[kind] * caps[kind].max_iter * 2 * n for kind, n in first_grid.items())
     if work_after_next > budget:
         stated = ", ".join(
-            f"{'twice ' if budgets[kind] == 2 else ''}solver.stage{kind[-1]}.max_iter = {caps[kind].max_iter} at N = {2 * n}"
+            f"{_times(budgets[kind])}solver.stage{kind[-1]}.max_iter = {caps[kind].max_iter} at N = {2 * n}"
             for kind, n in first_grid.items()
         )
         return (
@@ -401,6 +423,9 @@ def solve_floor(task: dict) -> dict:
         logger.info("level %s: the path is too short to turn round on; guided by a loop", task_model.level)
         path_xy = loop
     box = corridor_box(path_xy, path_clearance_m(path_xy, inflated, free_box), options.corridor_pad_m)
+    # Hierarchical's retry along the path held to the poses' headings. The corridor stays the GVD
+    # path's: an obstacle the retry's answer meets outside it is caught like any other (all obstacles).
+    aligned_xy = np.asarray(task_model.aligned_path, dtype=float) if task_model.aligned_path and task_model.method == "hierarchical" else None
     used = [inflated[i] for i in relevant_parts(inflated, box)]
     base = {
         "level": task_model.level,
@@ -460,7 +485,7 @@ def solve_floor(task: dict) -> dict:
         obstacles = used
         tags = (["all obstacles"] if used is inflated else []) + ([grid_tag] if grid_tag else [])
         while True:
-            outcome, trajectory, verification = _solve_and_verify(grid_task, vehicle, free_box, obstacles, path_xy)
+            outcome, trajectory, verification = _solve_and_verify(grid_task, vehicle, free_box, obstacles, path_xy, aligned_xy)
             suffix = f" ({', '.join(tags)})" if tags else ""
             stages.extend(stage.model_copy(update={"name": stage.name + suffix}) for stage in outcome.stages)
             guess_cpu_s += outcome.guess_cpu_time_s

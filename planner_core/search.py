@@ -13,7 +13,8 @@ concurrent requests.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.sparse import coo_matrix
@@ -27,6 +28,13 @@ from planner_core.gvd import Gvd
 LINK_CANDIDATES = 12
 # A target this close to the source is the source: its path is the two points, without the GVD.
 COINCIDENT_M = 1e-9
+# aligned_path: an end is misaligned when the path's direction over its first ALIGN_PROBE_M is
+# more than ALIGN_MAX_GAP_RAD off the pose's heading; the aligned path links such an end only to
+# GVD nodes within ALIGN_CONE_RAD of the heading.
+ALIGN_PROBE_M = 1.0
+ALIGN_MAX_GAP_RAD = math.pi / 2
+ALIGN_CONE_RAD = math.pi / 4
+ALIGN_CUT_MAX_M = 1.0
 
 
 @dataclass(frozen=True)
@@ -118,3 +126,115 @@ def find_path(gvd: Gvd, floor_map: FloorMap, start: tuple[float, float], goal: t
     if isinstance(result, str):
         raise NoPathError(f"level {floor_map.level}: {result}", subject=f"level {floor_map.level}")
     return result
+
+
+def _pose_direction(heading_rad: float) -> np.ndarray:
+    return np.array([math.cos(heading_rad), math.sin(heading_rad)])
+
+
+def _end_direction(points: np.ndarray) -> np.ndarray | None:
+    """The unit direction from ``points[0]`` to the path's point ``ALIGN_PROBE_M`` along it (its end if shorter)."""
+    steps = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    arc = np.concatenate([[0.0], np.cumsum(steps)])
+    if arc[-1] <= COINCIDENT_M:
+        return None
+    probe = min(ALIGN_PROBE_M, float(arc[-1]))
+    target = np.array([np.interp(probe, arc, points[:, 0]), np.interp(probe, arc, points[:, 1])])
+    offset = target - points[0]
+    return offset / np.linalg.norm(offset)
+
+
+def misaligned_ends(path_xy: np.ndarray, start_heading_rad: float | None, goal_heading_rad: float | None) -> tuple[bool, bool]:
+    """Whether the path leaves the start, and reaches the goal, more than ``ALIGN_MAX_GAP_RAD`` off
+    the pose's heading (driven forward); an end without a heading is never misaligned."""
+    path_xy = np.asarray(path_xy, dtype=float)
+    flags = []
+    for points, heading_rad, sign in ((path_xy, start_heading_rad, 1.0), (path_xy[::-1], goal_heading_rad, -1.0)):
+        direction = _end_direction(points)
+        if heading_rad is None or direction is None:
+            flags.append(False)
+            continue
+        flags.append(bool(sign * float(direction @ _pose_direction(heading_rad)) < math.cos(ALIGN_MAX_GAP_RAD)))
+    return flags[0], flags[1]
+
+
+def _aligned_links(gvd: Gvd, floor_map: FloorMap, point: np.ndarray, direction: np.ndarray, removed: np.ndarray) -> list[tuple[int, float]]:
+    """Links from ``point`` to visible GVD nodes outside ``removed`` that lie within
+    ``ALIGN_CONE_RAD`` of ``direction`` as seen from the point, the nearest batch that has any."""
+    offsets = gvd.positions - point
+    distances = np.linalg.norm(offsets, axis=1)
+    in_cone = offsets @ direction >= math.cos(ALIGN_CONE_RAD) * distances
+    candidates = np.flatnonzero(in_cone & ~removed & (distances > COINCIDENT_M))
+    order = candidates[np.argsort(distances[candidates], kind="stable")]
+    for batch_start in range(0, len(order), LINK_CANDIDATES):
+        batch = order[batch_start : batch_start + LINK_CANDIDATES]
+        visible = batch[floor_map.segments_free(np.repeat(point[None, :], len(batch), axis=0), gvd.positions[batch])]
+        if len(visible):
+            return [(int(node), float(distances[node])) for node in visible]
+    return []
+
+
+def aligned_path(
+    gvd: Gvd,
+    floor_map: FloorMap,
+    start: tuple[float, float],
+    start_heading_rad: float | None,
+    goal: tuple[float, float],
+    goal_heading_rad: float | None,
+    path_xy: np.ndarray,
+) -> GvdPath | None:
+    """The shortest GVD path that leaves the start and reaches the goal along their headings, when
+    ``path_xy`` (the shortest path) does not at one end; None when it does at both or no such path exists.
+
+    A goal facing away from the shortest path's arrival (an aisle entered from the other end, a
+    dock) is met only by backing in, which a slow steering rate or a tight corridor may forbid:
+    then the way round, entering the aisle from its far end, is the one to drive. Both ends with
+    a heading are held to it (the way round may turn the other end too); when that leaves no
+    path (a start facing a wall, to be left in reverse), only a misaligned goal is, else only a
+    misaligned start.
+    """
+    start_off, goal_off = misaligned_ends(path_xy, start_heading_rad, goal_heading_rad)
+    if not (start_off or goal_off):
+        return None
+    with_heading = (start_heading_rad is not None, goal_heading_rad is not None)
+    for held in dict.fromkeys([with_heading, (False, goal_off), (start_off, False)]):
+        if not any(held):
+            continue
+        result = _path_held_to_headings(gvd, floor_map, (start, start_heading_rad), (goal, goal_heading_rad), held)
+        if result is not None:
+            return result
+    return None
+
+
+def _path_held_to_headings(
+    gvd: Gvd,
+    floor_map: FloorMap,
+    start: tuple[tuple[float, float], float | None],
+    goal: tuple[tuple[float, float], float | None],
+    held: tuple[bool, bool],
+) -> GvdPath | None:
+    """The shortest GVD path whose held ends leave (start) or reach (goal) along the pose's heading.
+
+    At a held end the GVD is cut around the pose (nodes nearer than the nearest node's distance
+    plus its clearance, which closes the passage through the pose), and the pose is linked only
+    to nodes within ``ALIGN_CONE_RAD`` of its heading: ahead of the start, behind the goal.
+    """
+    removed = np.zeros(len(gvd.positions), dtype=bool)
+    cones: list[np.ndarray | None] = []
+    for ((x, y), heading_rad), is_held, sign in ((start, held[0], 1.0), (goal, held[1], -1.0)):
+        if not is_held or heading_rad is None:
+            cones.append(None)
+            continue
+        distances = np.linalg.norm(gvd.positions - np.array([x, y]), axis=1)
+        nearest = int(np.argmin(distances))
+        removed |= distances < min(distances[nearest] + gvd.clearance_m[nearest], ALIGN_CUT_MAX_M)
+        cones.append(sign * _pose_direction(heading_rad))
+    links = []
+    for (xy, _), cone in zip((start, goal), cones):
+        point = np.asarray(xy, dtype=float)
+        found = connect_point(gvd, floor_map, point) if cone is None else _aligned_links(gvd, floor_map, point, cone, removed)
+        links.append([(node, length) for node, length in found if not removed[node]])
+    keep = ~(removed[gvd.edges[:, 0]] | removed[gvd.edges[:, 1]])
+    cut = replace(gvd, edges=gvd.edges[keep], edge_length_m=gvd.edge_length_m[keep])
+    (result,) = shortest_paths(cut, start[0], links[0], [goal[0]], [links[1]])
+    return None if isinstance(result, str) else result

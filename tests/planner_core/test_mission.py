@@ -14,6 +14,7 @@ from planner_core.hierarchical import turning_guide
 from planner_core.mission import choose_intervals, plan_mission, prepare_mission, refinement_refusal, solve_floor
 from planner_core.verify import verify_trajectory
 from planner_core.vehicle import VehicleProfile
+from tests.planner_core.strategies import floor_dict as _floor_dict
 from tests.planner_core.trajectory_cases import EASY_OBSTACLES, EASY_PATH, floor_task, twelve_by_eight
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
@@ -153,6 +154,11 @@ def test_refinement_is_bounded_by_iterations_weighted_by_grid_not_by_the_machine
     assert refinement_refusal(task, 70, with_straight, with_straight) is None  # 56000 so far, 112000 more
     heavier = [*with_straight[:2], _stage("stage-2", 600, 70)]  # 77000 so far, 154000 more
     assert "twice solver.stage1.max_iter = 500 at N = 70" in refinement_refusal(task, 70, heavier, heavier)
+    # The aligned-path retry has caps of its own as well: three stage-1 budgets (245000), where two would refuse.
+    with_both = [*with_straight[:2], _stage("stage-1 (aligned path)", 500, 35), _stage("stage-2", 300, 70)]  # 73500 so far, 147000 more
+    assert refinement_refusal(task, 70, with_both, with_both) is None
+    heaviest = [*with_both[:3], _stage("stage-2", 500, 70)]  # 87500 so far, 175000 more
+    assert "3 times solver.stage1.max_iter = 500 at N = 70" in refinement_refusal(task, 70, heaviest, heaviest)
 
 
 def test_a_refined_answer_the_verifier_passes_is_kept_however_little_its_defect_shrank(monkeypatch):
@@ -499,3 +505,31 @@ def test_after_a_miss_outside_the_corridor_longer_grids_constrain_every_obstacle
     assert "stage-2 (all obstacles)" in names and refined, names
     assert all("all obstacles" in name for name in refined), names
     assert result["obstacles"]["used"] == result["obstacles"]["total"]
+
+
+def test_a_goal_facing_down_an_aisle_entered_from_below_is_reached_round_the_racks_by_a_vehicle_that_cannot_back_in():
+    """The shortest path enters the aisle from below; backing up it at 1 cm/s would take minutes.
+    Every guess along that path fails; the path held to the headings (round the racks) is driven."""
+    racks = [{"id": "rack-a", "rect": [4.0, 2.0, 5.0, 6.0]}, {"id": "rack-b", "rect": [6.5, 2.0, 7.5, 6.0]}]
+    building = Building.model_validate(
+        {"format": "agv-building/1", "name": "aisle", "floors": [{**_floor_dict(racks)}], "connectors": []}
+    )
+    mission = Mission.model_validate(
+        {"start": {"level": 1, "x": 5.75, "y": 0.8, "heading": 0.0}, "goal": {"level": 1, "x": 5.75, "y": 4.0, "heading": -math.pi / 2}}
+    )
+    vehicle = VehicleProfile(v_min_m_s=-0.01)
+    plan = prepare_mission(building, mission, vehicle=vehicle)
+    (task,) = plan.floor_tasks
+    assert task.aligned_path is not None and max(y for _, y in task.aligned_path) > 6.0
+    # The baselines stay the paper's single attempts: their tasks carry no such path.
+    assert prepare_mission(building, mission, vehicle=vehicle, method="direct").floor_tasks[0].aligned_path is None
+    result = solve_floor(task.model_dump())
+    assert result["status"] == "optimal", result["message"]
+    assert result["verification"]["passed"]
+    names = [(stage["name"], stage["status"]) for stage in result["stages"]]
+    assert ("stage-1 (aligned path)", "optimal") in names
+    assert all(status != "optimal" for name, status in names if name.startswith("stage-1") and "aligned" not in name)
+    # Independently of the solver's report: the vehicle comes down the aisle from above, driving forward.
+    y, v = np.array(result["trajectory"]["y"]), np.array(result["trajectory"]["v"])
+    assert y.max() > 6.0 + task.inflation_radius_m and v.min() > -0.011
+    assert math.remainder(result["trajectory"]["theta"][-1] + math.pi / 2, 2.0 * math.pi) == pytest.approx(0.0, abs=1e-3)

@@ -1,4 +1,4 @@
-"""Paths on the GVD: exact endpoints, true lengths, free segments, and shortest against networkx's A*."""
+"""Paths on the GVD: exact endpoints, true lengths, free segments, shortest against networkx's A*, and held to the poses' headings."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from planner_core.errors import NoPathError
 from planner_core.floor_map import prepare_floor
 from planner_core.gvd import floor_gvd
-from planner_core.search import COINCIDENT_M, connect_point, find_path
+from planner_core.search import ALIGN_CONE_RAD, COINCIDENT_M, aligned_path, connect_point, find_path, misaligned_ends
 from tests.planner_core.strategies import floors, make_floor
 
 RADIUS_M = 0.335
@@ -66,3 +66,70 @@ def test_point_that_sees_no_node_is_reported_not_raised_from_networkx():
     gvd = floor_gvd(floor_map)
     with pytest.raises(NoPathError, match="level 1"):
         find_path(gvd, floor_map, (5.0, 4.0), (10.0, 4.0))
+
+
+# --- paths held to the poses' headings ----------------------------------------------------------
+
+# Two racks with an aisle between them (x 5-6.5), open below, above and beside.
+AISLE_RACKS = [{"id": "rack-a", "rect": [4.0, 2.0, 5.0, 6.0]}, {"id": "rack-b", "rect": [6.5, 2.0, 7.5, 6.0]}]
+AISLE_GOAL = (5.75, 4.0)
+headings = st.floats(-math.pi, math.pi)
+
+
+def _direction_gap_rad(vector: np.ndarray, heading_rad: float) -> float:
+    """The angle between a vector and a heading, computed with atan2 rather than the module's dot products."""
+    return abs(math.remainder(math.atan2(vector[1], vector[0]) - heading_rad, 2.0 * math.pi))
+
+
+def test_misaligned_ends_compare_each_pose_heading_with_the_path_driven_forward():
+    path = np.array([(1.0, 1.0), (4.0, 1.0), (4.0, 5.0)])  # leaves along +x, arrives along +y
+    assert misaligned_ends(path, 0.0, math.pi / 2) == (False, False)
+    assert misaligned_ends(path, math.pi, math.pi / 2) == (True, False)
+    assert misaligned_ends(path, 0.0, -math.pi / 2) == (False, True)
+    assert misaligned_ends(path, None, None) == (False, False)
+    # Within 90 degrees either way counts as along the path.
+    assert misaligned_ends(path, 1.5, math.pi / 2 + 1.5) == (False, False)
+
+
+def test_a_goal_facing_down_an_aisle_is_reached_round_the_racks_and_down_the_aisle():
+    floor_map = prepare_floor(make_floor(AISLE_RACKS), RADIUS_M)
+    gvd = floor_gvd(floor_map)
+    start = (3.0, 0.8)
+    shortest = find_path(gvd, floor_map, start, AISLE_GOAL)
+    assert shortest.points[-2][1] < AISLE_GOAL[1]  # the shortest path enters the aisle from below
+    held = aligned_path(gvd, floor_map, start, 0.0, AISLE_GOAL, -math.pi / 2, shortest.points)
+    assert held is not None
+    assert tuple(held.points[0]) == start and tuple(held.points[-1]) == AISLE_GOAL
+    assert floor_map.segments_free(held.points[:-1], held.points[1:]).all()
+    assert _direction_gap_rad(held.points[-1] - held.points[-2], -math.pi / 2) <= ALIGN_CONE_RAD + 1e-9
+    assert _direction_gap_rad(held.points[1] - held.points[0], 0.0) <= ALIGN_CONE_RAD + 1e-9
+    assert held.points[:, 1].max() > 6.0 + RADIUS_M  # over the racks' far end
+    assert held.length_m > shortest.length_m
+    # A goal facing up the aisle is met by the shortest path already.
+    assert aligned_path(gvd, floor_map, start, 0.0, AISLE_GOAL, math.pi / 2, shortest.points) is None
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+@given(floor=floors(max_obstacles=5), start=points, goal=points, start_heading=headings, goal_heading=headings)
+def test_a_held_path_is_free_exact_at_its_ends_and_fixes_a_misaligned_end(floor, start, goal, start_heading, goal_heading):
+    floor_map = prepare_floor(floor, RADIUS_M)
+    assume(floor_map.is_free(np.array([start, goal])).all() and math.dist(start, goal) > 0.5)
+    gvd = floor_gvd(floor_map)
+    try:
+        shortest = find_path(gvd, floor_map, start, goal)
+    except NoPathError:
+        return
+    was_off = misaligned_ends(shortest.points, start_heading, goal_heading)
+    held = aligned_path(gvd, floor_map, start, start_heading, goal, goal_heading, shortest.points)
+    if not any(was_off):
+        assert held is None
+        return
+    if held is None:
+        return
+    assert tuple(held.points[0]) == start and tuple(held.points[-1]) == goal
+    assert floor_map.segments_free(held.points[:-1], held.points[1:]).all()
+    fixed = [
+        was_off[0] and _direction_gap_rad(held.points[1] - held.points[0], start_heading) <= ALIGN_CONE_RAD + 1e-9,
+        was_off[1] and _direction_gap_rad(held.points[-1] - held.points[-2], goal_heading) <= ALIGN_CONE_RAD + 1e-9,
+    ]
+    assert any(fixed)
