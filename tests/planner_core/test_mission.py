@@ -507,17 +507,26 @@ def test_after_a_miss_outside_the_corridor_longer_grids_constrain_every_obstacle
     assert result["obstacles"]["used"] == result["obstacles"]["total"]
 
 
+# Two racks with an aisle between them; the goal faces down the aisle, the start is below it, and
+# the vehicle reverses at 1 cm/s: backing up the aisle from below would take minutes.
+AISLE_BUILDING = Building.model_validate(
+    {
+        "format": "agv-building/1",
+        "name": "aisle",
+        "floors": [_floor_dict([{"id": "rack-a", "rect": [4.0, 2.0, 5.0, 6.0]}, {"id": "rack-b", "rect": [6.5, 2.0, 7.5, 6.0]}])],
+        "connectors": [],
+    }
+)
+AISLE_MISSION = Mission.model_validate(
+    {"start": {"level": 1, "x": 5.75, "y": 0.8, "heading": 0.0}, "goal": {"level": 1, "x": 5.75, "y": 4.0, "heading": -math.pi / 2}}
+)
+SLOW_REVERSE = VehicleProfile(v_min_m_s=-0.01)
+
+
 def test_a_goal_facing_down_an_aisle_entered_from_below_is_reached_round_the_racks_by_a_vehicle_that_cannot_back_in():
-    """The shortest path enters the aisle from below; backing up it at 1 cm/s would take minutes.
-    Every guess along that path fails; the path held to the headings (round the racks) is driven."""
-    racks = [{"id": "rack-a", "rect": [4.0, 2.0, 5.0, 6.0]}, {"id": "rack-b", "rect": [6.5, 2.0, 7.5, 6.0]}]
-    building = Building.model_validate(
-        {"format": "agv-building/1", "name": "aisle", "floors": [{**_floor_dict(racks)}], "connectors": []}
-    )
-    mission = Mission.model_validate(
-        {"start": {"level": 1, "x": 5.75, "y": 0.8, "heading": 0.0}, "goal": {"level": 1, "x": 5.75, "y": 4.0, "heading": -math.pi / 2}}
-    )
-    vehicle = VehicleProfile(v_min_m_s=-0.01)
+    """Every guess along the shortest path (up the aisle from below) fails; the path held to the
+    headings (round the racks and down the aisle) is driven."""
+    building, mission, vehicle = AISLE_BUILDING, AISLE_MISSION, SLOW_REVERSE
     plan = prepare_mission(building, mission, vehicle=vehicle)
     (task,) = plan.floor_tasks
     assert task.aligned_path is not None and max(y for _, y in task.aligned_path) > 6.0
@@ -533,3 +542,18 @@ def test_a_goal_facing_down_an_aisle_entered_from_below_is_reached_round_the_rac
     y, v = np.array(result["trajectory"]["y"]), np.array(result["trajectory"]["v"])
     assert y.max() > 6.0 + task.inflation_radius_m and v.min() > -0.011
     assert math.remainder(result["trajectory"]["theta"][-1] + math.pi / 2, 2.0 * math.pi) == pytest.approx(0.0, abs=1e-3)
+
+
+def test_an_infeasible_verdict_not_at_a_grid_cap_is_called_local_and_another_method_finds_a_trajectory():
+    """With t_f at most 30 s, direct's single attempt from the straight segment ends infeasible
+    (its final time is under the option's cap, not the grid's, so no refinement): the message says
+    the verdict is IPOPT's from that start. Hierarchical, from other starts, finds a trajectory."""
+    options = SolverOptions(t_f_max_s=30.0)
+    direct = prepare_mission(AISLE_BUILDING, AISLE_MISSION, vehicle=SLOW_REVERSE, method="direct", solver=options)
+    result = solve_floor(direct.floor_tasks[0].model_dump())
+    assert result["status"] == "infeasible" and len(result["stages"]) == 1
+    assert result["message"].startswith("stage 2 ended with IPOPT status Infeasible_Problem_Detected")
+    assert "a local verdict" in result["message"] and "grid" not in result["message"]
+    hierarchical = prepare_mission(AISLE_BUILDING, AISLE_MISSION, vehicle=SLOW_REVERSE, solver=options)
+    found = solve_floor(hierarchical.floor_tasks[0].model_dump())
+    assert found["status"] == "optimal" and found["verification"]["passed"] and found["j_star"] <= 30.0
