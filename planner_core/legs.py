@@ -15,7 +15,7 @@ import numpy as np
 
 from planner_core.building import Building, Connector, Mission, Pose
 from planner_core.errors import InvalidBuildingError, InvalidMissionError, NoFeasiblePlanError
-from planner_core.floor_map import FloorMap, check_point_free, inflation_radius_m, prepare_floor
+from planner_core.floor_map import FloorMap, check_pose_free, inflation_radius_m, prepare_floor
 from planner_core.gvd import Gvd, floor_gvd
 from planner_core.openness import OpennessParameters, node_openness
 from planner_core.search import GvdPath, connect_point, shortest_paths
@@ -145,8 +145,8 @@ def build_leg_table(
     radius_m = inflation_radius_m(building, vehicle)
     chain = level_chain(building, mission)
     floor_maps = {level: prepare_floor(building.floor(level), radius_m) for level in chain}
-    check_point_free(floor_maps[mission.start.level], mission.start.x, mission.start.y, what="start")
-    check_point_free(floor_maps[mission.goal.level], mission.goal.x, mission.goal.y, what="goal")
+    for what, pose in (("start", mission.start), ("goal", mission.goal)):
+        check_pose_free(floor_maps[pose.level], pose.x, pose.y, pose.heading, vehicle.center_offset_m, what=what)
     candidates: list[list[str]] = []
     for here, there in itertools.pairwise(chain):
         serving = [c for c in building.connectors if c.stop_on(here) and c.stop_on(there)]
@@ -156,17 +156,18 @@ def build_leg_table(
             )
         for connector in serving:
             for level in (here, there):
-                check_stop(floor_maps[level], connector, level)
+                check_stop(floor_maps[level], connector, level, vehicle)
         candidates.append([c.id for c in serving])
     gvds = {level: floor_gvd(floor_maps[level]) for level in chain}
     return LegTable(building, mission, chain, candidates, floor_maps, gvds, openness or OpennessParameters())
 
 
-def check_stop(floor_map: FloorMap, connector: Connector, level: int) -> None:
+def check_stop(floor_map: FloorMap, connector: Connector, level: int, vehicle: VehicleProfile) -> None:
+    """A connector's stop on a level must be free for this vehicle (its footprint centre too, given a heading)."""
     stop = connector.stop_on(level)
     assert stop is not None
     try:
-        check_point_free(floor_map, stop.x, stop.y, what=f"connector '{connector.id}' stop on level {level}")
+        check_pose_free(floor_map, stop.x, stop.y, stop.heading, vehicle.center_offset_m, what=f"connector '{connector.id}' stop on level {level}")
     except InvalidMissionError as error:
         raise InvalidBuildingError(str(error), subject=connector.id) from error
 

@@ -557,3 +557,23 @@ def test_an_infeasible_verdict_not_at_a_grid_cap_is_called_local_and_another_met
     hierarchical = prepare_mission(AISLE_BUILDING, AISLE_MISSION, vehicle=SLOW_REVERSE, solver=options)
     found = solve_floor(hierarchical.floor_tasks[0].model_dump())
     assert found["status"] == "optimal" and found["verification"]["passed"] and found["j_star"] <= 30.0
+
+
+@pytest.mark.parametrize(("heading_rad", "refused"), [(math.pi, True), (0.0, False), (None, False)])
+def test_a_pose_is_checked_at_its_footprint_centre_where_it_has_a_heading(heading_rad, refused):
+    """0.05 m more than the half-diagonal from the left wall: the rear axle is free, and the
+    footprint centre (0.2 m ahead) is too, unless the pose faces the wall."""
+    vehicle = VehicleProfile()
+    building = Building.model_validate({"format": "agv-building/1", "name": "room", "floors": [_floor_dict([])], "connectors": []})
+    x_m = vehicle.half_diagonal_m + 0.05
+    mission = Mission.model_validate(
+        {"start": {"level": 1, "x": x_m, "y": 4.0, "heading": heading_rad}, "goal": {"level": 1, "x": 9.0, "y": 4.0, "heading": 0.0}}
+    )
+    if not refused:
+        assert prepare_mission(building, mission, vehicle=vehicle).floor_tasks
+        return
+    with pytest.raises(InvalidMissionError) as caught:
+        prepare_mission(building, mission, vehicle=vehicle)
+    assert caught.value.subject == "start"
+    centre_x_m = x_m - vehicle.center_offset_m
+    assert f"footprint centre ({centre_x_m:.3f}, 4.000)" in str(caught.value) and "closer to a wall" in str(caught.value)

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import copy
 import json
+import math
 
 import pytest
 from fastapi.testclient import TestClient
 
+from planner_core.vehicle import VehicleProfile
 from service.app import create_app
 from service.settings import Settings
 
@@ -321,6 +323,22 @@ def test_start_inside_an_obstacle_is_named(client, building_1, mission_1):
     mission["start"].update(x=(x_min + x_max) / 2, y=(y_min + y_max) / 2)
     body = assert_problem(client.post("/v1/exit-selections", json={"building": building_1, "mission": mission}), 422, "invalid-mission")
     assert "start" in (body.get("subject") or "") + body["detail"]
+
+
+def test_a_start_facing_a_wall_it_is_too_close_to_is_refused_before_a_job_is_made(client, building_1, mission_1):
+    """Its rear axle is free, but its footprint centre, which the planner keeps in free space, is
+    closer to the wall than the half-diagonal: a 422 naming the start, and no job is stored."""
+    vehicle = VehicleProfile()
+    floor = next(floor for floor in building_1["floors"] if floor["level"] == mission_1["start"]["level"])
+    mission = copy.deepcopy(mission_1)
+    mission["start"].update(x=floor["bounds"]["x_min"] + vehicle.half_diagonal_m + 0.05, heading=math.pi, phi=0.0)
+    jobs_before = client.get("/v1/trajectory-jobs").json()
+    body = assert_problem(client.post("/v1/trajectory-jobs", json={"building": building_1, "mission": mission}), 422, "invalid-mission")
+    assert body["subject"] == "start" and "footprint centre" in body["detail"] and "closer to a wall" in body["detail"]
+    assert client.get("/v1/trajectory-jobs").json() == jobs_before
+    # Facing away from the wall the same spot is a start like any other.
+    mission["start"]["heading"] = 0.0
+    assert client.post("/v1/exit-selections", json={"building": building_1, "mission": mission}).status_code == 200
 
 
 @pytest.mark.parametrize("content_type", [None, "text/plain", "application/x-www-form-urlencoded"])
