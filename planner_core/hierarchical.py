@@ -33,7 +33,8 @@ Stage 1's retries, within its caps but for the last (every attempt is a stage of
   the headings (``stage-1 (aligned path)``, :func:`planner_core.search.aligned_path`): a goal
   facing down an aisle that the shortest path enters from below is reached round the racks and
   down the aisle (two of the four warehouse hard starts that failed for every method,
-  docs/benchmarks.md). Then the straight segment's guess (two-stage's, ``stage-1 (straight
+  docs/benchmarks.md), on a grid whose t_f cap holds that longer drive (else only on a longer
+  grid, should the floor be solved again on one). Then the straight segment's guess (two-stage's, ``stage-1 (straight
   guess)``): on warehouse-one-floor it leads round the racks' far end, which the path passes
   the other way, and its route may be quicker than the shortest route held to the headings.
 The optimum of the shortest ``t_f`` goes on to stage 2 (the stage-1 t_f ranked the final J*
@@ -55,6 +56,7 @@ from scipy.ndimage import gaussian_filter1d
 from planner_core.corridor import path_clearance_m
 from planner_core.floor_task import StageResult
 from planner_core.geometry import polyline_length_m
+from planner_core.lower_bound import s_curve_min_time_s
 from planner_core.ocp import (
     IpoptCaps,
     OcpGuess,
@@ -531,6 +533,14 @@ def full_guess_from_simple(simple: OcpGuess, n_intervals: int, vehicle: VehicleP
     return OcpGuess(np.vstack([x, y, v, a, theta, phi]), np.vstack([jerk, omega]), simple.t_f_s)
 
 
+def _fits_final_time_cap(path_xy: np.ndarray, instance: OcpInstance) -> bool:
+    """Whether the path, driven from rest to rest at full speed, fits the grid's t_f cap: a detour
+    that cannot waits for a longer grid (the shortest path sized this one)."""
+    vehicle = instance.vehicle
+    least_s = s_curve_min_time_s(polyline_length_m(path_xy), vehicle.v_max_m_s, vehicle.a_max_m_s2, vehicle.jerk_max_m_s3)
+    return least_s <= instance.t_f_max_s
+
+
 def _left_after(caps: IpoptCaps, spent: list[OcpSolution]) -> IpoptCaps:
     """What is left of a stage's caps after these attempts."""
     return caps.left_after(sum(s.iterations for s in spent), sum(s.cpu_time_s for s in spent), sum(s.wall_time_s for s in spent))
@@ -662,7 +672,7 @@ def solve_method(
             # Every guess along the GVD path failed: two last resorts, each with a budget of its own,
             # both tried (the shortest route held to the headings is not always the quickest). The
             # path that leaves and arrives along the poses' headings (the aisle entered from its far end):
-            if aligned_xy is not None:
+            if aligned_xy is not None and _fits_final_time_cap(aligned_xy, instance):
                 instance.goal_heading_rad = first_gear_goal_rad
                 aligned_guess = timed_guess(lambda: path_guess(aligned_xy, **along_guide()))
                 attempt(f"stage-1 {ALIGNED_PATH_TAG}", aligned_guess, afresh=True)

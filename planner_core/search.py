@@ -158,19 +158,28 @@ def misaligned_ends(path_xy: np.ndarray, start_heading_rad: float | None, goal_h
     return flags[0], flags[1]
 
 
-def _aligned_links(gvd: Gvd, floor_map: FloorMap, point: np.ndarray, direction: np.ndarray, removed: np.ndarray) -> list[tuple[int, float]]:
-    """Links from ``point`` to visible GVD nodes outside ``removed`` that lie within
-    ``ALIGN_CONE_RAD`` of ``direction`` as seen from the point, the nearest batch that has any."""
-    offsets = gvd.positions - point
-    distances = np.linalg.norm(offsets, axis=1)
-    in_cone = offsets @ direction >= math.cos(ALIGN_CONE_RAD) * distances
-    candidates = np.flatnonzero(in_cone & ~removed & (distances > COINCIDENT_M))
+def _near_disc(starts: np.ndarray, ends: np.ndarray, centre: np.ndarray, radius_m: float) -> np.ndarray:
+    """Mask of the segments that pass closer than ``radius_m`` to ``centre``."""
+    along = ends - starts
+    length_sq = np.maximum(np.einsum("ij,ij->i", along, along), 1e-300)
+    fraction = np.clip(np.einsum("ij,ij->i", centre - starts, along) / length_sq, 0.0, 1.0)
+    return np.linalg.norm(starts + fraction[:, None] * along - centre, axis=1) < radius_m
+
+
+def _links_among(gvd: Gvd, floor_map: FloorMap, point: np.ndarray, allowed: np.ndarray, cuts: list[tuple[np.ndarray, float]]) -> list[tuple[int, float]]:
+    """Like :func:`connect_point`, among the ``allowed`` nodes only and by segments that keep out of
+    ``cuts`` (the other held poses' discs): the nearest batch that has any visible one."""
+    distances = np.linalg.norm(gvd.positions - point, axis=1)
+    candidates = np.flatnonzero(allowed & (distances > COINCIDENT_M))
     order = candidates[np.argsort(distances[candidates], kind="stable")]
     for batch_start in range(0, len(order), LINK_CANDIDATES):
         batch = order[batch_start : batch_start + LINK_CANDIDATES]
-        visible = batch[floor_map.segments_free(np.repeat(point[None, :], len(batch), axis=0), gvd.positions[batch])]
-        if len(visible):
-            return [(int(node), float(distances[node])) for node in visible]
+        starts = np.repeat(point[None, :], len(batch), axis=0)
+        usable = floor_map.segments_free(starts, gvd.positions[batch])
+        for centre, radius_m in cuts:
+            usable &= ~_near_disc(starts, gvd.positions[batch], centre, radius_m)
+        if usable.any():
+            return [(int(node), float(distances[node])) for node in batch[usable]]
     return []
 
 
@@ -215,26 +224,36 @@ def _path_held_to_headings(
 ) -> GvdPath | None:
     """The shortest GVD path whose held ends leave (start) or reach (goal) along the pose's heading.
 
-    At a held end the GVD is cut around the pose (nodes nearer than the nearest node's distance
-    plus its clearance, which closes the passage through the pose), and the pose is linked only
-    to nodes within ``ALIGN_CONE_RAD`` of its heading: ahead of the start, behind the goal.
+    Each held pose gets a disc cut out of the GVD: its radius is the nearest node's distance plus
+    that node's clearance (which spans the passage through the pose), at most ``ALIGN_CUT_MAX_M``.
+    No node inside a disc, no edge and no link through one is used but the pose's own links out of
+    its disc, so the path cannot pass through a held pose. A held pose is linked only to nodes
+    within ``ALIGN_CONE_RAD`` of its heading: ahead of the start, behind the goal.
     """
+    points = [np.asarray(start[0], dtype=float), np.asarray(goal[0], dtype=float)]
     removed = np.zeros(len(gvd.positions), dtype=bool)
-    cones: list[np.ndarray | None] = []
-    for ((x, y), heading_rad), is_held, sign in ((start, held[0], 1.0), (goal, held[1], -1.0)):
+    cuts: list[tuple[np.ndarray, float] | None] = []
+    for point, (_, heading_rad), is_held in zip(points, (start, goal), held):
         if not is_held or heading_rad is None:
-            cones.append(None)
+            cuts.append(None)
             continue
-        distances = np.linalg.norm(gvd.positions - np.array([x, y]), axis=1)
+        distances = np.linalg.norm(gvd.positions - point, axis=1)
         nearest = int(np.argmin(distances))
-        removed |= distances < min(distances[nearest] + gvd.clearance_m[nearest], ALIGN_CUT_MAX_M)
-        cones.append(sign * _pose_direction(heading_rad))
+        radius_m = min(float(distances[nearest] + gvd.clearance_m[nearest]), ALIGN_CUT_MAX_M)
+        removed |= distances < radius_m
+        cuts.append((point, radius_m))
     links = []
-    for (xy, _), cone in zip((start, goal), cones):
-        point = np.asarray(xy, dtype=float)
-        found = connect_point(gvd, floor_map, point) if cone is None else _aligned_links(gvd, floor_map, point, cone, removed)
-        links.append([(node, length) for node, length in found if not removed[node]])
+    for index, (point, (_, heading_rad), sign) in enumerate(zip(points, (start, goal), (1.0, -1.0))):
+        allowed = ~removed
+        if cuts[index] is not None:
+            offsets = gvd.positions - point
+            allowed &= offsets @ (sign * _pose_direction(heading_rad)) >= math.cos(ALIGN_CONE_RAD) * np.linalg.norm(offsets, axis=1)
+        other = cuts[1 - index]
+        links.append(_links_among(gvd, floor_map, point, allowed, [] if other is None else [other]))
     keep = ~(removed[gvd.edges[:, 0]] | removed[gvd.edges[:, 1]])
-    cut = replace(gvd, edges=gvd.edges[keep], edge_length_m=gvd.edge_length_m[keep])
-    (result,) = shortest_paths(cut, start[0], links[0], [goal[0]], [links[1]])
+    for cut in cuts:
+        if cut is not None:
+            keep &= ~_near_disc(gvd.positions[gvd.edges[:, 0]], gvd.positions[gvd.edges[:, 1]], *cut)
+    trimmed = replace(gvd, edges=gvd.edges[keep], edge_length_m=gvd.edge_length_m[keep])
+    (result,) = shortest_paths(trimmed, start[0], links[0], [goal[0]], [links[1]])
     return None if isinstance(result, str) else result

@@ -540,7 +540,8 @@ def test_a_goal_facing_down_an_aisle_entered_from_below_is_reached_round_the_rac
     assert all(status != "optimal" for name, status in names if name.startswith("stage-1") and "aligned" not in name)
     # Independently of the solver's report: the vehicle comes down the aisle from above, driving forward.
     y, v = np.array(result["trajectory"]["y"]), np.array(result["trajectory"]["v"])
-    assert y.max() > 6.0 + task.inflation_radius_m and v.min() > -0.011
+    last_fifth = slice(-(len(v) // 5), -1)
+    assert y.max() > 6.0 + task.inflation_radius_m and np.all(v[last_fifth] > 0.0) and np.all(np.diff(y[last_fifth]) < 0.0)
     assert math.remainder(result["trajectory"]["theta"][-1] + math.pi / 2, 2.0 * math.pi) == pytest.approx(0.0, abs=1e-3)
 
 

@@ -109,6 +109,22 @@ def test_a_goal_facing_down_an_aisle_is_reached_round_the_racks_and_down_the_ais
     assert aligned_path(gvd, floor_map, start, 0.0, AISLE_GOAL, math.pi / 2, shortest.points) is None
 
 
+@pytest.mark.parametrize("start_heading_rad", [math.pi / 2, 1.0, 0.0])
+def test_a_held_path_never_passes_through_the_goal_to_turn_back_into_it(start_heading_rad):
+    """A start below the aisle facing up it: a link up the aisle past the goal, then back into the
+    goal from behind, would drive through the goal and turn round in the aisle."""
+    floor_map = prepare_floor(make_floor(AISLE_RACKS), RADIUS_M)
+    gvd = floor_gvd(floor_map)
+    start = (5.75, 0.8)
+    shortest = find_path(gvd, floor_map, start, AISLE_GOAL)
+    held = aligned_path(gvd, floor_map, start, start_heading_rad, AISLE_GOAL, -math.pi / 2, shortest.points)
+    assert held is not None and held.points[:, 1].max() > 6.0 + RADIUS_M
+    starts, ends = held.points[:-2], held.points[1:-1]  # every segment but the last, into the goal
+    along = ends - starts
+    fraction = np.clip(np.einsum("ij,ij->i", np.asarray(AISLE_GOAL) - starts, along) / np.einsum("ij,ij->i", along, along), 0.0, 1.0)
+    assert np.linalg.norm(starts + fraction[:, None] * along - np.asarray(AISLE_GOAL), axis=1).min() > 0.3
+
+
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 @given(floor=floors(max_obstacles=5), start=points, goal=points, start_heading=headings, goal_heading=headings)
 def test_a_held_path_is_free_exact_at_its_ends_and_fixes_a_misaligned_end(floor, start, goal, start_heading, goal_heading):
