@@ -28,15 +28,16 @@ Stage 1's retries, within its caps but for the last (every attempt is a stage of
 * A stage 1 still without an optimum is tried from a guess whose speed profile allows
   ``GUESS_STEERING_RATE_FACTOR`` times the steering rate (``stage-1 (relaxed guess)``), and, in a
   gear that was not doubtful, then from the other gear's guess (at most ``GEAR_RETRY_ITERATIONS``).
-* When no guess along the GVD path converged, two last resorts are tried, each with stage 1's
-  caps afresh. Where the path leaves or reaches a pose against its heading, the GVD path held to
-  the headings (``stage-1 (aligned path)``, :func:`planner_core.search.aligned_path`): a goal
+* When no guess along the GVD path converged, two last resorts are tried in turn, each with
+  stage 1's caps afresh. First the straight segment's guess (two-stage's, ``stage-1 (straight
+  guess)``): on warehouse-one-floor it leads round the racks' far end, which the path passes the
+  other way. Then, where the path leaves or reaches a pose against its heading, the GVD path held
+  to the headings (``stage-1 (aligned path)``, :func:`planner_core.search.aligned_path`): a goal
   facing down an aisle that the shortest path enters from below is reached round the racks and
   down the aisle (two of the four warehouse hard starts that failed for every method,
   docs/benchmarks.md), on a grid whose t_f cap holds that longer drive (else only on a longer
-  grid, should the floor be solved again on one). Then the straight segment's guess (two-stage's, ``stage-1 (straight
-  guess)``): on warehouse-one-floor it leads round the racks' far end, which the path passes
-  the other way, and its route may be quicker than the shortest route held to the headings.
+  grid, should the floor be solved again on one). Where both converged, the straight guess's
+  optimum was the quicker, so the aligned path is tried only when the straight guess fails.
 The optimum of the shortest ``t_f`` goes on to stage 2 (the stage-1 t_f ranked the final J*
 right wherever both gears converged, docs/benchmarks.md); when no attempt is optimal, the first
 gear's last warm start is handed to stage 2 instead of an iterate of unknown quality. The retries
@@ -669,20 +670,21 @@ def solve_method(
         if retries and not doubtful and go_on():
             attempt(other_gear, stage1_guess_at(1.0, not first_reverse), GEAR_RETRY_ITERATIONS)
         if retries and not has_optimum():
-            # Every guess along the GVD path failed: two last resorts, each with a budget of its own,
-            # both tried (the shortest route held to the headings is not always the quickest). The
-            # path that leaves and arrives along the poses' headings (the aisle entered from its far end):
-            if aligned_xy is not None and _fits_final_time_cap(aligned_xy, instance):
-                instance.goal_heading_rad = first_gear_goal_rad
-                aligned_guess = timed_guess(lambda: path_guess(aligned_xy, **along_guide()))
-                attempt(f"stage-1 {ALIGNED_PATH_TAG}", aligned_guess, afresh=True)
-            # and the straight segment's guess (two-stage's), which can lead round obstacles the path
-            # passes the other way.
+            # Every guess along the GVD path failed: the straight segment's guess (two-stage's), which
+            # can lead round obstacles the path passes the other way, with a budget of its own.
             instance.goal_heading_rad = first_gear_goal_rad
             straight_guess = timed_guess(lambda: path_guess(straight, **{**along_guide(), "m_points": 2}))  # its gear from its own misfits
             # A path that is the straight segment (start and goal at one place) gave this guess already.
             if not (np.array_equal(straight_guess.states, stage1_guess.states) and straight_guess.t_f_s == stage1_guess.t_f_s):
                 attempt(f"stage-1 {STRAIGHT_GUESS_TAG}", straight_guess, afresh=True)
+        if retries and aligned_xy is not None and not has_optimum() and _fits_final_time_cap(aligned_xy, instance):
+            # Still none: the GVD path that leaves and arrives along the poses' headings (the aisle
+            # entered from its far end), with a budget of its own. Last, because where the straight
+            # guess converges too its optimum was the quicker (32.5 s against 40.4 s, and 37.3 s
+            # against 40.5 s from warehouse hard starts; docs/benchmarks.md).
+            instance.goal_heading_rad = first_gear_goal_rad
+            aligned_guess = timed_guess(lambda: path_guess(aligned_xy, **along_guide()))
+            attempt(f"stage-1 {ALIGNED_PATH_TAG}", aligned_guess, afresh=True)
         optimal = [(answer, goal_rad) for answer, goal_rad in answers if answer.status == "optimal"]
         if optimal:
             best, instance.goal_heading_rad = min(optimal, key=lambda item: item[0].t_f_s)  # the earliest among equals

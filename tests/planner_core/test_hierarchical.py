@@ -437,21 +437,21 @@ def test_no_straight_attempt_when_a_guess_along_the_path_converged_or_the_path_i
     assert [stage.name for stage in outcome.stages] == ["stage-1", "stage-1 (relaxed guess)", "stage-1 (reverse guess)", "stage-2"]
 
 
-def test_a_start_the_path_guesses_cannot_leave_is_solved_from_the_quicker_of_the_last_resorts():
+def test_a_start_the_path_guesses_cannot_leave_is_solved_from_the_straight_segment():
     """warehouse-one-floor from (1, 1) facing east, the goal aisle to be entered facing south: the
     bottom aisle is too narrow for the gear change at its corner, and every guess along the GVD path
-    fails (the floor was infeasible after 11 s). Both last resorts lead round the racks' top end and
-    enter the aisle forwards: the aligned path up the first aisle (stage 1's t_f gives J* 40.4 s),
-    the straight segment's guess up the aisle next to the goal's (32.5 s; two-stage 32.1 s; direct
-    fails). Both are tried, and the quicker goes on."""
+    fails (the floor was infeasible after 11 s). From the straight segment stage 1 leads round the
+    racks' top end and enters the aisle forwards (32.5 s; two-stage 32.1 s; direct fails). The
+    aligned path, which would lead up the first aisle (40.4 s), is not tried once that converged."""
     scenario = load_scenario(SCENARIOS / "warehouse-one-floor.json")
     start = scenario.mission.start.model_copy(update={"x": 1.0, "y": 1.0, "heading": 0.0})
     plan = prepare_mission(scenario.building(), scenario.mission.model_copy(update={"start": start}))
+    assert plan.floor_tasks[0].aligned_path is not None
     result = solve_floor(plan.floor_tasks[0].model_dump())
     stages = {stage["name"]: stage for stage in result["stages"]}
-    last_resorts = ("stage-1 (aligned path)", "stage-1 (straight guess)")
-    assert all(stages[name]["status"] == "optimal" for name in last_resorts), result["stages"]
-    assert all(stage["status"] != "optimal" for name, stage in stages.items() if name.startswith("stage-1") and name not in last_resorts)
+    assert stages["stage-1 (straight guess)"]["status"] == "optimal", result["stages"]
+    assert "stage-1 (aligned path)" not in stages
+    assert all(stage["status"] != "optimal" for name, stage in stages.items() if name.startswith("stage-1") and "straight" not in name)
     assert result["status"] == "optimal" and result["verification"]["passed"], result["message"]
     assert result["j_star"] < 33.0 and max(result["trajectory"]["y"]) > 6.5  # round the top of the racks
 
