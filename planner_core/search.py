@@ -9,6 +9,11 @@ path from one terminal to several, so we run one Dijkstra search (scipy's compil
 source terminal instead. The paths are the same shortest paths A* finds; there are fewer
 searches, and the cached GVD is never copied or changed, which keeps queries safe under
 concurrent requests.
+
+Beyond the paper: :func:`aligned_path`, the shortest GVD path that leaves the start and reaches
+the goal along their headings, for a goal that the shortest path reaches facing the wrong way
+(the hierarchical method's last resort, :mod:`planner_core.hierarchical`). It searches a trimmed
+copy of the arrays; the cached GVD stays as it is.
 """
 
 from __future__ import annotations
@@ -129,6 +134,7 @@ def find_path(gvd: Gvd, floor_map: FloorMap, start: tuple[float, float], goal: t
 
 
 def _pose_direction(heading_rad: float) -> np.ndarray:
+    """The unit vector of a heading."""
     return np.array([math.cos(heading_rad), math.sin(heading_rad)])
 
 
