@@ -175,9 +175,16 @@ def _validation_line(source: str, error: ValidationError) -> str:
     return f"{source}: {location or 'document'}: {first.get('msg', 'invalid')}{more}"
 
 
+# A refusal with reasons (every exit plan failed) lists at most this many, as the API's problem does all.
+CLI_REASONS = 3
+
+
 def _planner_line(source: Path, error: PlannerError) -> str:
+    """``source: subject: message``, then why, for a refusal that carries reasons (each exit plan's)."""
     subject = f"{error.subject}: " if error.subject and error.subject not in str(error) else ""
-    return f"{source}: {subject}{error}"
+    reasons = list(getattr(error, "reasons", None) or [])
+    shown = "; ".join(reasons[:CLI_REASONS]) + (f"; and {len(reasons) - CLI_REASONS} more" if len(reasons) > CLI_REASONS else "")
+    return f"{source}: {subject}{error}" + (f" ({shown})" if shown else "")
 
 
 @contextmanager

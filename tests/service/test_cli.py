@@ -80,6 +80,26 @@ def test_plan_refuses_a_start_inside_an_obstacle_with_one_line_naming_it(tmp_pat
     assert len(lines) == 1 and str(mission) in lines[0] and "start" in lines[0], done.stderr  # the mission file's fault
 
 
+def test_a_refusal_of_every_exit_plan_says_why_on_its_one_line(tmp_path):
+    """A goal walled off from the start: the line gives the plan's reason, as the API's problem does."""
+    building = tmp_path / "walled.json"
+    building.write_text(
+        json.dumps(
+            {
+                "format": "agv-building/1",
+                "name": "walled",
+                "floors": [{"level": 1, "bounds": {"x_min": 0, "y_min": 0, "x_max": 12, "y_max": 8}, "obstacles": [{"id": "wall", "rect": [5.0, 0.0, 5.5, 8.0]}]}],
+                "connectors": [],
+                "mission": {"start": {"level": 1, "x": 1.0, "y": 4.0, "heading": 0.0}, "goal": {"level": 1, "x": 11.0, "y": 4.0}},
+            }
+        )
+    )
+    done = run_cli("plan", str(building))
+    lines = done.stderr.strip().splitlines()
+    assert done.returncode == 2 and len(lines) == 1, done.stderr
+    assert "none of the 1 exit plans" in lines[0] and "separate free regions" in lines[0]
+
+
 def test_a_mission_error_names_the_mission_file_not_the_building_file(tmp_path):
     mission = tmp_path / "m9.json"
     mission.write_text(json.dumps({"start": {"level": 9, "x": 1.0, "y": 1.0}, "goal": {"level": 1, "x": 11.0, "y": 1.0}}))
