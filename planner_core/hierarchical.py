@@ -28,19 +28,23 @@ Stage 1's retries, within its caps but for the last (every attempt is a stage of
 * A stage 1 still without an optimum is tried from a guess whose speed profile allows
   ``GUESS_STEERING_RATE_FACTOR`` times the steering rate (``stage-1 (relaxed guess)``), and, in a
   gear that was not doubtful, then from the other gear's guess (at most ``GEAR_RETRY_ITERATIONS``).
-* When no guess along the GVD path converged, two last resorts are tried in turn, each with
-  stage 1's caps afresh. First the straight segment's guess (two-stage's, ``stage-1 (straight
-  guess)``): on warehouse-one-floor it leads round the racks' far end, which the path passes the
-  other way. Then, where the path leaves or reaches a pose against its heading, the GVD path held
-  to the headings (``stage-1 (aligned path)``, :func:`planner_core.search.aligned_path`): a goal
-  facing down an aisle that the shortest path enters from below is reached round the racks and
-  down the aisle (two of the four warehouse hard starts that failed for every method,
-  docs/benchmarks.md), on a grid whose t_f cap holds that longer drive (else only on a longer
-  grid, should the floor be solved again on one). Where both converged, the straight guess's
-  optimum was the quicker, so the aligned path is tried only when the straight guess fails.
+* When no guess along the GVD path converged, stage 1 is tried from the straight segment's guess
+  (two-stage's), with stage 1's caps afresh (``stage-1 (straight guess)``): on
+  warehouse-one-floor it leads round the racks' far end, which the path passes the other way.
+* Where the GVD path leaves or reaches a pose against its heading, stage 1 is then tried along
+  the GVD path held to the headings (``stage-1 (aligned path)``, with caps afresh;
+  :func:`planner_core.search.aligned_path`) when driving it could be quicker than any optimum so
+  far: its least time (from rest to rest at full speed along it) is below their t_f, and within
+  the grid's t_f cap (the shortest path sized the grid; a longer detour waits for a longer one).
+  A goal facing down an aisle that the shortest path enters from below is then reached round the
+  racks and down the aisle, where backing in failed (two of the four warehouse hard starts that
+  failed for every method) or crawled (48.3 s reversing at 0.3 m/s, 32.6 s round; docs/benchmarks.md).
 The optimum of the shortest ``t_f`` goes on to stage 2 (the stage-1 t_f ranked the final J*
-right wherever both gears converged, docs/benchmarks.md); when no attempt is optimal, the first
-gear's last warm start is handed to stage 2 instead of an iterate of unknown quality. The retries
+right wherever both gears converged, docs/benchmarks.md). When the aligned path and another
+attempt both converged, stage 2 runs from each (``stage-2`` and ``stage-2 (aligned path)``) and
+the shorter optimum is the answer: stage 1's t_f ranked one such pair wrong (48.3 s against
+36.5 s). When no attempt is optimal, the first gear's last warm start is handed to stage 2
+instead of an iterate of unknown quality. The retries
 are the hierarchical method's: the baselines stay the paper's single attempts.
 """
 
@@ -534,12 +538,15 @@ def full_guess_from_simple(simple: OcpGuess, n_intervals: int, vehicle: VehicleP
     return OcpGuess(np.vstack([x, y, v, a, theta, phi]), np.vstack([jerk, omega]), simple.t_f_s)
 
 
-def _fits_final_time_cap(path_xy: np.ndarray, instance: OcpInstance) -> bool:
-    """Whether the path, driven from rest to rest at full speed, fits the grid's t_f cap: a detour
-    that cannot waits for a longer grid (the shortest path sized this one)."""
+def _aligned_could_be_quicker(path_xy: np.ndarray, instance: OcpInstance, answers: list[OcpSolution]) -> bool:
+    """Whether stage 1 should try the aligned path: its least drive time (from rest to rest at
+    full speed along it, :func:`~planner_core.lower_bound.s_curve_min_time_s`) fits the grid's
+    t_f cap (the shortest path sized the grid; a longer detour waits for a longer one) and is
+    below every optimum found so far (none, or a slow reverse into an aisle)."""
     vehicle = instance.vehicle
     least_s = s_curve_min_time_s(polyline_length_m(path_xy), vehicle.v_max_m_s, vehicle.a_max_m_s2, vehicle.jerk_max_m_s3)
-    return least_s <= instance.t_f_max_s
+    quickest_s = min((answer.t_f_s for answer in answers if answer.status == "optimal"), default=math.inf)
+    return least_s <= instance.t_f_max_s and least_s < quickest_s
 
 
 def _left_after(caps: IpoptCaps, spent: list[OcpSolution]) -> IpoptCaps:
@@ -614,13 +621,16 @@ def solve_method(
         return timed_guess(lambda: path_guess(guide, **along_guide(), steering_rate_factor=steering_rate_factor, reverse=reverse))
 
     stage1_guess = stage1_guess_at(1.0, first_reverse)
+    # Stage 2's starts: (stage name, simplified-model trajectory, the goal heading it ended on).
+    starts: list[tuple[str, OcpGuess, float | None]]
     if method == "direct":
-        stage2_guess = full_guess_from_simple(stage1_guess, n_intervals, vehicle)
+        starts = [("stage-2", stage1_guess, instance.goal_heading_rad)]
     else:
         retries = method == "hierarchical"  # the baselines stay the paper's single attempts
         doubtful = retries and min(forward_rad, reverse_rad) > GEAR_RETRY_MISFIT_RAD
         first_gear_goal_rad = instance.goal_heading_rad
         answers: list[tuple[OcpSolution, float | None]] = []  # each attempt's answer and the goal heading its guess ended on
+        aligned_answer: OcpSolution | None = None
 
         def attempt(name: str, guess: OcpGuess, max_iter: int | None = None, *, afresh: bool = False) -> None:
             """Stage 1 from ``guess`` within what is left of its caps (all of them ``afresh``), at most ``max_iter``."""
@@ -677,24 +687,37 @@ def solve_method(
             # A path that is the straight segment (start and goal at one place) gave this guess already.
             if not (np.array_equal(straight_guess.states, stage1_guess.states) and straight_guess.t_f_s == stage1_guess.t_f_s):
                 attempt(f"stage-1 {STRAIGHT_GUESS_TAG}", straight_guess, afresh=True)
-        if retries and aligned_xy is not None and not has_optimum() and _fits_final_time_cap(aligned_xy, instance):
-            # Still none: the GVD path that leaves and arrives along the poses' headings (the aisle
-            # entered from its far end), with a budget of its own. Last, because where the straight
-            # guess converges too its optimum was the quicker (32.5 s against 40.4 s, and 37.3 s
-            # against 40.5 s from warehouse hard starts; docs/benchmarks.md).
+        if retries and aligned_xy is not None and _aligned_could_be_quicker(aligned_xy, instance, [answer for answer, _ in answers]):
+            # The GVD path that leaves and arrives along the poses' headings (the aisle entered from
+            # its far end), with a budget of its own: when nothing converged, or the best optimum is
+            # slower than the least time of driving it (a slow reverse into the aisle).
             instance.goal_heading_rad = first_gear_goal_rad
             aligned_guess = timed_guess(lambda: path_guess(aligned_xy, **along_guide()))
             attempt(f"stage-1 {ALIGNED_PATH_TAG}", aligned_guess, afresh=True)
+            aligned_answer = answers[-1][0]
         optimal = [(answer, goal_rad) for answer, goal_rad in answers if answer.status == "optimal"]
-        if optimal:
-            best, instance.goal_heading_rad = min(optimal, key=lambda item: item[0].t_f_s)  # the earliest among equals
-            chosen = OcpGuess(best.states, best.controls, best.t_f_s)
+        aligned = [item for item in optimal if item[0] is aligned_answer]
+        others = [item for item in optimal if item[0] is not aligned_answer]
+        if aligned and others:
+            # Both routes converged: stage 2 decides between them, since stage 1's t_f misjudged the
+            # pair (an aligned t_f shorter, and its J* 48.3 s against 36.5 s; docs/benchmarks.md).
+            picks = [("stage-2", min(others, key=lambda item: item[0].t_f_s)), (f"stage-2 {ALIGNED_PATH_TAG}", aligned[0])]
+        elif optimal:
+            picks = [("stage-2", min(optimal, key=lambda item: item[0].t_f_s))]  # the earliest among equals
         else:
-            # No optimum: the first gear's last warm start goes on rather than an iterate of unknown quality.
-            chosen, instance.goal_heading_rad = stage1_guess, first_gear_goal_rad
+            picks = []
+        # With no optimum, the first gear's last warm start goes on rather than an iterate of unknown quality.
+        starts = [(name, OcpGuess(best.states, best.controls, best.t_f_s), goal_rad) for name, (best, goal_rad) in picks]
+        starts = starts or [("stage-2", stage1_guess, first_gear_goal_rad)]
+    finals: list[tuple[OcpSolution, float | None]] = []
+    for name, chosen, goal_rad in starts:
+        instance.goal_heading_rad = goal_rad
         guess_cpu_started = time.process_time()
         stage2_guess = full_guess_from_simple(chosen, n_intervals, vehicle)
         guess_cpu_s += time.process_time() - guess_cpu_started
-    second = solve_ocp(stage2, instance, stage2_guess, stage2_caps)
-    stages.append(_report("stage-2", second))
+        second = solve_ocp(stage2, instance, stage2_guess, stage2_caps)
+        stages.append(_report(name, second))
+        finals.append((second, goal_rad))
+    solved = [item for item in finals if item[0].status == "optimal"]
+    second, instance.goal_heading_rad = min(solved, key=lambda item: item[0].t_f_s) if solved else finals[0]
     return MethodOutcome(second, stages, guess_cpu_s)

@@ -578,3 +578,20 @@ def test_a_pose_is_checked_at_its_footprint_centre_where_it_has_a_heading(headin
     assert caught.value.subject == "start"
     centre_x_m = x_m - vehicle.center_offset_m
     assert f"footprint centre ({centre_x_m:.3f}, 4.000)" in str(caught.value) and "closer to a wall" in str(caught.value)
+
+
+def test_a_slow_reverse_into_the_aisle_gives_way_to_the_way_round_when_that_could_be_quicker():
+    """warehouse-one-floor with a vehicle that reverses at 0.3 m/s: along the shortest path stage 1
+    converges, backing up the goal's aisle (J* 48.3 s). Driving the aligned path (round the racks
+    and down the aisle) takes at least 33.4 s, less than that, so it is tried too, and stage 2
+    from each route decides: 32.6 s."""
+    scenario = load_scenario(SCENARIOS / "warehouse-one-floor.json")
+    vehicle = (scenario.vehicle or VehicleProfile()).model_copy(update={"v_min_m_s": -0.3})
+    (task,) = prepare_mission(scenario.building(), scenario.mission, vehicle=vehicle).floor_tasks
+    result = solve_floor(task.model_dump())
+    assert result["status"] == "optimal" and result["verification"]["passed"], result["message"]
+    status = {stage["name"]: stage["status"] for stage in result["stages"]}
+    assert status["stage-1"] == "optimal" and status["stage-1 (aligned path)"] == "optimal"
+    assert status["stage-2"] == "optimal" and status["stage-2 (aligned path)"] == "optimal"
+    assert result["j_star"] < 36.0  # backing in took 48.3 s
+    assert max(result["trajectory"]["y"]) > 6.5 and min(result["trajectory"]["v"]) > -0.05  # round the top, forwards
