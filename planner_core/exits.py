@@ -168,12 +168,11 @@ def evaluate_plan(
 
 def prepare_building_gvds(building: Building, vehicle: VehicleProfile | None = None) -> dict[int, Gvd]:
     """Compute (and cache) every floor's GVD, checking that each connector stop is usable."""
-    vehicle = vehicle or VehicleProfile()
-    radius_m = inflation_radius_m(building, vehicle)
+    radius_m = inflation_radius_m(building, vehicle or VehicleProfile())
     floor_maps = {floor.level: prepare_floor(floor, radius_m) for floor in building.floors}
     for connector in building.connectors:
         for stop in connector.stops:
-            check_stop(floor_maps[stop.level], connector, stop.level, vehicle)
+            check_stop(floor_maps[stop.level], connector, stop.level)
     return {level: floor_gvd(floor_map) for level, floor_map in floor_maps.items()}
 
 

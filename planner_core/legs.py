@@ -15,7 +15,7 @@ import numpy as np
 
 from planner_core.building import Building, Connector, Mission, Pose
 from planner_core.errors import InvalidBuildingError, InvalidMissionError, NoFeasiblePlanError
-from planner_core.floor_map import FloorMap, check_pose_free, inflation_radius_m, prepare_floor
+from planner_core.floor_map import FloorMap, check_point_free, check_pose_free, inflation_radius_m, prepare_floor
 from planner_core.gvd import Gvd, floor_gvd
 from planner_core.openness import OpennessParameters, node_openness
 from planner_core.search import GvdPath, connect_point, shortest_paths
@@ -156,18 +156,19 @@ def build_leg_table(
             )
         for connector in serving:
             for level in (here, there):
-                check_stop(floor_maps[level], connector, level, vehicle)
+                check_stop(floor_maps[level], connector, level)
         candidates.append([c.id for c in serving])
     gvds = {level: floor_gvd(floor_maps[level]) for level in chain}
     return LegTable(building, mission, chain, candidates, floor_maps, gvds, openness or OpennessParameters())
 
 
-def check_stop(floor_map: FloorMap, connector: Connector, level: int, vehicle: VehicleProfile) -> None:
-    """A connector's stop on a level must be free for this vehicle (its footprint centre too, given a heading)."""
+def check_stop(floor_map: FloorMap, connector: Connector, level: int) -> None:
+    """A connector's stop on a level must be free (its rear axle: a stop whose footprint centre is not
+    free for some vehicle leaves that vehicle's plans through it infeasible, not the building invalid)."""
     stop = connector.stop_on(level)
     assert stop is not None
     try:
-        check_pose_free(floor_map, stop.x, stop.y, stop.heading, vehicle.center_offset_m, what=f"connector '{connector.id}' stop on level {level}")
+        check_point_free(floor_map, stop.x, stop.y, what=f"connector '{connector.id}' stop on level {level}")
     except InvalidMissionError as error:
         raise InvalidBuildingError(str(error), subject=connector.id) from error
 

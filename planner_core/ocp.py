@@ -15,7 +15,9 @@ Constraints:
   quadratic between nodes, never passes its bounds there; the rear axle inside the floor, and
   the footprint centre ``(x + d cos(theta), y + d sin(theta))`` inside the free box (the floor
   shrunk by the inflation radius), and ``margin_m`` inside it between the two fixed ends, as
-  from obstacles;
+  from obstacles; near a fixed end whose centre is within the margin of a wall or part, the
+  points of ``END_RELAX_INTERVALS`` intervals need come no nearer than the pose is
+  (:func:`end_allowance`, :func:`_centre_box_bounds`);
 * obstacles for the footprint centre against the inflated convex parts, at every node and at the
   chord midpoint of every interval (nodes alone let the chord cut corners: 2 cm at N = 100 and
   7 cm at N = 50 in the feasibility study). Each of these check points is constrained against
@@ -126,6 +128,9 @@ NLP_CACHE_SIZE = 16
 Symbolic = ca.SX | ca.MX
 # A solve whose points meet a part outside their slots is repeated with slots from its answer, at most this often.
 SLOT_ROUNDS = 3
+# Near a fixed end pose whose footprint centre is within margin_m of a wall or part, the check points
+# of this many intervals need come no nearer to it than the pose is (end_allowance, _centre_box_bounds).
+END_RELAX_INTERVALS = 5
 
 
 @dataclass(frozen=True)
@@ -744,18 +749,64 @@ def _variable_bounds(structure: OcpStructure, instance: OcpInstance) -> tuple[np
     return lower, upper
 
 
+def _end_centres(instance: OcpInstance) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """The footprint centres of the fixed start and goal poses; None for a pose whose heading is free."""
+    d = instance.vehicle.center_offset_m
+    centres = []
+    for (x, y), heading_rad in ((instance.start_xy, instance.start_heading_rad), (instance.goal_xy, instance.goal_heading_rad)):
+        centres.append(None if heading_rad is None else np.array([x + d * math.cos(heading_rad), y + d * math.sin(heading_rad)]))
+    return centres[0], centres[1]
+
+
+def _near_end_nodes(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The interior nodes within ``END_RELAX_INTERVALS`` of the start, and of the goal."""
+    k = min(END_RELAX_INTERVALS, n)
+    return np.arange(1, k + 1), np.arange(n - k, n)
+
+
 def _centre_box_bounds(instance: OcpInstance, n: int) -> tuple[np.ndarray, np.ndarray]:
     """Bounds of the node centres, (x, y) per node: the free box, shrunk by ``margin_m`` between the ends.
 
     The margin keeps the footprint on the floor between nodes, where the path bulges beyond the
     chord (by up to about 2.5 cm at the smallest turning radius and dt = 0.6 s; a Monte Carlo start
-    left the floor by 1 mm without it); the two fixed end poses need only the free box itself.
+    left the floor by 1 mm without it); the two fixed end poses need only the free box itself,
+    and the nodes near an end whose centre lies within the margin of a wall need come no nearer
+    to that wall than the pose is (from rest the vehicle cannot gain the margin in one step).
     """
     fx_min, fy_min, fx_max, fy_max = instance.free_box
     lower = np.tile([fx_min + instance.margin_m, fy_min + instance.margin_m], (n + 1, 1))
     upper = np.tile([fx_max - instance.margin_m, fy_max - instance.margin_m], (n + 1, 1))
+    for centre, nodes in zip(_end_centres(instance), _near_end_nodes(n)):
+        if centre is not None:
+            lower[nodes] = np.minimum(lower[nodes], centre)
+            upper[nodes] = np.maximum(upper[nodes], centre)
     lower[[0, -1]], upper[[0, -1]] = (fx_min, fy_min), (fx_max, fy_max)
     return lower.ravel(), upper.ravel()
+
+
+def end_allowance(structure: OcpStructure, instance: OcpInstance, rows: np.ndarray) -> np.ndarray:
+    """The least obstacle value allowed per check point and part, shape (points, parts): 0, except
+    near a fixed end whose footprint centre is within ``margin_m`` of a part.
+
+    The end's own check point (a constant) and the points within ``END_RELAX_INTERVALS`` of it
+    need come no nearer to that part than the pose is: from rest the vehicle cannot gain the
+    margin in one step, and a start docked 5 mm from an obstacle was infeasible on every grid.
+    The verifier still checks the true footprint against the raw obstacles.
+    """
+    n = structure.n_intervals
+    allowance = np.zeros((2 * n + 1, len(rows)))
+    if len(rows) == 0:
+        return allowance
+    k = min(END_RELAX_INTERVALS, n)
+    near = (
+        np.concatenate([np.arange(0, k + 1), n + 1 + np.arange(0, k)]),
+        np.concatenate([np.arange(n - k, n + 1), n + 1 + np.arange(n - k, n)]),
+    )
+    for centre, points in zip(_end_centres(instance), near):
+        if centre is not None:
+            deficit = np.minimum(obstacle_values(structure, instance, rows, centre[:, None])[0], 0.0)
+            allowance[points] = np.minimum(allowance[points], deficit)
+    return allowance
 
 
 def ipopt_status_to_status(ipopt_status: str) -> str:
@@ -805,6 +856,7 @@ def solve_ocp(structure: OcpStructure, instance: OcpInstance, guess: OcpGuess, c
     active, round_caps = structure, caps
     d = vehicle.center_offset_m
     nearness = obstacle_values(structure, instance, rows, check_points(structure, states_of(w), d))
+    allowance = end_allowance(structure, instance, rows)
     start_w = w
     for round_index in range(SLOT_ROUNDS):
         if round_index == SLOT_ROUNDS - 1:
@@ -820,7 +872,8 @@ def solve_ocp(structure: OcpStructure, instance: OcpInstance, guess: OcpGuess, c
             build_cpu_s += time.process_time() - solver_cpu_started
             build_time_s += build_solver_s
         slots = nearest_slots(nearness, active.n_slots)
-        lbg, ubg = _constraint_bounds(compiled, instance)
+        obstacle_lower = np.take_along_axis(allowance, slots, axis=1).T.ravel()  # slot-major, as the rows are
+        lbg, ubg = _constraint_bounds(compiled, instance, obstacle_lower)
         result = solver(x0=start_w, p=np.concatenate([global_parameters, _slot_parameters(rows, slots)]), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         stats = solver.stats()
         iterations += int(stats.get("iter_count", 0))
@@ -829,7 +882,7 @@ def solve_ocp(structure: OcpStructure, instance: OcpInstance, guess: OcpGuess, c
         if ipopt_status_to_status(ipopt_status) != "optimal" or active.n_slots == len(rows):
             break
         answer = obstacle_values(active, instance, rows, check_points(active, states_of(w), d))
-        if not meets_parts_outside_slots(answer, slots):
+        if not meets_parts_outside_slots(answer - allowance, slots):
             break
         round_caps = caps.left_after(
             iterations, time.process_time() - cpu_started - build_cpu_s, time.perf_counter() - wall_started - build_time_s
@@ -880,11 +933,11 @@ def _global_parameters(structure: OcpStructure, instance: OcpInstance) -> np.nda
     return np.array([values[name] for name in _GLOBAL_PARAMETERS], dtype=float)
 
 
-def _constraint_bounds(compiled: _CompiledNlp, instance: OcpInstance) -> tuple[np.ndarray, np.ndarray]:
+def _constraint_bounds(compiled: _CompiledNlp, instance: OcpInstance, obstacle_lower: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """lbg and ubg: defects equal zero, centres inside the (shrunk) free box, speed control points
-    within the speed bounds, obstacle values >= 0."""
+    within the speed bounds, obstacle values >= ``obstacle_lower`` (0 but near a tight end)."""
     box_lower, box_upper = _centre_box_bounds(instance, compiled.structure.n_intervals)
     vehicle = instance.vehicle
-    lbg = np.concatenate([np.zeros(compiled.g_defects), box_lower, np.full(compiled.g_speeds, vehicle.v_min_m_s), np.zeros(compiled.g_obstacles)])
+    lbg = np.concatenate([np.zeros(compiled.g_defects), box_lower, np.full(compiled.g_speeds, vehicle.v_min_m_s), obstacle_lower])
     ubg = np.concatenate([np.zeros(compiled.g_defects), box_upper, np.full(compiled.g_speeds, vehicle.v_max_m_s), np.full(compiled.g_obstacles, np.inf)])
     return lbg, ubg

@@ -595,3 +595,22 @@ def test_a_slow_reverse_into_the_aisle_gives_way_to_the_way_round_when_that_coul
     assert status["stage-2"] == "optimal" and status["stage-2 (aligned path)"] == "optimal"
     assert result["j_star"] < 36.0  # backing in took 48.3 s
     assert max(result["trajectory"]["y"]) > 6.5 and min(result["trajectory"]["v"]) > -0.05  # round the top, forwards
+
+
+@pytest.mark.parametrize(
+    ("label", "obstacles", "gap_m"),
+    [("crate", [{"id": "crate", "rect": [6.0, 3.0, 7.0, 5.0]}], 0.005), ("crate", [{"id": "crate", "rect": [6.0, 3.0, 7.0, 5.0]}], 0.015), ("wall", [], 0.001)],
+)
+def test_a_start_docked_closer_than_the_margin_to_what_it_faces_is_driven_away(label, obstacles, gap_m):
+    """Its footprint centre is free but within solver.margin_m (2 cm) of the inflated crate or the
+    wall it faces. From rest no first step gains the margin, so the points near the start need come
+    no nearer than the start is (before: infeasible on every grid, 2-7 s)."""
+    vehicle = VehicleProfile()
+    r_m, d_m = vehicle.half_diagonal_m, vehicle.center_offset_m
+    start = {"level": 1, "x": 6.0 - r_m - gap_m - d_m, "y": 4.0, "heading": 0.0} if label == "crate" else {"level": 1, "x": r_m + gap_m + d_m, "y": 4.0, "heading": math.pi}
+    building = Building.model_validate({"format": "agv-building/1", "name": "dock", "floors": [_floor_dict(obstacles)], "connectors": []})
+    mission = Mission.model_validate({"start": start, "goal": {"level": 1, "x": 2.0, "y": 6.5, "heading": 0.0}})
+    (task,) = prepare_mission(building, mission, vehicle=vehicle).floor_tasks
+    result = solve_floor(task.model_dump())
+    assert result["status"] == "optimal" and result["verification"]["passed"], result["message"]
+    assert result["verification"]["min_clearance_m"] > 0.0

@@ -3,6 +3,7 @@ import os
 import subprocess
 import sys
 import time
+from dataclasses import replace
 
 import casadi as ca
 import numpy as np
@@ -21,8 +22,10 @@ from planner_core.ocp import (
     OcpStructure,
     _build_nlp,
     _centre_box_bounds,
+    END_RELAX_INTERVALS,
     _obstacle_rows,
     check_points,
+    end_allowance,
     ipopt_status_to_status,
     meets_parts_outside_slots,
     nearest_slots,
@@ -194,6 +197,32 @@ def test_interior_centres_keep_the_margin_from_the_walls_and_the_fixed_ends_need
     assert np.allclose(lower[[0, -1]], [fx_min, fy_min]) and np.allclose(upper[[0, -1]], [fx_max, fy_max])
     assert np.allclose(lower[1:-1], [fx_min + instance.margin_m, fy_min + instance.margin_m])
     assert np.allclose(upper[1:-1], [fx_max - instance.margin_m, fy_max - instance.margin_m])
+
+
+def test_near_an_end_pose_within_the_margin_of_a_wall_or_part_the_points_need_come_no_nearer_than_it():
+    """A start whose footprint centre is 5 mm from the free box's left wall and 5 mm from a part:
+    the nodes of the first END_RELAX_INTERVALS intervals may stay that close; later ones keep the
+    margin, and nothing changes near a goal with room."""
+    instance = easy_instance()
+    fx_min = instance.free_box[0]
+    d = VEHICLE.center_offset_m
+    centre_x = fx_min + 0.005
+    part = np.array([[centre_x + 0.005, 0.0], [centre_x + 1.0, 0.0], [centre_x + 1.0, 3.0], [centre_x + 0.005, 3.0]])
+    tight = replace(instance, start_xy=(centre_x - d, 1.5), obstacles=[part])
+    n = 20
+    lower, _ = _centre_box_bounds(tight, n)
+    lower = lower.reshape(n + 1, 2)
+    k = END_RELAX_INTERVALS
+    assert np.allclose(lower[1 : k + 1, 0], centre_x) and np.allclose(lower[k + 1 : -1, 0], fx_min + tight.margin_m)
+    structure = OcpStructure("full", n, 1, 4, "area")
+    allowance = end_allowance(structure, tight, _obstacle_rows(structure, tight))
+    own = obstacle_values(structure, tight, _obstacle_rows(structure, tight), np.array([[centre_x], [1.5]]))[0, 0]
+    assert own < 0.0  # the pose itself is within the margin of the part
+    nodes_near, mids_near = np.arange(0, k + 1), n + 1 + np.arange(0, k)
+    assert np.allclose(allowance[nodes_near, 0], own) and np.allclose(allowance[mids_near, 0], own)
+    rest = np.setdiff1d(np.arange(2 * n + 1), np.concatenate([nodes_near, mids_near]))
+    assert np.all(allowance[rest] == 0.0)
+    assert np.all(end_allowance(structure, instance, _obstacle_rows(structure, instance)) == 0.0)
 
 
 def test_a_part_left_out_of_the_slots_is_met_and_the_solve_is_repeated_until_the_answer_clears_it(caplog):
