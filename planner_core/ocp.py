@@ -16,8 +16,8 @@ Constraints:
   the footprint centre ``(x + d cos(theta), y + d sin(theta))`` inside the free box (the floor
   shrunk by the inflation radius), and ``margin_m`` inside it between the two fixed ends, as
   from obstacles; near a fixed end whose centre is within the margin of a wall or part, the
-  points of ``END_RELAX_INTERVALS`` intervals need come no nearer than the pose is
-  (:func:`end_allowance`, :func:`_centre_box_bounds`);
+  points of a short window need come no nearer than the pose is (:func:`end_allowance`,
+  :func:`_centre_box_bounds`);
 * obstacles for the footprint centre against the inflated convex parts, at every node and at the
   chord midpoint of every interval (nodes alone let the chord cut corners: 2 cm at N = 100 and
   7 cm at N = 50 in the feasibility study). Each of these check points is constrained against
@@ -129,8 +129,8 @@ Symbolic = ca.SX | ca.MX
 # A solve whose points meet a part outside their slots is repeated with slots from its answer, at most this often.
 SLOT_ROUNDS = 3
 # Near a fixed end pose whose footprint centre is within margin_m of a wall or part, the check points
-# of this many intervals need come no nearer to it than the pose is (end_allowance, _centre_box_bounds).
-END_RELAX_INTERVALS = 5
+# regain the margin over this many times the time needed from rest to move margin_m (end_weights).
+END_RELAX_FACTOR = 4.0
 
 
 @dataclass(frozen=True)
@@ -758,54 +758,64 @@ def _end_centres(instance: OcpInstance) -> tuple[np.ndarray | None, np.ndarray |
     return centres[0], centres[1]
 
 
-def _near_end_nodes(n: int) -> tuple[np.ndarray, np.ndarray]:
-    """The interior nodes within ``END_RELAX_INTERVALS`` of the start, and of the goal."""
-    k = min(END_RELAX_INTERVALS, n)
-    return np.arange(1, k + 1), np.arange(n - k, n)
+def end_weights(n: int, t_f_s: float, instance: OcpInstance) -> tuple[np.ndarray, np.ndarray]:
+    """Which check points may keep a docked end's deficit, per end, shape (2N + 1,): 1 within
+    ``END_RELAX_FACTOR`` times the time the vehicle needs from rest to move ``margin_m`` under its
+    jerk limit, else 0 (times from the warm start's t_f; points are the nodes, then the chord
+    midpoints). Sized in time, not intervals: a window of 5 intervals made IPOPT stretch t_f
+    until they lasted that long (a 0.5 m reverse took 7.1 s instead of 3.4 s)."""
+    vehicle = instance.vehicle
+    window_s = END_RELAX_FACTOR * (6.0 * instance.margin_m / vehicle.jerk_max_m_s3) ** (1.0 / 3.0)
+    dt_s = max(t_f_s, 1e-9) / n
+    times_s = np.concatenate([np.arange(n + 1), np.arange(n) + 0.5]) * dt_s
+    from_start = (times_s <= window_s).astype(float)
+    from_goal = (n * dt_s - times_s <= window_s).astype(float)
+    return from_start, from_goal
 
 
-def _centre_box_bounds(instance: OcpInstance, n: int) -> tuple[np.ndarray, np.ndarray]:
+def _centre_box_bounds(instance: OcpInstance, n: int, t_f_s: float) -> tuple[np.ndarray, np.ndarray]:
     """Bounds of the node centres, (x, y) per node: the free box, shrunk by ``margin_m`` between the ends.
 
     The margin keeps the footprint on the floor between nodes, where the path bulges beyond the
     chord (by up to about 2.5 cm at the smallest turning radius and dt = 0.6 s; a Monte Carlo start
-    left the floor by 1 mm without it); the two fixed end poses need only the free box itself,
-    and the nodes near an end whose centre lies within the margin of a wall need come no nearer
-    to that wall than the pose is (from rest the vehicle cannot gain the margin in one step).
+    left the floor by 1 mm without it); the two fixed end poses need only the free box itself.
+    Near an end whose centre lies within the margin of a wall, the nodes of a short window
+    (:func:`end_weights`) need come no nearer to it than the pose is: from rest the vehicle
+    cannot gain the margin in one step.
     """
     fx_min, fy_min, fx_max, fy_max = instance.free_box
     lower = np.tile([fx_min + instance.margin_m, fy_min + instance.margin_m], (n + 1, 1))
     upper = np.tile([fx_max - instance.margin_m, fy_max - instance.margin_m], (n + 1, 1))
-    for centre, nodes in zip(_end_centres(instance), _near_end_nodes(n)):
+    for centre, weights in zip(_end_centres(instance), end_weights(n, t_f_s, instance)):
         if centre is not None:
-            lower[nodes] = np.minimum(lower[nodes], centre)
-            upper[nodes] = np.maximum(upper[nodes], centre)
+            node_weights = weights[: n + 1, None]
+            lower -= node_weights * np.maximum(lower - centre, 0.0)
+            upper += node_weights * np.maximum(centre - upper, 0.0)
     lower[[0, -1]], upper[[0, -1]] = (fx_min, fy_min), (fx_max, fy_max)
     return lower.ravel(), upper.ravel()
 
 
-def end_allowance(structure: OcpStructure, instance: OcpInstance, rows: np.ndarray) -> np.ndarray:
+def end_allowance(structure: OcpStructure, instance: OcpInstance, rows: np.ndarray, t_f_s: float) -> np.ndarray:
     """The least obstacle value allowed per check point and part, shape (points, parts): 0, except
     near a fixed end whose footprint centre is within ``margin_m`` of a part.
 
-    The end's own check point (a constant) and the points within ``END_RELAX_INTERVALS`` of it
-    need come no nearer to that part than the pose is: from rest the vehicle cannot gain the
-    margin in one step, and a start docked 5 mm from an obstacle was infeasible on every grid.
-    The verifier still checks the true footprint against the raw obstacles.
+    There the end's own check point (a constant) and the points of a short window after it
+    (:func:`end_weights`) need come no nearer to that part than the pose is: from rest the
+    vehicle cannot gain the margin in one step, and a start docked 5 mm from an obstacle was
+    infeasible on every grid. The margin no longer covers the footprint's sweep between those
+    points: turning there, a corner may touch the raw obstacle, and the verifier, which still
+    checks the true footprint against the raw obstacles, then refuses the answer (an ``error``;
+    1 of 100 random starts docked round a 12-gon pillar).
+    footprint against the raw obstacles.
     """
     n = structure.n_intervals
     allowance = np.zeros((2 * n + 1, len(rows)))
     if len(rows) == 0:
         return allowance
-    k = min(END_RELAX_INTERVALS, n)
-    near = (
-        np.concatenate([np.arange(0, k + 1), n + 1 + np.arange(0, k)]),
-        np.concatenate([np.arange(n - k, n + 1), n + 1 + np.arange(n - k, n)]),
-    )
-    for centre, points in zip(_end_centres(instance), near):
+    for centre, weights in zip(_end_centres(instance), end_weights(n, t_f_s, instance)):
         if centre is not None:
             deficit = np.minimum(obstacle_values(structure, instance, rows, centre[:, None])[0], 0.0)
-            allowance[points] = np.minimum(allowance[points], deficit)
+            allowance = np.minimum(allowance, weights[:, None] * deficit[None, :])
     return allowance
 
 
@@ -856,7 +866,7 @@ def solve_ocp(structure: OcpStructure, instance: OcpInstance, guess: OcpGuess, c
     active, round_caps = structure, caps
     d = vehicle.center_offset_m
     nearness = obstacle_values(structure, instance, rows, check_points(structure, states_of(w), d))
-    allowance = end_allowance(structure, instance, rows)
+    allowance = end_allowance(structure, instance, rows, float(w[-1]))
     start_w = w
     for round_index in range(SLOT_ROUNDS):
         if round_index == SLOT_ROUNDS - 1:
@@ -873,7 +883,7 @@ def solve_ocp(structure: OcpStructure, instance: OcpInstance, guess: OcpGuess, c
             build_time_s += build_solver_s
         slots = nearest_slots(nearness, active.n_slots)
         obstacle_lower = np.take_along_axis(allowance, slots, axis=1).T.ravel()  # slot-major, as the rows are
-        lbg, ubg = _constraint_bounds(compiled, instance, obstacle_lower)
+        lbg, ubg = _constraint_bounds(compiled, instance, obstacle_lower, guess.t_f_s)
         result = solver(x0=start_w, p=np.concatenate([global_parameters, _slot_parameters(rows, slots)]), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         stats = solver.stats()
         iterations += int(stats.get("iter_count", 0))
@@ -933,10 +943,10 @@ def _global_parameters(structure: OcpStructure, instance: OcpInstance) -> np.nda
     return np.array([values[name] for name in _GLOBAL_PARAMETERS], dtype=float)
 
 
-def _constraint_bounds(compiled: _CompiledNlp, instance: OcpInstance, obstacle_lower: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _constraint_bounds(compiled: _CompiledNlp, instance: OcpInstance, obstacle_lower: np.ndarray, t_f_s: float) -> tuple[np.ndarray, np.ndarray]:
     """lbg and ubg: defects equal zero, centres inside the (shrunk) free box, speed control points
     within the speed bounds, obstacle values >= ``obstacle_lower`` (0 but near a tight end)."""
-    box_lower, box_upper = _centre_box_bounds(instance, compiled.structure.n_intervals)
+    box_lower, box_upper = _centre_box_bounds(instance, compiled.structure.n_intervals, t_f_s)
     vehicle = instance.vehicle
     lbg = np.concatenate([np.zeros(compiled.g_defects), box_lower, np.full(compiled.g_speeds, vehicle.v_min_m_s), obstacle_lower])
     ubg = np.concatenate([np.zeros(compiled.g_defects), box_upper, np.full(compiled.g_speeds, vehicle.v_max_m_s), np.full(compiled.g_obstacles, np.inf)])

@@ -597,20 +597,51 @@ def test_a_slow_reverse_into_the_aisle_gives_way_to_the_way_round_when_that_coul
     assert max(result["trajectory"]["y"]) > 6.5 and min(result["trajectory"]["v"]) > -0.05  # round the top, forwards
 
 
+DOCK_CRATE = {"id": "crate", "rect": [6.0, 3.0, 7.0, 5.0]}
+
+
 @pytest.mark.parametrize(
     ("label", "obstacles", "gap_m"),
-    [("crate", [{"id": "crate", "rect": [6.0, 3.0, 7.0, 5.0]}], 0.005), ("crate", [{"id": "crate", "rect": [6.0, 3.0, 7.0, 5.0]}], 0.015), ("wall", [], 0.001)],
+    [
+        ("crate", [DOCK_CRATE], 0.005),
+        ("crate", [DOCK_CRATE], 0.015),
+        ("crate", [DOCK_CRATE, {"id": "pillar", "rect": [3.0, 5.5, 3.5, 6.0]}, {"id": "box", "rect": [8.0, 1.0, 9.0, 1.5]}], 0.005),
+        ("wall", [], 0.001),
+    ],
 )
 def test_a_start_docked_closer_than_the_margin_to_what_it_faces_is_driven_away(label, obstacles, gap_m):
     """Its footprint centre is free but within solver.margin_m (2 cm) of the inflated crate or the
     wall it faces. From rest no first step gains the margin, so the points near the start need come
-    no nearer than the start is (before: infeasible on every grid, 2-7 s)."""
+    no nearer than the start is (before: infeasible on every grid, 2-7 s). With three obstacles
+    each point has two slots, which the allowance must follow."""
     vehicle = VehicleProfile()
     r_m, d_m = vehicle.half_diagonal_m, vehicle.center_offset_m
     start = {"level": 1, "x": 6.0 - r_m - gap_m - d_m, "y": 4.0, "heading": 0.0} if label == "crate" else {"level": 1, "x": r_m + gap_m + d_m, "y": 4.0, "heading": math.pi}
+    goal_y_m = 7.2 if len(obstacles) > 1 else 6.5
     building = Building.model_validate({"format": "agv-building/1", "name": "dock", "floors": [_floor_dict(obstacles)], "connectors": []})
-    mission = Mission.model_validate({"start": start, "goal": {"level": 1, "x": 2.0, "y": 6.5, "heading": 0.0}})
+    mission = Mission.model_validate({"start": start, "goal": {"level": 1, "x": 2.0, "y": goal_y_m, "heading": 0.0}})
     (task,) = prepare_mission(building, mission, vehicle=vehicle).floor_tasks
     result = solve_floor(task.model_dump())
     assert result["status"] == "optimal" and result["verification"]["passed"], result["message"]
     assert result["verification"]["min_clearance_m"] > 0.0
+
+
+@pytest.mark.parametrize("end", ["start", "goal"])
+def test_a_docked_end_costs_the_leg_almost_nothing(end):
+    """A 0.5 m leg straight out of (or into) a dock: docked 1 mm from the crate, its J* is within
+    3 % of the same leg docked 3 cm away (outside the margin). A window of a fixed count of
+    intervals stretched it to 7.5 s against 3.4 s."""
+    vehicle = VehicleProfile()
+    r_m, d_m = vehicle.half_diagonal_m, vehicle.center_offset_m
+    building = Building.model_validate({"format": "agv-building/1", "name": "dock", "floors": [_floor_dict([DOCK_CRATE])], "connectors": []})
+
+    def j_star(gap_m: float) -> float:
+        docked = {"level": 1, "x": 6.0 - r_m - gap_m - d_m, "y": 4.0, "heading": 0.0}
+        away = {"level": 1, "x": 6.0 - r_m - 0.03 - d_m - 0.5, "y": 4.0, "heading": 0.0}
+        poses = {"start": docked, "goal": away} if end == "start" else {"start": away, "goal": docked}
+        (task,) = prepare_mission(building, Mission.model_validate(poses), vehicle=vehicle).floor_tasks
+        result = solve_floor(task.model_dump())
+        assert result["status"] == "optimal" and result["verification"]["passed"], result["message"]
+        return result["j_star"]
+
+    assert j_star(0.001) <= 1.03 * j_star(0.03)

@@ -22,7 +22,7 @@ from planner_core.ocp import (
     OcpStructure,
     _build_nlp,
     _centre_box_bounds,
-    END_RELAX_INTERVALS,
+    END_RELAX_FACTOR,
     _obstacle_rows,
     check_points,
     end_allowance,
@@ -191,7 +191,7 @@ def test_the_block_assembled_derivatives_equal_casadis_own(structure, assembly, 
 
 def test_interior_centres_keep_the_margin_from_the_walls_and_the_fixed_ends_need_only_the_free_box():
     instance = easy_instance()
-    lower, upper = _centre_box_bounds(instance, 4)
+    lower, upper = _centre_box_bounds(instance, 4, 10.0)
     fx_min, fy_min, fx_max, fy_max = instance.free_box
     lower, upper = lower.reshape(5, 2), upper.reshape(5, 2)
     assert np.allclose(lower[[0, -1]], [fx_min, fy_min]) and np.allclose(upper[[0, -1]], [fx_max, fy_max])
@@ -201,28 +201,37 @@ def test_interior_centres_keep_the_margin_from_the_walls_and_the_fixed_ends_need
 
 def test_near_an_end_pose_within_the_margin_of_a_wall_or_part_the_points_need_come_no_nearer_than_it():
     """A start whose footprint centre is 5 mm from the free box's left wall and 5 mm from a part:
-    the nodes of the first END_RELAX_INTERVALS intervals may stay that close; later ones keep the
-    margin, and nothing changes near a goal with room."""
+    the check points within END_RELAX_FACTOR times the time to move margin_m from rest (jerk
+    limited: (6 margin / jerk)^(1/3)) may stay that close; later ones keep the margin, and
+    nothing changes near a goal with room."""
     instance = easy_instance()
     fx_min = instance.free_box[0]
     d = VEHICLE.center_offset_m
     centre_x = fx_min + 0.005
     part = np.array([[centre_x + 0.005, 0.0], [centre_x + 1.0, 0.0], [centre_x + 1.0, 3.0], [centre_x + 0.005, 3.0]])
     tight = replace(instance, start_xy=(centre_x - d, 1.5), obstacles=[part])
-    n = 20
-    lower, _ = _centre_box_bounds(tight, n)
+    n, t_f_s = 20, 10.0
+    window_s = END_RELAX_FACTOR * (6.0 * tight.margin_m / VEHICLE.jerk_max_m_s3) ** (1.0 / 3.0)
+    node_times_s = np.arange(n + 1) * t_f_s / n
+    mid_times_s = (np.arange(n) + 0.5) * t_f_s / n
+    inside = node_times_s <= window_s
+    assert 2 < inside.sum() < n // 2  # the test's grid puts a few nodes in the window
+    lower, _ = _centre_box_bounds(tight, n, t_f_s)
     lower = lower.reshape(n + 1, 2)
-    k = END_RELAX_INTERVALS
-    assert np.allclose(lower[1 : k + 1, 0], centre_x) and np.allclose(lower[k + 1 : -1, 0], fx_min + tight.margin_m)
+    assert np.allclose(lower[1:-1][inside[1:-1], 0], centre_x)
+    assert np.allclose(lower[1:-1][~inside[1:-1], 0], fx_min + tight.margin_m)
     structure = OcpStructure("full", n, 1, 4, "area")
-    allowance = end_allowance(structure, tight, _obstacle_rows(structure, tight))
-    own = obstacle_values(structure, tight, _obstacle_rows(structure, tight), np.array([[centre_x], [1.5]]))[0, 0]
+    rows = _obstacle_rows(structure, tight)
+    allowance = end_allowance(structure, tight, rows, t_f_s)
+    own = obstacle_values(structure, tight, rows, np.array([[centre_x], [1.5]]))[0, 0]
     assert own < 0.0  # the pose itself is within the margin of the part
-    nodes_near, mids_near = np.arange(0, k + 1), n + 1 + np.arange(0, k)
-    assert np.allclose(allowance[nodes_near, 0], own) and np.allclose(allowance[mids_near, 0], own)
-    rest = np.setdiff1d(np.arange(2 * n + 1), np.concatenate([nodes_near, mids_near]))
-    assert np.all(allowance[rest] == 0.0)
-    assert np.all(end_allowance(structure, instance, _obstacle_rows(structure, instance)) == 0.0)
+    near = np.concatenate([node_times_s <= window_s, mid_times_s <= window_s])
+    assert np.allclose(allowance[near, 0], own) and np.all(allowance[~near] == 0.0)
+    # A grid twice as fine: the same time window, twice the points (not a fixed count of intervals).
+    finer = end_allowance(OcpStructure("full", 2 * n, 1, 4, "area"), tight, rows, t_f_s)
+    finer_node_times_s = np.arange(2 * n + 1) * t_f_s / (2 * n)
+    assert np.array_equal(finer[: 2 * n + 1, 0] < 0.0, finer_node_times_s <= window_s)
+    assert np.all(end_allowance(structure, instance, _obstacle_rows(structure, instance), t_f_s) == 0.0)
 
 
 def test_a_part_left_out_of_the_slots_is_met_and_the_solve_is_repeated_until_the_answer_clears_it(caplog):
