@@ -16,7 +16,7 @@ Methods (the paper's names in brackets):
 All three share stage 2's exact NLP (same N, obstacles, margin, caps), so the comparison is fair.
 Departure: the paper samples ``m - 2`` interior GVD nodes; we sample ``m`` points including both
 ends uniformly along the whole path, which also covers the segments joining the poses to the GVD.
-Stage 1's retries, within its caps but for the last (every attempt is a stage of its own in the report):
+Stage 1's retries, within its caps but for the two last resorts (every attempt is a stage of its own in the report):
 * A gear whose headings miss the poses' by more than ``GEAR_RETRY_MISFIT_RAD`` in total is
   doubtful. Stage 1 then gets ``GEAR_RETRY_ITERATIONS`` in it first; without an optimum by then it
   is tried from the other gear's guess (``stage-1 (reverse guess)`` or ``(forward guess)``), then,
@@ -539,10 +539,16 @@ def full_guess_from_simple(simple: OcpGuess, n_intervals: int, vehicle: VehicleP
 
 
 def _aligned_could_be_quicker(path_xy: np.ndarray, instance: OcpInstance, answers: list[OcpSolution]) -> bool:
-    """Whether stage 1 should try the aligned path: its least drive time (from rest to rest at
-    full speed along it, :func:`~planner_core.lower_bound.s_curve_min_time_s`) fits the grid's
-    t_f cap (the shortest path sized the grid; a longer detour waits for a longer one) and is
-    below every optimum found so far (none, or a slow reverse into an aisle)."""
+    """Whether stage 1 should try the aligned path: its least drive time fits the grid's t_f cap
+    (the shortest path sized the grid; a longer detour waits for a longer one) and is below every
+    stage-1 optimum found so far (none, or a slow reverse into an aisle).
+
+    The least time is the jerk-limited one from rest to rest at full speed along the GVD polyline
+    (:func:`~planner_core.lower_bound.s_curve_min_time_s`). It is no strict bound for stage 1, whose
+    model has no jerk limit and whose trajectory cuts the polyline's corners (an aligned stage 1
+    reached t_f 32.0 s against 33.4 s), but a looser one (0.9 of the length, no jerk limit) made
+    the nominal warehouse floor and 5 of 120 hard starts run the attempt for nothing, with no J*
+    gained (docs/benchmarks.md, session 10)."""
     vehicle = instance.vehicle
     least_s = s_curve_min_time_s(polyline_length_m(path_xy), vehicle.v_max_m_s, vehicle.a_max_m_s2, vehicle.jerk_max_m_s3)
     quickest_s = min((answer.t_f_s for answer in answers if answer.status == "optimal"), default=math.inf)

@@ -365,7 +365,7 @@ def refinement_refusal(task: FloorTask, n_intervals: int, stages: list[StageResu
     Not beyond ``MAX_INTERVALS``, and not when the floor's work so far and the next attempt's,
     guessed as the last attempt's iterations on twice the intervals, would pass the iteration
     caps of one attempt (``stage1.max_iter``, once more for each of stage 1's last resorts with caps
-    of their own that ran, and ``stage2.max_iter``) on twice the floor's first grid, all weighted by :func:`interval_iterations`. That bounds what a floor infeasible for
+    of their own that ran, and ``stage2.max_iter``, twice when stage 2 also ran from the aligned path) on twice the floor's first grid, all weighted by :func:`interval_iterations`. That bounds what a floor infeasible for
     another reason pays for longer grids, and unlike a CPU-time budget it decides alike on a busy
     machine, unless a stage stopped at its CPU or wall-time cap (docs/benchmarks.md, session 7).
     """
