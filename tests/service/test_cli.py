@@ -5,10 +5,12 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
-from service.cli import build_parser, format_table, settings_from_args
+from planner_core.errors import NoFeasiblePlanError
+from service.cli import CLI_REASONS, _planner_line, build_parser, format_table, settings_from_args
 from service.jobs.store import owned_database
 from service.server_process import free_loopback_port
 from tests.service.conftest import REPO, SCENARIOS
@@ -98,6 +100,15 @@ def test_a_refusal_of_every_exit_plan_says_why_on_its_one_line(tmp_path):
     lines = done.stderr.strip().splitlines()
     assert done.returncode == 2 and len(lines) == 1, done.stderr
     assert "none of the 1 exit plans" in lines[0] and "separate free regions" in lines[0]
+
+
+def test_a_refusal_line_gives_at_most_three_reasons_and_counts_the_rest():
+    reasons = [f"['exit-{k}']: level 2: no path" for k in range(1, 6)]
+    line = _planner_line(Path("b.json"), NoFeasiblePlanError("none of the 5 exit plans can be driven", subject="mission", reasons=reasons))
+    assert line.startswith("b.json: mission: none of the 5 exit plans can be driven (")
+    assert all(reason in line for reason in reasons[:CLI_REASONS]) and reasons[CLI_REASONS] not in line
+    assert line.endswith(f"; and {len(reasons) - CLI_REASONS} more)")
+    assert "(" not in _planner_line(Path("b.json"), NoFeasiblePlanError("no plan", subject="mission"))
 
 
 def test_a_mission_error_names_the_mission_file_not_the_building_file(tmp_path):
