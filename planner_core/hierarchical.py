@@ -42,8 +42,8 @@ Stage 1's retries, within its caps but for the two last resorts (every attempt i
 The optimum of the shortest ``t_f`` goes on to stage 2 (the stage-1 t_f ranked the final J*
 right wherever both gears converged, docs/benchmarks.md). When the aligned path and another
 attempt both converged, stage 2 runs from each (``stage-2`` and ``stage-2 (aligned path)``) and
-the shorter optimum is the answer: stage 1's t_f ranked one such pair wrong (48.3 s against
-36.5 s). When no attempt is optimal, the first gear's last warm start is handed to stage 2
+the shorter optimum is the answer (the other is kept in ``MethodOutcome.alternatives``, for a
+verifier that refuses it): stage 1's t_f ranked one such pair wrong (48.3 s against 36.5 s). When no attempt is optimal, the first gear's last warm start is handed to stage 2
 instead of an iterate of unknown quality. The retries
 are the hierarchical method's: the baselines stay the paper's single attempts.
 """
@@ -123,11 +123,14 @@ TURN_GUIDE_SAMPLES = 41
 
 @dataclass
 class MethodOutcome:
-    """The last stage's solution, every stage's report and the CPU time spent on warm starts."""
+    """The last stage's solution, every stage's report and the CPU time spent on warm starts;
+    ``alternatives`` are the other optimal stage-2 answers, shortest first, for a caller whose
+    verifier refuses ``solution``."""
 
     solution: OcpSolution
     stages: list[StageResult]
     guess_cpu_time_s: float
+    alternatives: tuple[OcpSolution, ...] = ()
 
 
 def sample_path(path_xy: np.ndarray, count: int) -> np.ndarray:
@@ -724,6 +727,6 @@ def solve_method(
         second = solve_ocp(stage2, instance, stage2_guess, stage2_caps)
         stages.append(_report(name, second))
         finals.append((second, goal_rad))
-    solved = [item for item in finals if item[0].status == "optimal"]
-    second, instance.goal_heading_rad = min(solved, key=lambda item: item[0].t_f_s) if solved else finals[0]
-    return MethodOutcome(second, stages, guess_cpu_s)
+    solved = sorted((item for item in finals if item[0].status == "optimal"), key=lambda item: item[0].t_f_s)
+    second, instance.goal_heading_rad = solved[0] if solved else finals[0]
+    return MethodOutcome(second, stages, guess_cpu_s, tuple(answer for answer, _ in solved[1:]))

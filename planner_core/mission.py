@@ -30,6 +30,7 @@ from __future__ import annotations
 import logging
 import math
 import time
+from dataclasses import replace
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict
@@ -289,14 +290,29 @@ def _solve_and_verify(
         stage2_caps=IpoptCaps(**options.stage2.model_dump()),
         aligned_xy=aligned_xy,
     )
-    solution = outcome.solution
-    trajectory = {
+    trajectory = _trajectory(outcome.solution)
+    verification = _verify(task, vehicle, trajectory)
+    for alternative in outcome.alternatives:
+        # The shorter of two stage-2 optima was refused: the other may pass (a docked end's corner).
+        if verification["passed"]:
+            break
+        other = _trajectory(alternative)
+        other_verification = _verify(task, vehicle, other)
+        if other_verification["passed"]:
+            logger.info("level %s: the shorter stage-2 answer failed the verifier; the other one passed", task.level)
+            outcome, trajectory, verification = replace(outcome, solution=alternative), other, other_verification
+    return outcome, trajectory, verification
+
+
+def _trajectory(solution: OcpSolution) -> dict:
+    """The result's ``trajectory``: states at the N + 1 nodes, controls per interval."""
+    n = solution.controls.shape[1]
+    return {
         "t": np.linspace(0.0, solution.t_f_s, n + 1).tolist(),
         **{name: solution.states[row].tolist() for row, name in enumerate(("x", "y", "v", "a", "theta", "phi"))},
         "jerk": solution.controls[0].tolist(),
         "omega": solution.controls[1].tolist(),
     }
-    return outcome, trajectory, _verify(task, vehicle, trajectory)
 
 
 def _verify(task: FloorTask, vehicle: VehicleProfile, trajectory: dict) -> dict:

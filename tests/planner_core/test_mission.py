@@ -597,6 +597,29 @@ def test_a_slow_reverse_into_the_aisle_gives_way_to_the_way_round_when_that_coul
     assert max(result["trajectory"]["y"]) > 6.5 and min(result["trajectory"]["v"]) > -0.05  # round the top, forwards
 
 
+def test_when_the_verifier_refuses_the_shorter_of_two_stage_2_optima_the_other_is_taken(monkeypatch):
+    """The slow-reverse warehouse floor has two stage-2 optima (round the racks 32.6 s, backing in
+    48.3 s). Were the shorter refused (as a docked corner's sweep can be), the floor would not be an
+    ``error`` while the other passes: the verifier is real, only told to refuse trajectories under 40 s."""
+    import planner_core.mission as mission_module
+
+    real_verify = mission_module._verify
+
+    def refusing_short(task, vehicle, trajectory):
+        verification = real_verify(task, vehicle, trajectory)
+        if trajectory["t"][-1] < 40.0:
+            verification = {**verification, "passed": False, "problems": ["refused by the test"]}
+        return verification
+
+    monkeypatch.setattr(mission_module, "_verify", refusing_short)
+    scenario = load_scenario(SCENARIOS / "warehouse-one-floor.json")
+    vehicle = (scenario.vehicle or VehicleProfile()).model_copy(update={"v_min_m_s": -0.3})
+    (task,) = prepare_mission(scenario.building(), scenario.mission, vehicle=vehicle).floor_tasks
+    result = solve_floor(task.model_dump())
+    assert result["status"] == "optimal" and result["verification"]["passed"], result["message"]
+    assert 45.0 < result["j_star"] < 50.0 and min(result["trajectory"]["v"]) < -0.2  # the other optimum: backing in
+
+
 DOCK_CRATE = {"id": "crate", "rect": [6.0, 3.0, 7.0, 5.0]}
 
 
