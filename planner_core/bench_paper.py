@@ -135,8 +135,7 @@ def draw_monte_carlo_starts(task: FloorTask, floor_map: Any, samples: int, seed:
             if abs(phi_rad) > vehicle.phi_max_rad:
                 redraws["steering_limit"] += 1
                 continue
-            centre = [[x_m + vehicle.center_offset_m * math.cos(theta_rad), y_m + vehicle.center_offset_m * math.sin(theta_rad)]]
-            if not bool(floor_map.is_free(np.array(centre))[0]):
+            if not bool(floor_map.is_free(np.array([vehicle.footprint_centre(x_m, y_m, theta_rad)]))[0]):
                 redraws["obstacle"] += 1
                 continue
             starts.append({"x": float(x_m), "y": float(y_m), "heading": float(theta_rad), "phi": float(phi_rad)})

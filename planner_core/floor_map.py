@@ -9,7 +9,6 @@ The raw parts are kept: they are what the verifier checks the real footprint aga
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from functools import cached_property, lru_cache
 
@@ -180,14 +179,14 @@ def check_point_free(floor_map: FloorMap, x_m: float, y_m: float, *, what: str) 
         )
 
 
-def check_pose_free(floor_map: FloorMap, x_m: float, y_m: float, heading_rad: float | None, center_offset_m: float, *, what: str) -> None:
+def check_pose_free(floor_map: FloorMap, x_m: float, y_m: float, heading_rad: float | None, vehicle: VehicleProfile, *, what: str) -> None:
     """:func:`check_point_free` for a pose's rear axle and, given a heading, for its footprint
-    centre ``center_offset_m`` ahead: the point the planner drives through the inflated map, so a
-    pose whose centre is not free cannot be planned from, however free its axle."""
+    centre (:meth:`VehicleProfile.footprint_centre`): the point the planner drives through the
+    inflated map, so a pose whose centre is not free cannot be planned from, however free its axle."""
     check_point_free(floor_map, x_m, y_m, what=what)
     if heading_rad is None:
         return
-    centre = (x_m + center_offset_m * math.cos(heading_rad), y_m + center_offset_m * math.sin(heading_rad))
+    centre = vehicle.footprint_centre(x_m, y_m, heading_rad)
     x_min, y_min, x_max, y_max = floor_map.bounds
     obstacle_id = floor_map.obstacle_id_at(*centre)
     if not (x_min <= centre[0] <= x_max and y_min <= centre[1] <= y_max):
@@ -200,6 +199,6 @@ def check_pose_free(floor_map: FloorMap, x_m: float, y_m: float, heading_rad: fl
         return
     raise InvalidMissionError(
         f"{what} ({x_m}, {y_m}) on level {floor_map.level} with heading {heading_rad:.4g} rad puts the footprint centre "
-        f"({centre[0]:.3f}, {centre[1]:.3f}), {center_offset_m:g} m ahead of the rear axle, {where}; the planner keeps that centre in free space",
+        f"({centre[0]:.3f}, {centre[1]:.3f}), {vehicle.center_offset_m:g} m ahead of the rear axle, {where}; the planner keeps that centre in free space",
         subject=what,
     )

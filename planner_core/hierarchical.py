@@ -43,9 +43,10 @@ The optimum of the shortest ``t_f`` goes on to stage 2 (the stage-1 t_f ranked t
 right wherever both gears converged, docs/benchmarks.md). When the aligned path and another
 attempt both converged, stage 2 runs from each (``stage-2`` and ``stage-2 (aligned path)``) and
 the shorter optimum is the answer (the other is kept in ``MethodOutcome.alternatives``, for a
-verifier that refuses it): stage 1's t_f ranked one such pair wrong (48.3 s against 36.5 s). When no attempt is optimal, the first gear's last warm start is handed to stage 2
-instead of an iterate of unknown quality. The retries
-are the hierarchical method's: the baselines stay the paper's single attempts.
+verifier that refuses it): stage 1's t_f ranked one such pair wrong (48.3 s against 36.5 s).
+When no attempt is optimal, the first gear's last warm start is handed to stage 2 instead of an
+iterate of unknown quality. The retries are the hierarchical method's: the baselines stay the
+paper's single attempts.
 """
 
 from __future__ import annotations

@@ -146,7 +146,7 @@ def build_leg_table(
     chain = level_chain(building, mission)
     floor_maps = {level: prepare_floor(building.floor(level), radius_m) for level in chain}
     for what, pose in (("start", mission.start), ("goal", mission.goal)):
-        check_pose_free(floor_maps[pose.level], pose.x, pose.y, pose.heading, vehicle.center_offset_m, what=what)
+        check_pose_free(floor_maps[pose.level], pose.x, pose.y, pose.heading, vehicle, what=what)
     candidates: list[list[str]] = []
     for here, there in itertools.pairwise(chain):
         serving = [c for c in building.connectors if c.stop_on(here) and c.stop_on(there)]

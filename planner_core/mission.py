@@ -202,8 +202,7 @@ def _centre_is_free(
     """Whether a pose's footprint centre is free in the inflated map (unknown heading: assumed so)."""
     if pose.heading is None:
         return True
-    d = vehicle.center_offset_m
-    cx, cy = pose.x + d * math.cos(pose.heading), pose.y + d * math.sin(pose.heading)
+    cx, cy = vehicle.footprint_centre(pose.x, pose.y, pose.heading)
     if not (free_box[0] <= cx <= free_box[2] and free_box[1] <= cy <= free_box[3]):
         return False
     return bool(path_clearance_m(np.array([[cx, cy]]), inflated, free_box)[0] > 0)
@@ -380,10 +379,12 @@ def refinement_refusal(task: FloorTask, n_intervals: int, stages: list[StageResu
 
     Not beyond ``MAX_INTERVALS``, and not when the floor's work so far and the next attempt's,
     guessed as the last attempt's iterations on twice the intervals, would pass the iteration
-    caps of one attempt (``stage1.max_iter``, once more for each of stage 1's last resorts with caps
-    of their own that ran, and ``stage2.max_iter``, twice when stage 2 also ran from the aligned path) on twice the floor's first grid, all weighted by :func:`interval_iterations`. That bounds what a floor infeasible for
-    another reason pays for longer grids, and unlike a CPU-time budget it decides alike on a busy
-    machine, unless a stage stopped at its CPU or wall-time cap (docs/benchmarks.md, session 7).
+    caps of one attempt (``stage1.max_iter``, once more for each of stage 1's last resorts with
+    caps of their own that ran, and ``stage2.max_iter``, twice when stage 2 also ran from the
+    aligned path) on twice the floor's first grid, all weighted by :func:`interval_iterations`.
+    That bounds what a floor infeasible for another reason pays for longer grids, and unlike a
+    CPU-time budget it decides alike on a busy machine, unless a stage stopped at its CPU or
+    wall-time cap (docs/benchmarks.md, session 7).
     """
     if n_intervals >= MAX_INTERVALS:
         return f"N = {n_intervals} is the most intervals allowed"

@@ -129,7 +129,8 @@ Symbolic = ca.SX | ca.MX
 # A solve whose points meet a part outside their slots is repeated with slots from its answer, at most this often.
 SLOT_ROUNDS = 3
 # Near a fixed end pose whose footprint centre is within margin_m of a wall or part, the check points
-# regain the margin over this many times the time needed from rest to move margin_m (end_weights).
+# within this many times the time needed from rest to move margin_m need come no nearer to it than
+# the pose is (end_windows).
 END_RELAX_FACTOR = 4.0
 
 
@@ -751,26 +752,23 @@ def _variable_bounds(structure: OcpStructure, instance: OcpInstance) -> tuple[np
 
 def _end_centres(instance: OcpInstance) -> tuple[np.ndarray | None, np.ndarray | None]:
     """The footprint centres of the fixed start and goal poses; None for a pose whose heading is free."""
-    d = instance.vehicle.center_offset_m
-    centres = []
-    for (x, y), heading_rad in ((instance.start_xy, instance.start_heading_rad), (instance.goal_xy, instance.goal_heading_rad)):
-        centres.append(None if heading_rad is None else np.array([x + d * math.cos(heading_rad), y + d * math.sin(heading_rad)]))
-    return centres[0], centres[1]
-
-
-def end_weights(n: int, t_f_s: float, instance: OcpInstance) -> tuple[np.ndarray, np.ndarray]:
-    """Which check points may keep a docked end's deficit, per end, shape (2N + 1,): 1 within
-    ``END_RELAX_FACTOR`` times the time the vehicle needs from rest to move ``margin_m`` under its
-    jerk limit, else 0 (times from the warm start's t_f; points are the nodes, then the chord
-    midpoints). Sized in time, not intervals: a window of 5 intervals made IPOPT stretch t_f
-    until they lasted that long (a 0.5 m reverse took 7.1 s instead of 3.4 s)."""
     vehicle = instance.vehicle
-    window_s = END_RELAX_FACTOR * (6.0 * instance.margin_m / vehicle.jerk_max_m_s3) ** (1.0 / 3.0)
+    return tuple(
+        None if heading_rad is None else np.array(vehicle.footprint_centre(x, y, heading_rad))
+        for (x, y), heading_rad in ((instance.start_xy, instance.start_heading_rad), (instance.goal_xy, instance.goal_heading_rad))
+    )
+
+
+def end_windows(n: int, t_f_s: float, instance: OcpInstance) -> tuple[np.ndarray, np.ndarray]:
+    """Masks of the check points (the nodes, then the chord midpoints) that may keep a docked
+    start's, and goal's, deficit: those within ``END_RELAX_FACTOR`` times the time the vehicle needs
+    from rest to move ``margin_m`` under its jerk limit, timed at ``t_f_s`` (the warm start's).
+    Sized in time, not intervals: a window of 5 intervals made IPOPT stretch t_f until they lasted
+    that long (a 0.5 m reverse took 7.1 s instead of 3.4 s)."""
+    window_s = END_RELAX_FACTOR * (6.0 * instance.margin_m / instance.vehicle.jerk_max_m_s3) ** (1.0 / 3.0)
     dt_s = max(t_f_s, 1e-9) / n
     times_s = np.concatenate([np.arange(n + 1), np.arange(n) + 0.5]) * dt_s
-    from_start = (times_s <= window_s).astype(float)
-    from_goal = (n * dt_s - times_s <= window_s).astype(float)
-    return from_start, from_goal
+    return times_s <= window_s, n * dt_s - times_s <= window_s
 
 
 def _centre_box_bounds(instance: OcpInstance, n: int, t_f_s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -780,17 +778,17 @@ def _centre_box_bounds(instance: OcpInstance, n: int, t_f_s: float) -> tuple[np.
     chord (by up to about 2.5 cm at the smallest turning radius and dt = 0.6 s; a Monte Carlo start
     left the floor by 1 mm without it); the two fixed end poses need only the free box itself.
     Near an end whose centre lies within the margin of a wall, the nodes of a short window
-    (:func:`end_weights`) need come no nearer to it than the pose is: from rest the vehicle
+    (:func:`end_windows`) need come no nearer to it than the pose is: from rest the vehicle
     cannot gain the margin in one step.
     """
     fx_min, fy_min, fx_max, fy_max = instance.free_box
     lower = np.tile([fx_min + instance.margin_m, fy_min + instance.margin_m], (n + 1, 1))
     upper = np.tile([fx_max - instance.margin_m, fy_max - instance.margin_m], (n + 1, 1))
-    for centre, weights in zip(_end_centres(instance), end_weights(n, t_f_s, instance)):
+    for centre, window in zip(_end_centres(instance), end_windows(n, t_f_s, instance)):
         if centre is not None:
-            node_weights = weights[: n + 1, None]
-            lower -= node_weights * np.maximum(lower - centre, 0.0)
-            upper += node_weights * np.maximum(centre - upper, 0.0)
+            nodes = window[: n + 1]
+            lower[nodes] = np.minimum(lower[nodes], centre)
+            upper[nodes] = np.maximum(upper[nodes], centre)
     lower[[0, -1]], upper[[0, -1]] = (fx_min, fy_min), (fx_max, fy_max)
     return lower.ravel(), upper.ravel()
 
@@ -800,22 +798,21 @@ def end_allowance(structure: OcpStructure, instance: OcpInstance, rows: np.ndarr
     near a fixed end whose footprint centre is within ``margin_m`` of a part.
 
     There the end's own check point (a constant) and the points of a short window after it
-    (:func:`end_weights`) need come no nearer to that part than the pose is: from rest the
+    (:func:`end_windows`) need come no nearer to that part than the pose is: from rest the
     vehicle cannot gain the margin in one step, and a start docked 5 mm from an obstacle was
     infeasible on every grid. The margin no longer covers the footprint's sweep between those
     points: turning there, a corner may touch the raw obstacle, and the verifier, which still
     checks the true footprint against the raw obstacles, then refuses the answer (an ``error``;
     1 of 100 random starts docked round a 12-gon pillar).
-    footprint against the raw obstacles.
     """
     n = structure.n_intervals
     allowance = np.zeros((2 * n + 1, len(rows)))
     if len(rows) == 0:
         return allowance
-    for centre, weights in zip(_end_centres(instance), end_weights(n, t_f_s, instance)):
+    for centre, window in zip(_end_centres(instance), end_windows(n, t_f_s, instance)):
         if centre is not None:
             deficit = np.minimum(obstacle_values(structure, instance, rows, centre[:, None])[0], 0.0)
-            allowance = np.minimum(allowance, weights[:, None] * deficit[None, :])
+            allowance[window] = np.minimum(allowance[window], deficit)
     return allowance
 
 
@@ -866,7 +863,8 @@ def solve_ocp(structure: OcpStructure, instance: OcpInstance, guess: OcpGuess, c
     active, round_caps = structure, caps
     d = vehicle.center_offset_m
     nearness = obstacle_values(structure, instance, rows, check_points(structure, states_of(w), d))
-    allowance = end_allowance(structure, instance, rows, float(w[-1]))
+    t_f_guess_s = float(w[-1])  # the docked ends' windows are timed on the (clipped) warm start
+    allowance = end_allowance(structure, instance, rows, t_f_guess_s)
     start_w = w
     for round_index in range(SLOT_ROUNDS):
         if round_index == SLOT_ROUNDS - 1:
@@ -883,7 +881,7 @@ def solve_ocp(structure: OcpStructure, instance: OcpInstance, guess: OcpGuess, c
             build_time_s += build_solver_s
         slots = nearest_slots(nearness, active.n_slots)
         obstacle_lower = np.take_along_axis(allowance, slots, axis=1).T.ravel()  # slot-major, as the rows are
-        lbg, ubg = _constraint_bounds(compiled, instance, obstacle_lower, guess.t_f_s)
+        lbg, ubg = _constraint_bounds(compiled, instance, obstacle_lower, t_f_guess_s)
         result = solver(x0=start_w, p=np.concatenate([global_parameters, _slot_parameters(rows, slots)]), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         stats = solver.stats()
         iterations += int(stats.get("iter_count", 0))

@@ -27,7 +27,7 @@ from scipy.sparse.csgraph import dijkstra
 
 from planner_core.errors import NoPathError
 from planner_core.floor_map import FloorMap
-from planner_core.geometry import polyline_length_m
+from planner_core.geometry import polyline_length_m, segment_distances
 from planner_core.gvd import Gvd
 
 LINK_CANDIDATES = 12
@@ -52,16 +52,27 @@ class GvdPath:
     length_m: float
 
 
-def connect_point(gvd: Gvd, floor_map: FloorMap, point: np.ndarray) -> list[tuple[int, float]]:
-    """The near GVD nodes reachable from ``point`` by a free segment, with their distances [m]."""
+def connect_point(
+    gvd: Gvd,
+    floor_map: FloorMap,
+    point: np.ndarray,
+    allowed: np.ndarray | None = None,
+    keep_out: list[tuple[np.ndarray, float]] | None = None,
+) -> list[tuple[int, float]]:
+    """The near GVD nodes reachable from ``point`` by a free segment, with their distances [m]:
+    the nearest batch of ``LINK_CANDIDATES`` that has any. Only ``allowed`` nodes (a mask; all by
+    default) and segments passing no nearer than its radius to each ``keep_out`` centre count."""
     distances = np.linalg.norm(gvd.positions - point, axis=1)
-    order = np.argsort(distances, kind="stable")
+    candidates = np.arange(len(distances)) if allowed is None else np.flatnonzero(allowed)
+    order = candidates[np.argsort(distances[candidates], kind="stable")]
     for batch_start in range(0, len(order), LINK_CANDIDATES):
         batch = order[batch_start : batch_start + LINK_CANDIDATES]
         starts = np.repeat(point[None, :], len(batch), axis=0)
-        visible = batch[floor_map.segments_free(starts, gvd.positions[batch])]
-        if len(visible):
-            return [(int(node), float(distances[node])) for node in visible]
+        usable = floor_map.segments_free(starts, gvd.positions[batch])
+        for centre, radius_m in keep_out or []:
+            usable &= segment_distances(centre[None, :], starts, gvd.positions[batch])[0] >= radius_m
+        if usable.any():
+            return [(int(node), float(distances[node])) for node in batch[usable]]
     return []
 
 
@@ -164,31 +175,6 @@ def misaligned_ends(path_xy: np.ndarray, start_heading_rad: float | None, goal_h
     return flags[0], flags[1]
 
 
-def _near_disc(starts: np.ndarray, ends: np.ndarray, centre: np.ndarray, radius_m: float) -> np.ndarray:
-    """Mask of the segments that pass closer than ``radius_m`` to ``centre``."""
-    along = ends - starts
-    length_sq = np.maximum(np.einsum("ij,ij->i", along, along), 1e-300)
-    fraction = np.clip(np.einsum("ij,ij->i", centre - starts, along) / length_sq, 0.0, 1.0)
-    return np.linalg.norm(starts + fraction[:, None] * along - centre, axis=1) < radius_m
-
-
-def _links_among(gvd: Gvd, floor_map: FloorMap, point: np.ndarray, allowed: np.ndarray, cuts: list[tuple[np.ndarray, float]]) -> list[tuple[int, float]]:
-    """Like :func:`connect_point`, among the ``allowed`` nodes only and by segments that keep out of
-    ``cuts`` (the other held poses' discs): the nearest batch that has any visible one."""
-    distances = np.linalg.norm(gvd.positions - point, axis=1)
-    candidates = np.flatnonzero(allowed & (distances > COINCIDENT_M))
-    order = candidates[np.argsort(distances[candidates], kind="stable")]
-    for batch_start in range(0, len(order), LINK_CANDIDATES):
-        batch = order[batch_start : batch_start + LINK_CANDIDATES]
-        starts = np.repeat(point[None, :], len(batch), axis=0)
-        usable = floor_map.segments_free(starts, gvd.positions[batch])
-        for centre, radius_m in cuts:
-            usable &= ~_near_disc(starts, gvd.positions[batch], centre, radius_m)
-        if usable.any():
-            return [(int(node), float(distances[node])) for node in batch[usable]]
-    return []
-
-
 def aligned_path(
     gvd: Gvd,
     floor_map: FloorMap,
@@ -255,11 +241,12 @@ def _path_held_to_headings(
             offsets = gvd.positions - point
             allowed &= offsets @ (sign * _pose_direction(heading_rad)) >= math.cos(ALIGN_CONE_RAD) * np.linalg.norm(offsets, axis=1)
         other = cuts[1 - index]
-        links.append(_links_among(gvd, floor_map, point, allowed, [] if other is None else [other]))
+        links.append(connect_point(gvd, floor_map, point, allowed, [] if other is None else [other]))
     keep = ~(removed[gvd.edges[:, 0]] | removed[gvd.edges[:, 1]])
     for cut in cuts:
         if cut is not None:
-            keep &= ~_near_disc(gvd.positions[gvd.edges[:, 0]], gvd.positions[gvd.edges[:, 1]], *cut)
+            centre, radius_m = cut
+            keep &= segment_distances(centre[None, :], gvd.positions[gvd.edges[:, 0]], gvd.positions[gvd.edges[:, 1]])[0] >= radius_m
     trimmed = replace(gvd, edges=gvd.edges[keep], edge_length_m=gvd.edge_length_m[keep])
     (result,) = shortest_paths(trimmed, start[0], links[0], [goal[0]], [links[1]])
     return None if isinstance(result, str) else result

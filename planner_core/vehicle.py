@@ -67,6 +67,11 @@ class VehicleProfile(BaseModel):
         """Turning radius of the rear-axle midpoint at full steering."""
         return self.wheelbase_m / math.tan(self.phi_max_rad)
 
+    def footprint_centre(self, x_m: float, y_m: float, heading_rad: float) -> tuple[float, float]:
+        """The footprint centre, ``center_offset_m`` ahead of a rear-axle pose: the point the planner
+        keeps in free space in the inflated map."""
+        return x_m + self.center_offset_m * math.cos(heading_rad), y_m + self.center_offset_m * math.sin(heading_rad)
+
     def footprint_corners(self, x_m: float, y_m: float, heading_rad: float) -> list[tuple[float, float]]:
         """The footprint rectangle's corners, counter-clockwise, for a rear-axle pose."""
         cos_h, sin_h = math.cos(heading_rad), math.sin(heading_rad)
