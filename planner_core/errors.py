@@ -4,7 +4,8 @@
     ├── InvalidBuildingError      the building breaks a rule pydantic cannot see alone
     ├── InvalidMissionError       a pose outside its floor, in an obstacle, on an unknown level
     ├── NoPathError               two poses of one floor are not connected on its GVD
-    └── NoFeasiblePlanError       no exit plan joins the start level to the goal level
+    ├── NoFeasiblePlanError       no exit plan joins the start level to the goal level
+    └── SearchTooLargeError       the exact search over exit plans passed its work limit
 """
 
 from __future__ import annotations
@@ -36,3 +37,7 @@ class NoFeasiblePlanError(PlannerError):
     def __init__(self, message: str, *, subject: str | None = None, reasons: list[str] | None = None) -> None:
         super().__init__(message, subject=subject)
         self.reasons = reasons or []
+
+
+class SearchTooLargeError(PlannerError):
+    """The exact Pareto search over exit plans passed its work limit: too many plans stayed undominated."""

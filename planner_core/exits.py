@@ -86,15 +86,21 @@ def select_exits(
     rule: Rule = "utopia",
     weights: RuleWeights | None = None,
     enumeration_limit: int = ENUMERATION_LIMIT,
+    comparison_limit: int | None = None,
 ) -> ExitSelection:
-    """Every exit plan with length and openness, the Pareto front and the rule's choice."""
+    """Every exit plan with length and openness, the Pareto front and the rule's choice.
+
+    Up to ``enumeration_limit`` plans are enumerated; beyond, the label-setting search finds the
+    front, within ``comparison_limit`` dominance comparisons (default
+    :data:`~planner_core.label_setting.COMPARISON_LIMIT`; beyond, :class:`SearchTooLargeError`).
+    """
     table = build_leg_table(building, mission, vehicle, openness)
     total = plans_total(table)
     if total <= enumeration_limit:
         values = [evaluate(table, exits) for exits in itertools.product(*table.candidates)]
         search = "enumeration"
     else:
-        values = pareto_plans(table)
+        values = pareto_plans(table, comparison_limit)
         search = "label-setting"
     feasible = [value for value in values if value.reason is None]
     infeasible = [InfeasiblePlan(exits=list(v.exits), reason=v.reason or "") for v in values if v.reason is not None]

@@ -20,6 +20,12 @@ value ``G(mu) = max(s - mu * c)``. The final mean of a label can reach ``mu`` on
 incumbent: some label finished along a stored completion) is strictly better than both bounds;
 every plan it could become is then dominated. What survives to the goal is filtered to the
 (length, P_O) front.
+
+Work limit. The number of undominated labels can still grow exponentially with the levels (a
+60-level, 8-lift building with crates everywhere ran for more than ten minutes). The search
+counts the dominance comparisons it makes and gives up with :class:`SearchTooLargeError` beyond
+``comparison_limit`` (``COMPARISON_LIMIT``: a few seconds here), rather than hold a request
+without end; the 30-level tower needs about a thousand.
 """
 
 from __future__ import annotations
@@ -29,12 +35,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner_core.legs import GOAL, START, LegCost, LegTable, PlanValue, evaluate
+from planner_core.errors import SearchTooLargeError
+from planner_core.legs import GOAL, START, LegCost, LegTable, PlanValue, evaluate, plans_total
 from planner_core.openness import openness_from_sum
 from planner_core.pareto import pareto_mask, tolerance
 
 _SUM_TOLERANCE = 1e-9
 _GRID_SIZE = 65
+COMPARISON_LIMIT = 10_000_000
 
 
 @dataclass(frozen=True)
@@ -131,11 +139,28 @@ class _Incumbents:
 
 
 def _mean_upper_bound(label: Label, completion: Completions, grid: np.ndarray) -> float:
-    """The first grid ``mu`` that no completion of ``label`` can reach as its final mean."""
+    """An upper bound on the final mean ``O_i`` of any completion of ``label``.
+
+    ``F(mu) = S - mu * n + G(mu)`` is non-negative exactly for the means a completion can reach.
+    ``G`` is a maximum of lines in ``mu``, so ``F`` is convex and non-increasing. Between the last
+    grid point where ``F >= 0`` and the first where it fails, ``F`` lies below its chord. The
+    chord's root (pushed up by a millionth of the spacing, for rounding) therefore bounds the mean,
+    much tighter than the failing grid point; the coarse bound had let a 12-level, 8-lift building
+    keep 400,000 partial plans (117 s). When every grid point is reachable the bound is ``E_u``,
+    the grid's last point, since every ``O_i`` is clipped to it (floors open everywhere kept every
+    partial plan otherwise).
+    """
     slack = label.openness_sum_m - grid * label.node_count + completion.best_value
     reachable = slack >= -tolerance(label.openness_sum_m + grid * label.node_count)
     failing = np.flatnonzero(~reachable)
-    return float(grid[failing[0]]) if failing.size else math.inf
+    if not failing.size:
+        return float(grid[-1])
+    k = int(failing[0])
+    if k == 0 or slack[k - 1] <= 0 or not np.isfinite(slack[k]):
+        return float(grid[k])
+    spacing = float(grid[k] - grid[k - 1])
+    root = float(grid[k - 1]) + spacing * float(slack[k - 1] / (slack[k - 1] - slack[k]))
+    return min(float(grid[k]), root + 1e-6 * spacing)
 
 
 def _insert(labels: list[Label], candidate: Label) -> None:
@@ -146,8 +171,14 @@ def _insert(labels: list[Label], candidate: Label) -> None:
     labels.append(candidate)
 
 
-def pareto_labels(table: LegTable) -> list[Label]:
-    """The complete plans' labels that survive dominance and the bounds (a superset of the front)."""
+def pareto_labels(table: LegTable, comparison_limit: int | None = None) -> list[Label]:
+    """The complete plans' labels that survive dominance and the bounds (a superset of the front).
+
+    Raises :class:`SearchTooLargeError` once the dominance comparisons pass ``comparison_limit``
+    (default ``COMPARISON_LIMIT``).
+    """
+    limit = COMPARISON_LIMIT if comparison_limit is None else comparison_limit
+    comparisons = 0
     grid = np.linspace(0.0, table.openness.e_upper_m, _GRID_SIZE)
     completions = _backward_completions(table, grid)
     incumbents = _Incumbents()
@@ -168,6 +199,14 @@ def pareto_labels(table: LegTable) -> list[Label]:
                     length_lower_m = candidate.length_m + completion.shortest[0]
                     if incumbents.beats(length_lower_m, _mean_upper_bound(candidate, completion, grid)):
                         continue
+                    comparisons += len(bucket)
+                    if comparisons > limit:
+                        raise SearchTooLargeError(
+                            f"the exact search over the {plans_total(table):.3g} exit plans passed its limit of "
+                            f"{limit:,} label comparisons at level {table.chain[index]}: too many plans stay "
+                            "undominated; name the exits explicitly (`exits`) or offer fewer connectors",
+                            subject="connectors",
+                        )
                     _insert(bucket, candidate)
             for label in bucket:
                 for length_m, s, c in (completion.shortest, *completion.best[:: _GRID_SIZE // 8]):
@@ -191,9 +230,9 @@ def _extended(label: Label, cost: LegCost | None, departure: str) -> Label:
     )
 
 
-def pareto_plans(table: LegTable) -> list[PlanValue]:
+def pareto_plans(table: LegTable, comparison_limit: int | None = None) -> list[PlanValue]:
     """The plans on the (length, P_O) Pareto front, found without enumerating every plan."""
-    labels = pareto_labels(table)
+    labels = pareto_labels(table, comparison_limit)
     if not labels:
         return []
     lengths = np.array([label.length_m for label in labels])

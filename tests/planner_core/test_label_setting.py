@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import random
 from pathlib import Path
 
 import pytest
@@ -11,6 +12,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from planner_core.building import Building, Mission, load_scenario
+from planner_core.errors import SearchTooLargeError
 from planner_core.exits import evaluate_plan, select_exits
 from planner_core.label_setting import _Incumbents
 from planner_core.openness import OpennessParameters
@@ -137,3 +139,50 @@ def test_a_plan_through_no_gvd_node_is_on_both_searches_fronts():
     stay = next(option for option in enumerated.options if option.exits == ["exit-1", "exit-1"])
     assert stay.length_m == 0.0 and stay.openness == -1.0 and stay.pareto_optimal
     assert labelled.chosen_option().exits == enumerated.chosen_option().exits
+
+
+def _tall_building(levels: int, lifts: int, crates_seed: int | None) -> tuple[Building, Mission]:
+    """``levels`` floors of 20 m x 10 m, ``lifts`` lifts stopping on every one; six random crates a
+    floor (seeded), or one pillar (every node fully open) when ``crates_seed`` is None."""
+    rng = random.Random(crates_seed)
+    floors = []
+    for level in range(1, levels + 1):
+        if crates_seed is None:
+            obstacles = [{"id": "pillar", "rect": [9.0, 4.0, 11.0, 6.0]}]
+        else:
+            obstacles = []
+            for index in range(6):
+                x, y, w, h = rng.uniform(3, 16), rng.uniform(2.5, 6.5), rng.uniform(0.3, 1.5), rng.uniform(0.3, 1.5)
+                obstacles.append({"id": f"crate-{index}", "rect": [x, y, x + w, y + h]})
+        floors.append({"level": level, "bounds": {"x_min": 0, "y_min": 0, "x_max": 20, "y_max": 10}, "obstacles": obstacles})
+    connectors = [
+        {"id": f"lift-{k}", "stops": [{"level": level, "x": 1 + 2.2 * k, "y": 9, "heading": 1.5708} for level in range(1, levels + 1)]}
+        for k in range(lifts)
+    ]
+    mission = {"start": {"level": levels, "x": 2, "y": 1, "heading": 0}, "goal": {"level": 1, "x": 18, "y": 1, "heading": 0}}
+    return Building.model_validate({"floors": floors, "connectors": connectors}), Mission.model_validate(mission)
+
+
+def test_floors_open_everywhere_keep_few_partial_plans():
+    """Every node at E_u: every partial plan's mean can still reach E_u, and the search kept them all
+    (12 levels x 8 lifts: 11 s in a review). E_u bounds the mean, so a shorter plan prunes the rest."""
+    building, mission = _tall_building(12, 8, crates_seed=None)
+    selection = select_exits(building, mission, comparison_limit=1_000)
+    assert selection.search == "label-setting" and selection.plans_total == 8**11
+    assert [option.exits for option in selection.options] == [["lift-4"] * 11]  # stay in the lift nearest both poses
+
+
+def test_the_chord_bound_keeps_a_crowded_tall_building_within_a_few_million_comparisons():
+    """Crates on every floor: the first failing grid mean was too coarse a bound (400,000 labels, 117 s)."""
+    building, mission = _tall_building(12, 8, crates_seed=1)
+    selection = select_exits(building, mission, comparison_limit=5_000_000)
+    assert len(selection.options) >= 3 and all(option.pareto_optimal for option in selection.options)
+    explicit = evaluate_plan(building, mission, selection.options[0].exits)
+    assert explicit.length_m == pytest.approx(selection.options[0].length_m)
+
+
+def test_a_search_past_its_comparison_limit_is_refused_naming_the_connectors():
+    building, mission = _tall_building(12, 8, crates_seed=1)
+    with pytest.raises(SearchTooLargeError, match="passed its limit of 1,000 label comparisons") as refusal:
+        select_exits(building, mission, comparison_limit=1_000)
+    assert refusal.value.subject == "connectors"
