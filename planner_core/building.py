@@ -121,10 +121,10 @@ class StrictModel(BaseModel):
 class Bounds(StrictModel):
     """The floor's rectangle [m]; its walls count as obstacles."""
 
-    x_min: Coordinate
-    y_min: Coordinate
-    x_max: Coordinate
-    y_max: Coordinate
+    x_min: Coordinate = Field(description="Left edge [m].")
+    y_min: Coordinate = Field(description="Bottom edge [m].")
+    x_max: Coordinate = Field(description="Right edge [m].")
+    y_max: Coordinate = Field(description="Top edge [m].")
 
     @model_validator(mode="after")
     def _check_order(self) -> Self:
@@ -268,10 +268,10 @@ class Floor(StrictModel):
 class Stop(StrictModel):
     """Where a connector can be boarded on one level; ``heading`` [rad] is optional."""
 
-    level: Level
-    x: Coordinate
-    y: Coordinate
-    heading: Heading | None = None
+    level: Level = Field(description="The level the pose is on.")
+    x: Coordinate = Field(description="Rear-axle midpoint x [m].")
+    y: Coordinate = Field(description="Rear-axle midpoint y [m].")
+    heading: Heading | None = Field(None, description="Heading [rad], counter-clockwise from +x; null leaves it free.")
 
 
 class Connector(StrictModel):
@@ -353,10 +353,10 @@ class Building(StrictModel):
 class Pose(StrictModel):
     """A position [m] on a level with an optional heading [rad]."""
 
-    level: Level
-    x: Coordinate
-    y: Coordinate
-    heading: Heading | None = None
+    level: Level = Field(description="The level the pose is on.")
+    x: Coordinate = Field(description="Rear-axle midpoint x [m].")
+    y: Coordinate = Field(description="Rear-axle midpoint y [m].")
+    heading: Heading | None = Field(None, description="Heading [rad], counter-clockwise from +x; null leaves it free.")
 
 
 class StartPose(Pose):

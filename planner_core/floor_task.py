@@ -47,7 +47,9 @@ class SolverOptions(_Plain):
         True, description="Size N from the path's length so that t_f <= N * dt_max_s leaves room (see mission.choose_intervals)."
     )
     m_points: int = Field(20, ge=2, le=500, description="Warm-start points sampled on the GVD path.")
-    obstacle_model: Literal["area", "lse"] = Field("area", description="Triangle-area (paper) or log-sum-exp.")
+    obstacle_model: Literal["area", "lse"] = Field(
+        "area", description="Triangle-area (paper) or log-sum-exp; `lse` is conservative by about 7 cm and closes some passages `area` drives."
+    )
     obstacle_slots: int = Field(
         2,
         ge=2,
@@ -138,15 +140,15 @@ class ObstacleCount(_Plain):
 class Trajectory(_Plain):
     """States at the N + 1 nodes, controls held over the N intervals."""
 
-    t: list[float]
-    x: list[float]
-    y: list[float]
-    v: list[float]
-    a: list[float]
-    theta: list[float]
-    phi: list[float]
-    jerk: list[float]
-    omega: list[float]
+    t: list[float] = Field(description="Time of each node [s], from 0 to `j_star`.")
+    x: list[float] = Field(description="Rear-axle midpoint x at each node [m].")
+    y: list[float] = Field(description="Rear-axle midpoint y at each node [m].")
+    v: list[float] = Field(description="Speed at each node [m/s], negative in reverse.")
+    a: list[float] = Field(description="Acceleration at each node [m/s^2].")
+    theta: list[float] = Field(description="Heading at each node [rad], unwrapped (continuous, not reduced to (-pi, pi]).")
+    phi: list[float] = Field(description="Steering angle at each node [rad].")
+    jerk: list[float] = Field(description="Jerk held over each of the N intervals [m/s^3].")
+    omega: list[float] = Field(description="Steering rate held over each of the N intervals [rad/s].")
 
 
 class Verification(_Plain):
@@ -167,19 +169,19 @@ class Verification(_Plain):
 class FloorResult(_Plain):
     """One entry of ``result.floors`` (DESIGN.md); ``message`` says why a floor is not optimal."""
 
-    level: int
-    from_pose: dict = Field(alias="from")
-    to: dict
-    status: Status
-    message: str | None = None
-    j_star: float | None
-    cpu_time_s: float
-    wall_time_s: float
-    build_time_s: float
+    level: int = Field(description="The level driven.")
+    from_pose: dict = Field(alias="from", description="Where the floor's drive starts: the mission's start or a connector's stop (pose) [m, rad].")
+    to: dict = Field(description="Where it ends: a connector's stop or the mission's goal (pose) [m, rad].")
+    status: Status = Field(description="`optimal` only when the solver converged and the verifier passed.")
+    message: str | None = Field(None, description="Why the floor is not `optimal` (null when it is).")
+    j_star: float | None = Field(description="Minimum time t_f of the floor [s]; null unless `optimal`.")
+    cpu_time_s: float = Field(description="Process CPU time of the floor's solve [s] (stages and warm starts; builds and verifier apart).")
+    wall_time_s: float = Field(description="Wall-clock time of the floor's solve [s].")
+    build_time_s: float = Field(description="One-time NLP builds this solve needed [s] (0 when reused).")
     stages: list[StageResult]
     obstacles: ObstacleCount
-    trajectory: Trajectory | None
-    verification: Verification | None
+    trajectory: Trajectory | None = Field(description="The trajectory (null when none was found).")
+    verification: Verification | None = Field(description="The independent check (null when there is no trajectory).")
 
 
 class MissionResult(_Plain):

@@ -168,7 +168,7 @@ def check_stop(floor_map: FloorMap, connector: Connector, level: int) -> None:
     stop = connector.stop_on(level)
     assert stop is not None
     try:
-        check_point_free(floor_map, stop.x, stop.y, what=f"connector '{connector.id}' stop on level {level}")
+        check_point_free(floor_map, stop.x, stop.y, what=f"connector '{connector.id}' stop")
     except InvalidMissionError as error:
         raise InvalidBuildingError(str(error), subject=connector.id) from error
 

@@ -42,7 +42,7 @@ from planner_core.floor_map import inflation_radius_m, prepare_floor
 from planner_core.gvd import floor_gvd
 from planner_core.floor_task import FloorResult, FloorTask, GoalState, MissionResult, SolverOptions, StageResult, StartState
 from planner_core.geometry import polyline_length_m
-from planner_core.hierarchical import FRESH_CAPS_TAGS, MethodOutcome, solve_method, time_guess_s, turning_guide
+from planner_core.hierarchical import FRESH_CAPS_TAGS, METHODS, MethodOutcome, solve_method, time_guess_s, turning_guide
 from planner_core.legs import start_steering_refusal
 from planner_core.ocp import IpoptCaps, OcpInstance, OcpSolution
 from planner_core.openness import OpennessParameters
@@ -145,6 +145,8 @@ def prepare_mission(
     solver: SolverOptions | None = None,
 ) -> MissionPlan:
     """Choose (or evaluate the given) exits and build one :class:`FloorTask` per driven leg."""
+    if method not in METHODS:
+        raise ValueError(f"method {method!r} is not one of {', '.join(METHODS)}")
     vehicle = vehicle or VehicleProfile()
     if exits is None:
         selection = select_exits(building, mission, vehicle=vehicle, openness=openness, rule=rule, weights=weights)
@@ -592,6 +594,15 @@ def assemble_result(plan: MissionPlan, floor_results: list[dict], backend: str) 
         floors=[FloorResult.model_validate(floor) for floor in floor_results],
     )
     return result.model_dump(mode="json", by_alias=True)
+
+
+def undriveable_floors(result: dict) -> str | None:
+    """Why a mission result cannot be driven: each floor that is not ``optimal``, with its status
+    and message; None when every floor has its trajectory."""
+    floors = [floor for floor in result["floors"] if floor["status"] != "optimal"]
+    if not floors:
+        return None
+    return "; ".join(f"level {floor['level']} {floor['status']}" + (f": {floor['message']}" if floor.get("message") else "") for floor in floors)
 
 
 def plan_mission(

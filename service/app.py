@@ -55,6 +55,7 @@ def create_app(settings: Settings | None = None, *, planner: JobPlanner | None =
                 executor=job_executor,
                 task_function=job_planner.solve_floor,
                 assemble_function=job_planner.assemble,
+                result_problem_function=job_planner.result_problem,
                 max_floor_attempts=settings.max_floor_attempts,
             )
             app.state.store, app.state.runner, app.state.planner, app.state.executor = store, runner, job_planner, job_executor

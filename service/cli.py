@@ -1,7 +1,8 @@
 """``agv-planner``: serve the API, select exits, plan in-process, export the OpenAPI file, run benchmarks.
 
 Every subcommand prints its output on stdout; progress and errors go to stderr. Bad input ends
-with exit status 2 and one line on stderr naming the offending object.
+with exit status 2 and one line on stderr naming the offending object; ``plan`` ends with 1 when
+some floor has no trajectory (its result is still printed and written).
 """
 
 from __future__ import annotations
@@ -66,7 +67,9 @@ def build_parser() -> argparse.ArgumentParser:
     select.add_argument("--json", action="store_true", help="print the POST /v1/exit-selections response body")
     select.set_defaults(handler=_select_exits)
 
-    plan = commands.add_parser("plan", help="choose exits and solve every floor in this process (no server)")
+    plan = commands.add_parser(
+        "plan", help="choose exits and solve every floor in this process (no server); exit status 1 when a floor has no trajectory"
+    )
     plan.add_argument("building", type=Path, metavar="BUILDING", help="building or scenario JSON file")
     plan.add_argument("--mission", type=Path, metavar="FILE", help="mission JSON file (default: the scenario's mission)")
     plan.add_argument("--method", choices=METHODS, default="hierarchical", help="solve method (default hierarchical)")
@@ -235,7 +238,7 @@ def _select_exits(args: argparse.Namespace) -> int:
 
 
 def _plan(args: argparse.Namespace) -> int:
-    from planner_core.mission import assemble_result, prepare_mission, solve_floor
+    from planner_core.mission import assemble_result, prepare_mission, solve_floor, undriveable_floors
 
     scenario, mission = _load_inputs(args.building, args.mission)
     with _planner_errors(args.building, args.mission):
@@ -269,6 +272,10 @@ def _plan(args: argparse.Namespace) -> int:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(result, indent=1))
         print(f"result written to {args.out}", file=sys.stderr)
+    reasons = undriveable_floors(result)
+    if reasons is not None:
+        print(f"agv-planner: the mission cannot be driven: {reasons}", file=sys.stderr)
+        return 1
     return 0
 
 

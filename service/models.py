@@ -88,8 +88,14 @@ class Job(BaseModel):
     started_at: str | None = None
     finished_at: str | None = None
     progress: Progress
-    error: ProblemDetails | None = Field(None, description="A problem object (RFC 9457) when the job failed: worker-lost, solve-failed, assemble-failed or executor-unavailable.")
-    result: MissionResult | None = Field(None, description="The planned trajectories once the job succeeded.")
+    error: ProblemDetails | None = Field(
+        None,
+        description="A problem object (RFC 9457) when the job failed: no-trajectory (some floor is not `optimal`), worker-lost, "
+        "solve-failed, assemble-failed or executor-unavailable.",
+    )
+    result: MissionResult | None = Field(
+        None, description="The planned trajectories once the job succeeded; also kept when it failed with no-trajectory, whose floors say why."
+    )
 
 
 class JobList(BaseModel):

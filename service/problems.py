@@ -25,6 +25,7 @@ from planner_core.errors import (
     NoFeasiblePlanError,
     NoPathError,
     PlannerError,
+    SearchTooLargeError,
 )
 
 logger = logging.getLogger(__name__)
@@ -95,6 +96,7 @@ _PLANNER_PROBLEMS: list[tuple[type[PlannerError], int, str, str]] = [
     (InvalidMissionError, 422, "invalid-mission", "Invalid mission"),
     (NoPathError, 422, "no-path", "No path on the floor"),
     (NoFeasiblePlanError, 422, "no-feasible-plan", "No feasible exit plan"),
+    (SearchTooLargeError, 422, "search-too-large", "Exit search too large"),
 ]
 
 
@@ -145,7 +147,15 @@ def install_problem_handlers(app: FastAPI) -> None:
 
     @app.exception_handler(RequestValidationError)
     async def _request_validation(_request: Request, exc: RequestValidationError) -> JSONResponse:
-        return problem_response(validation_problem(list(exc.errors())))
+        errors = list(exc.errors())
+        syntax = next((error for error in errors if error.get("type") == "json_invalid"), None)
+        if syntax is not None:
+            # FastAPI locates a JSON syntax error at ("body", character offset), which reads like an
+            # array index: it is the whole body that is not JSON.
+            offset = syntax.get("loc", ("body", None))[-1]
+            reason = (syntax.get("ctx") or {}).get("error", syntax.get("msg", "invalid JSON"))
+            return problem_response(malformed_body_problem(f"not JSON: {reason} at character {offset}"))
+        return problem_response(validation_problem(errors))
 
     @app.exception_handler(ValidationError)
     async def _model_validation(_request: Request, exc: ValidationError) -> JSONResponse:
@@ -159,7 +169,7 @@ def install_problem_handlers(app: FastAPI) -> None:
     async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
         if exc.status_code == 400:
             # FastAPI's own refusal of a body it cannot decode (not UTF-8, too deep, an integer of
-            # thousands of digits); JSON syntax errors are validation errors with a position.
+            # thousands of digits); JSON syntax errors come as validation errors (above).
             return problem_response(malformed_body_problem(str(exc.detail)))
         slug = _HTTP_SLUGS.get(exc.status_code, "http-error")
         title = slug.replace("-", " ").capitalize()

@@ -6,7 +6,7 @@ import os
 from pathlib import Path
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 
@@ -34,4 +34,9 @@ class Settings(BaseSettings):
     max_floor_attempts: int = Field(3, ge=1, description="Submissions a floor may have when pool workers die under it.")
     retry_after_s: int = Field(1, ge=0, description="Retry-After [s] sent while a job is unfinished.")
     max_body_bytes: int = Field(16 * 2**20, ge=1024, description="Largest request body [bytes]; a larger one gets a 413 problem before it is parsed.")
-    log_level: str = Field("info", description="Python logging level name.")
+    log_level: Literal["critical", "error", "warning", "info", "debug"] = Field("info", description="Logging level of the server and uvicorn (any case).")
+
+    @field_validator("log_level", mode="before")
+    @classmethod
+    def _lower_case_level(cls, value: object) -> object:
+        return value.lower() if isinstance(value, str) else value

@@ -12,7 +12,7 @@ _PROBLEM_CONTENT = {"application/problem+json": {"schema": {"$ref": "#/component
 def problems(*statuses: int) -> dict[int | str, dict[str, Any]]:
     """``responses=`` entries documenting problem+json answers."""
     descriptions = {
-        400: "The body is not decodable JSON (not UTF-8, nested too deep, a number too long) (problem+json).",
+        400: "The body is not decodable JSON (a syntax error, not UTF-8, nested too deep, a number too long) (problem+json).",
         404: "Unknown id (problem+json).",
         409: "The job already succeeded or failed (problem+json).",
         413: "The body is larger than the server's limit, `AGV_PLANNER_MAX_BODY_BYTES` (16 MiB by default); not parsed (problem+json).",

@@ -12,7 +12,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from service.jobs.executors import TaskFunction
-from service.jobs.runner import AssembleFunction
+from service.jobs.runner import AssembleFunction, ResultProblemFunction
+from service.problems import problem
 
 PrepareFunction = Callable[..., tuple[dict[str, Any], list[dict[str, Any]]]]
 
@@ -24,6 +25,7 @@ class JobPlanner:
     prepare: PrepareFunction
     solve_floor: TaskFunction
     assemble: AssembleFunction
+    result_problem: ResultProblemFunction | None = None
 
 
 def _as_dict(task: Any) -> dict[str, Any]:
@@ -58,8 +60,21 @@ def assemble_mission_result(plan: dict[str, Any], floor_results: list[dict[str, 
     return assemble_result(MissionPlan.model_validate(plan), floor_results, backend)
 
 
+def undriveable_mission_problem(result: dict[str, Any]) -> dict[str, Any] | None:
+    """A ``no-trajectory`` problem when some floor has no trajectory to drive: the mission cannot be
+    carried out, so the job fails (with its result, whose floors say why) rather than succeeding."""
+    from planner_core.mission import undriveable_floors
+
+    reasons = undriveable_floors(result)
+    if reasons is None:
+        return None
+    return problem(422, "no-trajectory", "No trajectory on every floor", f"the mission cannot be driven: {reasons}")
+
+
 def mission_planner() -> JobPlanner:
     """The real planner (imports ``planner_core.mission``)."""
     from planner_core.mission import solve_floor
 
-    return JobPlanner(prepare=prepare_mission_tasks, solve_floor=solve_floor, assemble=assemble_mission_result)
+    return JobPlanner(
+        prepare=prepare_mission_tasks, solve_floor=solve_floor, assemble=assemble_mission_result, result_problem=undriveable_mission_problem
+    )

@@ -25,11 +25,19 @@ from service.problems import problem
 logger = logging.getLogger(__name__)
 
 AssembleFunction = Callable[[dict[str, Any], list[dict[str, Any]], str], dict[str, Any]]
+# The problem that fails a job despite its assembled result (kept with it), or None to succeed.
+ResultProblemFunction = Callable[[dict[str, Any]], dict[str, Any] | None]
 
 
 def worker_lost_problem(detail: str) -> dict[str, Any]:
     """The problem recorded when a job's worker died more often than allowed."""
     return problem(500, "worker-lost", "Worker lost", detail)
+
+
+def _floor_name(claim: FloorClaim) -> str:
+    """How a problem names the floor: its level when the task has one (a mission's floors do)."""
+    level = claim.task.get("level")
+    return f"level {level}" if level is not None else f"floor {claim.index}"
 
 
 @dataclass
@@ -48,6 +56,7 @@ class JobRunner:
         executor: FloorExecutor,
         task_function: TaskFunction,
         assemble_function: AssembleFunction,
+        result_problem_function: ResultProblemFunction | None = None,
         max_floor_attempts: int = 3,
         idle_wait_s: float = 0.5,
     ) -> None:
@@ -55,6 +64,7 @@ class JobRunner:
         self._executor = executor
         self._task_function = task_function
         self._assemble = assemble_function
+        self._result_problem = result_problem_function
         self._max_floor_attempts = max_floor_attempts
         self._idle_wait_s = idle_wait_s
         self._in_flight: dict[Future[dict[str, Any]], _InFlight] = {}
@@ -113,7 +123,7 @@ class JobRunner:
                 self._store.requeue_floor(claim.job_id, claim.index)
                 self._stopping.wait(1.0)  # give a restarting scheduler a moment
             else:
-                detail = f"could not submit floor {claim.index} ({claim.attempts} attempts): {error}"
+                detail = f"could not submit {_floor_name(claim)} ({claim.attempts} attempts): {error}"
                 self._fail(claim.job_id, problem(503, "executor-unavailable", "Executor unavailable", detail))
             return
         self._in_flight[future] = _InFlight(claim, generation)
@@ -147,12 +157,12 @@ class JobRunner:
                 self._store.requeue_floor(claim.job_id, claim.index)
             else:
                 attempts = "attempt" if claim.attempts == 1 else "attempts"
-                detail = f"floor {claim.index} lost its worker on {claim.attempts} {attempts}"
+                detail = f"{_floor_name(claim)} lost its worker on {claim.attempts} {attempts}"
                 self._fail(claim.job_id, worker_lost_problem(f"{detail} ({error})" if error is not None else detail))
             return
         if error is not None:
             logger.error("floor %s of job %s raised %r", claim.index, claim.job_id, error)
-            self._fail(claim.job_id, problem(500, "solve-failed", "Floor solve failed", f"floor {claim.index}: {type(error).__name__}: {error}"))
+            self._fail(claim.job_id, problem(500, "solve-failed", "Floor solve failed", f"{_floor_name(claim)}: {type(error).__name__}: {error}"))
             return
         job = self._store.finish_floor(claim.job_id, claim.index, future.result())
         if job.floors_done >= job.floors_total:
@@ -165,6 +175,11 @@ class JobRunner:
         except Exception as error:  # noqa: BLE001 - recorded as the job's problem
             logger.exception("assembling job %s failed", job_id)
             self._fail(job_id, problem(500, "assemble-failed", "Result assembly failed", f"{type(error).__name__}: {error}"))
+            return
+        failure = self._result_problem(result) if self._result_problem is not None else None
+        if failure is not None:
+            self._store.fail_job(job_id, failure, result=result)
+            logger.info("job %s failed: %s", job_id, failure["detail"])
             return
         self._store.succeed_job(job_id, result)
         logger.info("job %s succeeded", job_id)

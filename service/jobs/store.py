@@ -431,9 +431,9 @@ class JobStore:
         """Mark a job succeeded with its result."""
         self._finish(job_id, "succeeded", result=result)
 
-    def fail_job(self, job_id: str, error: dict[str, Any]) -> None:
-        """Mark a job failed with a problem object; its unstarted floors are not solved."""
-        self._finish(job_id, "failed", error=error)
+    def fail_job(self, job_id: str, error: dict[str, Any], *, result: dict[str, Any] | None = None) -> None:
+        """Mark a job failed with a problem object (and the result that failed, if any); its unstarted floors are not solved."""
+        self._finish(job_id, "failed", result=result, error=error)
 
     def _finish(self, job_id: str, status: str, *, result: dict[str, Any] | None = None, error: dict[str, Any] | None = None) -> None:
         with self._transaction() as db:

@@ -668,3 +668,10 @@ def test_a_docked_end_costs_the_leg_almost_nothing(end):
         return result["j_star"]
 
     assert j_star(0.001) <= 1.03 * j_star(0.03)
+
+
+def test_an_unknown_method_is_refused_before_any_exit_selection(monkeypatch):
+    scenario = load_scenario(Path(__file__).resolve().parents[2] / "scenarios" / "scenario-1.json")
+    monkeypatch.setattr("planner_core.mission.select_exits", lambda *args, **kwargs: pytest.fail("exits were selected"))
+    with pytest.raises(ValueError, match="method 'foo' is not one of hierarchical, direct, two-stage"):
+        plan_mission(scenario.building(), scenario.mission, method="foo")

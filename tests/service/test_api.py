@@ -12,6 +12,7 @@ from fastapi.testclient import TestClient
 from planner_core.vehicle import VehicleProfile
 from service.app import create_app
 from service.settings import Settings
+from tests.service.conftest import load
 
 PROBLEM = "application/problem+json"
 
@@ -202,12 +203,13 @@ def test_building_rule_violation_names_the_object(client, building_1):
 
 def test_malformed_json_and_bad_ids_are_4xx(client):
     response = client.put("/v1/buildings/x", content=b"{not json", headers={"content-type": "application/json"})
-    assert_problem(response, 422, "validation-error")
+    body = assert_problem(response, 400, "malformed-body")
+    assert body["errors"][0]["location"] == "body" and "at character 1" in body["detail"], body
     assert_problem(client.put("/v1/buildings/bad id!", json={}), 422, "validation-error")
     assert_problem(client.get("/v1/nothing-here"), 404, "not-found")
     body = assert_problem(client.patch("/v1/buildings/x", json={}), 405, "method-not-allowed")
     assert "PATCH" in body["detail"]
-    # Bodies FastAPI cannot decode at all: a 400 located at the body (it named no field).
+    # Nor bodies FastAPI cannot decode at all: a 400 located at the body (it named no field).
     for content in (b"\xff\xfe{", b"[" * 100_000 + b"]" * 100_000, b'{"a": ' + b"9" * 5000 + b"}"):
         body = assert_problem(client.post("/v1/exit-selections", content=content, headers={"content-type": "application/json"}), 400, "malformed-body")
         assert body["errors"][0]["location"] == "body"
@@ -399,6 +401,18 @@ def test_no_feasible_plan_is_422_naming_the_level(client, building_1, mission_1)
         connector["stops"] = [stop for stop in connector["stops"] if stop["level"] != 2]
     body = assert_problem(client.post("/v1/exit-selections", json={"building": building, "mission": mission_1}), 422, "no-feasible-plan")
     assert body["subject"] and "level 2" in body["detail"]
+
+
+def test_an_exit_search_past_its_work_limit_is_422_naming_the_connectors_and_a_job_is_not_queued(client, monkeypatch):
+    """The exact search is bounded (a 60-level, 8-lift building ran for minutes inside the request)."""
+    import planner_core.label_setting
+
+    monkeypatch.setattr(planner_core.label_setting, "COMPARISON_LIMIT", 10)
+    tower = load("tower-30.json")
+    body = assert_problem(client.post("/v1/exit-selections", json={"building": tower}), 422, "search-too-large")
+    assert body["subject"] == "connectors" and "passed its limit of 10 label comparisons" in body["detail"]
+    assert_problem(client.post("/v1/trajectory-jobs", json={"building": tower}), 422, "search-too-large")
+    assert client.get("/v1/trajectory-jobs").json()["items"] == []
 
 
 def test_exit_selection_needs_exactly_one_building_and_a_mission(client, scenario_1, building_1, mission_1):

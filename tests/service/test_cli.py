@@ -132,6 +132,19 @@ def test_plan_solves_in_process_with_progress_and_a_summary(tmp_path):
     assert result["backend"] == "in-process" and result["floors"][0]["status"] == "optimal"
 
 
+def test_plan_exits_with_1_and_says_why_when_a_floor_has_no_trajectory(tmp_path):
+    scenario = json.loads((SCENARIOS / "scenario-1.json").read_text())
+    scenario["vehicle"] = {"v_max_m_s": 0.001}  # too slow for the t_f cap: refused before any solve
+    building, out = tmp_path / "slow.json", tmp_path / "result.json"
+    building.write_text(json.dumps(scenario))
+    done = run_cli("plan", str(building), "--out", str(out))
+    assert done.returncode == 1, done.stderr
+    assert done.stdout.splitlines()[0].split()[0] == "level" and done.stdout.count("infeasible") == 3
+    last = done.stderr.strip().splitlines()[-1]
+    assert last.startswith("agv-planner: the mission cannot be driven: level 3 infeasible: the final time is capped"), last
+    assert [floor["status"] for floor in json.loads(out.read_text())["floors"]] == ["infeasible"] * 3
+
+
 def test_export_openapi_writes_the_app_document(tmp_path):
     out = tmp_path / "openapi.json"
     done = run_cli("export-openapi", "--out", str(out))
@@ -148,9 +161,17 @@ def test_serve_flags_override_environment_variables(monkeypatch, tmp_path):
     assert settings.db == tmp_path / "x.sqlite3" and settings.host == "127.0.0.1"
 
 
-def test_serve_refuses_bad_settings_with_one_line():
-    done = run_cli("serve", "--workers", "0")
-    assert done.returncode == 2 and "workers" in done.stderr and len(done.stderr.strip().splitlines()) == 1
+@pytest.mark.parametrize(("flags", "named"), [(("--workers", "0"), "workers"), (("--log-level", "LOUD"), "log_level")])
+def test_serve_refuses_bad_settings_with_one_line(tmp_path, flags, named):
+    db = tmp_path / "sub" / "x.sqlite3"
+    done = run_cli("serve", *flags, "--db", str(db))
+    assert done.returncode == 2 and named in done.stderr and len(done.stderr.strip().splitlines()) == 1, done.stderr
+    assert not db.parent.exists()  # refused before anything was made
+
+
+def test_log_levels_are_taken_in_any_case(monkeypatch):
+    monkeypatch.setenv("AGV_PLANNER_LOG_LEVEL", "WARNING")
+    assert settings_from_args(build_parser().parse_args(["serve"])).log_level == "warning"
 
 
 def test_serve_refuses_a_database_another_server_owns_with_one_line(tmp_path):

@@ -52,6 +52,22 @@ def test_submitted_job_is_202_with_location_and_runs_to_a_result(client, buildin
     assert_problem(client.post(f"/v1/trajectory-jobs/{job['id']}/cancel"), 409, "job-finished")
 
 
+def test_a_job_with_a_floor_that_has_no_trajectory_fails_and_keeps_its_result(client, building_1, mission_1):
+    """A vehicle too slow for the t_f cap: every floor is refused before a solve. The mission cannot be
+    driven, so a fleet manager listing succeeded jobs must not see it there; the result says why."""
+    response = client.post("/v1/trajectory-jobs", json=job_body(building_1, mission_1, vehicle={"v_max_m_s": 0.001}))
+    assert response.status_code == 202, response.text
+    finished = wait_finished(client, response.json()["id"])
+    assert finished["status"] == "failed"
+    error = finished["error"]
+    assert error["type"] == "urn:agv-planner:problem:no-trajectory" and error["status"] == 422
+    assert all(f"level {level} infeasible: the final time is capped" in error["detail"] for level in (3, 2, 1)), error["detail"]
+    floors = finished["result"]["floors"]
+    assert [floor["status"] for floor in floors] == ["infeasible"] * 3 and finished["result"]["j_star_total"] is None
+    listed = client.get("/v1/trajectory-jobs", params={"status": "succeeded"}).json()["items"]
+    assert finished["id"] not in [job["id"] for job in listed]
+
+
 def test_explicit_exits_and_method_are_what_the_job_plans(client, building_1, mission_1):
     client.app.state.runner.stop()
     response = client.post("/v1/trajectory-jobs", json=job_body(building_1, mission_1, exits=["exit-2", "exit-2"], method="direct"))

@@ -117,7 +117,17 @@ def test_a_task_that_raises_fails_the_job_with_the_reason(store, pool):
         runner.stop()
     assert job.status == "failed"
     assert job.error["type"].endswith("solve-failed")
-    assert "floor 0 cannot be solved" in job.error["detail"]
+    assert job.error["detail"].startswith("floor 0: ValueError: floor 0 cannot be solved")
+
+
+def test_a_problem_names_a_mission_floor_by_its_level_not_its_place_in_the_job(store, pool):
+    store.create_job(job_id="j", request={}, plan={}, tasks=[{"index": 0, "level": 7}])
+    runner = _runner(store, pool, tasks.failing_task)
+    try:
+        job = _wait_for(lambda: _finished(store, "j"))
+    finally:
+        runner.stop()
+    assert job.error["detail"].startswith("level 7: ValueError: floor 0 cannot be solved"), job.error
 
 
 def test_cancel_while_running_leaves_unstarted_floors_unsolved(store, pool, tmp_path):
