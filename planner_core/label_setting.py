@@ -55,11 +55,16 @@ class Label:
     exits: tuple[str, ...]
 
     def dominates(self, other: Label) -> bool:
-        """Weak dominance: no worse in any of the three components (up to rounding of the sums)."""
+        """Weak dominance: no worse in any of the three components (up to rounding of the sums).
+
+        A label through no node dominates only another such label: completed through no node
+        either, it ends closed (openness -1), below any plan through nodes, even closed ones.
+        """
         return (
             self.length_m <= other.length_m + _SUM_TOLERANCE
             and self.openness_sum_m >= other.openness_sum_m - _SUM_TOLERANCE
             and self.node_count <= other.node_count
+            and (self.node_count > 0 or other.node_count == 0)
         )
 
 
@@ -202,7 +207,7 @@ def pareto_labels(table: LegTable, comparison_limit: int | None = None) -> list[
                     comparisons += len(bucket)
                     if comparisons > limit:
                         raise SearchTooLargeError(
-                            f"the exact search over the {plans_total(table):.3g} exit plans passed its limit of "
+                            f"the exact search over {_count_text(plans_total(table))} exit plans passed its limit of "
                             f"{limit:,} label comparisons at level {table.chain[index]}: too many plans stay "
                             "undominated; name the exits explicitly (`exits`) or offer fewer connectors",
                             subject="connectors",
@@ -215,6 +220,12 @@ def pareto_labels(table: LegTable, comparison_limit: int | None = None) -> list[
                 following[departure] = bucket
         frontier = following
     return frontier.get(GOAL, [])
+
+
+def _count_text(count: int) -> str:
+    """A plan count in three digits; past the floats (345 levels of 8 lifts) as a power of ten."""
+    exponent = int(math.log10(count)) if count > 0 else 0
+    return f"{count:.3g}" if exponent < 300 else f"about 1e{exponent}"
 
 
 def _extended(label: Label, cost: LegCost | None, departure: str) -> Label:

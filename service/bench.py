@@ -62,7 +62,7 @@ def throughput(workers: int, jobs: int, workdir: Path) -> dict[str, Any]:
         finished = _wait(client, _submit(client, body, jobs), timeout_s=1200)
         wall_s = time.perf_counter() - started
     succeeded = sum(job["status"] == "succeeded" for job in finished)
-    cpu_s = sum(job["result"]["cpu_time_s_total"] for job in finished if job["result"])
+    cpu_s = sum(job["result"]["cpu_time_s_total"] for job in finished if job["status"] == "succeeded")
     return {
         "case": f"throughput, {workers} worker(s)",
         "workers": workers,

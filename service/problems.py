@@ -154,7 +154,7 @@ def install_problem_handlers(app: FastAPI) -> None:
             # array index: it is the whole body that is not JSON.
             offset = syntax.get("loc", ("body", None))[-1]
             reason = (syntax.get("ctx") or {}).get("error", syntax.get("msg", "invalid JSON"))
-            return problem_response(malformed_body_problem(f"not JSON: {reason} at character {offset}"))
+            return problem_response(malformed_body_problem(f"not JSON: {reason} (char {offset})"))
         return problem_response(validation_problem(errors))
 
     @app.exception_handler(ValidationError)

@@ -14,7 +14,8 @@ from hypothesis import strategies as st
 from planner_core.building import Building, Mission, load_scenario
 from planner_core.errors import SearchTooLargeError
 from planner_core.exits import evaluate_plan, select_exits
-from planner_core.label_setting import _Incumbents
+from planner_core.label_setting import _Incumbents, pareto_plans
+from planner_core.legs import build_leg_table, plans_total
 from planner_core.openness import OpennessParameters
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
@@ -186,3 +187,24 @@ def test_a_search_past_its_comparison_limit_is_refused_naming_the_connectors():
     with pytest.raises(SearchTooLargeError, match="passed its limit of 1,000 label comparisons") as refusal:
         select_exits(building, mission, comparison_limit=1_000)
     assert refusal.value.subject == "connectors"
+
+
+def test_a_plan_through_no_node_does_not_prune_a_closed_plan_through_nodes():
+    """Start and goal on one lift's stops, every node closed (E_l above every clearance): staying
+    aboard ends at openness -1, a drive through closed nodes at tanh(-k x0 / 2) > -1 (here 0)."""
+    building = load_scenario(SCENARIOS / "scenario-1.json").building()
+    top, bottom = (building.connector("exit-1").stop_on(level) for level in (3, 1))
+    mission = Mission.model_validate({"start": {"level": 3, "x": top.x, "y": top.y}, "goal": {"level": 1, "x": bottom.x, "y": bottom.y}})
+    closed = OpennessParameters(e_lower_m=2.7, e_upper_m=3.0, x0_m=0.0)
+    enumerated = select_exits(building, mission, openness=closed)
+    labelled = select_exits(building, mission, openness=closed, enumeration_limit=0)
+    assert any(option.openness == 0.0 and option.pareto_optimal for option in enumerated.options)
+    assert _front(labelled) == pytest.approx(_front(enumerated), abs=1e-9)
+
+
+def test_the_refusal_of_a_search_over_more_plans_than_a_float_holds_still_says_how_many():
+    building, mission = _tall_building(345, 8, crates_seed=None)
+    table = build_leg_table(building, mission)
+    assert plans_total(table) > 10**308
+    with pytest.raises(SearchTooLargeError, match=r"over about 1e310 exit plans"):
+        pareto_plans(table, comparison_limit=-1)  # refused at the first label: only the message is under test

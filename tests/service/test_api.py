@@ -204,7 +204,7 @@ def test_building_rule_violation_names_the_object(client, building_1):
 def test_malformed_json_and_bad_ids_are_4xx(client):
     response = client.put("/v1/buildings/x", content=b"{not json", headers={"content-type": "application/json"})
     body = assert_problem(response, 400, "malformed-body")
-    assert body["errors"][0]["location"] == "body" and "at character 1" in body["detail"], body
+    assert body["errors"][0]["location"] == "body" and "(char 1)" in body["detail"], body
     assert_problem(client.put("/v1/buildings/bad id!", json={}), 422, "validation-error")
     assert_problem(client.get("/v1/nothing-here"), 404, "not-found")
     body = assert_problem(client.patch("/v1/buildings/x", json={}), 405, "method-not-allowed")

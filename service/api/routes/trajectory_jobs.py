@@ -74,7 +74,7 @@ def list_trajectory_jobs(
     "/{job_id}",
     response_model=Job,
     summary="Read a trajectory job",
-    responses={200: {"description": "The job; `result` once it succeeded.", "headers": _UNFINISHED_HEADERS}, **problems(404, 422)},
+    responses={200: {"description": "The job; `result` once it succeeded, or failed with no-trajectory.", "headers": _UNFINISHED_HEADERS}, **problems(404, 422)},
 )
 def get_trajectory_job(job_id: JobId, store: StoreDep, settings: SettingsDep) -> Response:
     """The job's status, progress and, when finished, its result or error."""
