@@ -48,7 +48,7 @@ from planner_core.ocp import IpoptCaps, OcpInstance, OcpSolution
 from planner_core.openness import OpennessParameters
 from planner_core.pareto import RuleWeights
 from planner_core.search import aligned_path
-from planner_core.verify import BOUND_TOLERANCE, HEADING_TOLERANCE_RAD, POSE_TOLERANCE_M, verify_trajectory
+from planner_core.verify import BOUND_TOLERANCE, DEFECT_TOLERANCE, HEADING_TOLERANCE_RAD, POSE_TOLERANCE_M, verify_trajectory
 from planner_core.vehicle import VehicleProfile
 
 logger = logging.getLogger(__name__)
@@ -353,13 +353,24 @@ def _coarse_grid(task: FloorTask, solution: OcpSolution, verification: dict) -> 
     """
     options, n = task.solver, solution.controls.shape[1]
     problems = verification["problems"]
-    if solution.status == "optimal" and any(problem.startswith("dynamics defect") for problem in problems):
+    # A stage-2 tol looser than the verifier's defect tolerance leaves defects that no grid removes.
+    if solution.status == "optimal" and _has_defect_problem(problems) and not _tol_too_loose(options):
         return f"RK4 defect over the verifier's tolerance at N = {n}"
     grid_cap_s = solution.t_f_max_s
     at_cap = solution.t_f_s >= (1.0 - 1e-3) * grid_cap_s and grid_cap_s < options.t_f_max_s
     if solution.status == "infeasible" and at_cap:
         return f"infeasible with t_f at the grid's cap of {grid_cap_s:.3g} s (N * dt_max_s or the tunnelling bound, N = {n})"
     return None
+
+
+def _has_defect_problem(problems: list[str]) -> bool:
+    return any(problem.startswith("dynamics defect") for problem in problems)
+
+
+def _tol_too_loose(options: SolverOptions) -> bool:
+    """Whether stage 2 may stop with node defects beyond the verifier's tolerance (IPOPT closes its
+    constraints only to ``tol``)."""
+    return options.stage2.tol > DEFECT_TOLERANCE
 
 
 def interval_iterations(stages: list[StageResult]) -> int:
@@ -556,6 +567,11 @@ def solve_floor(task: dict) -> dict:
         status, message = "error", model_error
     elif status == "optimal" and not verification["passed"]:
         status, message = "error", "IPOPT converged but the verifier refused the trajectory: " + "; ".join(verification["problems"])
+        if _has_defect_problem(verification["problems"]) and _tol_too_loose(task_model.solver):
+            message += (
+                f" (solver.stage2.tol = {task_model.solver.stage2.tol:g} is looser than the verifier's defect tolerance"
+                f" {DEFECT_TOLERANCE:g}: IPOPT closes the defects only to its tol; tighten it)"
+            )
     elif status != "optimal":
         # An infeasible at the grid's cap has its grid note below; otherwise the verdict is IPOPT's, from its start.
         local = f" ({LOCAL_INFEASIBILITY_NOTE})" if status == "infeasible" and not grid_note else ""

@@ -675,3 +675,15 @@ def test_an_unknown_method_is_refused_before_any_exit_selection(monkeypatch):
     monkeypatch.setattr("planner_core.mission.select_exits", lambda *args, **kwargs: pytest.fail("exits were selected"))
     with pytest.raises(ValueError, match="method 'foo' is not one of hierarchical, direct, two-stage"):
         plan_mission(scenario.building(), scenario.mission, method="foo")
+
+
+def test_a_stage_2_tolerance_looser_than_the_verifiers_is_named_not_blamed_on_the_grid():
+    """IPOPT closes the defects only to its tol: at 0.1, Scenario 1 level 2 leaves a 4e-3 RK4 defect.
+    No longer grid helps, so none is tried, and the message says which option to tighten."""
+    scenario = load_scenario(Path(__file__).resolve().parents[2] / "scenarios" / "scenario-1.json")
+    loose = SolverOptions(stage2=StageCaps(tol=0.1, max_iter=1500, max_cpu_time_s=10.0, max_wall_time_s=20.0))
+    plan = prepare_mission(scenario.building(), scenario.mission, solver=loose)
+    floor = solve_floor(next(task for task in plan.floor_tasks if task.level == 2).model_dump())
+    assert floor["status"] == "error", floor["message"]
+    assert "solver.stage2.tol = 0.1 is looser than the verifier's defect tolerance" in floor["message"]
+    assert [stage["name"] for stage in floor["stages"]] == ["stage-1", "stage-2"]
