@@ -160,23 +160,27 @@ def _prepare_floor_cached(content_hash: str, radius_m: float, floor_json: str) -
     )
 
 
-def check_point_free(floor_map: FloorMap, x_m: float, y_m: float, *, what: str) -> None:
-    """Raise :class:`InvalidMissionError` naming ``what`` when the point is outside free space."""
+def _not_free(floor_map: FloorMap, x_m: float, y_m: float) -> str | None:
+    """Why the point is not in free space ("outside level 3", "inside (inflated) obstacle 'x'",
+    "closer to a wall than ..."), or None when it is."""
     x_min, y_min, x_max, y_max = floor_map.bounds
     if not (x_min <= x_m <= x_max and y_min <= y_m <= y_max):
-        raise InvalidMissionError(f"{what} ({x_m}, {y_m}) is outside level {floor_map.level}", subject=what)
+        return f"outside level {floor_map.level}"
     obstacle_id = floor_map.obstacle_id_at(x_m, y_m)
     if obstacle_id is not None:
-        raise InvalidMissionError(
-            f"{what} ({x_m}, {y_m}) on level {floor_map.level} is inside (inflated) obstacle '{obstacle_id}'",
-            subject=what,
-        )
+        return f"inside (inflated) obstacle '{obstacle_id}'"
     if not floor_map.is_free(np.array([[x_m, y_m]]))[0]:
-        raise InvalidMissionError(
-            f"{what} ({x_m}, {y_m}) on level {floor_map.level} is closer to a wall than the vehicle's "
-            f"half-diagonal ({floor_map.inflation_radius_m:.3f} m)",
-            subject=what,
-        )
+        return f"closer to a wall than the vehicle's half-diagonal ({floor_map.inflation_radius_m:.3f} m)"
+    return None
+
+
+def check_point_free(floor_map: FloorMap, x_m: float, y_m: float, *, what: str) -> None:
+    """Raise :class:`InvalidMissionError` naming ``what`` when the point is outside free space."""
+    reason = _not_free(floor_map, x_m, y_m)
+    if reason is None:
+        return
+    where = "" if reason.startswith("outside") else f" on level {floor_map.level}"
+    raise InvalidMissionError(f"{what} ({x_m}, {y_m}){where} is {reason}", subject=what)
 
 
 def check_pose_free(floor_map: FloorMap, x_m: float, y_m: float, heading_rad: float | None, vehicle: VehicleProfile, *, what: str) -> None:
@@ -187,18 +191,11 @@ def check_pose_free(floor_map: FloorMap, x_m: float, y_m: float, heading_rad: fl
     if heading_rad is None:
         return
     centre = vehicle.footprint_centre(x_m, y_m, heading_rad)
-    x_min, y_min, x_max, y_max = floor_map.bounds
-    obstacle_id = floor_map.obstacle_id_at(*centre)
-    if not (x_min <= centre[0] <= x_max and y_min <= centre[1] <= y_max):
-        where = f"outside level {floor_map.level}"
-    elif obstacle_id is not None:
-        where = f"inside (inflated) obstacle '{obstacle_id}'"
-    elif not floor_map.is_free(np.array([centre]))[0]:
-        where = f"closer to a wall than the vehicle's half-diagonal ({floor_map.inflation_radius_m:.3f} m)"
-    else:
+    reason = _not_free(floor_map, *centre)
+    if reason is None:
         return
     raise InvalidMissionError(
         f"{what} ({x_m}, {y_m}) on level {floor_map.level} with heading {heading_rad:.4g} rad puts the footprint centre "
-        f"({centre[0]:.3f}, {centre[1]:.3f}), {vehicle.center_offset_m:g} m ahead of the rear axle, {where}; the planner keeps that centre in free space",
+        f"({centre[0]:.3f}, {centre[1]:.3f}), {vehicle.center_offset_m:g} m ahead of the rear axle, {reason}; the planner keeps that centre in free space",
         subject=what,
     )

@@ -455,7 +455,7 @@ def solve_floor(task: dict) -> dict:
     box = corridor_box(path_xy, path_clearance_m(path_xy, inflated, free_box), options.corridor_pad_m)
     # Hierarchical's retry along the path held to the poses' headings. The corridor stays the GVD
     # path's: an obstacle the retry's answer meets outside it is caught like any other (all obstacles).
-    aligned_xy = np.asarray(task_model.aligned_path, dtype=float) if task_model.aligned_path and task_model.method == "hierarchical" else None
+    aligned_xy = np.asarray(task_model.aligned_path, dtype=float) if task_model.aligned_path else None
     used = [inflated[i] for i in relevant_parts(inflated, box)]
     base = {
         "level": task_model.level,
