@@ -1,51 +1,122 @@
 """Multi-floor AGV planning: GVD exit selection and hierarchical minimum-time trajectories.
 
-The public face is the names below; everything else lives in modules named for the step of the
-paper's method they implement (``gvd``, ``search``, ``exits``, ``pareto``, ``ocp``, ...).
+The public face is the names below (``__all__``); the sub-packages hold the method's steps:
+``map`` (building models, geometry, floor maps, the GVD), ``selection`` (A*, legs, openness,
+Pareto choice of exits), ``trajectory`` (vehicle dynamics, the OCP, warm starts, the hierarchical
+method, the time grid, the verifier), and ``bench`` (the reproduction harness, with its own
+public names). Errors, all :class:`PlannerError`::
+
+    PlannerError              a request the planner refuses; ``subject`` names the object
+    ├── InvalidBuildingError  malformed in a way only geometry shows
+    ├── InvalidMissionError   a start, goal or stop that cannot be used
+    ├── NoPathError           two poses on one floor not connected
+    ├── NoFeasiblePlanError   no exit plan connects start and goal (``reasons``)
+    └── SearchTooLargeError   the exact Pareto search passed its work limit
 """
 
 import os
 
 # Single-threaded BLAS for the OpenBLAS copies of numpy, scipy and CasADi's IPOPT plugin, each of
 # which reads this once, when it is loaded: the planner runs one solve per process or worker, and
-# the default thread pools only spin. They added about 0.1 s of CPU time to the first solve in a
-# process and 4 % to the later ones (docs/benchmarks.md). This sets the variable for the whole
-# process and its children; an explicit setting wins, and a numpy imported before planner_core
-# keeps its threads.
+# the default thread pools only spin (about 0.1 s of CPU on a process's first solve, 4 % on later
+# ones). This sets the variable for the process and its children; an explicit setting wins, and a
+# numpy imported before planner_core keeps its threads.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from planner_core.building import Building, Mission, Pose, Scenario, StartPose, load_mission, load_scenario
-from planner_core.errors import (
+from planner_core.errors import (  # noqa: E402  (after the BLAS setting, which must precede numpy)
     InvalidBuildingError,
     InvalidMissionError,
     NoFeasiblePlanError,
     NoPathError,
     PlannerError,
+    SearchTooLargeError,
 )
-from planner_core.exits import ExitSelection, evaluate_plan, select_exits
-from planner_core.mission import plan_mission
-from planner_core.openness import OpennessParameters
-from planner_core.vehicle import VehicleProfile
-from planner_core.verify import verify_trajectory
+from planner_core.map.building import (  # noqa: E402
+    Building,
+    Mission,
+    Pose,
+    Scenario,
+    StartPose,
+    dotted_location,
+    load_mission,
+    load_scenario,
+)
+from planner_core.mission import (  # noqa: E402
+    FloorDone,
+    assemble_result,
+    plan_mission,
+    prepare_mission,
+    solve_floor_data,
+    solve_mission,
+    undriveable_floors,
+)
+from planner_core.selection.exits import ExitSelection, evaluate_plan, prepare_building_gvds, select_exits  # noqa: E402
+from planner_core.selection.legs import check_mission_poses  # noqa: E402
+from planner_core.selection.openness import OpennessParameters  # noqa: E402
+from planner_core.selection.pareto import Rule, RuleWeights  # noqa: E402
+from planner_core.tasks import (  # noqa: E402
+    METHODS,
+    Backend,
+    FloorResult,
+    FloorTask,
+    Method,
+    MissionPlan,
+    MissionResult,
+    SolverOptions,
+    StageCaps,
+    StageResult,
+    Status,
+    Trajectory,
+    Verification,
+)
+from planner_core.trajectory.floor_solve import solve_floor  # noqa: E402
+from planner_core.trajectory.verify import verify_trajectory  # noqa: E402
+from planner_core.vehicle import VehicleProfile  # noqa: E402
 
 __all__ = [
+    "METHODS",
+    "Backend",
     "Building",
     "ExitSelection",
+    "FloorDone",
+    "FloorResult",
+    "FloorTask",
     "InvalidBuildingError",
     "InvalidMissionError",
+    "Method",
     "Mission",
+    "MissionPlan",
+    "MissionResult",
     "NoFeasiblePlanError",
     "NoPathError",
     "OpennessParameters",
     "PlannerError",
     "Pose",
+    "Rule",
+    "RuleWeights",
     "Scenario",
+    "SearchTooLargeError",
+    "SolverOptions",
+    "StageCaps",
+    "StageResult",
     "StartPose",
+    "Status",
+    "Trajectory",
+    "Verification",
     "VehicleProfile",
+    "assemble_result",
+    "check_mission_poses",
+    "dotted_location",
     "evaluate_plan",
     "load_mission",
     "load_scenario",
     "plan_mission",
+    "prepare_building_gvds",
+    "prepare_mission",
     "select_exits",
+    "solve_floor",
+    "solve_floor_data",
+    "solve_mission",
+    "undriveable_floors",
     "verify_trajectory",
 ]

@@ -1,11 +1,11 @@
 """Domain errors of the planner, one small tree the service maps to problem responses.
 
-    PlannerError                  any refusal of the planner; ``.subject`` names the object
-    ├── InvalidBuildingError      the building breaks a rule pydantic cannot see alone
-    ├── InvalidMissionError       a pose outside its floor, in an obstacle, on an unknown level
-    ├── NoPathError               two poses of one floor are not connected on its GVD
-    ├── NoFeasiblePlanError       no exit plan joins the start level to the goal level
-    └── SearchTooLargeError       the exact search over exit plans passed its work limit
+PlannerError                  any refusal of the planner; ``.subject`` names the object
+├── InvalidBuildingError      the building breaks a rule pydantic cannot see alone
+├── InvalidMissionError       a pose outside its floor, in an obstacle, on an unknown level
+├── NoPathError               two poses of one floor are not connected on its GVD
+├── NoFeasiblePlanError       no exit plan joins the start level to the goal level
+└── SearchTooLargeError       the exact search over exit plans passed its work limit
 """
 
 from __future__ import annotations

@@ -1,20 +1,13 @@
 """The vehicle profile: footprint and motion limits, defaults from the paper's Table I.
 
-How Table I is read: ``L = 0.4`` is the wheelbase, ``M = 0.1`` the overhang (taken for both front
-and rear), ``W = 0.3`` the width; ``v`` in [-0.6, 0.6] m/s, ``a`` in [-0.25, 0.25] m/s^2,
-``phi`` in [-33, 33] deg and ``omega`` in [-3, 3] deg/s (the table prints degrees; as a steering
-*rate* it is deg/s). Table I gives no jerk bound; we use 0.5 m/s^3, loose enough that the
-acceleration limit, not jerk, shapes the paper's scenarios. Table I's ``N = 0.1`` and
-``mu = 0.3`` are not explained by the paper and are not used.
-
-The reference point ``(x, y)`` is the rear-axle midpoint (paper, Eq. 1). The footprint is the
-rectangle from ``rear_overhang_m`` behind it to ``wheelbase_m + front_overhang_m`` ahead,
-``width_m`` wide. Its half-diagonal is the inflation radius that turns the vehicle into a point
-at the footprint's centre (paper, Sec. II-D).
-
-Every limit has a range far beyond any ground vehicle's (speeds up to 100 m/s, a footprint up to
-100 m, down to 1 mm/s and 1 mm): values such as 1e308 m/s passed the old bounds and overflowed
-in the time guess, a 500 from a job instead of a 422 naming the field.
+Table I read as: wheelbase ``L = 0.4``, overhang ``M = 0.1`` (front and rear), width ``W = 0.3``;
+``v`` in [-0.6, 0.6] m/s, ``a`` in [-0.25, 0.25] m/s^2, ``phi`` in [-33, 33] deg and ``omega`` in
+[-3, 3] deg/s (a steering *rate*). Departures: Table I has no jerk bound, so 0.5 m/s^3, loose enough
+that acceleration, not jerk, shapes the paper's scenarios; its unexplained ``N`` and ``mu`` are unused.
+The reference point ``(x, y)`` is the rear-axle midpoint (Eq. 1); the footprint's half-diagonal is the
+inflation radius that makes the vehicle a point at the footprint's centre (Sec. II-D). Every limit
+has a range far beyond any ground vehicle's, so an absurd value is a 422 naming the field rather
+than an overflow in the time guess.
 """
 
 from __future__ import annotations

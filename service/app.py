@@ -8,14 +8,15 @@ from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
 
+from planner_core import solve_floor_data
 from service.api.routes import buildings, exit_selections, health, trajectory_jobs
 from service.body_limit import BodySizeLimit
 from service.jobs.executors import FloorExecutor, make_executor
-from service.jobs.planning import JobPlanner, mission_planner
+from service.jobs.planning import assemble_job
 from service.jobs.runner import JobRunner, worker_lost_problem
-from service.jobs.store import JobStore, owned_database
 from service.problems import install_problem_handlers
 from service.settings import Settings
+from service.store import SqliteStore, owned_database
 
 logger = logging.getLogger(__name__)
 
@@ -30,7 +31,7 @@ and `POST /v1/trajectory-jobs` with their `stored-building` examples, and poll t
 """
 
 
-def create_app(settings: Settings | None = None, *, planner: JobPlanner | None = None, executor: FloorExecutor | None = None) -> FastAPI:
+def create_app(settings: Settings | None = None, *, executor: FloorExecutor | None = None) -> FastAPI:
     """A configured app; its store, executor and job runner start with the app's lifespan."""
     settings = settings or Settings()
 
@@ -38,12 +39,11 @@ def create_app(settings: Settings | None = None, *, planner: JobPlanner | None =
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         # Owned before recovery: a second server on the same file must not touch its running jobs.
         with owned_database(settings.db):
-            store = JobStore(settings.db)
+            store = SqliteStore(settings.db)
             store.recover(
                 max_attempts=settings.max_job_attempts,
                 worker_lost_problem=worker_lost_problem("the worker running this job was lost (the server stopped while it ran)"),
             )
-            job_planner = planner or mission_planner()
             job_executor = executor or make_executor(
                 workers=settings.workers,
                 dask_scheduler=settings.dask_scheduler,
@@ -53,12 +53,11 @@ def create_app(settings: Settings | None = None, *, planner: JobPlanner | None =
             runner = JobRunner(
                 store=store,
                 executor=job_executor,
-                task_function=job_planner.solve_floor,
-                assemble_function=job_planner.assemble,
-                result_problem_function=job_planner.result_problem,
+                task_function=solve_floor_data,
+                assemble_function=assemble_job,
                 max_floor_attempts=settings.max_floor_attempts,
             )
-            app.state.store, app.state.runner, app.state.planner, app.state.executor = store, runner, job_planner, job_executor
+            app.state.store, app.state.runner, app.state.executor = store, runner, job_executor
             runner.start()
             logger.info("serving with db %s and backend %s", settings.db, job_executor.backend)
             try:

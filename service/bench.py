@@ -56,7 +56,10 @@ def _submit(client: httpx.Client, body: dict[str, Any], count: int) -> list[str]
 def throughput(workers: int, jobs: int, workdir: Path) -> dict[str, Any]:
     """Scenario 1 jobs per minute with ``workers`` pool workers."""
     body = {"building": json.loads(SCENARIO_1.read_text())}
-    with ServerProcess(db=workdir / f"throughput-{workers}.sqlite3", workers=workers) as server, httpx.Client(base_url=server.url, timeout=60) as client:
+    with (
+        ServerProcess(db=workdir / f"throughput-{workers}.sqlite3", workers=workers) as server,
+        httpx.Client(base_url=server.url, timeout=60) as client,
+    ):
         _wait(client, _submit(client, body, workers), timeout_s=600)  # warm-up: every worker built its NLPs
         started = time.perf_counter()
         finished = _wait(client, _submit(client, body, jobs), timeout_s=1200)

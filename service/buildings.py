@@ -2,19 +2,17 @@
 
 from __future__ import annotations
 
-import base64
 import hashlib
 import json
-import re
 from typing import Any
 
 from pydantic import ValidationError
 
-from planner_core.building import Scenario
-from planner_core.errors import InvalidMissionError
-from service.jobs.store import BuildingRecord, JobStore
+from planner_core import InvalidMissionError, Scenario, check_mission_poses, prepare_building_gvds
 from service.models import BUILDING_ID_PATTERN, BuildingSource, StoredBuilding
+from service.pagination import decode_cursor, encode_cursor
 from service.problems import ProblemError, validation_detail, validation_errors
+from service.store import BuildingRecord, Store
 
 
 def content_hash(scenario: Scenario) -> str:
@@ -25,8 +23,6 @@ def content_hash(scenario: Scenario) -> str:
 
 def prepare_gvds(scenario: Scenario) -> None:
     """Compute and cache every floor's GVD (raises the planner's errors for a building it refuses)."""
-    from planner_core.exits import prepare_building_gvds
-
     prepare_building_gvds(scenario.building(), scenario.vehicle)
 
 
@@ -39,19 +35,13 @@ def check_default_mission(scenario: Scenario) -> None:
     mission = scenario.mission
     if mission is None:
         return
-    from planner_core.floor_map import check_point_free, prepare_floor
-    from planner_core.legs import level_chain
-
-    building = scenario.building()
     try:
-        level_chain(building, mission)
-        for name, pose in (("start", mission.start), ("goal", mission.goal)):
-            check_point_free(prepare_floor(building.floor(pose.level), 0.0), pose.x, pose.y, what=name)
+        check_mission_poses(scenario.building(), mission)
     except InvalidMissionError as error:
         raise InvalidMissionError(f"the building's default mission: {error}", subject=f"mission.{error.subject}") from error
 
 
-def put_building(*, store: JobStore, building_id: str, scenario: Scenario) -> tuple[StoredBuilding, bool]:
+def put_building(*, store: Store, building_id: str, scenario: Scenario) -> tuple[StoredBuilding, bool]:
     """Validate and store a building; returns it and whether it was new."""
     prepare_gvds(scenario)
     check_default_mission(scenario)
@@ -59,12 +49,12 @@ def put_building(*, store: JobStore, building_id: str, scenario: Scenario) -> tu
     return stored_view(record, with_body=True), created
 
 
-def get_building(*, store: JobStore, building_id: str) -> StoredBuilding:
+def get_building(*, store: Store, building_id: str) -> StoredBuilding:
     """The stored building, or 404."""
     return stored_view(_record_or_404(store, building_id), with_body=True)
 
 
-def list_buildings(*, store: JobStore, limit: int, cursor: str | None) -> tuple[list[StoredBuilding], str | None]:
+def list_buildings(*, store: Store, limit: int, cursor: str | None) -> tuple[list[StoredBuilding], str | None]:
     """A page of buildings and the cursor of the next one."""
     after_id = decode_cursor(cursor, BUILDING_ID_PATTERN) if cursor else None
     records = store.list_buildings(limit=limit + 1, after_id=after_id)
@@ -73,13 +63,13 @@ def list_buildings(*, store: JobStore, limit: int, cursor: str | None) -> tuple[
     return [stored_view(record, with_body=False) for record in page], next_cursor
 
 
-def delete_building(*, store: JobStore, building_id: str) -> None:
+def delete_building(*, store: Store, building_id: str) -> None:
     """Remove a building, or 404."""
     if not store.delete_building(building_id):
         raise _not_found(building_id)
 
 
-def resolve_building(*, store: JobStore, source: BuildingSource) -> Scenario:
+def resolve_building(*, store: Store, source: BuildingSource) -> Scenario:
     """The request's inline building, or the stored one it names (404 when unknown)."""
     if source.building is not None:
         return source.building
@@ -114,7 +104,7 @@ def stored_view(record: BuildingRecord, *, with_body: bool) -> StoredBuilding:
     )
 
 
-def _record_or_404(store: JobStore, building_id: str) -> BuildingRecord:
+def _record_or_404(store: Store, building_id: str) -> BuildingRecord:
     record = store.get_building(building_id)
     if record is None:
         raise _not_found(building_id)
@@ -123,37 +113,6 @@ def _record_or_404(store: JobStore, building_id: str) -> BuildingRecord:
 
 def _not_found(building_id: str) -> ProblemError:
     return ProblemError(404, "building-not-found", "Building not found", f"no building with id '{building_id}'", subject=building_id)
-
-
-def encode_cursor(text: str) -> str:
-    """An opaque page cursor for ``text`` (base64url without padding)."""
-    return base64.urlsafe_b64encode(text.encode()).decode().rstrip("=")
-
-
-def decode_cursor(cursor: str, pattern: str) -> str:
-    """The text of a cursor this service handed out (``pattern`` matches it whole), else a 422 naming ``query.cursor``.
-
-    Only the canonical encoding of a well-formed text is one: ``!!!`` listed every building, and a
-    job cursor of 27 digits reached SQLite and a 500.
-    """
-    try:
-        text = base64.urlsafe_b64decode(cursor + "=" * (-len(cursor) % 4)).decode()
-    except (ValueError, UnicodeDecodeError) as error:  # binascii.Error is a ValueError
-        raise invalid_cursor(cursor) from error
-    if re.fullmatch(pattern, text) is None or encode_cursor(text) != cursor:
-        raise invalid_cursor(cursor)
-    return text
-
-
-def invalid_cursor(cursor: str) -> ProblemError:
-    """422 for a cursor this service did not hand out."""
-    return ProblemError(
-        422,
-        "validation-error",
-        "Request validation failed",
-        f"query.cursor: '{cursor}' is not a cursor this service returned",
-        errors=[{"location": "query.cursor", "loc": ["query", "cursor"], "message": "not a cursor this service returned", "type": "value_error"}],
-    )
 
 
 def missing_mission() -> ProblemError:
@@ -167,7 +126,7 @@ def missing_mission() -> ProblemError:
     )
 
 
-def request_defaults(*, store: JobStore, source: BuildingSource) -> dict[str, Any]:
+def request_defaults(*, store: Store, source: BuildingSource) -> dict[str, Any]:
     """The building, mission, vehicle and openness of a request, with the building file's defaults filled in."""
     scenario = resolve_building(store=store, source=source)
     mission = source.mission or scenario.mission

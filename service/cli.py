@@ -13,7 +13,6 @@ import logging
 import math
 import os
 import sys
-import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
@@ -21,7 +20,7 @@ from typing import Any
 
 from pydantic import ValidationError
 
-from planner_core.errors import InvalidMissionError, PlannerError
+from planner_core import InvalidMissionError, PlannerError
 
 EXIT_BAD_INPUT = 2
 DEFAULT_OPENAPI_PATH = Path("openapi/openapi.json")
@@ -82,17 +81,23 @@ def build_parser() -> argparse.ArgumentParser:
 
     bench = commands.add_parser("bench", help="run a benchmark and print its rows")
     bench.add_argument(
-        "suite", choices=("core", "ocp", "service", "paper"),
+        "suite",
+        choices=("core", "ocp", "service", "paper"),
         help="core: GVD and exit selection; ocp: floor solves; service: HTTP API; paper: the paper's tables, Monte Carlo, peer and figures",
     )
     bench.add_argument("--json", action="store_true", help="print the rows as JSON")
-    bench.add_argument("--quick", action="store_true", help="service: a shorter run (fewer jobs, 3 s of load); paper: 20 Monte Carlo samples")
+    bench.add_argument(
+        "--quick", action="store_true", help="service: a shorter run (fewer jobs, 3 s of load); paper: 20 Monte Carlo samples"
+    )
     bench.add_argument("--out", type=Path, default=Path("bench-out/paper"), help="paper: output directory (default bench-out/paper)")
     bench.add_argument("--seed", type=int, default=0, help="paper: Monte Carlo and peer seed; ocp: the hard starts' seed (default 0)")
     bench.add_argument("--samples", type=int, help="paper: Monte Carlo samples (default 200, --quick 20)")
     bench.add_argument("--workers", type=int, help="paper, ocp --hard-starts: worker processes (default: CPU count)")
     bench.add_argument(
-        "--hard-starts", type=int, default=0, metavar="N",
+        "--hard-starts",
+        type=int,
+        default=0,
+        metavar="N",
         help="ocp: also solve N random hard starts per scenario with every method (docs/benchmarks.md; default 0, none)",
     )
     bench.set_defaults(handler=_bench)
@@ -138,7 +143,7 @@ def _check_database_free(db: Path) -> None:
     The app takes the database's lock in its lifespan (and keeps it); refused there, uvicorn
     printed a traceback. This probe takes and drops it first, so the usual case reads cleanly.
     """
-    from service.jobs.store import DatabaseInUse, owned_database
+    from service.store import DatabaseInUse, owned_database
 
     try:
         with owned_database(db):
@@ -152,7 +157,7 @@ def _check_database_free(db: Path) -> None:
 
 def _load_inputs(building_path: Path, mission_path: Path | None) -> tuple[Any, Any]:
     """The scenario file and its mission (from ``--mission`` or the file)."""
-    from planner_core.building import load_mission, load_scenario
+    from planner_core import load_mission, load_scenario
 
     scenario = _read(building_path, load_scenario)
     mission = _read(mission_path, load_mission) if mission_path is not None else scenario.mission
@@ -205,7 +210,7 @@ def _planner_errors(building_path: Path, mission_path: Path | None) -> Iterator[
 
 
 def _select_exits(args: argparse.Namespace) -> int:
-    from planner_core.exits import select_exits
+    from planner_core import select_exits
 
     scenario, mission = _load_inputs(args.building, args.mission)
     with _planner_errors(args.building, args.mission):
@@ -238,53 +243,41 @@ def _select_exits(args: argparse.Namespace) -> int:
 
 
 def _plan(args: argparse.Namespace) -> int:
-    from planner_core.mission import assemble_result, prepare_mission, solve_floor, undriveable_floors
+    from planner_core import FloorResult, prepare_mission, solve_mission, undriveable_floors
 
     scenario, mission = _load_inputs(args.building, args.mission)
     with _planner_errors(args.building, args.mission):
         plan = prepare_mission(scenario.building(), mission, vehicle=scenario.vehicle, method=args.method, openness=scenario.openness)
-    tasks = [task.model_dump(mode="json") for task in plan.floor_tasks]
-    print(f"exits {list(plan.exits)}, method {args.method}, {len(tasks)} floors to solve", file=sys.stderr)
-    floor_results = []
-    for number, task in enumerate(tasks, start=1):
-        started = time.monotonic()
-        floor = solve_floor(task)
-        floor_results.append(floor)
+    print(f"exits {list(plan.exits)}, method {args.method}, {len(plan.floor_tasks)} floors to solve", file=sys.stderr)
+
+    def report(floor: FloorResult, done: int, total: int) -> None:
         print(
-            f"[{number}/{len(tasks)}] level {floor.get('level')}: {floor.get('status')}, "
-            f"J* {_number(floor.get('j_star'))} s, {time.monotonic() - started:.2f} s wall",
+            f"[{done}/{total}] level {floor.level}: {floor.status}, J* {_number(floor.j_star)} s, {floor.wall_time_s:.2f} s wall",
             file=sys.stderr,
         )
-    result = assemble_result(plan, floor_results, "in-process")
+
+    result = solve_mission(plan, on_floor_done=report)
     rows = [
         {
-            "level": floor.get("level"),
-            "J* [s]": _number(floor.get("j_star")),
-            "CPU time [s]": _number(floor.get("cpu_time_s")),
-            "iterations": _iterations(floor),
-            "status": floor.get("status"),
+            "level": floor.level,
+            "J* [s]": _number(floor.j_star),
+            "CPU time [s]": _number(floor.cpu_time_s),
+            "iterations": "+".join(str(stage.iterations) for stage in floor.stages) or "-",
+            "status": floor.status,
         }
-        for floor in result.get("floors", [])
+        for floor in result.floors
     ]
     print(format_table(rows))
-    print(f"total J* {_number(result.get('j_star_total'))} s, CPU time {_number(result.get('cpu_time_s_total'))} s")
+    print(f"total J* {_number(result.j_star_total)} s, CPU time {_number(result.cpu_time_s_total)} s")
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps(result, indent=1))
+        args.out.write_text(json.dumps(result.model_dump(mode="json", by_alias=True), indent=1))
         print(f"result written to {args.out}", file=sys.stderr)
     reasons = undriveable_floors(result)
     if reasons is not None:
         print(f"agv-planner: the mission cannot be driven: {reasons}", file=sys.stderr)
         return 1
     return 0
-
-
-def _iterations(floor: dict[str, Any]) -> str:
-    stages = floor.get("stages") or []
-    counts = [stage.get("iterations") for stage in stages if isinstance(stage, dict) and stage.get("iterations") is not None]
-    if counts:
-        return "+".join(str(count) for count in counts)
-    return str(floor.get("iterations", "-"))
 
 
 def _number(value: Any) -> str:
@@ -318,21 +311,23 @@ def _export_openapi(args: argparse.Namespace) -> int:
 
 def _bench(args: argparse.Namespace) -> int:
     if args.suite == "paper":
-        from planner_core.bench_paper import run_paper_bench
+        from planner_core.bench import run_paper_bench
 
-        report = run_paper_bench(args.out, quick=args.quick, seed=args.seed, samples=args.samples, workers=args.workers, progress=sys.stderr)
+        report = run_paper_bench(
+            args.out, quick=args.quick, seed=args.seed, samples=args.samples, workers=args.workers, progress=sys.stderr
+        )
         print(json.dumps(report, indent=2) if args.json else (args.out / "paper.md").read_text())
         return 0
     rows = _bench_rows(args.suite, quick=args.quick)
     if args.suite == "ocp":
-        from planner_core.bench_ocp import benchmark_perturbed, summarise
+        from planner_core.bench import benchmark_perturbed, summarise
 
         perturbed = benchmark_perturbed(OCP_SCENARIOS)
         report = {"floors": rows, "summary": summarise(rows), "perturbed": perturbed, "perturbed_summary": summarise(perturbed)}
         tables = [format_table(report[key]) for key in ("floors", "summary")]
         tables.append("perturbed starts (hierarchical):\n" + format_table(report["perturbed_summary"]))
         if args.hard_starts > 0:
-            from planner_core.bench_ocp import benchmark_hard_starts
+            from planner_core.bench import benchmark_hard_starts
 
             workers = args.workers or os.cpu_count() or 1
             hard = benchmark_hard_starts(HARD_START_SCENARIOS, starts_per_scenario=args.hard_starts, seed=args.seed, workers=workers)
@@ -347,17 +342,19 @@ def _bench(args: argparse.Namespace) -> int:
 
 SCENARIOS_DIR = Path(__file__).resolve().parent.parent / "scenarios"
 OCP_SCENARIOS = [SCENARIOS_DIR / "scenario-1.json", SCENARIOS_DIR / "scenario-2.json"]
-HARD_START_SCENARIOS = [SCENARIOS_DIR / f"{name}.json" for name in ("scenario-1", "scenario-2", "warehouse-one-floor", "hospital-upward", "tower-30")]
+HARD_START_SCENARIOS = [
+    SCENARIOS_DIR / f"{name}.json" for name in ("scenario-1", "scenario-2", "warehouse-one-floor", "hospital-upward", "tower-30")
+]
 
 
 def _bench_rows(suite: str, *, quick: bool) -> list[dict[str, Any]]:
     try:
         if suite == "core":
-            from planner_core.bench_core import run_core_bench
+            from planner_core.bench import run_core_bench
 
             return run_core_bench()
         if suite == "ocp":
-            from planner_core.bench_ocp import benchmark_floors
+            from planner_core.bench import benchmark_floors
 
             return benchmark_floors(OCP_SCENARIOS)
     except ImportError as error:

@@ -26,7 +26,10 @@ def building_1() -> dict[str, Any]:
 
 def mission_1() -> dict[str, Any]:
     """Scenario 1's mission (level 3 to level 1)."""
-    return scenario_1().get("mission") or {"start": {"level": 3, "x": 1, "y": 1, "heading": 0}, "goal": {"level": 1, "x": 11, "y": 1, "heading": 0}}
+    return scenario_1().get("mission") or {
+        "start": {"level": 3, "x": 1, "y": 1, "heading": 0},
+        "goal": {"level": 1, "x": 11, "y": 1, "heading": 0},
+    }
 
 
 def exit_selection_examples() -> dict[str, Any]:

@@ -4,15 +4,14 @@ from __future__ import annotations
 
 from typing import Any
 
+from planner_core import select_exits as planner_select_exits
 from service.buildings import request_defaults
-from service.jobs.store import JobStore
 from service.models import ExitSelectionRequest
+from service.store import Store
 
 
-def select_exits(*, store: JobStore, request: ExitSelectionRequest) -> dict[str, Any]:
+def select_exits(*, store: Store, request: ExitSelectionRequest) -> dict[str, Any]:
     """Every exit plan, the Pareto front and the chosen plan (DESIGN.md body)."""
-    from planner_core.exits import select_exits as planner_select_exits
-
     inputs = request_defaults(store=store, source=request)
     selection = planner_select_exits(
         inputs["building"],

@@ -6,14 +6,9 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from planner_core.building import Mission, Scenario
-from planner_core.floor_task import MissionResult, SolverOptions
-from planner_core.openness import OpennessParameters
-from planner_core.pareto import Rule, RuleWeights
-from planner_core.vehicle import VehicleProfile
+from planner_core import Method, Mission, MissionResult, OpennessParameters, Rule, RuleWeights, Scenario, SolverOptions, VehicleProfile
 
 SelectionRule = Rule
-Method = Literal["hierarchical", "direct", "two-stage"]
 JobStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 BUILDING_ID_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._-]{0,99}$"
 
@@ -23,7 +18,9 @@ class _Request(BaseModel):
 
 
 # What BuildingSource._one_building checks, for the OpenAPI document: exactly one of the two, not null.
-_ONE_BUILDING_SCHEMA = {"oneOf": [{"required": [name], "properties": {name: {"not": {"type": "null"}}}} for name in ("building", "building_id")]}
+_ONE_BUILDING_SCHEMA = {
+    "oneOf": [{"required": [name], "properties": {name: {"not": {"type": "null"}}}} for name in ("building", "building_id")]
+}
 
 
 class BuildingSource(_Request):
@@ -31,14 +28,18 @@ class BuildingSource(_Request):
 
     model_config = ConfigDict(extra="forbid", json_schema_extra=_ONE_BUILDING_SCHEMA)
 
-    building: Scenario | None = Field(None, description="The building inline (format agv-building/1; a scenario file's mission and vehicle are defaults).")
-    building_id: str | None = Field(None, pattern=BUILDING_ID_PATTERN, description="Id of a building stored with PUT /v1/buildings/{building_id}.")
+    building: Scenario | None = Field(
+        None, description="The building inline (format agv-building/1; a scenario file's mission and vehicle are defaults)."
+    )
+    building_id: str | None = Field(
+        None, pattern=BUILDING_ID_PATTERN, description="Id of a building stored with PUT /v1/buildings/{building_id}."
+    )
     mission: Mission | None = Field(None, description="Start and goal; default: the building file's mission.")
     vehicle: VehicleProfile | None = Field(None, description="Vehicle profile; default: the building file's, else the paper's Table I.")
     openness: OpennessParameters | None = Field(None, description="Openness parameters E_l, E_u, k, x0; default: documented defaults.")
 
     @model_validator(mode="after")
-    def _one_building(self) -> "BuildingSource":
+    def _one_building(self) -> BuildingSource:
         if (self.building is None) == (self.building_id is None):
             raise ValueError("give exactly one of 'building' or 'building_id'")
         return self
@@ -56,7 +57,9 @@ class TrajectoryJobRequest(ExitSelectionRequest):
 
     method: Method = Field("hierarchical", description="hierarchical (the paper's), direct (M1) or two-stage (M2).")
     exits: list[str] | None = Field(None, description="An explicit exit plan (connector ids, one per level left); default: the chosen one.")
-    solver: SolverOptions | None = Field(None, description="Solver options (intervals N, warm-start points m, IPOPT caps); default: documented defaults.")
+    solver: SolverOptions | None = Field(
+        None, description="Solver options (intervals N, warm-start points m, IPOPT caps); default: documented defaults."
+    )
 
 
 class Progress(BaseModel):
@@ -94,7 +97,8 @@ class Job(BaseModel):
         "solve-failed, assemble-failed or executor-unavailable.",
     )
     result: MissionResult | None = Field(
-        None, description="The planned trajectories once the job succeeded; also kept when it failed with no-trajectory, whose floors say why."
+        None,
+        description="The planned trajectories once the job succeeded; also kept when it failed with no-trajectory, whose floors say why.",
     )
 
 

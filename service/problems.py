@@ -18,14 +18,14 @@ from pydantic import ValidationError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.routing import Match
 
-from planner_core.building import dotted_location
-from planner_core.errors import (
+from planner_core import (
     InvalidBuildingError,
     InvalidMissionError,
     NoFeasiblePlanError,
     NoPathError,
     PlannerError,
     SearchTooLargeError,
+    dotted_location,
 )
 
 logger = logging.getLogger(__name__)
@@ -135,7 +135,9 @@ def allowed_methods(request: Request) -> list[str]:
     per method (``GET`` and ``POST /v1/trajectory-jobs``), and a 405's ``Allow`` must list them all.
     """
     routes = request.app.router.routes
-    return [method for method in _HTTP_METHODS if any(route.matches({**request.scope, "method": method})[0] == Match.FULL for route in routes)]
+    return [
+        method for method in _HTTP_METHODS if any(route.matches({**request.scope, "method": method})[0] == Match.FULL for route in routes)
+    ]
 
 
 def install_problem_handlers(app: FastAPI) -> None:
@@ -184,4 +186,6 @@ def install_problem_handlers(app: FastAPI) -> None:
     @app.exception_handler(Exception)
     async def _unexpected(_request: Request, exc: Exception) -> JSONResponse:
         logger.exception("unhandled error", exc_info=exc)
-        return problem_response(problem(500, "internal-error", "Internal server error", "the server failed to handle the request; see its log"))
+        return problem_response(
+            problem(500, "internal-error", "Internal server error", "the server failed to handle the request; see its log")
+        )

@@ -23,7 +23,9 @@ def free_loopback_port() -> int:
 class ServerProcess:
     """A real server process in its own session, so that a hard kill takes its pool workers with it."""
 
-    def __init__(self, *, db: Path, workers: int = 2, dask_scheduler: str | None = None, log_path: Path | None = None, port: int | None = None) -> None:
+    def __init__(
+        self, *, db: Path, workers: int = 2, dask_scheduler: str | None = None, log_path: Path | None = None, port: int | None = None
+    ) -> None:
         self.db = db
         self.workers = workers
         self.dask_scheduler = dask_scheduler
@@ -32,13 +34,28 @@ class ServerProcess:
         self.log_path = log_path or db.with_suffix(".log")
         self.process: subprocess.Popen[bytes] | None = None
 
-    def start(self, timeout_s: float = 60.0) -> "ServerProcess":
+    def start(self, timeout_s: float = 60.0) -> ServerProcess:
         """Start the server and wait until ``/healthz`` answers."""
-        command = [sys.executable, "-m", "service.cli", "serve", "--host", "127.0.0.1", "--port", str(self.port), "--db", str(self.db), "--workers", str(self.workers)]
+        command = [
+            sys.executable,
+            "-m",
+            "service.cli",
+            "serve",
+            "--host",
+            "127.0.0.1",
+            "--port",
+            str(self.port),
+            "--db",
+            str(self.db),
+            "--workers",
+            str(self.workers),
+        ]
         if self.dask_scheduler:
             command += ["--dask-scheduler", self.dask_scheduler]
         log = open(self.log_path, "ab")  # noqa: SIM115 - the child owns it for its lifetime
-        self.process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, start_new_session=True, cwd=Path(__file__).resolve().parent.parent)
+        self.process = subprocess.Popen(
+            command, stdout=log, stderr=subprocess.STDOUT, start_new_session=True, cwd=Path(__file__).resolve().parent.parent
+        )
         log.close()
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
@@ -99,7 +116,7 @@ class ServerProcess:
             pass
         self.process.wait(timeout=30)
 
-    def __enter__(self) -> "ServerProcess":
+    def __enter__(self) -> ServerProcess:
         return self.start()
 
     def __exit__(self, *_exc: object) -> None:

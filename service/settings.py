@@ -29,12 +29,20 @@ class Settings(BaseSettings):
     workers: int = Field(default_factory=default_worker_count, ge=1, description="Process-pool workers (ignored with Dask).")
     dask_scheduler: str | None = Field(None, description="Dask scheduler address, e.g. tcp://host:8786; unset: process pool.")
     pool_context: Literal["spawn", "forkserver"] = Field("spawn", description="multiprocessing start method of the pool.")
-    worker_niceness: int = Field(10, ge=0, le=19, description="Nice increment of pool workers, so the API stays responsive while they solve.")
-    max_job_attempts: int = Field(3, ge=1, description="Starts a job may have; a job found running at start-up beyond it fails (worker lost).")
+    worker_niceness: int = Field(
+        10, ge=0, le=19, description="Nice increment of pool workers, so the API stays responsive while they solve."
+    )
+    max_job_attempts: int = Field(
+        3, ge=1, description="Starts a job may have; a job found running at start-up beyond it fails (worker lost)."
+    )
     max_floor_attempts: int = Field(3, ge=1, description="Submissions a floor may have when pool workers die under it.")
     retry_after_s: int = Field(1, ge=0, description="Retry-After [s] sent while a job is unfinished.")
-    max_body_bytes: int = Field(16 * 2**20, ge=1024, description="Largest request body [bytes]; a larger one gets a 413 problem before it is parsed.")
-    log_level: Literal["critical", "error", "warning", "info", "debug"] = Field("info", description="Logging level of the server and uvicorn (any case).")
+    max_body_bytes: int = Field(
+        16 * 2**20, ge=1024, description="Largest request body [bytes]; a larger one gets a 413 problem before it is parsed."
+    )
+    log_level: Literal["critical", "error", "warning", "info", "debug"] = Field(
+        "info", description="Logging level of the server and uvicorn (any case)."
+    )
 
     @field_validator("log_level", mode="before")
     @classmethod

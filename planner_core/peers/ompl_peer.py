@@ -1,23 +1,14 @@
 """OMPL peer: sampling-based Reeds-Shepp planning, then the fastest rest-to-rest speed profile.
 
-The planner a practitioner would reach for instead of the paper's OCP (issue 5, item 5):
-* **state space**: OMPL's ``ReedsSheppStateSpace`` over the floor's bounds with the rear axle's
-  minimum turning radius ``L / tan(phi_max)`` (Table I: 0.62 m), so paths respect ``|phi| <= phi_max``
-  and may reverse at cusps, like our ``v`` in ``[v_min, v_max]``;
-* **validity**: the same point model as the OCP (paper, Sec. II-D): the footprint centre, ahead
-  of the rear axle by ``center_offset_m``, must lie in the free box and outside every inflated
-  convex part; motions are checked at ``validity_resolution`` of the space's extent;
-* **planner**: RRT* (default) or BIT* minimising path length within ``time_budget_s`` of wall time;
-* **timing**: between cusps the path is driven from rest to rest, so each cusp-free piece of
-  length ``s`` takes exactly :func:`~planner_core.lower_bound.s_curve_min_time_s` under the same
-  ``v_max, a_max, jerk_max`` (no curvature-dependent limit applies in the model of Eq. 1).
-
-Departure, in the peer's favour: a Reeds-Shepp path switches curvature instantly, which the
-steering-rate limit ``omega_max`` (3 deg/s) forbids, so the peer's ``duration_s`` is a lower
-estimate of what its path would really take; ``steering_rate_feasible`` is true only for a path
-that never turns. If the ``ompl`` package is not installed, :data:`OMPL_AVAILABLE` is false and
-:func:`plan_floor` returns ``{"available": False, "success": False, ...}``; the bindings are
-imported only when a plan is asked for.
+The planner a practitioner would reach for instead of the paper's OCP (issue 5, item 5): OMPL's
+``ReedsSheppStateSpace`` with the rear axle's minimum turning radius ``L / tan(phi_max)`` (Table I:
+0.62 m), cusps allowed; validity is the OCP's point model (paper, Sec. II-D: the footprint centre in
+the free box and outside every inflated part); RRT* (default) or BIT* minimises the length within
+``time_budget_s`` of wall time. Each cusp-free piece is timed rest to rest by
+:func:`~planner_core.trajectory.lower_bound.s_curve_min_time_s` under the same ``v_max, a_max, jerk_max``.
+Departure, in the peer's favour: Reeds-Shepp paths switch curvature instantly, which the steering-rate
+limit forbids, so ``duration_s`` is optimistic (``steering_rate_feasible`` only for a path that never
+turns). Without the ``ompl`` package :data:`OMPL_AVAILABLE` is false and :func:`plan_floor` says so.
 """
 
 from __future__ import annotations
@@ -29,8 +20,8 @@ import time
 
 import numpy as np
 
-from planner_core.floor_task import FloorTask
-from planner_core.lower_bound import s_curve_min_time_s
+from planner_core.tasks import FloorTask
+from planner_core.trajectory.lower_bound import s_curve_min_time_s
 from planner_core.vehicle import VehicleProfile
 
 logger = logging.getLogger(__name__)
@@ -99,7 +90,9 @@ def _is_straight(xy: np.ndarray, heading_rad: np.ndarray, turning_radius_m: floa
     return bool(np.all(turns[moving] < 0.5 * steps[moving] / turning_radius_m))
 
 
-def plan_floor(task: dict, *, time_budget_s: float = 2.0, planner: str = "rrtstar", seed: int = 0, validity_resolution: float = 0.002) -> dict:
+def plan_floor(
+    task: dict, *, time_budget_s: float = 2.0, planner: str = "rrtstar", seed: int = 0, validity_resolution: float = 0.002
+) -> dict:
     """Plan one floor task with OMPL; plain dict with success, planning time, path length, duration."""
     task_model = FloorTask.model_validate(task)
     report = {"level": task_model.level, "planner": planner, "time_budget_s": time_budget_s, "available": OMPL_AVAILABLE}
@@ -114,7 +107,7 @@ def plan_floor(task: dict, *, time_budget_s: float = 2.0, planner: str = "rrtsta
         return {**unavailable, "message": f"ompl does not import: {error}"}
     if planner not in PLANNERS:
         raise ValueError(f"planner: expected one of {PLANNERS}, got {planner!r}")
-    vehicle = VehicleProfile.model_validate(task_model.vehicle)
+    vehicle = task_model.vehicle
     ompl_util.setLogLevel(ompl_util.LogLevel.LOG_ERROR)
     ompl_util.RNG.setSeed(seed)
     space = ompl_base.ReedsSheppStateSpace(vehicle.min_turning_radius_m)
@@ -164,5 +157,5 @@ def plan_floor(task: dict, *, time_budget_s: float = 2.0, planner: str = "rrtsta
         "duration_s": duration_s,
         "cusps": max(0, len(pieces_m) - 1),
         "steering_rate_feasible": _is_straight(xy, heading_rad, vehicle.min_turning_radius_m),
-        "path": np.vstack([xy[:-1:max(1, len(xy) // 200)], xy[-1:]]).tolist(),
+        "path": np.vstack([xy[: -1 : max(1, len(xy) // 200)], xy[-1:]]).tolist(),
     }

@@ -6,14 +6,13 @@ from typing import Annotated
 
 from fastapi import Depends, Request
 
-from service.jobs.planning import JobPlanner
 from service.jobs.runner import JobRunner
-from service.jobs.store import JobStore
 from service.problems import ProblemError, validation_detail, validation_errors
 from service.settings import Settings
+from service.store import Store
 
 
-def _store(request: Request) -> JobStore:
+def _store(request: Request) -> Store:
     return request.app.state.store
 
 
@@ -21,17 +20,12 @@ def _runner(request: Request) -> JobRunner:
     return request.app.state.runner
 
 
-def _planner(request: Request) -> JobPlanner:
-    return request.app.state.planner
-
-
 def _settings(request: Request) -> Settings:
     return request.app.state.settings
 
 
-StoreDep = Annotated[JobStore, Depends(_store)]
+StoreDep = Annotated[Store, Depends(_store)]
 RunnerDep = Annotated[JobRunner, Depends(_runner)]
-PlannerDep = Annotated[JobPlanner, Depends(_planner)]
 SettingsDep = Annotated[Settings, Depends(_settings)]
 
 

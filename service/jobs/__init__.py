@@ -1,1 +1,2 @@
-"""Durable trajectory jobs: the SQLite store, the executor back-ends and the runner that joins them."""
+"""Trajectory jobs: planning a job (``planning``), submitting and reading it (``service``), the
+executor back-ends (``executors``) and the runner that hands floors to them (``runner``)."""

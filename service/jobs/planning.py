@@ -1,80 +1,66 @@
-"""How a trajectory job meets ``planner_core.mission``: prepare, one task per floor, assemble.
+"""How a trajectory job meets the planner: prepare in the request, solve in a worker, assemble at the end.
 
-``prepare`` runs in the request (so refusals are 4xx before anything is queued) and yields plain
-data: the plan (stored with the job) and one task dict per driven floor. ``solve_floor`` runs in a
-worker. ``assemble`` turns the stored plan and the floor results into the job's ``result``.
+``prepare_job`` runs in the request (so refusals are 4xx before anything is queued) and returns the
+typed plan; the store keeps it and one task per driven floor as JSON. Workers run
+``planner_core.solve_floor_data`` (plain data across the process boundary). ``assemble_job`` turns
+the stored plan and floor results into the job's ``result`` and the problem that fails the job
+despite it, if any.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any
 
-from service.jobs.executors import TaskFunction
-from service.jobs.runner import AssembleFunction, ResultProblemFunction
+from planner_core import (
+    Building,
+    FloorResult,
+    Method,
+    Mission,
+    MissionPlan,
+    OpennessParameters,
+    Rule,
+    RuleWeights,
+    SolverOptions,
+    VehicleProfile,
+    assemble_result,
+    prepare_mission,
+    undriveable_floors,
+)
 from service.problems import problem
 
-PrepareFunction = Callable[..., tuple[dict[str, Any], list[dict[str, Any]]]]
 
-
-@dataclass(frozen=True)
-class JobPlanner:
-    """The three functions a job needs."""
-
-    prepare: PrepareFunction
-    solve_floor: TaskFunction
-    assemble: AssembleFunction
-    result_problem: ResultProblemFunction | None = None
-
-
-def _as_dict(task: Any) -> dict[str, Any]:
-    return task.model_dump(mode="json") if hasattr(task, "model_dump") else dict(task)
-
-
-def prepare_mission_tasks(
+def prepare_job(
     *,
-    building: Any,
-    mission: Any,
-    vehicle: Any,
-    openness: Any,
-    method: str,
+    building: Building,
+    mission: Mission,
+    vehicle: VehicleProfile | None,
+    openness: OpennessParameters | None,
+    method: Method,
     exits: list[str] | None,
-    rule: str,
-    weights: Any,
-    solver: Any,
-) -> tuple[dict[str, Any], list[dict[str, Any]]]:
-    """Choose exits and build the floor tasks with ``planner_core.mission.prepare_mission``."""
-    from planner_core.mission import prepare_mission
-
-    plan = prepare_mission(
+    rule: Rule,
+    weights: RuleWeights | None,
+    solver: SolverOptions | None,
+) -> MissionPlan:
+    """Choose the exits (or evaluate the given ones) and build the floor tasks."""
+    return prepare_mission(
         building, mission, vehicle=vehicle, method=method, exits=exits, openness=openness, rule=rule, weights=weights, solver=solver
     )
-    return plan.model_dump(mode="json"), [_as_dict(task) for task in plan.floor_tasks]
 
 
-def assemble_mission_result(plan: dict[str, Any], floor_results: list[dict[str, Any]], backend: str) -> dict[str, Any]:
-    """The DESIGN.md ``result`` from the stored plan and the floor results."""
-    from planner_core.mission import MissionPlan, assemble_result
-
-    return assemble_result(MissionPlan.model_validate(plan), floor_results, backend)
+def stored_plan(plan: MissionPlan) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """The plan and its floor tasks as the store keeps them (JSON)."""
+    return plan.model_dump(mode="json"), [task.model_dump(mode="json") for task in plan.floor_tasks]
 
 
-def undriveable_mission_problem(result: dict[str, Any]) -> dict[str, Any] | None:
-    """A ``no-trajectory`` problem when some floor has no trajectory to drive: the mission cannot be
-    carried out, so the job fails (with its result, whose floors say why) rather than succeeding."""
-    from planner_core.mission import undriveable_floors
-
+def assemble_job(plan: dict[str, Any], floor_results: list[dict[str, Any]], backend: str) -> tuple[dict[str, Any], dict[str, Any] | None]:
+    """The DESIGN.md ``result`` from the stored plan and floor results, and a ``no-trajectory`` problem
+    when some floor has no trajectory to drive (the mission cannot be carried out, so the job fails
+    with its result, whose floors say why)."""
+    result = assemble_result(MissionPlan.model_validate(plan), [FloorResult.model_validate(floor) for floor in floor_results], backend)  # type: ignore[arg-type]
     reasons = undriveable_floors(result)
-    if reasons is None:
-        return None
-    return problem(422, "no-trajectory", "No trajectory on every floor", f"the mission cannot be driven: {reasons}")
-
-
-def mission_planner() -> JobPlanner:
-    """The real planner (imports ``planner_core.mission``)."""
-    from planner_core.mission import solve_floor
-
-    return JobPlanner(
-        prepare=prepare_mission_tasks, solve_floor=solve_floor, assemble=assemble_mission_result, result_problem=undriveable_mission_problem
+    failure = (
+        None
+        if reasons is None
+        else problem(422, "no-trajectory", "No trajectory on every floor", f"the mission cannot be driven: {reasons}")
     )
+    return result.model_dump(mode="json", by_alias=True), failure

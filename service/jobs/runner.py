@@ -5,7 +5,7 @@ flight, so floors not handed out stay ``pending`` in the store, where a cancel w
 before they start (DESIGN.md: floors not yet started are not solved). Each finished floor is
 written to the store at once (progress); when the last floor of a job is in, the job's result is
 assembled from the stored floor results. The runner holds nothing a restart would need: on
-start-up the store re-queues what was running (:meth:`JobStore.recover`).
+start-up the store re-queues what was running (:meth:`Store.recover`).
 """
 
 from __future__ import annotations
@@ -19,14 +19,14 @@ from dataclasses import dataclass
 from typing import Any
 
 from service.jobs.executors import FloorExecutor, TaskFunction
-from service.jobs.store import FloorClaim, JobStore
 from service.problems import problem
+from service.store import FloorClaim, Store
 
 logger = logging.getLogger(__name__)
 
-AssembleFunction = Callable[[dict[str, Any], list[dict[str, Any]], str], dict[str, Any]]
-# The problem that fails a job despite its assembled result (kept with it), or None to succeed.
-ResultProblemFunction = Callable[[dict[str, Any]], dict[str, Any] | None]
+# (plan, floor results, backend) -> the job's result, and the problem that fails the job despite
+# it (the result is kept with it), or None to succeed.
+AssembleFunction = Callable[[dict[str, Any], list[dict[str, Any]], str], tuple[dict[str, Any], dict[str, Any] | None]]
 
 
 def worker_lost_problem(detail: str) -> dict[str, Any]:
@@ -52,11 +52,10 @@ class JobRunner:
     def __init__(
         self,
         *,
-        store: JobStore,
+        store: Store,
         executor: FloorExecutor,
         task_function: TaskFunction,
         assemble_function: AssembleFunction,
-        result_problem_function: ResultProblemFunction | None = None,
         max_floor_attempts: int = 3,
         idle_wait_s: float = 0.5,
     ) -> None:
@@ -64,7 +63,6 @@ class JobRunner:
         self._executor = executor
         self._task_function = task_function
         self._assemble = assemble_function
-        self._result_problem = result_problem_function
         self._max_floor_attempts = max_floor_attempts
         self._idle_wait_s = idle_wait_s
         self._in_flight: dict[Future[dict[str, Any]], _InFlight] = {}
@@ -162,7 +160,9 @@ class JobRunner:
             return
         if error is not None:
             logger.error("floor %s of job %s raised %r", claim.index, claim.job_id, error)
-            self._fail(claim.job_id, problem(500, "solve-failed", "Floor solve failed", f"{_floor_name(claim)}: {type(error).__name__}: {error}"))
+            self._fail(
+                claim.job_id, problem(500, "solve-failed", "Floor solve failed", f"{_floor_name(claim)}: {type(error).__name__}: {error}")
+            )
             return
         job = self._store.finish_floor(claim.job_id, claim.index, future.result())
         if job.floors_done >= job.floors_total:
@@ -171,12 +171,11 @@ class JobRunner:
     def _assemble_job(self, job_id: str, plan: dict[str, Any]) -> None:
         results = self._store.floor_results(job_id)
         try:
-            result = self._assemble(plan, [r for r in results if r is not None], self._executor.backend)
+            result, failure = self._assemble(plan, [r for r in results if r is not None], self._executor.backend)
         except Exception as error:  # noqa: BLE001 - recorded as the job's problem
             logger.exception("assembling job %s failed", job_id)
             self._fail(job_id, problem(500, "assemble-failed", "Result assembly failed", f"{type(error).__name__}: {error}"))
             return
-        failure = self._result_problem(result) if self._result_problem is not None else None
         if failure is not None:
             self._store.fail_job(job_id, failure, result=result)
             logger.info("job %s failed: %s", job_id, failure["detail"])

@@ -6,13 +6,14 @@ import hashlib
 import json
 import uuid
 
-from planner_core.floor_task import SolverOptions
-from service.buildings import decode_cursor, encode_cursor, request_defaults
-from service.jobs.planning import JobPlanner
+from planner_core import SolverOptions
+from service.buildings import request_defaults
+from service.jobs.planning import prepare_job, stored_plan
 from service.jobs.runner import JobRunner
-from service.jobs.store import IdempotencyConflict, JobRecord, JobStore
 from service.models import Job, JobList, JobStatus, Progress, TrajectoryJobRequest
+from service.pagination import decode_seq_cursor, encode_seq_cursor
 from service.problems import ProblemError
+from service.store import IdempotencyConflict, JobRecord, Store
 
 
 def request_hash(request: TrajectoryJobRequest) -> str:
@@ -24,7 +25,7 @@ def request_hash(request: TrajectoryJobRequest) -> str:
 
 
 def legacy_request_hash(request: TrajectoryJobRequest) -> str:
-    """The hash keys were stored with until session 9: the body as sent, defaults left out."""
+    """The hash keys were stored with before defaults were filled in: the body as sent."""
     return _hash(request.model_dump(mode="json", exclude_unset=True))
 
 
@@ -32,9 +33,7 @@ def _hash(payload: dict) -> str:
     return hashlib.sha256(json.dumps(payload, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
 
 
-def submit_job(
-    *, store: JobStore, runner: JobRunner, planner: JobPlanner, request: TrajectoryJobRequest, idempotency_key: str | None
-) -> tuple[JobRecord, bool]:
+def submit_job(*, store: Store, runner: JobRunner, request: TrajectoryJobRequest, idempotency_key: str | None) -> tuple[JobRecord, bool]:
     """Queue a job, or return the one an Idempotency-Key already made; returns it and whether it is new."""
     body_hash = request_hash(request)
     try:
@@ -43,7 +42,11 @@ def submit_job(
             if existing is not None:
                 return existing, False
         inputs = request_defaults(store=store, source=request)
-        plan, tasks = planner.prepare(**inputs, method=request.method, exits=request.exits, rule=request.rule, weights=request.weights, solver=request.solver)
+        plan, tasks = stored_plan(
+            prepare_job(
+                **inputs, method=request.method, exits=request.exits, rule=request.rule, weights=request.weights, solver=request.solver
+            )
+        )
         job, created = store.create_job(
             job_id=str(uuid.uuid4()),
             request=request.model_dump(mode="json", exclude_unset=True),
@@ -61,7 +64,7 @@ def submit_job(
     return job, created
 
 
-def get_job(*, store: JobStore, job_id: str) -> JobRecord:
+def get_job(*, store: Store, job_id: str) -> JobRecord:
     """The job, or 404."""
     job = store.get_job(job_id)
     if job is None:
@@ -69,16 +72,16 @@ def get_job(*, store: JobStore, job_id: str) -> JobRecord:
     return job
 
 
-def list_jobs(*, store: JobStore, status: JobStatus | None, limit: int, cursor: str | None) -> JobList:
+def list_jobs(*, store: Store, status: JobStatus | None, limit: int, cursor: str | None) -> JobList:
     """A page of jobs newest first (without their results)."""
-    before_seq = _decode_cursor(cursor) if cursor else None
+    before_seq = decode_seq_cursor(cursor) if cursor else None
     records = store.list_jobs(status=status, limit=limit + 1, before_seq=before_seq)
     page = records[:limit]
-    next_cursor = _encode_cursor(page[-1].seq) if len(records) > limit else None
+    next_cursor = encode_seq_cursor(page[-1].seq) if len(records) > limit else None
     return JobList(items=[job_view(record) for record in page], next_cursor=next_cursor)
 
 
-def cancel_job(*, store: JobStore, runner: JobRunner, job_id: str) -> JobRecord:
+def cancel_job(*, store: Store, runner: JobRunner, job_id: str) -> JobRecord:
     """Cancel a queued or running job; 409 when it already succeeded or failed."""
     job = store.request_cancel(job_id)
     if job is None:
@@ -110,15 +113,3 @@ def job_json(job: JobRecord) -> bytes:
 
 def _not_found(job_id: str) -> ProblemError:
     return ProblemError(404, "job-not-found", "Job not found", f"no trajectory job with id '{job_id}'", subject=job_id)
-
-
-# A job cursor is the sequence number of the last job on its page (SQLite's 64-bit rowid).
-_JOB_CURSOR_PATTERN = r"seq:[1-9][0-9]{0,17}"
-
-
-def _encode_cursor(seq: int) -> str:
-    return encode_cursor(f"seq:{seq}")
-
-
-def _decode_cursor(cursor: str) -> int:
-    return int(decode_cursor(cursor, _JOB_CURSOR_PATTERN).removeprefix("seq:"))

@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 from shapely.geometry import MultiPoint
 from shapely.geometry import Polygon as ShapelyPolygon
 
-from planner_core.building import Floor
+from planner_core.map.building import Floor
 
 coordinates = st.floats(min_value=-20.0, max_value=20.0, allow_nan=False, allow_infinity=False)
 radii_m = st.floats(min_value=0.01, max_value=2.0)

@@ -3,8 +3,8 @@ from pathlib import Path
 
 import pytest
 
-from planner_core.bench_ocp import benchmark_hard_starts, benchmark_perturbed, hard_start_tasks, summarise
-from planner_core.building import load_scenario
+from planner_core.bench.ocp import benchmark_hard_starts, benchmark_perturbed, hard_start_tasks, summarise
+from planner_core.map.building import load_scenario
 from planner_core.mission import prepare_mission
 
 
@@ -54,19 +54,23 @@ def test_hard_starts_are_seeded_far_off_the_mission_start_and_accepted_by_the_mi
     first = hard_start_tasks(paths, starts_per_scenario=3, seed=7)
     again = hard_start_tasks(paths, starts_per_scenario=3, seed=7)
     other = hard_start_tasks(paths, starts_per_scenario=3, seed=8)
-    assert [(name, number) for name, number, _ in first] == [(name, number) for name in ("scenario-1", "warehouse-one-floor") for number in range(3)]
+    assert [(name, number) for name, number, _ in first] == [
+        (name, number) for name in ("scenario-1", "warehouse-one-floor") for number in range(3)
+    ]
     assert [task.start for *_, task in first] == [task.start for *_, task in again] != [task.start for *_, task in other]
     for name, _, task in first:
         nominal = load_scenario(SCENARIOS / f"{name}.json").mission.start
         assert abs(task.start.x - nominal.x) <= 1.0 and abs(task.start.y - nominal.y) <= 1.0 and abs(task.start.phi) <= 0.5
         assert abs(task.start.heading - nominal.heading) <= math.pi and task.level == nominal.level
         assert tuple(task.path[0]) == pytest.approx((task.start.x, task.start.y))  # the path begins at the moved start
-    # Seed 7's first start, as in docs/benchmarks.md (session 7).
+    # Seed 7's first start (the hard starts of docs/benchmarks.md).
     assert (first[0][2].start.x, first[0][2].start.heading) == pytest.approx((1.0717640086133784, -2.777174661613141))
 
 
 def test_the_hard_start_benchmark_solves_every_start_with_each_method_over_a_process_pool():
-    rows = benchmark_hard_starts([SCENARIOS / "tower-30.json"], starts_per_scenario=2, seed=7, methods=("hierarchical", "direct"), workers=2)
+    rows = benchmark_hard_starts(
+        [SCENARIOS / "tower-30.json"], starts_per_scenario=2, seed=7, methods=("hierarchical", "direct"), workers=2
+    )
     assert [(row["method"], row["start"]) for row in rows] == [("hierarchical", 0), ("direct", 0), ("hierarchical", 1), ("direct", 1)]
     assert rows[0]["from"] == rows[1]["from"] != rows[2]["from"]
     assert all(row["status"] == "optimal" and row["j_star"] > 0 for row in rows)

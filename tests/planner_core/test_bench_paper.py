@@ -8,9 +8,11 @@ from pathlib import Path
 
 import pytest
 
-from planner_core.bench_paper import MONTE_CARLO_SCENARIO, SCENARIOS_DIR, draw_monte_carlo_starts, markdown_table, run_paper_bench
-from planner_core.building import load_scenario
-from planner_core.floor_map import prepare_floor
+from planner_core.bench.monte_carlo import MONTE_CARLO_SCENARIO, draw_monte_carlo_starts
+from planner_core.bench.paper import SCENARIOS_DIR, run_paper_bench
+from planner_core.bench.report import markdown_table
+from planner_core.map.building import load_scenario
+from planner_core.map.floor_map import prepare_floor
 from planner_core.mission import prepare_mission
 
 SAMPLES = 2
@@ -22,8 +24,15 @@ def bench(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, Path, str]:
     out_dir = tmp_path_factory.mktemp("paper")
     progress = io.StringIO()
     report = run_paper_bench(
-        out_dir, quick=True, seed=SEED, samples=SAMPLES, workers=2, progress=progress,
-        scenarios=("scenario-1",), methods=("hierarchical",), peer_budget_s=0.2,
+        out_dir,
+        quick=True,
+        seed=SEED,
+        samples=SAMPLES,
+        workers=2,
+        progress=progress,
+        scenarios=("scenario-1",),
+        methods=("hierarchical",),
+        peer_budget_s=0.2,
     )
     return report, out_dir, progress.getvalue()
 

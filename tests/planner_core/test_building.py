@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from pydantic import ValidationError
 from shapely.geometry import Polygon as ShapelyPolygon
 
-from planner_core.building import (
+from planner_core.map.building import (
     MAX_COORDINATE_M,
     MAX_FLOOR_VERTICES,
     MAX_POLYGON_VERTICES,
@@ -194,10 +194,18 @@ def with_obstacle(obstacle: dict, level: int = 2) -> dict:
         ({"id": "minus-inf-polygon", "polygon": [[0, 0], [1, 0], [0, -math.inf]]}, "finite"),
         # Inflating this one divided by zero (a 500 from the service) before coordinates were bounded.
         ({"id": "huge-rect", "rect": [1, 1, 1e300, 2]}, f"less than or equal to {MAX_COORDINATE_M:.0f}"),
-        ({"id": "huge-polygon", "polygon": [[0, 0], [1, 0], [0, -2 * MAX_COORDINATE_M]]}, f"greater than or equal to -{MAX_COORDINATE_M:.0f}"),
+        (
+            {"id": "huge-polygon", "polygon": [[0, 0], [1, 0], [0, -2 * MAX_COORDINATE_M]]},
+            f"greater than or equal to -{MAX_COORDINATE_M:.0f}",
+        ),
         # 200 vertices kept a request busy for minutes when the convex decomposition tried every pair of parts.
         (
-            {"id": "star", "polygon": [[6 + math.cos(2 * math.pi * i / 501), 4 + math.sin(2 * math.pi * i / 501)] for i in range(MAX_POLYGON_VERTICES + 1)]},
+            {
+                "id": "star",
+                "polygon": [
+                    [6 + math.cos(2 * math.pi * i / 501), 4 + math.sin(2 * math.pi * i / 501)] for i in range(MAX_POLYGON_VERTICES + 1)
+                ],
+            },
             f"more than {MAX_POLYGON_VERTICES}",
         ),
     ],
@@ -217,7 +225,10 @@ def test_an_obstacle_far_outside_its_floor_is_refused_naming_it_and_one_over_the
 
 
 def test_a_floor_with_more_obstacle_vertices_than_allowed_is_refused_naming_its_level():
-    grid = [{"id": f"post-{i}", "rect": [0.1 * (i % 100), 0.05 * (i // 100), 0.1 * (i % 100) + 0.05, 0.05 * (i // 100) + 0.02]} for i in range(MAX_FLOOR_VERTICES // 4 + 1)]
+    grid = [
+        {"id": f"post-{i}", "rect": [0.1 * (i % 100), 0.05 * (i // 100), 0.1 * (i % 100) + 0.05, 0.05 * (i // 100) + 0.02]}
+        for i in range(MAX_FLOOR_VERTICES // 4 + 1)
+    ]
     data = copy.deepcopy(DESIGN_EXAMPLE)
     data["floors"][1]["obstacles"] = grid
     message = refusal(data)
@@ -316,7 +327,9 @@ def test_a_connector_with_a_single_stop_is_refused():
 
 
 def test_an_unknown_connector_kind_is_refused():
-    data = building_dict((1, 2), connectors=[{"id": "chute", "kind": "slide", "stops": [{"level": 1, "x": 1, "y": 1}, {"level": 2, "x": 1, "y": 1}]}])
+    data = building_dict(
+        (1, 2), connectors=[{"id": "chute", "kind": "slide", "stops": [{"level": 1, "x": 1, "y": 1}, {"level": 2, "x": 1, "y": 1}]}]
+    )
     assert "kind" in refusal(data)
 
 

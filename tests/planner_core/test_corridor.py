@@ -1,14 +1,12 @@
 import numpy as np
 
-from planner_core.corridor import corridor_box, path_clearance_m, relevant_parts
-from planner_core.floor_map import prepare_floor
+from planner_core.map.floor_map import prepare_floor
+from planner_core.trajectory.corridor import corridor_box, path_clearance_m, relevant_parts
 from tests.planner_core.trajectory_cases import twelve_by_eight
 
 
 def test_obstacles_meeting_the_corridor_box_are_kept_and_far_ones_dropped():
-    floor_map = prepare_floor(
-        twelve_by_eight([{"id": "near", "rect": [3, 2, 4, 3]}, {"id": "far", "rect": [9, 6, 10, 7]}]), 0.3
-    )
+    floor_map = prepare_floor(twelve_by_eight([{"id": "near", "rect": [3, 2, 4, 3]}, {"id": "far", "rect": [9, 6, 10, 7]}]), 0.3)
     parts = [part.vertices for part in floor_map.inflated_parts]
     path = np.array([[1.0, 1.0], [5.0, 1.0]])
     box = corridor_box(path, path_clearance_m(path, parts, floor_map.free_box), pad_m=0.2)

@@ -3,7 +3,7 @@ import math
 import casadi as ca
 import numpy as np
 
-from planner_core.dynamics import full_rhs_casadi, full_rhs_numpy, rk4_step_casadi, rk4_step_numpy
+from planner_core.trajectory.dynamics import full_rhs_casadi, full_rhs_numpy, rk4_step_casadi, rk4_step_numpy
 
 
 def test_numpy_and_casadi_rk4_steps_agree():

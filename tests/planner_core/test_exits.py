@@ -8,12 +8,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from planner_core.building import Building, Mission, load_scenario
 from planner_core.errors import InvalidBuildingError, InvalidMissionError, NoFeasiblePlanError
-from planner_core.exits import evaluate_plan, select_exits
-from planner_core.floor_map import prepare_floor
-from planner_core.gvd import floor_gvd
-from planner_core.openness import OpennessParameters, path_openness
+from planner_core.map.building import Building, Mission, load_scenario
+from planner_core.map.floor_map import prepare_floor
+from planner_core.map.gvd import floor_gvd
+from planner_core.selection.exits import evaluate_plan, select_exits
+from planner_core.selection.openness import OpennessParameters, path_openness
 from planner_core.vehicle import VehicleProfile
 from tests.planner_core.strategies import building_dict
 
@@ -58,9 +58,7 @@ def _check_options(building: Building, mission: Mission, selection) -> None:
 def test_scenario_one_has_four_plans_and_chooses_exit_one_then_two():
     building, mission = _scenario("scenario-1")
     selection = select_exits(building, mission)
-    assert [option.exits for option in selection.options] == [
-        list(plan) for plan in itertools.product(["exit-1", "exit-2"], repeat=2)
-    ]
+    assert [option.exits for option in selection.options] == [list(plan) for plan in itertools.product(["exit-1", "exit-2"], repeat=2)]
     assert selection.chosen_option().exits == ["exit-1", "exit-2"]  # the paper's choice (1, 2)
     assert selection.pareto_front == [selection.chosen]
     _check_options(building, mission, selection)

@@ -12,14 +12,13 @@ from hypothesis import strategies as st
 from shapely.geometry import LineString, Point, box
 from shapely.geometry import Polygon as ShapelyPolygon
 
-from planner_core.building import Building, Floor, load_scenario
 from planner_core.errors import InvalidBuildingError, InvalidMissionError
-from planner_core.floor_map import check_point_free, inflation_radius_m, prepare_floor
+from planner_core.map.building import Building, Floor, load_scenario
+from planner_core.map.floor_map import check_point_free, inflation_radius_m, prepare_floor
 from planner_core.vehicle import VehicleProfile
 from tests.planner_core.strategies import building_dict, floors, make_floor
 
-# shared/ lies beside the repository (as CI lays it out), so find it from here, not from /work.
-TPCAP = sorted((Path(__file__).resolve().parents[3] / "shared" / "benchmarks" / "tpcap").glob("*.json"))
+TPCAP = sorted((Path(__file__).resolve().parents[2] / "scenarios" / "tpcap").glob("case*.json"))
 FAST = settings(max_examples=40, deadline=None)
 # (shapely buffers by a subnormal-small radius to an empty polygon, so 0 is drawn exactly)
 radii_m = st.one_of(st.just(0.0), st.floats(1e-3, 0.8))
@@ -191,9 +190,7 @@ def test_results_do_not_depend_on_the_order_of_obstacles(floor, radius_m, shuffl
 
 @pytest.fixture
 def room():
-    floor = make_floor(
-        [{"id": "crate-7", "rect": [4, 3, 6, 5]}, {"id": "pillar", "polygon": [[9, 1], [10, 1], [9.5, 2]]}], level=3
-    )
+    floor = make_floor([{"id": "crate-7", "rect": [4, 3, 6, 5]}, {"id": "pillar", "polygon": [[9, 1], [10, 1], [9.5, 2]]}], level=3)
     return prepare_floor(floor, 0.5)
 
 

@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from shapely.geometry import LinearRing, LineString, Point, box
 from shapely.geometry import Polygon as ShapelyPolygon
 
-from planner_core.geometry import (
+from planner_core.map.geometry import (
     ConvexSet,
     clip_convex_to_box,
     convex_decomposition,
@@ -264,7 +264,10 @@ def test_a_convex_polygon_comes_back_whole(polygon, clockwise):
 
 def _spiky_star(spikes: int) -> list[tuple[float, float]]:
     return [
-        (6.5 + (0.5 if i % 2 == 0 else 0.2) * math.cos(math.pi * i / spikes), 4.0 + (0.5 if i % 2 == 0 else 0.2) * math.sin(math.pi * i / spikes))
+        (
+            6.5 + (0.5 if i % 2 == 0 else 0.2) * math.cos(math.pi * i / spikes),
+            4.0 + (0.5 if i % 2 == 0 else 0.2) * math.sin(math.pi * i / spikes),
+        )
         for i in range(2 * spikes)
     ]
 

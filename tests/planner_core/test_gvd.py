@@ -10,10 +10,10 @@ import shapely
 from hypothesis import HealthCheck, given, settings
 from shapely.geometry import LineString, Point, box
 
-from planner_core.floor_map import FloorMap, prepare_floor
-from planner_core.gvd import build_gvd, floor_gvd
-from planner_core.search import find_path
 from planner_core.errors import InvalidBuildingError, NoPathError
+from planner_core.map.floor_map import FloorMap, prepare_floor
+from planner_core.map.gvd import build_gvd, floor_gvd
+from planner_core.selection.search import find_path
 from tests.planner_core.strategies import floors, make_floor
 
 RADIUS_M = 0.335

@@ -4,27 +4,25 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from planner_core import hierarchical
-from planner_core.building import load_scenario
-from planner_core.floor_map import prepare_floor
-from planner_core.hierarchical import (
-    GEAR_RETRY_ITERATIONS,
+from planner_core.map.building import load_scenario
+from planner_core.map.floor_map import prepare_floor
+from planner_core.mission import prepare_mission, solve_floor_data
+from planner_core.trajectory import hierarchical
+from planner_core.trajectory.gear_change import gear_change_guess, gear_change_start_reverse
+from planner_core.trajectory.guides import sharpest_turn
+from planner_core.trajectory.headings import unwrap_from
+from planner_core.trajectory.hierarchical import GEAR_RETRY_ITERATIONS, GEAR_RETRY_MISFIT_RAD
+from planner_core.trajectory.ocp import IpoptCaps, OcpInstance, OcpSolution
+from planner_core.trajectory.warm_start import (
     GOAL_HEADING_BLEND_FRACTION,
     GUESS_CAP_FRACTION,
     GUESS_STEERING_RATE_FACTOR,
-    GEAR_RETRY_MISFIT_RAD,
-    gear_change_guess,
-    gear_change_start_reverse,
     path_gear_misfits_rad,
     path_guess,
     sample_path,
-    sharpest_turn,
     smooth_path,
     speed_profile,
-    unwrap_from,
 )
-from planner_core.mission import prepare_mission, solve_floor
-from planner_core.ocp import IpoptCaps, OcpInstance, OcpSolution
 from planner_core.vehicle import VehicleProfile
 from tests.planner_core.trajectory_cases import HARD_OBSTACLES, HARD_PATH, floor_task, twelve_by_eight
 
@@ -52,8 +50,8 @@ def test_the_path_warm_start_respects_the_steering_rate_and_the_start_steering_a
 
 
 def test_hierarchical_is_no_worse_than_direct_on_a_hard_floor():
-    hierarchical = solve_floor(floor_task(HARD_OBSTACLES, HARD_PATH, method="hierarchical"))
-    direct = solve_floor(floor_task(HARD_OBSTACLES, HARD_PATH, method="direct"))
+    hierarchical = solve_floor_data(floor_task(HARD_OBSTACLES, HARD_PATH, method="hierarchical"))
+    direct = solve_floor_data(floor_task(HARD_OBSTACLES, HARD_PATH, method="direct"))
     assert hierarchical["status"] == "optimal", hierarchical["message"]
     assert hierarchical["verification"]["passed"]
     # Direct's straight-line guess runs through the wall: it fails, and says so (no J*).
@@ -77,7 +75,9 @@ def test_the_guess_turns_into_the_goal_heading_over_its_last_nodes():
     """A path arriving northwards at a goal facing east: the quarter turn is spread, not left to one interval."""
     path = np.array([[1.0, 1.0], [5.0, 1.0], [5.0, 4.0]])
     n = 40
-    guess = path_guess(path, start_heading_rad=0.0, start_phi_rad=0.0, goal_heading_rad=2.0 * math.pi, vehicle=VEHICLE, n_intervals=n, m_points=20)
+    guess = path_guess(
+        path, start_heading_rad=0.0, start_phi_rad=0.0, goal_heading_rad=2.0 * math.pi, vehicle=VEHICLE, n_intervals=n, m_points=20
+    )
     count = round(GOAL_HEADING_BLEND_FRACTION * n)
     turns = np.diff(guess.states[2])
     assert guess.states[2, -1] == pytest.approx(0.0)  # the goal's equivalent nearest the arrival
@@ -99,11 +99,15 @@ def test_the_speed_profile_keeps_the_acceleration_and_steering_rate_limits():
     assert np.max(np.abs(np.gradient(steering, arc)) * relaxed) <= GUESS_STEERING_RATE_FACTOR * VEHICLE.omega_max_rad_s + 1e-9
     assert np.all(relaxed >= speeds - 1e-12) and relaxed.sum() > speeds.sum()
     # Where the wheel turns the speed is capped below v_max, and only there.
-    assert speeds[np.searchsorted(arc, 3.05)] < VEHICLE.v_max_m_s and speeds[np.searchsorted(arc, 1.5)] == pytest.approx(VEHICLE.v_max_m_s, rel=1e-12)
+    assert speeds[np.searchsorted(arc, 3.05)] < VEHICLE.v_max_m_s and speeds[np.searchsorted(arc, 1.5)] == pytest.approx(
+        VEHICLE.v_max_m_s, rel=1e-12
+    )
 
 
 def test_a_straight_warm_start_takes_as_long_as_driving_it_at_the_limits():
-    guess = path_guess(np.array([[1.0, 1.0], [10.0, 1.0]]), start_heading_rad=0.0, start_phi_rad=0.0, vehicle=VEHICLE, n_intervals=50, m_points=10)
+    guess = path_guess(
+        np.array([[1.0, 1.0], [10.0, 1.0]]), start_heading_rad=0.0, start_phi_rad=0.0, vehicle=VEHICLE, n_intervals=50, m_points=10
+    )
     # Speed up at a_max to v_max, cruise, slow down: 9 m / 0.6 m/s + 0.6 / 0.25 s.
     assert guess.t_f_s == pytest.approx(9.0 / 0.6 + 0.6 / 0.25, rel=0.01)
     assert np.allclose(guess.states[1], 1.0) and np.allclose(guess.states[2], 0.0)
@@ -131,7 +135,15 @@ def test_a_drive_longer_than_the_cap_relaxes_the_steering_rate_just_enough_and_s
 
 
 def test_a_cap_too_short_even_for_the_relaxed_drive_speeds_it_up_to_fit():
-    fastest = path_guess(ZIGZAG, start_heading_rad=None, start_phi_rad=0.0, vehicle=VEHICLE, n_intervals=40, m_points=20, steering_rate_factor=GUESS_STEERING_RATE_FACTOR)
+    fastest = path_guess(
+        ZIGZAG,
+        start_heading_rad=None,
+        start_phi_rad=0.0,
+        vehicle=VEHICLE,
+        n_intervals=40,
+        m_points=20,
+        steering_rate_factor=GUESS_STEERING_RATE_FACTOR,
+    )
     squeezed = guess_under_cap(0.5 * fastest.t_f_s)
     assert squeezed.t_f_s == pytest.approx(GUESS_CAP_FRACTION * 0.5 * fastest.t_f_s)
     assert np.max(np.abs(squeezed.states[3])) <= VEHICLE.v_max_m_s + 1e-12
@@ -154,7 +166,7 @@ def test_a_slalom_between_pillars_is_solved_by_both_stages():
         {"id": "d", "rect": [8.6, 2.0, 9.4, 8.0]},
     ]
     path = [(1.0, 1.0), (3.0, 3.0), (5.0, 1.0), (7.0, 3.0), (9.0, 1.0), (11.0, 3.0)]
-    result = solve_floor(floor_task(pillars, path, goal_heading=None))
+    result = solve_floor_data(floor_task(pillars, path, goal_heading=None))
     # At the true steering rate the guess crawls through the corners and stage 1 fails; it is
     # tried again from the guess that allows 10x the rate, within what is left of its caps.
     # It laboured, but in the gear the poses' headings fit: no retry in reverse.
@@ -166,9 +178,20 @@ def test_a_slalom_between_pillars_is_solved_by_both_stages():
 
 def test_a_gear_can_be_imposed_on_the_path_guess():
     path = np.array([[1.0, 1.0], [5.0, 1.0], [9.0, 1.0]])
-    chosen = path_guess(path, start_heading_rad=math.pi, start_phi_rad=0.0, goal_heading_rad=math.pi, vehicle=VEHICLE, n_intervals=30, m_points=5)
+    chosen = path_guess(
+        path, start_heading_rad=math.pi, start_phi_rad=0.0, goal_heading_rad=math.pi, vehicle=VEHICLE, n_intervals=30, m_points=5
+    )
     assert np.all(chosen.states[3] <= 0.0)  # both poses face back along the path: reverse
-    forward = path_guess(path, start_heading_rad=math.pi, start_phi_rad=0.0, goal_heading_rad=math.pi, vehicle=VEHICLE, n_intervals=30, m_points=5, reverse=False)
+    forward = path_guess(
+        path,
+        start_heading_rad=math.pi,
+        start_phi_rad=0.0,
+        goal_heading_rad=math.pi,
+        vehicle=VEHICLE,
+        n_intervals=30,
+        m_points=5,
+        reverse=False,
+    )
     assert np.all(forward.states[3] >= 0.0) and np.max(forward.states[3]) > 0.1
     assert forward.states[2, 0] == math.pi and math.cos(forward.states[2, -1] - math.pi) == pytest.approx(1.0)  # the poses' headings kept
     assert abs(forward.states[2, 15]) < 0.5  # facing along the path in between
@@ -184,7 +207,7 @@ def test_a_start_facing_across_the_path_is_also_tried_in_the_other_gear():
     start = scenario.mission.start.model_copy(update={"x": 8.16, "y": 3.91, "heading": 2.136, "phi": 0.445})
     plan = prepare_mission(scenario.building(), scenario.mission.model_copy(update={"start": start}))
     task = plan.floor_tasks[0].model_dump()
-    result = solve_floor(task)
+    result = solve_floor_data(task)
     stages = [(stage["name"], stage["status"]) for stage in result["stages"]]
     assert stages[:2] == [("stage-1", "iteration-limit"), ("stage-1 (reverse guess)", "optimal")], stages
     assert stages[2:] == [("stage-1 (resumed)", stages[2][1]), ("stage-2", "optimal")], stages
@@ -193,7 +216,7 @@ def test_a_start_facing_across_the_path_is_also_tried_in_the_other_gear():
     assert result["status"] == "optimal" and result["verification"]["passed"]
     assert result["j_star"] == pytest.approx(result["trajectory"]["t"][-1]) and result["j_star"] < 30.0
     assert min(result["trajectory"]["v"]) < -0.3  # it drives back along much of the path
-    direct = solve_floor({**task, "method": "direct"})
+    direct = solve_floor_data({**task, "method": "direct"})
     assert direct["status"] == "optimal" and result["j_star"] <= 1.03 * direct["j_star"]
 
 
@@ -230,7 +253,13 @@ def test_a_gear_change_is_asked_for_only_when_the_ends_want_different_gears(star
 def test_the_gear_change_guess_drives_forward_to_the_turn_and_backs_into_the_goal():
     t_f_max_s = 30.0
     guess = gear_change_guess(
-        L_PATH, start_heading_rad=0.0, start_phi_rad=0.1, goal_heading_rad=-math.pi / 2, vehicle=VEHICLE, n_intervals=60, m_points=15,
+        L_PATH,
+        start_heading_rad=0.0,
+        start_phi_rad=0.1,
+        goal_heading_rad=-math.pi / 2,
+        vehicle=VEHICLE,
+        n_intervals=60,
+        m_points=15,
         t_f_max_s=t_f_max_s,
     )
     x, y, theta, v, phi = guess.states
@@ -258,7 +287,7 @@ def test_a_goal_to_be_backed_into_is_reached_by_changing_gear():
     scenario = load_scenario(SCENARIOS / "warehouse-one-floor.json")
     start = scenario.mission.start.model_copy(update={"x": 0.35, "y": 0.46, "heading": -0.1})
     plan = prepare_mission(scenario.building(), scenario.mission.model_copy(update={"start": start}))
-    result = solve_floor(plan.floor_tasks[0].model_dump())
+    result = solve_floor_data(plan.floor_tasks[0].model_dump())
     stages = {stage["name"]: stage for stage in result["stages"]}
     assert stages["stage-1 (gear-change guess)"]["status"] == "optimal", result["stages"]
     assert result["status"] == "optimal" and result["verification"]["passed"], result["message"]
@@ -271,7 +300,14 @@ def test_a_goal_to_be_backed_into_is_reached_by_changing_gear():
 def test_the_gear_path_guess_chooses_is_the_one_that_misses_the_poses_headings_least(path):
     """The retry asks for the other gear from these misfits; a leg that only turns has no speeds to read it from."""
     path = np.array(path)
-    poses = {"start_heading_rad": math.pi, "start_phi_rad": 0.0, "goal_heading_rad": math.pi / 2, "vehicle": VEHICLE, "n_intervals": 10, "m_points": 5}
+    poses = {
+        "start_heading_rad": math.pi,
+        "start_phi_rad": 0.0,
+        "goal_heading_rad": math.pi / 2,
+        "vehicle": VEHICLE,
+        "n_intervals": 10,
+        "m_points": 5,
+    }
     forward_rad, reverse_rad = path_gear_misfits_rad(path, 5, math.pi, math.pi / 2)
     assert forward_rad + reverse_rad == pytest.approx(2 * math.pi)  # each pose's two gaps add up to pi
     reverse = reverse_rad < forward_rad
@@ -300,7 +336,11 @@ def _scripted_stage_1(monkeypatch, stage_1_answers):
             }
         )
         status, t_f_s, iterations = stage_1_answers.pop(0) if structure.stage == "simplified" else ("optimal", guess.t_f_s, 10)
-        ipopt_status = {"optimal": "Solve_Succeeded", "infeasible": "Infeasible_Problem_Detected", "iteration-limit": "Maximum_Iterations_Exceeded"}[status]
+        ipopt_status = {
+            "optimal": "Solve_Succeeded",
+            "infeasible": "Infeasible_Problem_Detected",
+            "iteration-limit": "Maximum_Iterations_Exceeded",
+        }[status]
         return OcpSolution(guess.states, guess.controls, t_f_s, status, ipopt_status, iterations, 0.01, 0.01, 0.0)
 
     monkeypatch.setattr(hierarchical, "solve_ocp", fake_solve)
@@ -317,11 +357,22 @@ FAILED, SLOW = ("infeasible", 20.0, 80), ("iteration-limit", 20.0, 80)
         ([SLOW, ("optimal", 25.0, 60), ("optimal", 20.0, 50)], ["stage-1", "stage-1 (reverse guess)", "stage-1 (resumed)"], 2),
         ([SLOW, ("optimal", 15.0, 60), ("optimal", 20.0, 50)], ["stage-1", "stage-1 (reverse guess)", "stage-1 (resumed)"], 1),
         # Neither gear converges: the poses want different gears, so the gear-change guess is tried.
-        ([SLOW, FAILED, ("optimal", 25.0, 40), SLOW], ["stage-1", "stage-1 (reverse guess)", "stage-1 (gear-change guess)", "stage-1 (resumed)"], 2),
+        (
+            [SLOW, FAILED, ("optimal", 25.0, 40), SLOW],
+            ["stage-1", "stage-1 (reverse guess)", "stage-1 (gear-change guess)", "stage-1 (resumed)"],
+            2,
+        ),
         # Nothing converges, not even from the straight segment: the first gear's last warm start (the relaxed one) goes on.
         (
             [SLOW, FAILED, FAILED, ("infeasible", 20.0, 200), FAILED, FAILED],
-            ["stage-1", "stage-1 (reverse guess)", "stage-1 (gear-change guess)", "stage-1 (resumed)", "stage-1 (relaxed guess)", "stage-1 (straight guess)"],
+            [
+                "stage-1",
+                "stage-1 (reverse guess)",
+                "stage-1 (gear-change guess)",
+                "stage-1 (resumed)",
+                "stage-1 (relaxed guess)",
+                "stage-1 (straight guess)",
+            ],
             4,
         ),
         # A first gear IPOPT refused (not stopped by its cap) is not resumed.
@@ -333,13 +384,30 @@ def test_stage_2_gets_the_goal_heading_its_warm_start_ends_on(monkeypatch, answe
     reverse. The gears end on goal headings 2 pi apart (-1.27 and 5.01 rad): stage 2 must get the one of its start."""
     floor_map = prepare_floor(twelve_by_eight([]), VEHICLE.half_diagonal_m)
     instance = OcpInstance(
-        bounds=floor_map.bounds, free_box=floor_map.free_box, vehicle=VEHICLE, start_xy=(1.0, 2.0), start_heading_rad=0.2, start_phi_rad=0.0,
-        goal_xy=(9.0, 6.0), goal_heading_rad=-math.pi / 2 + 0.3, obstacles=[np.array([[5.0, 7.0], [6.0, 7.0], [6.0, 7.5], [5.0, 7.5]])], t_f_min_s=1.0, t_f_max_s=60.0,
+        bounds=floor_map.bounds,
+        free_box=floor_map.free_box,
+        vehicle=VEHICLE,
+        start_xy=(1.0, 2.0),
+        start_heading_rad=0.2,
+        start_phi_rad=0.0,
+        goal_xy=(9.0, 6.0),
+        goal_heading_rad=-math.pi / 2 + 0.3,
+        obstacles=[np.array([[5.0, 7.0], [6.0, 7.0], [6.0, 7.5], [5.0, 7.5]])],
+        t_f_min_s=1.0,
+        t_f_max_s=60.0,
     )
     calls = _scripted_stage_1(monkeypatch, list(answers))
     outcome = hierarchical.solve_method(
-        "hierarchical", instance, np.array([[1.0, 2.0], [5.0, 2.0], [9.0, 2.0], [9.0, 6.0]]), n_intervals=40, n_intervals_stage1=20, m_points=9,
-        obstacle_model="area", obstacle_slots=1, stage1_caps=IpoptCaps(1e-3, 500, 5.0, 10.0), stage2_caps=IpoptCaps(1e-6, 1000, 10.0, 20.0),
+        "hierarchical",
+        instance,
+        np.array([[1.0, 2.0], [5.0, 2.0], [9.0, 2.0], [9.0, 6.0]]),
+        n_intervals=40,
+        n_intervals_stage1=20,
+        m_points=9,
+        obstacle_model="area",
+        obstacle_slots=1,
+        stage1_caps=IpoptCaps(1e-3, 500, 5.0, 10.0),
+        stage2_caps=IpoptCaps(1e-6, 1000, 10.0, 20.0),
     )
     stage_1_calls, stage_2 = calls[:-1], calls[-1]
     assert [stage.name for stage in outcome.stages] == [*names, "stage-2"]
@@ -357,15 +425,35 @@ def test_stage_2_gets_the_goal_heading_its_warm_start_ends_on(monkeypatch, answe
 def _straight_instance(start_heading_rad, goal_heading_rad):
     floor_map = prepare_floor(twelve_by_eight([]), VEHICLE.half_diagonal_m)
     return OcpInstance(
-        bounds=floor_map.bounds, free_box=floor_map.free_box, vehicle=VEHICLE, start_xy=(1.0, 4.0), start_heading_rad=start_heading_rad, start_phi_rad=0.0,
-        goal_xy=(9.0, 4.0), goal_heading_rad=goal_heading_rad, obstacles=[np.array([[5.0, 7.0], [6.0, 7.0], [6.0, 7.5], [5.0, 7.5]])], t_f_min_s=1.0, t_f_max_s=60.0,
+        bounds=floor_map.bounds,
+        free_box=floor_map.free_box,
+        vehicle=VEHICLE,
+        start_xy=(1.0, 4.0),
+        start_heading_rad=start_heading_rad,
+        start_phi_rad=0.0,
+        goal_xy=(9.0, 4.0),
+        goal_heading_rad=goal_heading_rad,
+        obstacles=[np.array([[5.0, 7.0], [6.0, 7.0], [6.0, 7.5], [5.0, 7.5]])],
+        t_f_min_s=1.0,
+        t_f_max_s=60.0,
     )
 
 
-def _solve_straight(instance, stage1_caps=IpoptCaps(1e-3, 500, 5.0, 10.0)):
+STRAIGHT_STAGE1_CAPS = IpoptCaps(1e-3, 500, 5.0, 10.0)
+
+
+def _solve_straight(instance, stage1_caps=STRAIGHT_STAGE1_CAPS):
     return hierarchical.solve_method(
-        "hierarchical", instance, np.array([[1.0, 4.0], [5.0, 4.0], [9.0, 4.0]]), n_intervals=40, n_intervals_stage1=20, m_points=5,
-        obstacle_model="area", obstacle_slots=1, stage1_caps=stage1_caps, stage2_caps=IpoptCaps(1e-6, 1000, 10.0, 20.0),
+        "hierarchical",
+        instance,
+        np.array([[1.0, 4.0], [5.0, 4.0], [9.0, 4.0]]),
+        n_intervals=40,
+        n_intervals_stage1=20,
+        m_points=5,
+        obstacle_model="area",
+        obstacle_slots=1,
+        stage1_caps=stage1_caps,
+        stage2_caps=IpoptCaps(1e-6, 1000, 10.0, 20.0),
     )
 
 
@@ -399,8 +487,16 @@ def test_when_every_guess_along_the_path_fails_stage_1_is_tried_from_the_straigh
     answers = [("infeasible", 20.0, 300), ("infeasible", 20.0, 150), ("infeasible", 20.0, 50), ("optimal", 30.0, 250)]
     calls = _scripted_stage_1(monkeypatch, answers)
     outcome = hierarchical.solve_method(
-        "hierarchical", _straight_instance(0.0, 0.0), np.array([[1.0, 4.0], [5.0, 6.0], [9.0, 4.0]]), n_intervals=40, n_intervals_stage1=20,
-        m_points=5, obstacle_model="area", obstacle_slots=1, stage1_caps=IpoptCaps(1e-3, 500, 5.0, 10.0), stage2_caps=IpoptCaps(1e-6, 1000, 10.0, 20.0),
+        "hierarchical",
+        _straight_instance(0.0, 0.0),
+        np.array([[1.0, 4.0], [5.0, 6.0], [9.0, 4.0]]),
+        n_intervals=40,
+        n_intervals_stage1=20,
+        m_points=5,
+        obstacle_model="area",
+        obstacle_slots=1,
+        stage1_caps=IpoptCaps(1e-3, 500, 5.0, 10.0),
+        stage2_caps=IpoptCaps(1e-6, 1000, 10.0, 20.0),
     )
     names = [stage.name for stage in outcome.stages]
     assert names == ["stage-1", "stage-1 (relaxed guess)", "stage-1 (reverse guess)", "stage-1 (straight guess)", "stage-2"]
@@ -412,13 +508,30 @@ def test_with_no_optimum_stage_2_gets_the_first_gears_heading_not_the_straight_g
     """Facing 0.5 rad, the first gear (reverse) ends on 5.01 rad and the straight segment's guess on -1.27: 2 pi apart."""
     floor_map = prepare_floor(twelve_by_eight([]), VEHICLE.half_diagonal_m)
     instance = OcpInstance(
-        bounds=floor_map.bounds, free_box=floor_map.free_box, vehicle=VEHICLE, start_xy=(1.0, 2.0), start_heading_rad=0.5, start_phi_rad=0.0,
-        goal_xy=(9.0, 6.0), goal_heading_rad=-math.pi / 2 + 0.3, obstacles=[np.array([[5.0, 7.0], [6.0, 7.0], [6.0, 7.5], [5.0, 7.5]])], t_f_min_s=1.0, t_f_max_s=60.0,
+        bounds=floor_map.bounds,
+        free_box=floor_map.free_box,
+        vehicle=VEHICLE,
+        start_xy=(1.0, 2.0),
+        start_heading_rad=0.5,
+        start_phi_rad=0.0,
+        goal_xy=(9.0, 6.0),
+        goal_heading_rad=-math.pi / 2 + 0.3,
+        obstacles=[np.array([[5.0, 7.0], [6.0, 7.0], [6.0, 7.5], [5.0, 7.5]])],
+        t_f_min_s=1.0,
+        t_f_max_s=60.0,
     )
     calls = _scripted_stage_1(monkeypatch, [SLOW, FAILED, FAILED, ("infeasible", 20.0, 200), FAILED, FAILED])
     outcome = hierarchical.solve_method(
-        "hierarchical", instance, np.array([[1.0, 2.0], [5.0, 2.0], [9.0, 2.0], [9.0, 6.0]]), n_intervals=40, n_intervals_stage1=20, m_points=9,
-        obstacle_model="area", obstacle_slots=1, stage1_caps=IpoptCaps(1e-3, 500, 5.0, 10.0), stage2_caps=IpoptCaps(1e-6, 1000, 10.0, 20.0),
+        "hierarchical",
+        instance,
+        np.array([[1.0, 2.0], [5.0, 2.0], [9.0, 2.0], [9.0, 6.0]]),
+        n_intervals=40,
+        n_intervals_stage1=20,
+        m_points=9,
+        obstacle_model="area",
+        obstacle_slots=1,
+        stage1_caps=IpoptCaps(1e-3, 500, 5.0, 10.0),
+        stage2_caps=IpoptCaps(1e-6, 1000, 10.0, 20.0),
     )
     names = [stage.name for stage in outcome.stages]
     assert names[1] == "stage-1 (forward guess)" and names[-2:] == ["stage-1 (straight guess)", "stage-2"], names
@@ -447,7 +560,7 @@ def test_a_start_the_path_guesses_cannot_leave_is_solved_from_the_straight_segme
     start = scenario.mission.start.model_copy(update={"x": 1.0, "y": 1.0, "heading": 0.0})
     plan = prepare_mission(scenario.building(), scenario.mission.model_copy(update={"start": start}))
     assert plan.floor_tasks[0].aligned_path is not None
-    result = solve_floor(plan.floor_tasks[0].model_dump())
+    result = solve_floor_data(plan.floor_tasks[0].model_dump())
     stages = {stage["name"]: stage for stage in result["stages"]}
     assert stages["stage-1 (straight guess)"]["status"] == "optimal", result["stages"]
     assert "stage-1 (aligned path)" not in stages
@@ -462,16 +575,33 @@ def test_only_a_gear_that_misses_the_poses_is_given_a_short_first_attempt(monkey
     80 iterations, then the other gear, then the first resumed as briefly to compare."""
     floor_map = prepare_floor(twelve_by_eight([]), VEHICLE.half_diagonal_m)
     instance = OcpInstance(
-        bounds=floor_map.bounds, free_box=floor_map.free_box, vehicle=VEHICLE, start_xy=(1.0, 4.0), start_heading_rad=start_heading_rad, start_phi_rad=0.0,
-        goal_xy=(9.0, 4.0), goal_heading_rad=0.0, obstacles=[np.array([[5.0, 7.0], [6.0, 7.0], [6.0, 7.5], [5.0, 7.5]])], t_f_min_s=1.0, t_f_max_s=60.0,
+        bounds=floor_map.bounds,
+        free_box=floor_map.free_box,
+        vehicle=VEHICLE,
+        start_xy=(1.0, 4.0),
+        start_heading_rad=start_heading_rad,
+        start_phi_rad=0.0,
+        goal_xy=(9.0, 4.0),
+        goal_heading_rad=0.0,
+        obstacles=[np.array([[5.0, 7.0], [6.0, 7.0], [6.0, 7.5], [5.0, 7.5]])],
+        t_f_min_s=1.0,
+        t_f_max_s=60.0,
     )
     path = np.array([[1.0, 4.0], [5.0, 4.0], [9.0, 4.0]])
     assert (min(path_gear_misfits_rad(path, 5, start_heading_rad, 0.0)) > GEAR_RETRY_MISFIT_RAD) == retried
     answers = [("iteration-limit", 20.0, 80), ("optimal", 25.0, 60), ("optimal", 20.0, 30)] if retried else [("optimal", 20.0, 100)]
     calls = _scripted_stage_1(monkeypatch, answers)
     outcome = hierarchical.solve_method(
-        "hierarchical", instance, path, n_intervals=40, n_intervals_stage1=20, m_points=5, obstacle_model="area", obstacle_slots=1,
-        stage1_caps=IpoptCaps(1e-3, 500, 5.0, 10.0), stage2_caps=IpoptCaps(1e-6, 1000, 10.0, 20.0),
+        "hierarchical",
+        instance,
+        path,
+        n_intervals=40,
+        n_intervals_stage1=20,
+        m_points=5,
+        obstacle_model="area",
+        obstacle_slots=1,
+        stage1_caps=IpoptCaps(1e-3, 500, 5.0, 10.0),
+        stage2_caps=IpoptCaps(1e-6, 1000, 10.0, 20.0),
     )
     names = [stage.name for stage in outcome.stages]
     assert names == ["stage-1", *(["stage-1 (reverse guess)", "stage-1 (resumed)"] if retried else []), "stage-2"]

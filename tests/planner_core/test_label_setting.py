@@ -11,12 +11,12 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from planner_core.building import Building, Mission, load_scenario
 from planner_core.errors import SearchTooLargeError
-from planner_core.exits import evaluate_plan, select_exits
-from planner_core.label_setting import _Incumbents, pareto_plans
-from planner_core.legs import build_leg_table, plans_total
-from planner_core.openness import OpennessParameters
+from planner_core.map.building import Building, Mission, load_scenario
+from planner_core.selection.exits import evaluate_plan, select_exits
+from planner_core.selection.label_setting import _Incumbents, pareto_plans
+from planner_core.selection.legs import build_leg_table, plans_total
+from planner_core.selection.openness import OpennessParameters
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 LIFT_SPOTS = [(1.0, 7.0), (1.0, 1.0), (11.0, 1.0), (11.0, 7.0), (6.0, 7.2), (6.0, 0.8)]
@@ -51,9 +51,7 @@ def small_buildings(draw):
         served = levels if index < 2 else draw(st.lists(st.sampled_from(levels), min_size=2, unique=True))
         connectors.append({"id": f"lift-{index}", "stops": [{"level": lv, "x": x, "y": y} for lv in sorted(served)]})
     building = Building.model_validate({"floors": floors, "connectors": connectors})
-    mission = Mission.model_validate(
-        {"start": {"level": level_count, "x": 6.0, "y": 1.5}, "goal": {"level": 1, "x": 6.0, "y": 6.5}}
-    )
+    mission = Mission.model_validate({"start": {"level": level_count, "x": 6.0, "y": 1.5}, "goal": {"level": 1, "x": 6.0, "y": 6.5}})
     return building, mission
 
 
@@ -84,9 +82,7 @@ def test_thirty_level_tower_returns_its_front_and_plan_count():
     scenario = load_scenario(SCENARIOS / "tower-30.json")
     building = scenario.building()
     selection = select_exits(building, scenario.mission)
-    transitions = [
-        sum(1 for c in building.connectors if c.stop_on(level) and c.stop_on(level - 1)) for level in range(30, 1, -1)
-    ]
+    transitions = [sum(1 for c in building.connectors if c.stop_on(level) and c.stop_on(level - 1)) for level in range(30, 1, -1)]
     assert selection.search == "label-setting"
     assert selection.plans_total == math.prod(transitions) > 10**20
     assert selection.options and all(option.pareto_optimal for option in selection.options)

@@ -9,9 +9,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planner_core.building import load_scenario
-from planner_core.floor_task import FloorTask
-from planner_core.lower_bound import (
+from planner_core.map.building import load_scenario
+from planner_core.mission import prepare_mission, solve_floor_data
+from planner_core.tasks import FloorTask
+from planner_core.trajectory.lower_bound import (
     envelope_distance_m,
     floor_lower_bound,
     growth_radius_m,
@@ -20,7 +21,6 @@ from planner_core.lower_bound import (
     s_curve_min_time_s,
     shortest_path,
 )
-from planner_core.mission import prepare_mission, solve_floor
 from planner_core.vehicle import VehicleProfile
 from tests.planner_core.trajectory_cases import floor_task
 
@@ -125,7 +125,7 @@ def test_straight_run_optimum_is_the_bound() -> None:
     vehicle = VehicleProfile()
     for distance_m in (1.0, 8.0):
         task = FloorTask.model_validate(floor_task([], [(1.0, 4.0), (1.0 + distance_m, 4.0)]))
-        result = solve_floor(task.model_dump())
+        result = solve_floor_data(task.model_dump())
         assert result["status"] == "optimal"
         bound_s = lower_bound_s(task)
         exact_s = s_curve_min_time_s(distance_m, vehicle.v_max_m_s, vehicle.a_max_m_s2, vehicle.jerk_max_m_s3)
@@ -138,7 +138,7 @@ def test_bound_never_exceeds_j_star_on_the_solved_floors_of_scenario_1() -> None
     plan = prepare_mission(scenario.building(), scenario.mission, vehicle=scenario.vehicle)
     for task in plan.floor_tasks:
         bound = floor_lower_bound(task)
-        result = solve_floor(task.model_dump())
+        result = solve_floor_data(task.model_dump())
         assert result["status"] == "optimal"
         assert not bound.is_straight_line_fallback
         assert 0 < bound.time_s <= result["j_star"]

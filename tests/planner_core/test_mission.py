@@ -4,15 +4,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from planner_core.building import Building, Mission, load_scenario
-from planner_core.corridor import path_clearance_m
 from planner_core.errors import InvalidMissionError
-from planner_core.exits import select_exits
-from planner_core.floor_map import prepare_floor
-from planner_core.floor_task import FloorTask, SolverOptions, StageCaps, StageResult
-from planner_core.hierarchical import turning_guide
-from planner_core.mission import choose_intervals, plan_mission, prepare_mission, refinement_refusal, solve_floor
-from planner_core.verify import verify_trajectory
+from planner_core.map.building import Building, Mission, load_scenario
+from planner_core.map.floor_map import prepare_floor
+from planner_core.mission import plan_mission, prepare_mission, solve_floor_data
+from planner_core.selection.exits import select_exits
+from planner_core.tasks import FloorTask, SolverOptions, StageCaps, StageResult, Trajectory
+from planner_core.trajectory.corridor import path_clearance_m
+from planner_core.trajectory.guides import turning_guide
+from planner_core.trajectory.time_grid import choose_intervals, refinement_refusal
+from planner_core.trajectory.verify import verify_trajectory
 from planner_core.vehicle import VehicleProfile
 from tests.planner_core.strategies import floor_dict as _floor_dict
 from tests.planner_core.trajectory_cases import EASY_OBSTACLES, EASY_PATH, floor_task, twelve_by_eight
@@ -22,7 +23,7 @@ SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 
 def test_an_easy_floor_is_optimal_verified_and_consistent():
     task = floor_task(EASY_OBSTACLES, EASY_PATH)
-    result = solve_floor(task)
+    result = solve_floor_data(task)
     assert result["status"] == "optimal", result["message"]
     assert result["verification"]["passed"] and result["verification"]["collision_free"]
     assert result["j_star"] == result["trajectory"]["t"][-1]
@@ -33,20 +34,23 @@ def test_an_easy_floor_is_optimal_verified_and_consistent():
     assert result["from"]["x"] == EASY_PATH[0][0] and result["to"]["level"] == 1
     # The verifier is independent: re-running it on the returned data agrees.
     again = verify_trajectory(
-        result["trajectory"], vehicle=VehicleProfile(), raw_parts=[np.array(p) for p in task["raw_parts"]], bounds=task["bounds"]
+        Trajectory.model_validate(result["trajectory"]),
+        vehicle=VehicleProfile(),
+        raw_parts=[np.array(p) for p in task["raw_parts"]],
+        bounds=task["bounds"],
     )
-    assert again["passed"]
+    assert again.passed
 
 
 def test_a_start_heading_facing_a_wall_it_is_too_close_to_is_infeasible_not_a_crash():
-    result = solve_floor(floor_task(EASY_OBSTACLES, [(0.45, 1.5), (5.5, 1.5), (10.0, 1.5)], start_heading=math.pi))
+    result = solve_floor_data(floor_task(EASY_OBSTACLES, [(0.45, 1.5), (5.5, 1.5), (10.0, 1.5)], start_heading=math.pi))
     assert result["status"] == "infeasible" and "start" in result["message"]
     assert result["j_star"] is None and result["trajectory"] is None
 
 
 def test_a_stage_time_cap_gives_time_limit():
     caps = StageCaps(tol=1e-6, max_iter=1000, max_cpu_time_s=1e-3, max_wall_time_s=1e-3)
-    result = solve_floor(floor_task(EASY_OBSTACLES, EASY_PATH, solver=SolverOptions(stage1=caps, stage2=caps)))
+    result = solve_floor_data(floor_task(EASY_OBSTACLES, EASY_PATH, solver=SolverOptions(stage1=caps, stage2=caps)))
     assert result["status"] == "time-limit"
     assert result["j_star"] is None
     assert result["stages"][-1]["ipopt_status"].startswith("Maximum_")
@@ -66,7 +70,7 @@ def _scenario(name: str):
 
 def test_every_driven_floor_of_scenario_1_is_optimal_and_verified():
     building, mission = _scenario("scenario-1")
-    result = plan_mission(building, mission)
+    result = plan_mission(building, mission).model_dump(by_alias=True)
     assert result["backend"] == "in-process" and result["method"] == "hierarchical"
     assert [floor["level"] for floor in result["floors"]] == [3, 2, 1]
     for floor in result["floors"]:
@@ -82,7 +86,7 @@ def test_a_fast_vehicle_whose_rk4_steps_are_too_coarse_is_solved_again_on_a_fine
     """At 3 m/s one RK4 step over the default grid missed the verifier's 1e-3 on level 3 (it was an ``error``)."""
     building, mission = _scenario("scenario-2")
     fast = VehicleProfile(v_max_m_s=3.0, a_max_m_s2=2.0, jerk_max_m_s3=5.0)
-    floors = {floor["level"]: floor for floor in plan_mission(building, mission, vehicle=fast)["floors"]}
+    floors = {floor["level"]: floor for floor in plan_mission(building, mission, vehicle=fast).model_dump(by_alias=True)["floors"]}
     for floor in floors.values():
         assert floor["status"] == "optimal" and floor["verification"]["passed"], floor["message"]
     refined = floors[3]
@@ -94,38 +98,48 @@ def test_a_fast_vehicle_whose_rk4_steps_are_too_coarse_is_solved_again_on_a_fine
 
 def test_a_defect_that_does_not_shrink_with_the_grid_is_an_error_not_refined_away(monkeypatch):
     """A constant defect (a modelling error, injected into the verifier) must not pass once the grid is finer."""
-    import planner_core.mission as mission_module
+    import planner_core.trajectory.floor_solve as floor_solve
 
-    real_verify = mission_module.verify_trajectory
+    real_verify = floor_solve.verify_trajectory
 
     def verify_with_a_constant_defect(trajectory, **kwargs):
         verification = real_verify(trajectory, **kwargs)
-        return {**verification, "passed": False, "max_defect": 1.3e-3, "problems": ["dynamics defect 1.30e-03 exceeds 0.001"]}
+        return verification.model_copy(
+            update={"passed": False, "max_defect": 1.3e-3, "problems": ["dynamics defect 1.30e-03 exceeds 0.001"]}
+        )
 
-    monkeypatch.setattr(mission_module, "verify_trajectory", verify_with_a_constant_defect)
-    result = solve_floor(floor_task(EASY_OBSTACLES, EASY_PATH))
+    monkeypatch.setattr(floor_solve, "verify_trajectory", verify_with_a_constant_defect)
+    result = solve_floor_data(floor_task(EASY_OBSTACLES, EASY_PATH))
     assert result["status"] == "error" and "not a grid effect" in result["message"]
     names = [stage["name"] for stage in result["stages"]]
-    assert names[-1] == f"stage-2 (N = {len(result['trajectory']['t']) - 1})" and sum("(N = " in name for name in names) == 2  # refined once
+    assert (
+        names[-1] == f"stage-2 (N = {len(result['trajectory']['t']) - 1})" and sum("(N = " in name for name in names) == 2
+    )  # refined once
 
 
 def test_an_infeasible_floor_not_refined_further_says_why(monkeypatch):
     """Steering at most 0.2 rad needs N = 140 on scenario-2 level 3; allowed no more than 70, the floor says so."""
-    import planner_core.mission as mission_module
+    import planner_core.trajectory.time_grid as time_grid
 
-    monkeypatch.setattr(mission_module, "MAX_INTERVALS", 70)
+    monkeypatch.setattr(time_grid, "MAX_INTERVALS", 70)
     building, mission = _scenario("scenario-2")
     plan = prepare_mission(building, mission, vehicle=VehicleProfile(phi_max_rad=0.2))
     task = next(task for task in plan.floor_tasks if task.level == 3)
-    result = solve_floor(task.model_dump())
+    result = solve_floor_data(task.model_dump())
     assert result["status"] == "infeasible"
     assert "t_f at the grid's cap" in result["message"] and "N = 70 is the most intervals allowed" in result["message"]
 
 
 def _stage(name: str, iterations: int, n_intervals: int, cpu_time_s: float = 0.1) -> StageResult:
     return StageResult(
-        name=name, status="infeasible", ipopt_status="Infeasible_Problem_Detected", iterations=iterations,
-        cpu_time_s=cpu_time_s, wall_time_s=cpu_time_s, build_time_s=0.0, n_intervals=n_intervals,
+        name=name,
+        status="infeasible",
+        ipopt_status="Infeasible_Problem_Detected",
+        iterations=iterations,
+        cpu_time_s=cpu_time_s,
+        wall_time_s=cpu_time_s,
+        build_time_s=0.0,
+        n_intervals=n_intervals,
     )
 
 
@@ -163,20 +177,22 @@ def test_refinement_is_bounded_by_iterations_weighted_by_grid_not_by_the_machine
 
 def test_a_refined_answer_the_verifier_passes_is_kept_however_little_its_defect_shrank(monkeypatch):
     """2.9e-3 at N = 60, 7.5e-4 at 120 (3.9x, less than 2^3): between two local optima the maximum moves; the answer is valid."""
-    import planner_core.mission as mission_module
+    import planner_core.trajectory.floor_solve as floor_solve
 
-    real_verify = mission_module.verify_trajectory
+    real_verify = floor_solve.verify_trajectory
     grids = []
 
     def verify_refusing_the_first_grid(trajectory, **kwargs):
         verification = real_verify(trajectory, **kwargs)
-        grids.append(len(trajectory["t"]) - 1)
+        grids.append(len(trajectory.t) - 1)
         if len(grids) == 1:
-            return {**verification, "passed": False, "max_defect": 2.9e-3, "problems": ["dynamics defect 2.90e-03 exceeds 0.001"]}
-        return {**verification, "max_defect": 7.5e-4}
+            return verification.model_copy(
+                update={"passed": False, "max_defect": 2.9e-3, "problems": ["dynamics defect 2.90e-03 exceeds 0.001"]}
+            )
+        return verification.model_copy(update={"max_defect": 7.5e-4})
 
-    monkeypatch.setattr(mission_module, "verify_trajectory", verify_refusing_the_first_grid)
-    result = solve_floor(floor_task(EASY_OBSTACLES, EASY_PATH))
+    monkeypatch.setattr(floor_solve, "verify_trajectory", verify_refusing_the_first_grid)
+    result = solve_floor_data(floor_task(EASY_OBSTACLES, EASY_PATH))
     assert result["status"] == "optimal" and result["verification"]["passed"], result["message"]
     assert grids == [grids[0], 2 * grids[0]] and result["stages"][-1]["name"] == f"stage-2 (N = {2 * grids[0]})"
 
@@ -184,7 +200,10 @@ def test_a_refined_answer_the_verifier_passes_is_kept_however_little_its_defect_
 def test_a_floor_infeasible_only_for_the_grids_final_time_cap_is_solved_again_on_a_longer_grid():
     """Steering at most 0.2 rad, scenario-2 level 3 ended ``infeasible`` with t_f at the cap N * dt_max_s = 42 s (N = 70)."""
     building, mission = _scenario("scenario-2")
-    floors = {floor["level"]: floor for floor in plan_mission(building, mission, vehicle=VehicleProfile(phi_max_rad=0.2))["floors"]}
+    floors = {
+        floor["level"]: floor
+        for floor in plan_mission(building, mission, vehicle=VehicleProfile(phi_max_rad=0.2)).model_dump(by_alias=True)["floors"]
+    }
     floor = floors[3]
     assert floor["status"] == "optimal" and floor["verification"]["passed"], floor["message"]
     names = [stage["name"] for stage in floor["stages"]]
@@ -201,7 +220,7 @@ def test_a_mission_starting_on_an_exits_stop_is_planned():
     building, mission = _scenario("scenario-1")
     stop = building.connector("exit-1").stop_on(mission.start.level)
     mission = mission.model_copy(update={"start": mission.start.model_copy(update={"x": stop.x, "y": stop.y, "heading": stop.heading})})
-    result = plan_mission(building, mission)
+    result = plan_mission(building, mission).model_dump(by_alias=True)
     first = result["floors"][0]
     assert first["status"] == "optimal" and first["verification"]["passed"], first["message"]
     assert first["j_star"] == 0.0 == first["trajectory"]["t"][-1] and first["stages"] == []
@@ -214,7 +233,7 @@ def test_a_start_steering_angle_beyond_the_vehicles_limit_is_refused_with_its_na
     """Just over phi_max it was an ``error`` from the verifier, well over an ``infeasible`` quoting IPOPT."""
     task = floor_task(EASY_OBSTACLES, EASY_PATH)
     task["start"]["phi"] = VehicleProfile().phi_max_rad + 1e-4
-    result = solve_floor(task)
+    result = solve_floor_data(task)
     assert result["status"] == "infeasible" and result["stages"] == [] and "phi_max_rad" in result["message"]
     building, mission = _scenario("scenario-1")
     mission = mission.model_copy(update={"start": mission.start.model_copy(update={"phi": -0.7})})
@@ -232,7 +251,7 @@ def test_a_start_steering_angle_beyond_the_vehicles_limit_is_refused_with_its_na
 
 def test_a_vehicle_standing_with_both_headings_free_faces_where_it_fits():
     """Next to the east wall, heading 0 would put the footprint through it (the floor was an ``error``)."""
-    result = solve_floor(floor_task(EASY_OBSTACLES, [(11.5, 1.5), (11.5, 1.5)], start_heading=None, goal_heading=None))
+    result = solve_floor_data(floor_task(EASY_OBSTACLES, [(11.5, 1.5), (11.5, 1.5)], start_heading=None, goal_heading=None))
     assert result["status"] == "optimal" and result["verification"]["passed"], result["message"]
     assert result["j_star"] == 0.0 and result["trajectory"]["theta"][0] != 0.0 and result["verification"]["min_clearance_m"] >= 0.0
 
@@ -252,14 +271,14 @@ def test_a_vehicle_standing_on_a_pre_inflated_floor_faces_where_its_footprint_fi
         path=[(11.75, 4.0), (11.75, 4.0)],
         vehicle=VehicleProfile().model_dump(),
     ).model_dump()
-    result = solve_floor(task)
+    result = solve_floor_data(task)
     assert result["status"] == "optimal" and result["verification"]["passed"], result["message"]
     assert result["j_star"] == 0.0 and result["trajectory"]["theta"][0] != 0.0
 
 
 def test_a_start_on_its_goal_with_another_heading_is_driven():
     """Same point, a quarter turn: a car cannot turn on the spot, so this is a real manoeuvre, not a standing floor."""
-    result = solve_floor(floor_task(EASY_OBSTACLES, [(2.0, 4.0), (2.0, 4.0)], start_heading=0.0, goal_heading=math.pi / 2))
+    result = solve_floor_data(floor_task(EASY_OBSTACLES, [(2.0, 4.0), (2.0, 4.0)], start_heading=0.0, goal_heading=math.pi / 2))
     assert result["status"] == "optimal" and result["verification"]["passed"], result["message"]
     assert result["j_star"] > 1.0 and len(result["trajectory"]["t"]) > 1
 
@@ -269,7 +288,7 @@ def test_a_mission_starting_on_its_lift_stop_facing_away_turns_round_there():
     building, mission = _scenario("scenario-1")
     stop = building.connector("exit-1").stop_on(mission.start.level)
     away = mission.start.model_copy(update={"x": stop.x, "y": stop.y, "heading": (stop.heading or 0.0) + math.pi})
-    result = plan_mission(building, mission.model_copy(update={"start": away}), exits=["exit-1", "exit-2"])
+    result = plan_mission(building, mission.model_copy(update={"start": away}), exits=["exit-1", "exit-2"]).model_dump(by_alias=True)
     first = result["floors"][0]
     assert first["status"] == "optimal" and first["verification"]["passed"], first["message"]
     assert first["j_star"] > 5.0 and first["trajectory"]["x"][0] == stop.x and first["trajectory"]["x"][-1] == stop.x
@@ -306,7 +325,7 @@ def test_a_short_leg_that_one_arc_can_turn_gets_no_loop(goal, goal_heading):
     floor_map = prepare_floor(twelve_by_eight([]), vehicle.half_diagonal_m)
     start = (3.0, 2.0)
     assert turning_guide(np.array([start, goal]), start, 0.0, goal, goal_heading, vehicle, [], floor_map.free_box) is None
-    result = solve_floor(floor_task([], [start, goal], start_heading=0.0, goal_heading=goal_heading))
+    result = solve_floor_data(floor_task([], [start, goal], start_heading=0.0, goal_heading=goal_heading))
     assert result["status"] == "optimal" and result["verification"]["passed"] and result["j_star"] < 15.0
 
 
@@ -323,7 +342,12 @@ def test_the_loop_taken_is_the_one_whose_middle_keeps_clear():
 
 def _corridor(width_m: float) -> Building:
     return Building.model_validate(
-        {"format": "agv-building/1", "name": "corridor", "floors": [{"level": 0, "bounds": {"x_min": 0, "y_min": 0, "x_max": 30, "y_max": width_m}, "obstacles": []}], "connectors": []}
+        {
+            "format": "agv-building/1",
+            "name": "corridor",
+            "floors": [{"level": 0, "bounds": {"x_min": 0, "y_min": 0, "x_max": 30, "y_max": width_m}, "obstacles": []}],
+            "connectors": [],
+        }
     )
 
 
@@ -332,7 +356,7 @@ def test_a_half_turn_on_the_spot_in_the_middle_of_a_narrow_corridor_is_driven(wi
     """A loop to one side needs 2 R = 1.23 m beside the poses, more than either wall leaves: the floor was ``infeasible`` (review)."""
     pose = {"level": 0, "x": 5.0, "y": width_m / 2}
     mission = Mission.model_validate({"start": {**pose, "heading": 0.0}, "goal": {**pose, "heading": math.pi}})
-    floor = plan_mission(_corridor(width_m), mission)["floors"][0]
+    floor = plan_mission(_corridor(width_m), mission).model_dump(by_alias=True)["floors"][0]
     assert floor["status"] == "optimal" and floor["verification"]["passed"], floor["message"]
     assert floor["j_star"] == pytest.approx(floor["trajectory"]["t"][-1]) and floor["j_star"] < 35.0
 
@@ -351,7 +375,7 @@ def test_the_loop_out_and_back_on_both_sides_is_used_only_where_no_loop_to_one_s
 @pytest.mark.parametrize("name", ["warehouse-one-floor", "hospital-upward", "tower-30"])
 def test_every_driven_floor_of_the_other_buildings_is_optimal_and_verified(name):
     scenario = load_scenario(SCENARIOS / f"{name}.json")
-    result = plan_mission(scenario.building(), scenario.mission, vehicle=scenario.vehicle)
+    result = plan_mission(scenario.building(), scenario.mission, vehicle=scenario.vehicle).model_dump(by_alias=True)
     assert result["floors"]
     for floor in result["floors"]:
         assert floor["status"] == "optimal", (floor["level"], floor["message"])
@@ -361,11 +385,11 @@ def test_every_driven_floor_of_the_other_buildings_is_optimal_and_verified(name)
 
 def test_every_driven_floor_of_scenario_2_is_optimal_and_verified_and_level_3_beats_direct():
     building, mission = _scenario("scenario-2")
-    result = plan_mission(building, mission)
+    result = plan_mission(building, mission).model_dump(by_alias=True)
     assert result["floors"]
     plan = prepare_mission(building, mission, method="direct")
     level_3 = next(task for task in plan.floor_tasks if task.level == 3)
-    direct = solve_floor(level_3.model_dump())
+    direct = solve_floor_data(level_3.model_dump())
     hierarchical = next(floor for floor in result["floors"] if floor["level"] == 3)
     # The paper: 39.67 s (M0) against 40.92 s (M1). Where direct's straight-line guess does not
     # lead to a solution it must say so (no J*) rather than report a bad trajectory.
@@ -385,7 +409,7 @@ def test_a_collision_with_an_obstacle_outside_the_corridor_is_solved_again_with_
     # towards the goal: into a crate that the corridor of the straight path (no padding) leaves out.
     crate = [{"id": "crate", "rect": [1.0, 2.6, 3.5, 3.6]}]
     task = floor_task(crate, [(2.0, 1.0), (10.0, 1.0)], start_heading=math.pi / 2, solver=SolverOptions(corridor_pad_m=0.0))
-    result = solve_floor(task)
+    result = solve_floor_data(task)
     assert [stage["name"] for stage in result["stages"]] == [
         "stage-1",
         "stage-2",
@@ -414,7 +438,7 @@ def test_hierarchical_is_no_worse_than_direct_where_both_succeed_on_scenario_1_l
         method: next(task for task in prepare_mission(building, mission, method=method).floor_tasks if task.level == 1)
         for method in ("hierarchical", "direct")
     }
-    hierarchical, direct = (solve_floor(tasks[method].model_dump()) for method in ("hierarchical", "direct"))
+    hierarchical, direct = (solve_floor_data(tasks[method].model_dump()) for method in ("hierarchical", "direct"))
     assert direct["status"] == "optimal" and direct["verification"]["passed"], direct["message"]
     assert hierarchical["status"] == "optimal" and hierarchical["verification"]["passed"], hierarchical["message"]
     assert hierarchical["j_star"] <= direct["j_star"] + 0.05
@@ -422,7 +446,7 @@ def test_hierarchical_is_no_worse_than_direct_where_both_succeed_on_scenario_1_l
 
 def test_a_long_floor_is_solved_on_the_larger_grid_and_verified():
     # 14.5 m of path: its time guess (36.9 s) doubled needs 123 intervals of 0.6 s, so N = 130.
-    result = solve_floor(floor_task(EASY_OBSTACLES, [(1.0, 1.5), (10.5, 1.5), (10.5, 6.5)], goal_heading=math.pi / 2))
+    result = solve_floor_data(floor_task(EASY_OBSTACLES, [(1.0, 1.5), (10.5, 1.5), (10.5, 6.5)], goal_heading=math.pi / 2))
     assert result["status"] == "optimal", result["message"]
     assert result["verification"]["passed"]
     assert len(result["trajectory"]["jerk"]) == 130 and len(result["trajectory"]["x"]) == 131
@@ -440,13 +464,13 @@ def test_a_thin_wall_beside_a_long_run_raises_n_instead_of_failing():
     task = floor_task([], [(2.0, 4.0), (8.0, 4.0)])
     wall = [(2.0, 4.8), (8.0, 4.8), (8.0, 4.85), (2.0, 4.85)]
     task["raw_parts"], task["inflated_parts"] = [wall], [wall]
-    result = solve_floor(task)
+    result = solve_floor_data(task)
     assert result["status"] == "optimal", result["message"]
     assert result["verification"]["passed"]
 
 
 def test_a_final_time_cap_below_the_least_time_is_refused_with_a_reason():
-    result = solve_floor(floor_task([], [(1.0, 4.0), (10.0, 4.0)], solver=SolverOptions(t_f_max_s=5.0)))
+    result = solve_floor_data(floor_task([], [(1.0, 4.0), (10.0, 4.0)], solver=SolverOptions(t_f_max_s=5.0)))
     assert result["status"] == "infeasible" and result["stages"] == [] and result["j_star"] is None
     assert "capped at 5 s" in result["message"] and "15 s" in result["message"]
 
@@ -455,8 +479,14 @@ def test_a_final_time_cap_below_the_least_time_is_refused_with_a_reason():
 def test_a_gap_beside_a_triangular_obstacle_is_driven_with_either_obstacle_model(model):
     """A 2.4 m gap between a wall and the point of a wedge: the area model called it infeasible (it kept the vehicle 1.2 m from thin triangles)."""
     obstacles = [{"id": "wedge", "polygon": [[4.0, 3.0], [11.0, 4.0], [4.0, 5.0]]}, {"id": "wall", "rect": [0.0, 3.5, 1.6, 4.5]}]
-    task = floor_task(obstacles, [(3.0, 1.0), (3.0, 4.0), (3.0, 7.0)], start_heading=math.pi / 2, goal_heading=math.pi / 2, solver=SolverOptions(obstacle_model=model))
-    result = solve_floor(task)
+    task = floor_task(
+        obstacles,
+        [(3.0, 1.0), (3.0, 4.0), (3.0, 7.0)],
+        start_heading=math.pi / 2,
+        goal_heading=math.pi / 2,
+        solver=SolverOptions(obstacle_model=model),
+    )
+    result = solve_floor_data(task)
     assert result["status"] == "optimal", result["message"]
     assert result["verification"]["passed"]
     assert result["j_star"] < 14.0  # about 12.9 s: straight through the gap
@@ -468,11 +498,14 @@ def test_an_infeasible_at_the_tunnelling_cap_is_solved_again_on_a_longer_grid():
     Both caps grow with N, but only the second was recognised: the floor ended ``infeasible``.
     Stage 2 on the longer grid takes about 1,270 iterations (three obstacle-slot rounds) since the
     speed bound holds between nodes too (715 before): the reason stage 2's default cap is 1,500.
+    Those iterations take 7-11 s of CPU on the machines tested, about the default 10 s CPU cap, so
+    the test lifts the time caps: it checks the refinement, not the machine's speed.
     """
     building, mission = _scenario("scenario-2")
     fast = VehicleProfile(phi_max_rad=0.2, v_max_m_s=3.0, a_max_m_s2=2.0, jerk_max_m_s3=5.0)
-    task = next(task for task in prepare_mission(building, mission, vehicle=fast).floor_tasks if task.level == 3)
-    result = solve_floor(task.model_dump())
+    untimed = SolverOptions(stage2=StageCaps(tol=1e-6, max_iter=1500, max_cpu_time_s=120.0, max_wall_time_s=240.0))
+    task = next(task for task in prepare_mission(building, mission, vehicle=fast, solver=untimed).floor_tasks if task.level == 3)
+    result = solve_floor_data(task.model_dump())
     assert result["status"] == "optimal" and result["verification"]["passed"], result["message"]
     first_stage_2 = next(stage for stage in result["stages"] if stage["name"] == "stage-2")
     assert first_stage_2["status"] == "infeasible" and first_stage_2["n_intervals"] == 60
@@ -483,8 +516,10 @@ def test_a_fixed_grid_whose_cap_stops_the_solve_says_so_and_how_to_lift_it():
     """20 intervals of at most 0.6 s cap t_f at 12 s, below what Scenario 1 level 3 needs; the message said only "infeasible"."""
     building, mission = _scenario("scenario-1")
     plan = prepare_mission(building, mission, solver=SolverOptions(n_intervals=20, auto_intervals=False))
-    result = solve_floor(next(task for task in plan.floor_tasks if task.level == 3).model_dump())
-    assert result["status"] == "infeasible" and {stage["n_intervals"] for stage in result["stages"] if stage["name"].startswith("stage-2")} == {20}
+    result = solve_floor_data(next(task for task in plan.floor_tasks if task.level == 3).model_dump())
+    assert result["status"] == "infeasible" and {
+        stage["n_intervals"] for stage in result["stages"] if stage["name"].startswith("stage-2")
+    } == {20}
     assert "t_f at the grid's cap of 12 s" in result["message"] and "the grid is fixed" in result["message"], result["message"]
     assert "local verdict" not in result["message"]
 
@@ -495,10 +530,12 @@ def test_after_a_miss_outside_the_corridor_longer_grids_constrain_every_obstacle
     The longer grid repeated the corridor's whole attempt and its miss before solving with every obstacle.
     """
     building, mission = _scenario("scenario-2")
-    start = mission.start.model_copy(update={"x": 7.6305544340311, "y": 3.459331803215811, "heading": -1.3255011034372366, "phi": -0.4297765004400741})
+    start = mission.start.model_copy(
+        update={"x": 7.6305544340311, "y": 3.459331803215811, "heading": -1.3255011034372366, "phi": -0.4297765004400741}
+    )
     vehicle = VehicleProfile(v_max_m_s=1.5, a_max_m_s2=1.0, jerk_max_m_s3=2.0)
     task = prepare_mission(building, mission.model_copy(update={"start": start}), vehicle=vehicle).floor_tasks[0]
-    result = solve_floor(task.model_dump())
+    result = solve_floor_data(task.model_dump())
     assert result["status"] == "optimal" and result["verification"]["passed"], result["message"]
     names = [stage["name"] for stage in result["stages"]]
     refined = [name for name in names if "N = " in name]
@@ -532,7 +569,7 @@ def test_a_goal_facing_down_an_aisle_entered_from_below_is_reached_round_the_rac
     assert task.aligned_path is not None and max(y for _, y in task.aligned_path) > 6.0
     # The baselines stay the paper's single attempts: their tasks carry no such path.
     assert prepare_mission(building, mission, vehicle=vehicle, method="direct").floor_tasks[0].aligned_path is None
-    result = solve_floor(task.model_dump())
+    result = solve_floor_data(task.model_dump())
     assert result["status"] == "optimal", result["message"]
     assert result["verification"]["passed"]
     names = [(stage["name"], stage["status"]) for stage in result["stages"]]
@@ -551,12 +588,12 @@ def test_an_infeasible_verdict_not_at_a_grid_cap_is_called_local_and_another_met
     the verdict is IPOPT's from that start. Hierarchical, from other starts, finds a trajectory."""
     options = SolverOptions(t_f_max_s=30.0)
     direct = prepare_mission(AISLE_BUILDING, AISLE_MISSION, vehicle=SLOW_REVERSE, method="direct", solver=options)
-    result = solve_floor(direct.floor_tasks[0].model_dump())
+    result = solve_floor_data(direct.floor_tasks[0].model_dump())
     assert result["status"] == "infeasible" and len(result["stages"]) == 1
     assert result["message"].startswith("stage 2 ended with IPOPT status Infeasible_Problem_Detected")
     assert "a local verdict" in result["message"] and "grid" not in result["message"]
     hierarchical = prepare_mission(AISLE_BUILDING, AISLE_MISSION, vehicle=SLOW_REVERSE, solver=options)
-    found = solve_floor(hierarchical.floor_tasks[0].model_dump())
+    found = solve_floor_data(hierarchical.floor_tasks[0].model_dump())
     assert found["status"] == "optimal" and found["verification"]["passed"] and found["j_star"] <= 30.0
 
 
@@ -588,7 +625,7 @@ def test_a_slow_reverse_into_the_aisle_gives_way_to_the_way_round_when_that_coul
     scenario = load_scenario(SCENARIOS / "warehouse-one-floor.json")
     vehicle = (scenario.vehicle or VehicleProfile()).model_copy(update={"v_min_m_s": -0.3})
     (task,) = prepare_mission(scenario.building(), scenario.mission, vehicle=vehicle).floor_tasks
-    result = solve_floor(task.model_dump())
+    result = solve_floor_data(task.model_dump())
     assert result["status"] == "optimal" and result["verification"]["passed"], result["message"]
     status = {stage["name"]: stage["status"] for stage in result["stages"]}
     assert status["stage-1"] == "optimal" and status["stage-1 (aligned path)"] == "optimal"
@@ -601,21 +638,21 @@ def test_when_the_verifier_refuses_the_shorter_of_two_stage_2_optima_the_other_i
     """The slow-reverse warehouse floor has two stage-2 optima (round the racks 32.6 s, backing in
     48.3 s). Were the shorter refused (as a docked corner's sweep can be), the floor would not be an
     ``error`` while the other passes: the verifier is real, only told to refuse trajectories under 40 s."""
-    import planner_core.mission as mission_module
+    import planner_core.trajectory.floor_solve as floor_solve
 
-    real_verify = mission_module._verify
+    real_verify = floor_solve._verify
 
-    def refusing_short(task, vehicle, trajectory):
-        verification = real_verify(task, vehicle, trajectory)
-        if trajectory["t"][-1] < 40.0:
-            verification = {**verification, "passed": False, "problems": ["refused by the test"]}
+    def refusing_short(task, trajectory):
+        verification = real_verify(task, trajectory)
+        if trajectory.t[-1] < 40.0:
+            verification = verification.model_copy(update={"passed": False, "problems": ["refused by the test"]})
         return verification
 
-    monkeypatch.setattr(mission_module, "_verify", refusing_short)
+    monkeypatch.setattr(floor_solve, "_verify", refusing_short)
     scenario = load_scenario(SCENARIOS / "warehouse-one-floor.json")
     vehicle = (scenario.vehicle or VehicleProfile()).model_copy(update={"v_min_m_s": -0.3})
     (task,) = prepare_mission(scenario.building(), scenario.mission, vehicle=vehicle).floor_tasks
-    result = solve_floor(task.model_dump())
+    result = solve_floor_data(task.model_dump())
     assert result["status"] == "optimal" and result["verification"]["passed"], result["message"]
     assert 45.0 < result["j_star"] < 50.0 and min(result["trajectory"]["v"]) < -0.2  # the other optimum: backing in
 
@@ -639,12 +676,16 @@ def test_a_start_docked_closer_than_the_margin_to_what_it_faces_is_driven_away(l
     each point has two slots, which the allowance must follow."""
     vehicle = VehicleProfile()
     r_m, d_m = vehicle.half_diagonal_m, vehicle.center_offset_m
-    start = {"level": 1, "x": 6.0 - r_m - gap_m - d_m, "y": 4.0, "heading": 0.0} if label == "crate" else {"level": 1, "x": r_m + gap_m + d_m, "y": 4.0, "heading": math.pi}
+    start = (
+        {"level": 1, "x": 6.0 - r_m - gap_m - d_m, "y": 4.0, "heading": 0.0}
+        if label == "crate"
+        else {"level": 1, "x": r_m + gap_m + d_m, "y": 4.0, "heading": math.pi}
+    )
     goal_y_m = 7.2 if len(obstacles) > 1 else 6.5
     building = Building.model_validate({"format": "agv-building/1", "name": "dock", "floors": [_floor_dict(obstacles)], "connectors": []})
     mission = Mission.model_validate({"start": start, "goal": {"level": 1, "x": 2.0, "y": goal_y_m, "heading": 0.0}})
     (task,) = prepare_mission(building, mission, vehicle=vehicle).floor_tasks
-    result = solve_floor(task.model_dump())
+    result = solve_floor_data(task.model_dump())
     assert result["status"] == "optimal" and result["verification"]["passed"], result["message"]
     assert result["verification"]["min_clearance_m"] > 0.0
 
@@ -656,14 +697,16 @@ def test_a_docked_end_costs_the_leg_almost_nothing(end):
     intervals stretched it to 7.5 s against 3.4 s."""
     vehicle = VehicleProfile()
     r_m, d_m = vehicle.half_diagonal_m, vehicle.center_offset_m
-    building = Building.model_validate({"format": "agv-building/1", "name": "dock", "floors": [_floor_dict([DOCK_CRATE])], "connectors": []})
+    building = Building.model_validate(
+        {"format": "agv-building/1", "name": "dock", "floors": [_floor_dict([DOCK_CRATE])], "connectors": []}
+    )
 
     def j_star(gap_m: float) -> float:
         docked = {"level": 1, "x": 6.0 - r_m - gap_m - d_m, "y": 4.0, "heading": 0.0}
         away = {"level": 1, "x": 6.0 - r_m - 0.03 - d_m - 0.5, "y": 4.0, "heading": 0.0}
         poses = {"start": docked, "goal": away} if end == "start" else {"start": away, "goal": docked}
         (task,) = prepare_mission(building, Mission.model_validate(poses), vehicle=vehicle).floor_tasks
-        result = solve_floor(task.model_dump())
+        result = solve_floor_data(task.model_dump())
         assert result["status"] == "optimal" and result["verification"]["passed"], result["message"]
         return result["j_star"]
 
@@ -683,7 +726,7 @@ def test_a_stage_2_tolerance_looser_than_the_verifiers_is_named_not_blamed_on_th
     scenario = load_scenario(Path(__file__).resolve().parents[2] / "scenarios" / "scenario-1.json")
     loose = SolverOptions(stage2=StageCaps(tol=0.1, max_iter=1500, max_cpu_time_s=10.0, max_wall_time_s=20.0))
     plan = prepare_mission(scenario.building(), scenario.mission, solver=loose)
-    floor = solve_floor(next(task for task in plan.floor_tasks if task.level == 2).model_dump())
+    floor = solve_floor_data(next(task for task in plan.floor_tasks if task.level == 2).model_dump())
     assert floor["status"] == "error", floor["message"]
     assert "solver.stage2.tol = 0.1 is looser than the verifier's defect tolerance" in floor["message"]
     assert [stage["name"] for stage in floor["stages"]] == ["stage-1", "stage-2"]

@@ -3,6 +3,7 @@ import os
 import subprocess
 import sys
 import time
+from collections import OrderedDict
 from dataclasses import replace
 
 import casadi as ca
@@ -10,20 +11,15 @@ import numpy as np
 import pytest
 import shapely
 
-from planner_core.floor_map import prepare_floor
-from planner_core.geometry import inflate_convex
-from planner_core.hierarchical import full_guess_from_simple, path_guess
-from planner_core.floor_task import SolverOptions
-from planner_core.mission import solve_floor
-from planner_core import ocp
-from planner_core.ocp import (
+from planner_core.map.floor_map import prepare_floor
+from planner_core.map.geometry import inflate_convex
+from planner_core.mission import solve_floor_data
+from planner_core.tasks import SolverOptions
+from planner_core.trajectory.ocp import (
+    END_RELAX_FACTOR,
     IpoptCaps,
     OcpInstance,
     OcpStructure,
-    _build_nlp,
-    _centre_box_bounds,
-    END_RELAX_FACTOR,
-    _obstacle_rows,
     check_points,
     end_allowance,
     ipopt_status_to_status,
@@ -32,6 +28,11 @@ from planner_core.ocp import (
     obstacle_values,
     solve_ocp,
 )
+from planner_core.trajectory.ocp import nlp as ocp_nlp
+from planner_core.trajectory.ocp.bounds import _centre_box_bounds
+from planner_core.trajectory.ocp.nlp import _build_nlp
+from planner_core.trajectory.ocp.obstacles import _obstacle_rows
+from planner_core.trajectory.warm_start import full_guess_from_simple, path_guess
 from planner_core.vehicle import VehicleProfile
 from tests.planner_core.trajectory_cases import EASY_OBSTACLES, EASY_PATH, HARD_OBSTACLES, HARD_PATH, floor_task, twelve_by_eight
 
@@ -81,14 +82,14 @@ def test_the_nlp_is_built_once_per_structure_and_reused():
 
 def test_a_build_waiting_on_the_clock_is_not_taken_from_the_solves_cpu_time(monkeypatch):
     """The build's wall time was subtracted from the CPU time: on a busy machine cpu_time_s went negative."""
-    real_pieces = ocp._pieces
+    real_pieces = ocp_nlp._pieces
 
     def slow_pieces(structure):
         time.sleep(0.5)  # wall time without CPU time within the build, as when it waits for a core
         return real_pieces(structure)
 
-    monkeypatch.setattr(ocp, "_NLP_CACHE", ocp.OrderedDict())
-    monkeypatch.setattr(ocp, "_pieces", slow_pieces)
+    monkeypatch.setattr(ocp_nlp, "_NLP_CACHE", OrderedDict())
+    monkeypatch.setattr(ocp_nlp, "_pieces", slow_pieces)
     started = time.process_time()
     solution = solve_ocp(OcpStructure("full", 60, 1, 4, "area"), easy_instance(), easy_guess(), STAGE2)
     spent_s = time.process_time() - started
@@ -121,10 +122,13 @@ def test_ipopt_statuses_map_to_the_result_vocabulary():
 
 def test_each_check_point_gets_its_nearest_parts_and_misses_outside_them_are_found():
     instance = easy_instance()
-    instance.obstacles = [
-        np.array([[5.0, 3.0], [6.0, 3.0], [6.0, 8.0], [5.0, 8.0]]),
-        np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]),
-    ]
+    instance = replace(
+        instance,
+        obstacles=[
+            np.array([[5.0, 3.0], [6.0, 3.0], [6.0, 8.0], [5.0, 8.0]]),
+            np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]),
+        ],
+    )
     structure = OcpStructure("full", 10, 1, 4, "area")
     rows = _obstacle_rows(structure, instance)
     points = np.array([[5.5, 1.5, 0.5, 3.0], [2.0, 1.5, 0.5, 8.0]])
@@ -139,16 +143,18 @@ def test_each_check_point_gets_its_nearest_parts_and_misses_outside_them_are_fou
 @pytest.mark.parametrize("slots", [2, 3])
 def test_with_few_slots_per_point_the_answer_still_clears_every_part(slots):
     task = floor_task(HARD_OBSTACLES, HARD_PATH, solver=SolverOptions(obstacle_slots=slots))
-    result = solve_floor(task)
+    result = solve_floor_data(task)
     assert result["status"] == "optimal", result["message"]
     assert result["verification"]["passed"]
     floor_map = prepare_floor(twelve_by_eight(HARD_OBSTACLES), VEHICLE.half_diagonal_m)
     instance = easy_instance()
-    instance.obstacles = [part.vertices for part in floor_map.inflated_parts]
+    instance = replace(instance, obstacles=[part.vertices for part in floor_map.inflated_parts])
     trajectory = result["trajectory"]
     states = np.array([trajectory[name] for name in ("x", "y", "v", "a", "theta", "phi")])
     structure = OcpStructure("full", states.shape[1] - 1, slots, 4, "area")
-    values = obstacle_values(structure, instance, _obstacle_rows(structure, instance), check_points(structure, states, VEHICLE.center_offset_m))
+    values = obstacle_values(
+        structure, instance, _obstacle_rows(structure, instance), check_points(structure, states, VEHICLE.center_offset_m)
+    )
     assert values.min() >= -1e-6
 
 
@@ -165,7 +171,7 @@ def test_with_few_slots_per_point_the_answer_still_clears_every_part(slots):
 @pytest.mark.parametrize("assembly", ["SX", "MX"])
 def test_the_block_assembled_derivatives_equal_casadis_own(structure, assembly, monkeypatch):
     """Gradient and Jacobian exactly; the Hessian is that of the Lagrangian without the obstacle rows (both assemblies)."""
-    monkeypatch.setattr(ocp, "SX_ASSEMBLY_MAX_INTERVALS", 10**6 if assembly == "SX" else 0)
+    monkeypatch.setattr(ocp_nlp, "SX_ASSEMBLY_MAX_INTERVALS", 10**6 if assembly == "SX" else 0)
     compiled = _build_nlp(structure)
     nlp, derivatives = compiled.nlp, compiled.derivatives
     assert isinstance(nlp["x"], getattr(ca, assembly))
@@ -240,13 +246,13 @@ def test_a_part_left_out_of_the_slots_is_met_and_the_solve_is_repeated_until_the
     obstacles = [{"id": "block", "rect": [5.0, 0.8, 6.0, 2.2]}, {"id": "decoy", "rect": [3.0, 7.3, 8.0, 7.8]}]
     floor_map = prepare_floor(twelve_by_eight(obstacles), VEHICLE.half_diagonal_m)
     instance = easy_instance()
-    instance.obstacles = [part.vertices for part in floor_map.inflated_parts]
+    instance = replace(instance, obstacles=[part.vertices for part in floor_map.inflated_parts])
     detour = [(1.0, 1.5), (1.0, 6.5), (10.0, 6.5), (10.0, 1.5)]
     simple = path_guess(np.array(detour), start_heading_rad=0.0, start_phi_rad=0.0, vehicle=VEHICLE, n_intervals=60, m_points=20)
     guess = full_guess_from_simple(simple, 60, VEHICLE)
-    instance.start_xy, instance.goal_xy, instance.t_f_max_s = detour[0], detour[-1], 60 * 0.6
+    instance = replace(instance, start_xy=detour[0], goal_xy=detour[-1], t_f_max_s=60 * 0.6)
     structure = OcpStructure("full", 60, 1, 4, "area")
-    with caplog.at_level(logging.DEBUG, logger="planner_core.ocp"):
+    with caplog.at_level(logging.DEBUG, logger="planner_core.trajectory.ocp"):
         solution = solve_ocp(structure, instance, guess, STAGE2)
     assert "solving again" in caplog.text
     assert solution.status == "optimal", solution.ipopt_status
@@ -257,7 +263,7 @@ def test_a_part_left_out_of_the_slots_is_met_and_the_solve_is_repeated_until_the
 
 def test_a_repeated_vertex_does_not_spoil_the_part_data():
     instance = easy_instance()
-    instance.obstacles = [np.array([[5.0, 3.0], [6.0, 3.0], [6.0, 3.0], [6.0, 8.0], [5.0, 8.0]])]
+    instance = replace(instance, obstacles=[np.array([[5.0, 3.0], [6.0, 3.0], [6.0, 3.0], [6.0, 8.0], [5.0, 8.0]])])
     structure = OcpStructure("full", 10, 1, 5, "area")
     rows = _obstacle_rows(structure, instance)
     assert np.all(np.isfinite(rows))
@@ -275,9 +281,10 @@ def test_the_ipopt_plugin_loads_single_threaded_blas_unless_told_otherwise(prese
     if preset is not None:
         env["OPENBLAS_NUM_THREADS"] = preset
     code = (
-        "import os, planner_core.ocp as ocp, numpy\n"
+        "import os, planner_core.trajectory.ocp as ocp, numpy\n"
+        "from planner_core.trajectory.ocp.nlp import _solver_for\n"
         "compiled, _ = ocp.compiled_nlp(ocp.OcpStructure('full', 4, 2, 4, 'area'))\n"
-        "ocp._solver_for(compiled, ocp.IpoptCaps(1e-6, 10, 10.0, 10.0))\n"
+        "_solver_for(compiled, ocp.IpoptCaps(1e-6, 10, 10.0, 10.0))\n"
         "numpy.ones((300, 300)) @ numpy.ones((300, 300))\n"
         "print(os.environ['OPENBLAS_NUM_THREADS'], len(os.listdir('/proc/self/task')))"
     )
@@ -289,15 +296,15 @@ def test_the_ipopt_plugin_loads_single_threaded_blas_unless_told_otherwise(prese
 
 
 def test_the_nlp_cache_keeps_the_most_recently_used_structures(monkeypatch):
-    monkeypatch.setattr(ocp, "NLP_CACHE_SIZE", 2)
-    monkeypatch.setattr(ocp, "_NLP_CACHE", ocp.OrderedDict())
+    monkeypatch.setattr(ocp_nlp, "NLP_CACHE_SIZE", 2)
+    monkeypatch.setattr(ocp_nlp, "_NLP_CACHE", OrderedDict())
     first, second, third = (OcpStructure("full", n, 2, 4, "area") for n in (3, 4, 5))
-    ocp.compiled_nlp(first)
-    ocp.compiled_nlp(second)
-    assert ocp.compiled_nlp(first)[1] == 0.0  # a hit, and now the most recent
-    ocp.compiled_nlp(third)
-    assert list(ocp._NLP_CACHE) == [first, third]
-    assert ocp.compiled_nlp(second)[1] > 0.0  # evicted, so built again
+    ocp_nlp.compiled_nlp(first)
+    ocp_nlp.compiled_nlp(second)
+    assert ocp_nlp.compiled_nlp(first)[1] == 0.0  # a hit, and now the most recent
+    ocp_nlp.compiled_nlp(third)
+    assert list(ocp_nlp._NLP_CACHE) == [first, third]
+    assert ocp_nlp.compiled_nlp(second)[1] > 0.0  # evicted, so built again
 
 
 def test_floors_of_one_structure_solve_in_threads_at_once():
@@ -307,12 +314,12 @@ def test_floors_of_one_structure_solve_in_threads_at_once():
     """
     code = (
         "import threading\n"
-        "from planner_core.building import load_scenario\n"
-        "from planner_core.mission import prepare_mission, solve_floor\n"
+        "from planner_core.map.building import load_scenario\n"
+        "from planner_core.mission import prepare_mission, solve_floor_data\n"
         "scenario = load_scenario('scenarios/scenario-1.json')\n"
         "tasks = [t.model_dump() for t in prepare_mission(scenario.building(), scenario.mission).floor_tasks if t.level in (3, 1)]\n"
         "def answer(task):\n"
-        "    result = solve_floor(task)\n"
+        "    result = solve_floor_data(task)\n"
         "    return result['status'], result['j_star'], [s['iterations'] for s in result['stages']]\n"
         "serial = [answer(task) for task in tasks]\n"
         "for _ in range(3):\n"
@@ -347,7 +354,7 @@ def test_the_area_model_keeps_the_margin_from_any_inflated_part_and_little_more(
     """
     instance = easy_instance()
     part = inflate_convex(raw, VEHICLE.half_diagonal_m)
-    instance.obstacles = [part]
+    instance = replace(instance, obstacles=[part])
     structure = OcpStructure("full", 10, 1, len(part), "area")
     rows = _obstacle_rows(structure, instance)
     shape = shapely.Polygon(part)

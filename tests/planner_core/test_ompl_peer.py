@@ -7,12 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from planner_core.building import load_scenario
-from planner_core.floor_map import prepare_floor
-from planner_core.floor_task import FloorTask
-from planner_core.lower_bound import lower_bound_s, s_curve_min_time_s
+from planner_core.map.building import load_scenario
+from planner_core.map.floor_map import prepare_floor
 from planner_core.mission import prepare_mission
 from planner_core.peers import ompl_peer
+from planner_core.tasks import FloorTask
+from planner_core.trajectory.lower_bound import lower_bound_s, s_curve_min_time_s
 from planner_core.vehicle import VehicleProfile
 from tests.planner_core.trajectory_cases import floor_task
 

@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from pydantic import ValidationError
 
-from planner_core.openness import OpennessParameters, node_openness, openness_from_sum, path_openness
+from planner_core.selection.openness import OpennessParameters, node_openness, openness_from_sum, path_openness
 
 FAST = settings(max_examples=100, deadline=None)
 

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planner_core.pareto import RuleWeights, choose, pareto_mask
+from planner_core.selection.pareto import RuleWeights, choose, pareto_mask
 
 # Paper, Table II: (length, openness) per case.
 SCENARIO_1 = [(38.3962, 0.6431), (24.4203, 0.7467), (63.7462, -0.6132), (27.4537, 0.7151)]

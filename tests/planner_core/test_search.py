@@ -11,9 +11,9 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from planner_core.errors import NoPathError
-from planner_core.floor_map import prepare_floor
-from planner_core.gvd import floor_gvd
-from planner_core.search import ALIGN_CONE_RAD, COINCIDENT_M, aligned_path, connect_point, find_path, misaligned_ends
+from planner_core.map.floor_map import prepare_floor
+from planner_core.map.gvd import floor_gvd
+from planner_core.selection.search import ALIGN_CONE_RAD, COINCIDENT_M, aligned_path, connect_point, find_path, misaligned_ends
 from tests.planner_core.strategies import floors, make_floor
 
 RADIUS_M = 0.335

@@ -2,17 +2,15 @@
 
 from __future__ import annotations
 
-from planner_core.building import Floor
-from planner_core.floor_map import prepare_floor
-from planner_core.floor_task import FloorTask, SolverOptions
+from planner_core.map.building import Floor
+from planner_core.map.floor_map import prepare_floor
+from planner_core.tasks import FloorTask, SolverOptions
 from planner_core.vehicle import VehicleProfile
 
 
 def twelve_by_eight(obstacles: list[dict]) -> Floor:
     """A 12 m x 8 m floor with the given obstacles."""
-    return Floor.model_validate(
-        {"level": 1, "bounds": {"x_min": 0, "y_min": 0, "x_max": 12, "y_max": 8}, "obstacles": obstacles}
-    )
+    return Floor.model_validate({"level": 1, "bounds": {"x_min": 0, "y_min": 0, "x_max": 12, "y_max": 8}, "obstacles": obstacles})
 
 
 EASY_OBSTACLES = [{"id": "pillar", "rect": [5.0, 3.0, 6.0, 8.0]}]
@@ -43,10 +41,10 @@ def floor_task(
         raw_parts=[part.vertices.tolist() for part in floor_map.raw_parts],
         inflated_parts=[part.vertices.tolist() for part in floor_map.inflated_parts],
         inflation_radius_m=floor_map.inflation_radius_m,
-        start={"x": path[0][0], "y": path[0][1], "heading": start_heading},
-        goal={"x": path[-1][0], "y": path[-1][1], "heading": goal_heading},
+        start={"level": 1, "x": path[0][0], "y": path[0][1], "heading": start_heading},
+        goal={"level": 1, "x": path[-1][0], "y": path[-1][1], "heading": goal_heading},
         path=path,
-        vehicle=vehicle.model_dump(),
+        vehicle=vehicle,
         method=method,
         solver=solver or SolverOptions(),
     ).model_dump()

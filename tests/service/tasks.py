@@ -38,6 +38,6 @@ def failing_task(task: dict[str, Any]) -> dict[str, Any]:
     raise ValueError(f"floor {task['index']} cannot be solved")
 
 
-def assemble(plan: dict[str, Any], floor_results: list[dict[str, Any]], backend: str) -> dict[str, Any]:
-    """Result of the test jobs: the floor results in order."""
-    return {"backend": backend, "plan": plan, "floors": floor_results}
+def assemble(plan: dict[str, Any], floor_results: list[dict[str, Any]], backend: str) -> tuple[dict[str, Any], None]:
+    """Result of the test jobs: the floor results in order (never a failing problem)."""
+    return {"backend": backend, "plan": plan, "floors": floor_results}, None

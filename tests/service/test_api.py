@@ -36,7 +36,15 @@ def test_health(client):
 def test_docs_page_and_openapi_are_served(client):
     assert client.get("/docs").status_code == 200
     paths = client.get("/openapi.json").json()["paths"]
-    assert {"/v1/buildings/{building_id}", "/v1/buildings", "/v1/exit-selections", "/v1/trajectory-jobs", "/v1/trajectory-jobs/{job_id}", "/v1/trajectory-jobs/{job_id}/cancel", "/healthz"} <= set(paths)
+    assert {
+        "/v1/buildings/{building_id}",
+        "/v1/buildings",
+        "/v1/exit-selections",
+        "/v1/trajectory-jobs",
+        "/v1/trajectory-jobs/{job_id}",
+        "/v1/trajectory-jobs/{job_id}/cancel",
+        "/healthz",
+    } <= set(paths)
 
 
 def test_openapi_examples_come_from_scenario_1(client, scenario_1):
@@ -66,7 +74,11 @@ def test_the_openapi_document_says_which_of_building_and_building_id_to_give(cli
         {},
     ]
     for combination in combinations:
-        body = {**combination, "mission": mission_1, "exits": ["exit-1", "exit-2"]} if schema_name == "TrajectoryJobRequest" else {**combination, "mission": mission_1}
+        body = (
+            {**combination, "mission": mission_1, "exits": ["exit-1", "exit-2"]}
+            if schema_name == "TrajectoryJobRequest"
+            else {**combination, "mission": mission_1}
+        )
         schema_valid = sum(_matches_one_of_entry(body, entry) for entry in one_of) == 1
         path = "/v1/trajectory-jobs" if schema_name == "TrajectoryJobRequest" else "/v1/exit-selections"
         response = client.post(path, json=body)
@@ -139,7 +151,11 @@ def test_invalid_building_lists_each_field_with_its_location(client, building_1)
         (lambda b: b["floors"][1]["bounds"].update(x_max=-1.0), "body.floors[1].bounds.x_max", "level 2"),
         (lambda b: b["floors"][1]["bounds"].update(y_max=1e11), "body.floors[1].bounds.y_max", "level 2"),
         (lambda b: b["floors"][1]["obstacles"][0].update(rect=[5.0, 5.0, 4.0, 4.0]), "body.floors[1].obstacles[0].rect", "corridor-wall"),
-        (lambda b: b["floors"][1]["obstacles"][0].update(rect=[500.0, 500.0, 501.0, 501.0]), "body.floors[1].obstacles[0]", "corridor-wall"),
+        (
+            lambda b: b["floors"][1]["obstacles"][0].update(rect=[500.0, 500.0, 501.0, 501.0]),
+            "body.floors[1].obstacles[0]",
+            "corridor-wall",
+        ),
         (lambda b: b["floors"][1]["obstacles"][1].update(id="corridor-wall"), "body.floors[1].obstacles[1].id", "corridor-wall"),
         (lambda b: b["floors"][1].update(level=3), "body.floors[1].level", "level 3"),
         (lambda b: b["connectors"][1].update(id="exit-1"), "body.connectors[1].id", "exit-1"),
@@ -211,7 +227,9 @@ def test_malformed_json_and_bad_ids_are_4xx(client):
     assert "PATCH" in body["detail"]
     # Nor bodies FastAPI cannot decode at all: a 400 located at the body (it named no field).
     for content in (b"\xff\xfe{", b"[" * 100_000 + b"]" * 100_000, b'{"a": ' + b"9" * 5000 + b"}"):
-        body = assert_problem(client.post("/v1/exit-selections", content=content, headers={"content-type": "application/json"}), 400, "malformed-body")
+        body = assert_problem(
+            client.post("/v1/exit-selections", content=content, headers={"content-type": "application/json"}), 400, "malformed-body"
+        )
         assert body["errors"][0]["location"] == "body"
 
 
@@ -233,7 +251,14 @@ def test_a_405_lists_every_method_of_the_resource(client, path, methods):
 def test_head_answers_wherever_get_does_with_the_same_status_and_headers_and_no_body(client, scenario_1):
     client.put("/v1/buildings/scenario-1", json=scenario_1)
     job_id = client.post("/v1/trajectory-jobs", json={"building_id": "scenario-1"}).json()["id"]
-    for path in ("/v1/buildings", "/v1/buildings/scenario-1", "/v1/buildings/nope", "/v1/trajectory-jobs", f"/v1/trajectory-jobs/{job_id}", "/v1/trajectory-jobs/nope"):
+    for path in (
+        "/v1/buildings",
+        "/v1/buildings/scenario-1",
+        "/v1/buildings/nope",
+        "/v1/trajectory-jobs",
+        f"/v1/trajectory-jobs/{job_id}",
+        "/v1/trajectory-jobs/nope",
+    ):
         got, head = client.get(path), client.head(path)  # it was 405 (curl -I, link checkers)
         assert head.status_code == got.status_code and head.content == b"", path
         assert head.headers["content-type"] == got.headers["content-type"], path
@@ -297,9 +322,14 @@ def test_exit_selection_inline_equals_stored(client, scenario_1, building_1, mis
 
 def test_exit_selection_rules_and_weights(client, building_1, mission_1):
     for rule in ("utopia", "weighted", "shortest", "most-open"):
-        response = client.post("/v1/exit-selections", json={"building": building_1, "mission": mission_1, "rule": rule, "weights": {"length": 1, "openness": 0}})
+        response = client.post(
+            "/v1/exit-selections",
+            json={"building": building_1, "mission": mission_1, "rule": rule, "weights": {"length": 1, "openness": 0}},
+        )
         assert response.status_code == 200 and response.json()["rule"] == rule
-    body = assert_problem(client.post("/v1/exit-selections", json={"building": building_1, "mission": mission_1, "rule": "fastest"}), 422, "validation-error")
+    body = assert_problem(
+        client.post("/v1/exit-selections", json={"building": building_1, "mission": mission_1, "rule": "fastest"}), 422, "validation-error"
+    )
     assert body["errors"][0]["location"] == "body.rule"
 
 
@@ -384,13 +414,15 @@ def test_an_obstacle_reaching_1e300_m_is_422_naming_it_not_a_500(client, buildin
 
 
 def test_a_stored_building_that_fails_newer_rules_is_422_naming_it_with_the_repair(client, settings, building_1, mission_1):
-    from service.jobs.store import JobStore
+    from service.store import SqliteStore
 
     assert client.put("/v1/buildings/old-one", json=building_1).status_code == 201
     stale = copy.deepcopy(building_1)
-    stale["floors"][0]["level"] = True  # accepted by the rules of session 2
-    JobStore(settings.db).put_building("old-one", stale, "stale-hash")
-    body = assert_problem(client.post("/v1/exit-selections", json={"building_id": "old-one", "mission": mission_1}), 422, "stored-building-invalid")
+    stale["floors"][0]["level"] = True  # accepted by older validation rules
+    SqliteStore(settings.db).put_building("old-one", stale, "stale-hash")
+    body = assert_problem(
+        client.post("/v1/exit-selections", json={"building_id": "old-one", "mission": mission_1}), 422, "stored-building-invalid"
+    )
     assert body["subject"] == "old-one" and "PUT /v1/buildings/old-one" in body["detail"]
     assert body["errors"][0]["location"].startswith("stored.old-one.floors[0]")
 
@@ -405,9 +437,9 @@ def test_no_feasible_plan_is_422_naming_the_level(client, building_1, mission_1)
 
 def test_an_exit_search_past_its_work_limit_is_422_naming_the_connectors_and_a_job_is_not_queued(client, monkeypatch):
     """The exact search is bounded (a 60-level, 8-lift building ran for minutes inside the request)."""
-    import planner_core.label_setting
+    import planner_core.selection.label_setting
 
-    monkeypatch.setattr(planner_core.label_setting, "COMPARISON_LIMIT", 10)
+    monkeypatch.setattr(planner_core.selection.label_setting, "COMPARISON_LIMIT", 10)
     tower = load("tower-30.json")
     body = assert_problem(client.post("/v1/exit-selections", json={"building": tower}), 422, "search-too-large")
     assert body["subject"] == "connectors" and "passed its limit of 10 label comparisons" in body["detail"]
@@ -417,7 +449,9 @@ def test_an_exit_search_past_its_work_limit_is_422_naming_the_connectors_and_a_j
 
 def test_exit_selection_needs_exactly_one_building_and_a_mission(client, scenario_1, building_1, mission_1):
     assert_problem(client.post("/v1/exit-selections", json={"mission": mission_1}), 422, "validation-error")
-    assert_problem(client.post("/v1/exit-selections", json={"building": building_1, "building_id": "x", "mission": mission_1}), 422, "validation-error")
+    assert_problem(
+        client.post("/v1/exit-selections", json={"building": building_1, "building_id": "x", "mission": mission_1}), 422, "validation-error"
+    )
     body = assert_problem(client.post("/v1/exit-selections", json={"building": building_1}), 422, "validation-error")
     assert body["errors"][0]["location"] == "body.mission"
     assert_problem(client.post("/v1/exit-selections", json={"building_id": "unknown", "mission": mission_1}), 404, "building-not-found")
@@ -461,8 +495,10 @@ def test_odd_requests_are_4xx_never_500(client, building_1, mission_1):
             if path == "/v1/exit-selections" and isinstance(body, dict) and ("exits" in body or "method" in body):
                 continue
             content = body if not isinstance(body, dict) or "nan" not in str(body) else None
-            response = client.post(path, json=content) if content is not None else client.post(
-                path, content=json.dumps(body).encode(), headers={"content-type": "application/json"}
+            response = (
+                client.post(path, json=content)
+                if content is not None
+                else client.post(path, content=json.dumps(body).encode(), headers={"content-type": "application/json"})
             )
             assert 400 <= response.status_code < 500 or response.status_code in (200, 202), (index, path, response.text)
             if response.status_code >= 400:

@@ -11,13 +11,15 @@ import pytest
 
 from planner_core.errors import NoFeasiblePlanError
 from service.cli import CLI_REASONS, _planner_line, build_parser, format_table, settings_from_args
-from service.jobs.store import owned_database
 from service.server_process import free_loopback_port
+from service.store import owned_database
 from tests.service.conftest import REPO, SCENARIOS
 
 
 def run_cli(*args: str, timeout_s: float = 120.0, env: dict | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "service.cli", *args], capture_output=True, text=True, cwd=REPO, timeout=timeout_s, env=env)
+    return subprocess.run(
+        [sys.executable, "-m", "service.cli", *args], capture_output=True, text=True, cwd=REPO, timeout=timeout_s, env=env
+    )
 
 
 def test_select_exits_prints_a_table_ii_with_the_chosen_case():
@@ -90,7 +92,13 @@ def test_a_refusal_of_every_exit_plan_says_why_on_its_one_line(tmp_path):
             {
                 "format": "agv-building/1",
                 "name": "walled",
-                "floors": [{"level": 1, "bounds": {"x_min": 0, "y_min": 0, "x_max": 12, "y_max": 8}, "obstacles": [{"id": "wall", "rect": [5.0, 0.0, 5.5, 8.0]}]}],
+                "floors": [
+                    {
+                        "level": 1,
+                        "bounds": {"x_min": 0, "y_min": 0, "x_max": 12, "y_max": 8},
+                        "obstacles": [{"id": "wall", "rect": [5.0, 0.0, 5.5, 8.0]}],
+                    }
+                ],
                 "connectors": [],
                 "mission": {"start": {"level": 1, "x": 1.0, "y": 4.0, "heading": 0.0}, "goal": {"level": 1, "x": 11.0, "y": 4.0}},
             }
@@ -122,7 +130,9 @@ def test_a_mission_error_names_the_mission_file_not_the_building_file(tmp_path):
 
 def test_plan_solves_in_process_with_progress_and_a_summary(tmp_path):
     mission = tmp_path / "mission.json"
-    mission.write_text(json.dumps({"start": {"level": 2, "x": 2.0, "y": 4.4, "heading": 0.0}, "goal": {"level": 2, "x": 5.0, "y": 4.6, "heading": 0.0}}))
+    mission.write_text(
+        json.dumps({"start": {"level": 2, "x": 2.0, "y": 4.4, "heading": 0.0}, "goal": {"level": 2, "x": 5.0, "y": 4.6, "heading": 0.0}})
+    )
     out = tmp_path / "result.json"
     done = run_cli("plan", str(SCENARIOS / "scenario-1.json"), "--mission", str(mission), "--out", str(out), timeout_s=300)
     assert done.returncode == 0, done.stderr

@@ -60,7 +60,9 @@ def test_agv_planner_commands_in_the_image_parse():
 def test_dask_commands_exist_and_accept_their_flags(service_name):
     command = _compose()["services"][service_name]["command"]
     assert command[0] == "dask" and (VENV_BIN / "dask").exists()
-    help_text = subprocess.run([str(VENV_BIN / "dask"), command[1], "--help"], capture_output=True, text=True, timeout=60, check=True).stdout
+    help_text = subprocess.run(
+        [str(VENV_BIN / "dask"), command[1], "--help"], capture_output=True, text=True, timeout=60, check=True
+    ).stdout
     for flag in (part for part in command[2:] if part.startswith("--")):
         assert flag in help_text, f"dask {command[1]} has no {flag}"
 

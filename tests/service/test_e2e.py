@@ -16,13 +16,10 @@ import httpx
 import numpy as np
 import pytest
 
-from planner_core.building import Scenario
-from planner_core.floor_map import inflation_radius_m, prepare_floor
-from planner_core.vehicle import VehicleProfile
-from planner_core.verify import verify_trajectory
+from planner_core import Pose, Scenario, StartPose, Trajectory, VehicleProfile, verify_trajectory
+from planner_core.map.floor_map import inflation_radius_m, prepare_floor
 from service.server_process import ServerProcess
 from tests.service.conftest import SHORT_MISSION, load, poll
-
 
 
 def verify_floors(building: Scenario, result: dict) -> None:
@@ -33,14 +30,14 @@ def verify_floors(building: Scenario, result: dict) -> None:
         assert floor["status"] == "optimal", floor.get("message")
         floor_map = prepare_floor(building.building().floor(floor["level"]), radius_m)
         verdict = verify_trajectory(
-            floor["trajectory"],
+            Trajectory.model_validate(floor["trajectory"]),
             vehicle=vehicle,
             raw_parts=[np.asarray(part.vertices) for part in floor_map.raw_parts],
             bounds=floor_map.bounds,
-            start=floor["from"],
-            goal=floor["to"],
+            start=StartPose.model_validate(floor["from"]),
+            goal=Pose.model_validate(floor["to"]),
         )
-        assert verdict["passed"], (floor["level"], verdict["problems"])
+        assert verdict.passed, (floor["level"], verdict.problems)
         assert floor["j_star"] == pytest.approx(floor["trajectory"]["t"][-1])
 
 
@@ -138,7 +135,10 @@ def test_dask_local_cluster_runs_a_job_end_to_end(tmp_path):
     from distributed import LocalCluster
 
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None) as cluster:
-        with ServerProcess(db=tmp_path / "agv.sqlite3", dask_scheduler=cluster.scheduler_address) as server, httpx.Client(base_url=server.url, timeout=30) as client:
+        with (
+            ServerProcess(db=tmp_path / "agv.sqlite3", dask_scheduler=cluster.scheduler_address) as server,
+            httpx.Client(base_url=server.url, timeout=30) as client,
+        ):
             scenario = load("scenario-1.json")
             job_id = client.post("/v1/trajectory-jobs", json={"building": scenario}).json()["id"]
             job = poll(client, job_id, timeout_s=180)

@@ -13,6 +13,7 @@ from service.models import TrajectoryJobRequest
 from tests.service.conftest import load
 from tests.service.test_api import assert_problem
 
+
 def job_body(building, mission, **extra):
     return {"building": building, "mission": mission, **extra}
 
@@ -48,7 +49,19 @@ def test_submitted_job_is_202_with_location_and_runs_to_a_result(client, buildin
     assert result["exits"] == ["exit-1", "exit-2"]
     assert [floor["level"] for floor in result["floors"]] == [3, 2, 1]
     for floor in result["floors"]:
-        assert {"level", "from", "to", "status", "j_star", "cpu_time_s", "wall_time_s", "stages", "obstacles", "trajectory", "verification"} <= set(floor)
+        assert {
+            "level",
+            "from",
+            "to",
+            "status",
+            "j_star",
+            "cpu_time_s",
+            "wall_time_s",
+            "stages",
+            "obstacles",
+            "trajectory",
+            "verification",
+        } <= set(floor)
     assert_problem(client.post(f"/v1/trajectory-jobs/{job['id']}/cancel"), 409, "job-finished")
 
 
@@ -107,7 +120,10 @@ def test_a_job_chooses_its_exits_by_the_rule_and_weights_it_was_given(client):
         (lambda body: body.update(vehicle={"a_max_m_s2": 1e308, "jerk_max_m_s3": 1e308}), "body.vehicle.a_max_m_s2"),
         (lambda body: body.update(vehicle={"v_max_m_s": 1e-300}), "body.vehicle.v_max_m_s"),
         # IPOPT's max_iter is a 32-bit int: 2^31 was refused by IPOPT, 2^40 wrapped round to an instant iteration-limit.
-        (lambda body: body.update(solver={"stage1": {"tol": 1e-3, "max_iter": 2**31, "max_cpu_time_s": 5, "max_wall_time_s": 10}}), "body.solver.stage1.max_iter"),
+        (
+            lambda body: body.update(solver={"stage1": {"tol": 1e-3, "max_iter": 2**31, "max_cpu_time_s": 5, "max_wall_time_s": 10}}),
+            "body.solver.stage1.max_iter",
+        ),
         (lambda body: body["mission"]["start"].update(phi=2.0), "body.mission.start.phi"),
         # Lax coercion: a boolean read as 1 interval, numbers as strings, "yes" as true.
         (lambda body: body.update(solver={"n_intervals": True}), "body.solver.n_intervals"),
@@ -124,7 +140,9 @@ def test_numbers_beyond_any_vehicle_or_solver_are_refused_by_name(client, buildi
 
 
 def test_domain_errors_are_refused_before_queueing(client, building_1, mission_1):
-    assert_problem(client.post("/v1/trajectory-jobs", json=job_body(building_1, mission_1, exits=["exit-9", "exit-2"])), 422, "no-feasible-plan")
+    assert_problem(
+        client.post("/v1/trajectory-jobs", json=job_body(building_1, mission_1, exits=["exit-9", "exit-2"])), 422, "no-feasible-plan"
+    )
     mission = copy.deepcopy(mission_1)
     mission["goal"]["level"] = 7
     assert_problem(client.post("/v1/trajectory-jobs", json=job_body(building_1, mission)), 422, "invalid-mission")
@@ -132,9 +150,13 @@ def test_domain_errors_are_refused_before_queueing(client, building_1, mission_1
     mission["start"]["phi"] = 0.7  # beyond Table I's 33 deg (0.576 rad); it was queued, then infeasible
     body = assert_problem(client.post("/v1/trajectory-jobs", json=job_body(building_1, mission)), 422, "invalid-mission")
     assert body["subject"] == "start.phi" and "phi_max_rad" in body["detail"]
-    body = assert_problem(client.post("/v1/trajectory-jobs", json=job_body(building_1, mission_1, method="fastest")), 422, "validation-error")
+    body = assert_problem(
+        client.post("/v1/trajectory-jobs", json=job_body(building_1, mission_1, method="fastest")), 422, "validation-error"
+    )
     assert body["errors"][0]["location"] == "body.method"
-    body = assert_problem(client.post("/v1/trajectory-jobs", json=job_body(building_1, mission_1, solver={"n_intervals": 1})), 422, "validation-error")
+    body = assert_problem(
+        client.post("/v1/trajectory-jobs", json=job_body(building_1, mission_1, solver={"n_intervals": 1})), 422, "validation-error"
+    )
     assert body["errors"][0]["location"] == "body.solver.n_intervals"
     assert_problem(client.post("/v1/trajectory-jobs", json={"building_id": "missing", "mission": mission_1}), 404, "building-not-found")
     assert client.get("/v1/trajectory-jobs").json()["items"] == []
@@ -146,7 +168,9 @@ def test_a_key_stored_under_the_earlier_hashing_rule_still_returns_its_job(clien
     body = job_body(building_1, mission_1)
     request = TrajectoryJobRequest.model_validate(body)
     store = client.app.state.store
-    old, _ = store.create_job(job_id="old-job", request=body, plan={}, tasks=[], idempotency_key="order-19", body_hash=legacy_request_hash(request))
+    old, _ = store.create_job(
+        job_id="old-job", request=body, plan={}, tasks=[], idempotency_key="order-19", body_hash=legacy_request_hash(request)
+    )
     again = client.post("/v1/trajectory-jobs", json=body, headers={"Idempotency-Key": "order-19"})
     assert again.status_code == 202 and again.json()["id"] == "old-job", again.text
     other = client.post("/v1/trajectory-jobs", json={**body, "method": "direct"}, headers={"Idempotency-Key": "order-19"})
@@ -174,7 +198,9 @@ def test_idempotency_key_returns_the_same_job_and_refuses_another_body(client, b
     assert first.status_code == again.status_code == 202
     assert first.json()["id"] == again.json()["id"]
     assert again.headers["Location"] == first.headers["Location"]
-    other = client.post("/v1/trajectory-jobs", json=job_body(building_1, mission_1, method="direct"), headers={"Idempotency-Key": "order-17"})
+    other = client.post(
+        "/v1/trajectory-jobs", json=job_body(building_1, mission_1, method="direct"), headers={"Idempotency-Key": "order-17"}
+    )
     problem = assert_problem(other, 422, "idempotency-key-reused")
     assert problem["job_id"] == first.json()["id"]
     assert len(client.get("/v1/trajectory-jobs").json()["items"]) == 1
@@ -236,9 +262,9 @@ def test_a_job_left_running_beyond_its_attempts_fails_as_worker_lost_at_start_up
     from fastapi.testclient import TestClient
 
     from service.app import create_app
-    from service.jobs.store import JobStore
+    from service.store import SqliteStore
 
-    seed = JobStore(settings.db)
+    seed = SqliteStore(settings.db)
     seed.create_job(job_id="lost-job", request={}, plan={}, tasks=[{"index": 0}])
     for _ in range(settings.max_job_attempts):
         seed.claim_next_floor()  # a start that the (imagined) crashed server never finished
@@ -257,7 +283,7 @@ def test_a_second_server_on_the_same_database_refuses_to_start_and_leaves_the_ru
     from fastapi.testclient import TestClient
 
     from service.app import create_app
-    from service.jobs.store import DatabaseInUse
+    from service.store import DatabaseInUse
 
     client.app.state.runner.stop()
     job_id = client.post("/v1/trajectory-jobs", json=job_body(building_1, mission_1)).json()["id"]

@@ -8,7 +8,7 @@ import pytest
 
 from service.jobs.executors import ProcessPoolFloorExecutor
 from service.jobs.runner import JobRunner, worker_lost_problem
-from service.jobs.store import JobStore
+from service.store import SqliteStore
 from tests.service import tasks
 
 
@@ -24,7 +24,7 @@ def _wait_for(predicate, timeout_s=60.0):
 
 @pytest.fixture
 def store(tmp_path):
-    store = JobStore(tmp_path / "jobs.sqlite3")
+    store = SqliteStore(tmp_path / "jobs.sqlite3")
     yield store
     store.close()
 
@@ -37,7 +37,9 @@ def pool():
 
 
 def _runner(store, pool, task_function, **kwargs):
-    runner = JobRunner(store=store, executor=pool, task_function=task_function, assemble_function=tasks.assemble, idle_wait_s=0.05, **kwargs)
+    runner = JobRunner(
+        store=store, executor=pool, task_function=task_function, assemble_function=tasks.assemble, idle_wait_s=0.05, **kwargs
+    )
     runner.start()
     return runner
 

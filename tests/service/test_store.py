@@ -1,4 +1,4 @@
-"""The SQLite job store: WAL on a real file, schema version, idempotency, claims, recovery."""
+"""The SQLite store: WAL on a real file, schema version, idempotency, claims, recovery."""
 
 from __future__ import annotations
 
@@ -6,13 +6,13 @@ import sqlite3
 
 import pytest
 
-from service.jobs.store import IdempotencyConflict, JobStore, SchemaVersionError
 from service.jobs.runner import worker_lost_problem
+from service.store import IdempotencyConflict, SchemaVersionError, SqliteStore
 
 
 @pytest.fixture
 def store(tmp_path):
-    store = JobStore(tmp_path / "var" / "jobs.sqlite3")
+    store = SqliteStore(tmp_path / "var" / "jobs.sqlite3")
     yield store
     store.close()
 
@@ -29,11 +29,11 @@ def test_database_is_a_wal_file_with_a_schema_version(store, tmp_path):
 
 def test_a_newer_schema_is_refused(tmp_path):
     path = tmp_path / "db.sqlite3"
-    JobStore(path).close()
+    SqliteStore(path).close()
     with sqlite3.connect(path) as connection:
         connection.execute("UPDATE schema_version SET version = 99")
     with pytest.raises(SchemaVersionError):
-        JobStore(path)
+        SqliteStore(path)
 
 
 def test_same_key_and_body_return_the_same_job_and_another_body_conflicts(store):

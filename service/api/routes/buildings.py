@@ -6,7 +6,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Body, Path, Query, Response, status
 
-from planner_core.building import Scenario
+from planner_core import Scenario
 from service import buildings
 from service.api.deps import JsonBody, StoreDep
 from service.api.responses import problems
@@ -22,7 +22,11 @@ BuildingId = Annotated[str, Path(pattern=BUILDING_ID_PATTERN, description="Your 
     "/{building_id}",
     response_model=StoredBuilding,
     summary="Store a building (validated, GVDs computed)",
-    responses={200: {"description": "Replaced."}, 201: {"model": StoredBuilding, "description": "Created."}, **problems(400, 413, 415, 422)},
+    responses={
+        200: {"description": "Replaced."},
+        201: {"model": StoredBuilding, "description": "Created."},
+        **problems(400, 413, 415, 422),
+    },
     dependencies=[JsonBody],
 )
 def put_building(

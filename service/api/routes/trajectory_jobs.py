@@ -6,12 +6,12 @@ from typing import Annotated
 
 from fastapi import APIRouter, Body, Header, Path, Query, Response, status
 
-from service.api.deps import JsonBody, PlannerDep, RunnerDep, SettingsDep, StoreDep
+from service.api.deps import JsonBody, RunnerDep, SettingsDep, StoreDep
 from service.api.responses import problems
 from service.examples import trajectory_job_examples
 from service.jobs import service as jobs
-from service.jobs.store import JobRecord
 from service.models import Job, JobList, JobStatus, TrajectoryJobRequest
+from service.store import JobRecord
 
 router = APIRouter(prefix="/v1/trajectory-jobs", tags=["trajectory jobs"])
 
@@ -25,7 +25,9 @@ def _location(job: JobRecord) -> str:
     return f"/v1/trajectory-jobs/{job.id}"
 
 
-def _job_response(job: JobRecord, retry_after_s: int, status_code: int = status.HTTP_200_OK, headers: dict[str, str] | None = None) -> Response:
+def _job_response(
+    job: JobRecord, retry_after_s: int, status_code: int = status.HTTP_200_OK, headers: dict[str, str] | None = None
+) -> Response:
     """The job as JSON with its stored result spliced in unparsed (``response_model`` documents it)."""
     response = Response(content=jobs.job_json(job), status_code=status_code, media_type="application/json", headers=headers)
     if not job.is_finished:
@@ -39,7 +41,10 @@ def _job_response(job: JobRecord, retry_after_s: int, status_code: int = status.
     response_model=Job,
     summary="Submit a trajectory job",
     responses={
-        202: {"description": "Queued (or the job an Idempotency-Key already made).", "headers": {"Location": {"description": "The job's URL.", "schema": {"type": "string"}}, **_UNFINISHED_HEADERS}},
+        202: {
+            "description": "Queued (or the job an Idempotency-Key already made).",
+            "headers": {"Location": {"description": "The job's URL.", "schema": {"type": "string"}}, **_UNFINISHED_HEADERS},
+        },
         **problems(400, 404, 413, 415, 422),
     },
     dependencies=[JsonBody],
@@ -48,12 +53,19 @@ def post_trajectory_job(
     request: Annotated[TrajectoryJobRequest, Body(openapi_examples=trajectory_job_examples())],
     store: StoreDep,
     runner: RunnerDep,
-    planner: PlannerDep,
     settings: SettingsDep,
-    idempotency_key: Annotated[str | None, Header(min_length=1, max_length=200, pattern=r"^\S(.*\S)?$", description="Retrying with the same key and body returns the same job; another body is 422. 1-200 characters, no leading or trailing space.")] = None,
+    idempotency_key: Annotated[
+        str | None,
+        Header(
+            min_length=1,
+            max_length=200,
+            pattern=r"^\S(.*\S)?$",
+            description="Retrying with the same key and body returns the same job; another body is 422. 1-200 characters, no leading or trailing space.",
+        ),
+    ] = None,
 ) -> Response:
     """Validate the request, choose the exits and queue one solve per driven floor."""
-    job, _created = jobs.submit_job(store=store, runner=runner, planner=planner, request=request, idempotency_key=idempotency_key)
+    job, _created = jobs.submit_job(store=store, runner=runner, request=request, idempotency_key=idempotency_key)
     return _job_response(job, settings.retry_after_s, status.HTTP_202_ACCEPTED, headers={"Location": _location(job)})
 
 
@@ -74,7 +86,10 @@ def list_trajectory_jobs(
     "/{job_id}",
     response_model=Job,
     summary="Read a trajectory job",
-    responses={200: {"description": "The job; `result` once it succeeded, or failed with no-trajectory.", "headers": _UNFINISHED_HEADERS}, **problems(404, 422)},
+    responses={
+        200: {"description": "The job; `result` once it succeeded, or failed with no-trajectory.", "headers": _UNFINISHED_HEADERS},
+        **problems(404, 422),
+    },
 )
 def get_trajectory_job(job_id: JobId, store: StoreDep, settings: SettingsDep) -> Response:
     """The job's status, progress and, when finished, its result or error."""
@@ -85,7 +100,13 @@ def get_trajectory_job(job_id: JobId, store: StoreDep, settings: SettingsDep) ->
     "/{job_id}/cancel",
     response_model=Job,
     summary="Cancel a trajectory job",
-    responses={200: {"description": "Cancelled (also when it was cancelled before); floors already running finish and are discarded.", "headers": _UNFINISHED_HEADERS}, **problems(404, 409, 422)},
+    responses={
+        200: {
+            "description": "Cancelled (also when it was cancelled before); floors already running finish and are discarded.",
+            "headers": _UNFINISHED_HEADERS,
+        },
+        **problems(404, 409, 422),
+    },
 )
 def cancel_trajectory_job(job_id: JobId, store: StoreDep, runner: RunnerDep, settings: SettingsDep) -> Response:
     """Floors not yet started are not solved; floors already running finish and are discarded."""

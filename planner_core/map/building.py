@@ -1,0 +1,419 @@
+"""Building, floor, obstacle, connector and mission models (format ``agv-building/1``).
+
+These pydantic models are the planner's input and the service's request bodies. They check what
+can be checked without geometry: finite numbers, ordered bounds, unique ids and levels, stops on
+existing levels and inside their floor, simple non-degenerate polygons. Checks that need the
+vehicle's footprint (a pose inside an inflated obstacle) live in :mod:`planner_core.map.floor_map`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import Annotated, Any, Literal, NoReturn, Self
+
+from pydantic import BaseModel, ConfigDict, Field, Strict, TypeAdapter, ValidationError, model_validator
+from pydantic_core import InitErrorDetails, PydanticCustomError
+from shapely.geometry import Polygon as ShapelyPolygon
+
+from planner_core.selection.openness import OpennessParameters
+from planner_core.vehicle import VehicleProfile
+
+BUILDING_FORMAT = "agv-building/1"
+# A level number: a JSON integer only (lax pydantic would read true as level 1 and "2" as 2).
+Level = Annotated[int, Strict()]
+# Coordinates [m] within 1e10 m of the origin: room for projected coordinates (the TPCAP cases sit
+# near 4.5e9 m) while the geometry's arithmetic stays finite (an obstacle reaching 1e300 m made
+# inflation divide by zero). Obstacles must also stay near their floor (Floor._check_obstacles_near):
+# an obstacle 1e12 m long read as free space where it was not.
+MAX_COORDINATE_M = 1e10
+# How far outside its floor's bounds an obstacle may reach: the floor's larger side, at least this
+# (TPCAP case 18 has an obstacle 0.88 of its planning area's size outside it).
+MIN_OBSTACLE_REACH_M = 100.0
+# Numbers are strict (a JSON int or float): lax pydantic read "heading": true as 1 rad and "1.5" as 1.5.
+Coordinate = Annotated[float, Strict(), Field(ge=-MAX_COORDINATE_M, le=MAX_COORDINATE_M)]
+# Vertices per polygon obstacle and per floor, which bound what one request's convex decomposition
+# can cost: about 0.3 s for a 500-vertex star (before the merge followed shared edges, a 200-vertex
+# star kept a request busy for minutes); rectangles count 4.
+MAX_POLYGON_VERTICES = 500
+MAX_FLOOR_VERTICES = 5000
+# Headings [rad] are angles modulo 2*pi, written as any real within 1e4 rad: 1e308 made the warm
+# start's unwrapping NaN (a 500), and beyond about 1e15 rad a float no longer resolves a degree.
+MAX_HEADING_RAD = 1e4
+Heading = Annotated[float, Strict(), Field(ge=-MAX_HEADING_RAD, le=MAX_HEADING_RAD)]
+# A steering angle [rad] is within a quarter turn (each vehicle's own phi_max_rad is checked where
+# vehicle and mission meet, in planner_core.selection.legs.check_start_steering).
+SteeringAngle = Annotated[float, Strict(), Field(gt=-math.pi / 2, lt=math.pi / 2)]
+
+
+Location = tuple[str | int, ...]
+
+
+def dotted_location(loc: Location) -> str:
+    """``("stops", 3, "heading")`` -> ``stops[3].heading``: a pydantic location as the problem responses write it."""
+    return "".join(f"[{part}]" if isinstance(part, int) else f".{part}" for part in loc).lstrip(".")
+
+
+def _line_error(loc: Location, message: str, value: Any, error_type: str = "value_error") -> InitErrorDetails:
+    """One error of a ValidationError: ``message`` verbatim, at ``loc`` below the model being validated."""
+    return InitErrorDetails(type=PydanticCustomError(error_type, "{message}", {"message": message}), loc=loc, input=value)
+
+
+Problem = tuple[Location, str, Any]
+
+
+def _refuse_all(problems: list[Problem]) -> None:
+    """Refuse the model being validated, each problem (location within it, message, value) apiece; nothing when none.
+
+    A ValueError from a model validator is located at the model itself (``floors[1]`` for a floor
+    whose ``bounds.x_max`` is wrong); a ValidationError keeps its locations, which pydantic
+    prefixes with the model's own.
+    """
+    _raise_errors([_line_error(loc, message, value) for loc, message, value in problems])
+
+
+def _repeats(keys: list[Any], problem: Callable[[int, Any], Problem]) -> list[Problem]:
+    """``problem(index, key)`` for every key that an earlier one already had (duplicate ids and levels)."""
+    seen: set[Any] = set()
+    problems = []
+    for index, key in enumerate(keys):
+        if key in seen:
+            problems.append(problem(index, key))
+        seen.add(key)
+    return problems
+
+
+def _refuse(loc: Location, message: str, value: Any) -> NoReturn:
+    """Refuse the model being validated at ``loc`` within it (see :func:`_refuse_all`)."""
+    raise ValidationError.from_exception_data("agv-building", [_line_error(loc, message, value)])
+
+
+def _errors_naming_owner(owner: str, loc: Location, validate: Callable[[Any], Any], value: Any) -> list[InitErrorDetails]:
+    """Validate a part of a model's raw input; its errors, each with a message naming ``owner``.
+
+    Pydantic's own messages locate a bad number by list index only (``floors[0].bounds.x_max``); the
+    building format promises messages that name the object by id or level. Locations stay exact.
+    """
+    try:
+        validate(value)
+    except ValidationError as error:
+        return [
+            _line_error(loc + item["loc"], f"{owner}: {dotted_location(loc + item['loc'])}: {item['msg']}", item["input"], item["type"])
+            for item in error.errors()
+        ]
+    return []
+
+
+def _raise_errors(errors: list[InitErrorDetails]) -> None:
+    """Refuse the model being validated with these errors (nothing when there are none)."""
+    if errors:
+        raise ValidationError.from_exception_data("agv-building", errors)
+
+
+class StrictModel(BaseModel):
+    """Base for every input model: unknown keys and non-finite numbers are refused."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+
+class Bounds(StrictModel):
+    """The floor's rectangle [m]; its walls count as obstacles."""
+
+    x_min: Coordinate = Field(description="Left edge [m].")
+    y_min: Coordinate = Field(description="Bottom edge [m].")
+    x_max: Coordinate = Field(description="Right edge [m].")
+    y_max: Coordinate = Field(description="Top edge [m].")
+
+    @model_validator(mode="after")
+    def _check_order(self) -> Self:
+        problems: list[Problem] = []
+        if self.x_max <= self.x_min:
+            problems.append((("x_max",), f"x_max ({self.x_max}) must be greater than x_min ({self.x_min})", self.x_max))
+        if self.y_max <= self.y_min:
+            problems.append((("y_max",), f"y_max ({self.y_max}) must be greater than y_min ({self.y_min})", self.y_max))
+        _refuse_all(problems)
+        return self
+
+    def contains(self, x_m: float, y_m: float) -> bool:
+        """Whether the point lies inside the rectangle or on its edge."""
+        return self.x_min <= x_m <= self.x_max and self.y_min <= y_m <= self.y_max
+
+
+def _drop_repeated_vertices(points: list[tuple[float, float]]) -> list[tuple[float, float]]:
+    """Remove consecutive repeated vertices (and a closing repeat of the first vertex)."""
+    cleaned: list[tuple[float, float]] = []
+    for point in points:
+        if not cleaned or math.dist(point, cleaned[-1]) > 1e-12:
+            cleaned.append(point)
+    if len(cleaned) > 1 and math.dist(cleaned[0], cleaned[-1]) <= 1e-12:
+        cleaned.pop()
+    return cleaned
+
+
+_FINITE = ConfigDict(allow_inf_nan=False)
+_RECT = TypeAdapter(tuple[Coordinate, Coordinate, Coordinate, Coordinate], config=_FINITE)
+_POLYGON = TypeAdapter(list[tuple[Coordinate, Coordinate]], config=_FINITE)
+
+
+class Obstacle(StrictModel):
+    """An obstacle given either as an axis-aligned ``rect`` [x_min, y_min, x_max, y_max] or a simple ``polygon``."""
+
+    id: str = Field(min_length=1, max_length=200)
+    rect: tuple[Coordinate, Coordinate, Coordinate, Coordinate] | None = None
+    polygon: list[tuple[Coordinate, Coordinate]] | None = None
+
+    @model_validator(mode="before")
+    @classmethod
+    def _name_bad_coordinates(cls, data: Any) -> Any:
+        if isinstance(data, dict):
+            owner = f"obstacle '{data.get('id')}'"
+            _raise_errors(
+                [
+                    error
+                    for field, adapter in (("rect", _RECT), ("polygon", _POLYGON))
+                    if data.get(field) is not None
+                    for error in _errors_naming_owner(owner, (field,), adapter.validate_python, data[field])
+                ]
+            )
+        return data
+
+    @model_validator(mode="after")
+    def _check_shape(self) -> Self:
+        if (self.rect is None) == (self.polygon is None):
+            _refuse((), f"obstacle '{self.id}' needs exactly one of 'rect' or 'polygon'", self.id)
+        if self.rect is not None:
+            x_min, y_min, x_max, y_max = self.rect
+            if x_max <= x_min or y_max <= y_min:
+                _refuse(("rect",), f"obstacle '{self.id}': rect must be [x_min, y_min, x_max, y_max] with positive size", list(self.rect))
+            return self
+        if len(self.polygon or []) > MAX_POLYGON_VERTICES:
+            _refuse(
+                ("polygon",),
+                f"obstacle '{self.id}': polygon has {len(self.polygon or [])} vertices, more than {MAX_POLYGON_VERTICES}",
+                len(self.polygon or []),
+            )
+        vertices = _drop_repeated_vertices(list(self.polygon or []))
+        if len(vertices) < 3:
+            _refuse(("polygon",), f"obstacle '{self.id}': polygon needs at least 3 distinct vertices", self.polygon)
+        shape = ShapelyPolygon(vertices)
+        # GEOS calls a zero-area ring invalid too: test collinear outlines first, so they are
+        # reported as degenerate rather than as self-intersecting.
+        if shape.convex_hull.area <= 1e-12:
+            _refuse(("polygon",), f"obstacle '{self.id}': polygon is degenerate (zero area)", self.polygon)
+        if not shape.is_valid:
+            _refuse(("polygon",), f"obstacle '{self.id}': polygon is self-intersecting", self.polygon)
+        if shape.area <= 1e-12:
+            _refuse(("polygon",), f"obstacle '{self.id}': polygon is degenerate (zero area)", self.polygon)
+        return self
+
+    def vertices(self) -> list[tuple[float, float]]:
+        """The outline as a counter-clockwise vertex list without repeats."""
+        if self.rect is not None:
+            x_min, y_min, x_max, y_max = self.rect
+            return [(x_min, y_min), (x_max, y_min), (x_max, y_max), (x_min, y_max)]
+        vertices = _drop_repeated_vertices(list(self.polygon or []))
+        if ShapelyPolygon(vertices).exterior.is_ccw:
+            return vertices
+        return vertices[::-1]
+
+
+class Floor(StrictModel):
+    """One level of the building: a rectangle with obstacles."""
+
+    level: Level
+    name: str | None = None
+    bounds: Bounds
+    obstacles: list[Obstacle] = Field(default_factory=list)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _name_bad_bounds(cls, data: Any) -> Any:
+        if isinstance(data, dict) and "bounds" in data:
+            _raise_errors(_errors_naming_owner(f"level {data.get('level')}", ("bounds",), Bounds.model_validate, data["bounds"]))
+        return data
+
+    @model_validator(mode="after")
+    def _check_obstacles(self) -> Self:
+        """Refuse more obstacle vertices than ``MAX_FLOOR_VERTICES``, repeated obstacle ids, and
+        obstacles reaching farther outside the bounds than the floor is large (a unit slip and a
+        precision trap); all of them at once."""
+        problems: list[Problem] = []
+        vertex_count = sum(4 if obstacle.rect is not None else len(obstacle.polygon or []) for obstacle in self.obstacles)
+        if vertex_count > MAX_FLOOR_VERTICES:
+            problems.append(
+                (("obstacles",), f"level {self.level}: {vertex_count} obstacle vertices, more than {MAX_FLOOR_VERTICES}", vertex_count)
+            )
+        problems += _repeats(
+            [obstacle.id for obstacle in self.obstacles],
+            lambda index, id_: (("obstacles", index, "id"), f"level {self.level}: duplicate obstacle id '{id_}'", id_),
+        )
+        b = self.bounds
+        reach_m = max(b.x_max - b.x_min, b.y_max - b.y_min, MIN_OBSTACLE_REACH_M)
+        for index, obstacle in enumerate(self.obstacles):
+            far = [
+                (x_m, y_m)
+                for x_m, y_m in obstacle.vertices()
+                if not (b.x_min - reach_m <= x_m <= b.x_max + reach_m and b.y_min - reach_m <= y_m <= b.y_max + reach_m)
+            ]
+            if far:
+                problems.append(
+                    (
+                        ("obstacles", index),
+                        f"level {self.level}: obstacle '{obstacle.id}' reaches ({far[0][0]:g}, {far[0][1]:g}), more than {reach_m:g} m "
+                        "outside the floor's bounds; are the units right?",
+                        obstacle.id,
+                    )
+                )
+        _refuse_all(problems)
+        return self
+
+    def content_hash(self) -> str:
+        """A hash of the floor's geometry, the key under which its GVD is cached."""
+        payload = self.model_dump(mode="json", exclude={"name", "level"})
+        return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
+
+
+class Pose(StrictModel):
+    """A position [m] on a level with an optional heading [rad]."""
+
+    level: Level = Field(description="The level the pose is on.")
+    x: Coordinate = Field(description="Rear-axle midpoint x [m].")
+    y: Coordinate = Field(description="Rear-axle midpoint y [m].")
+    heading: Heading | None = Field(None, description="Heading [rad], counter-clockwise from +x; null leaves it free.")
+
+
+class Stop(Pose):
+    """Where a connector can be boarded on one level; ``heading`` [rad] is optional."""
+
+
+class Connector(StrictModel):
+    """A lift, stair or ramp joining the levels it has stops on."""
+
+    id: str = Field(min_length=1, max_length=200)
+    kind: Literal["lift", "stairs", "ramp", "other"] = "lift"
+    stops: list[Stop] = Field(min_length=2)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _name_bad_stops(cls, data: Any) -> Any:
+        if isinstance(data, dict) and isinstance(data.get("stops"), list):
+            owner = f"connector '{data.get('id')}'"
+            _raise_errors(
+                [
+                    error
+                    for index, stop in enumerate(data["stops"])
+                    for error in _errors_naming_owner(owner, ("stops", index), Stop.model_validate, stop)
+                ]
+            )
+        return data
+
+    @model_validator(mode="after")
+    def _check_stops(self) -> Self:
+        _refuse_all(
+            _repeats(
+                [stop.level for stop in self.stops],
+                lambda index, level: (("stops", index, "level"), f"connector '{self.id}' has two stops on one level ({level})", level),
+            )
+        )
+        return self
+
+    def stop_on(self, level: int) -> Stop | None:
+        """The stop on ``level``, or None when the connector does not serve it."""
+        return next((stop for stop in self.stops if stop.level == level), None)
+
+
+class Building(StrictModel):
+    """A multi-floor building in format ``agv-building/1``."""
+
+    format: Literal["agv-building/1"] = BUILDING_FORMAT
+    name: str = Field(default="building", max_length=200)
+    obstacles_inflated: Annotated[bool, Strict()] = False
+    source: str | None = None
+    description: str | None = None
+    floors: list[Floor] = Field(min_length=1)
+    connectors: list[Connector] = Field(default_factory=list)
+
+    @model_validator(mode="after")
+    def _check_references(self) -> Self:
+        problems = _repeats(
+            [floor.level for floor in self.floors],
+            lambda index, level: (("floors", index, "level"), f"duplicate floor level {level}", level),
+        )
+        floors = {floor.level: floor for floor in reversed(self.floors)}  # the first of a repeated level
+        problems += _repeats(
+            [c.id for c in self.connectors], lambda index, id_: (("connectors", index, "id"), f"duplicate connector id '{id_}'", id_)
+        )
+        for index, connector in enumerate(self.connectors):
+            for stop_index, stop in enumerate(connector.stops):
+                floor = floors.get(stop.level)
+                where: Location = ("connectors", index, "stops", stop_index)
+                if floor is None:
+                    problems.append(
+                        (
+                            where + ("level",),
+                            f"connector '{connector.id}' has a stop on level {stop.level}, which does not exist",
+                            stop.level,
+                        )
+                    )
+                elif not floor.bounds.contains(stop.x, stop.y):
+                    problems.append(
+                        (where, f"connector '{connector.id}': stop ({stop.x}, {stop.y}) is outside level {stop.level}", [stop.x, stop.y])
+                    )
+        _refuse_all(problems)
+        return self
+
+    def floor(self, level: int) -> Floor:
+        """The floor at ``level``; KeyError when there is none."""
+        for floor in self.floors:
+            if floor.level == level:
+                return floor
+        raise KeyError(level)
+
+    def levels(self) -> list[int]:
+        """The building's levels in ascending order."""
+        return sorted(floor.level for floor in self.floors)
+
+    def connector(self, connector_id: str) -> Connector:
+        """The connector with ``connector_id``; KeyError when there is none."""
+        for connector in self.connectors:
+            if connector.id == connector_id:
+                return connector
+        raise KeyError(connector_id)
+
+
+class StartPose(Pose):
+    """The mission's start; it may carry the initial steering angle ``phi`` [rad] (the Monte Carlo perturbs it)."""
+
+    phi: SteeringAngle = 0.0
+
+
+class Mission(StrictModel):
+    """Drive from ``start`` to ``goal``, possibly on another level."""
+
+    start: StartPose
+    goal: Pose
+
+
+class Scenario(Building):
+    """A building file with an optional default mission, vehicle and openness parameters."""
+
+    mission: Mission | None = None
+    vehicle: VehicleProfile | None = None
+    openness: OpennessParameters | None = None
+
+    def building(self) -> Building:
+        """The building part alone, without the scenario's defaults."""
+        return Building.model_validate(self.model_dump(exclude={"mission", "vehicle", "openness"}))
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read a building or scenario JSON file."""
+    return Scenario.model_validate_json(Path(path).read_text())
+
+
+def load_mission(path: str | Path) -> Mission:
+    """Read a mission JSON file."""
+    return Mission.model_validate_json(Path(path).read_text())

@@ -1,0 +1,341 @@
+"""Hierarchical trajectory optimisation (paper, Sec. III-B) and the two baselines it is compared with.
+
+Methods (the paper's names in brackets), all sharing stage 2's exact NLP (same N, obstacles,
+margin, caps) so that the comparison is fair:
+
+* ``"hierarchical"`` (M0): stage 1, the simplified model at low precision (1e-3) with the smoothed
+  ``integral |v| dt`` objective, from a warm start along the GVD path
+  (:func:`planner_core.trajectory.warm_start.path_guess`); then stage 2, the full model at high
+  precision (1e-6), minimum ``t_f``, from stage 1's answer interpolated onto its grid;
+* ``"direct"`` (M1): stage 2 alone from the same kind of guess on the straight segment;
+* ``"two-stage"`` (M2): stage 1 from the straight-segment guess, then stage 2.
+
+Departure, hierarchical only (the baselines stay the paper's single attempts): stage 1 is retried
+where its first attempt has no optimum, in this order (:class:`_MethodRun`): when the first gear
+misses the poses' headings by more than ``GEAR_RETRY_MISFIT_RAD`` it gets only
+``GEAR_RETRY_ITERATIONS``, then the other gear, the gear-change guess and the first gear resumed
+are tried; then the guess with a relaxed steering rate and (for a gear that was not doubtful) the
+other gear; then, with fresh caps, the straight segment's guess, and the path held to the poses'
+headings when driving it could be quicker than every optimum so far. Why: the gear chosen from the
+headings alone misjudges starts facing across the path, tight corners make the guess crawl, and
+some goals are reached only round the far end of the racks (docs/benchmarks.md). The optimum of
+the shortest ``t_f`` goes on to stage 2; when the aligned path and another attempt both converged,
+stage 2 runs from each and the shorter answer wins, since stage 1's ``t_f`` ranked such a pair
+wrong. With no optimum, the first gear's last warm start goes to stage 2.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from typing import Any, NamedTuple, TypeVar
+
+import numpy as np
+
+from planner_core.map.geometry import polyline_length_m
+from planner_core.tasks import METHODS, StageResult
+from planner_core.trajectory.gear_change import gear_change_guess
+from planner_core.trajectory.lower_bound import s_curve_min_time_s
+from planner_core.trajectory.ocp import (
+    IpoptCaps,
+    OcpGuess,
+    OcpInstance,
+    OcpSolution,
+    OcpStructure,
+    n_slots_for,
+    n_vertices_bucket,
+    solve_ocp,
+)
+from planner_core.trajectory.warm_start import (
+    GUESS_STEERING_RATE_FACTOR,
+    full_guess_from_simple,
+    path_gear_misfits_rad,
+    path_guess,
+)
+
+__all__ = [
+    "ALIGNED_PATH_TAG",
+    "FRESH_CAPS_TAGS",
+    "GEAR_RETRY_ITERATIONS",
+    "GEAR_RETRY_MISFIT_RAD",
+    "STRAIGHT_GUESS_TAG",
+    "MethodOutcome",
+    "solve_method",
+]
+
+# The gear chosen from the poses' headings alone misjudges starts facing across the path: there
+# stage 1 laboured or failed and settled in the wrong gear's optimum, while in the right gear it
+# converged within a few dozen iterations. So a gear whose headings miss the poses' by more than
+# GEAR_RETRY_MISFIT_RAD in total gets GEAR_RETRY_ITERATIONS before the alternatives are tried,
+# each with as many (docs/benchmarks.md).
+GEAR_RETRY_ITERATIONS = 80
+GEAR_RETRY_MISFIT_RAD = math.pi / 2
+# The name tags of stage 1's last resorts, which have caps of their own (the grid refinement's bound counts them).
+ALIGNED_PATH_TAG = "(aligned path)"
+STRAIGHT_GUESS_TAG = "(straight guess)"
+FRESH_CAPS_TAGS = (ALIGNED_PATH_TAG, STRAIGHT_GUESS_TAG)
+# A warm start, or None where none could be made (the gear-change guess).
+_Guess = TypeVar("_Guess", bound=OcpGuess | None)
+
+
+@dataclass
+class MethodOutcome:
+    """The last stage's solution, every stage's report and the CPU time spent on warm starts;
+    ``alternatives`` are the other optimal stage-2 answers, shortest first, for a caller whose
+    verifier refuses ``solution``."""
+
+    solution: OcpSolution
+    stages: list[StageResult]
+    guess_cpu_time_s: float
+    alternatives: tuple[OcpSolution, ...] = ()
+
+
+def _aligned_could_be_quicker(path_xy: np.ndarray, instance: OcpInstance, answers: list[OcpSolution]) -> bool:
+    """Whether stage 1 should try the aligned path: its least drive time fits the grid's t_f cap
+    (the shortest path sized the grid; a longer detour waits for a longer one) and is below every
+    stage-1 optimum found so far (none, or a slow reverse into an aisle).
+
+    The least time is the jerk-limited one from rest to rest at full speed along the GVD polyline
+    (:func:`~planner_core.trajectory.lower_bound.s_curve_min_time_s`). It is no strict bound for stage 1, whose
+    model has no jerk limit and whose trajectory cuts the polyline's corners, but a looser one ran
+    the attempt for nothing on floors where it gained no J* (docs/benchmarks.md)."""
+    vehicle = instance.vehicle
+    least_s = s_curve_min_time_s(polyline_length_m(path_xy), vehicle.v_max_m_s, vehicle.a_max_m_s2, vehicle.jerk_max_m_s3)
+    quickest_s = min((answer.t_f_s for answer in answers if answer.status == "optimal"), default=math.inf)
+    return least_s <= instance.t_f_max_s and least_s < quickest_s
+
+
+def _left_after(caps: IpoptCaps, spent: list[OcpSolution]) -> IpoptCaps:
+    """What is left of a stage's caps after these attempts."""
+    return caps.left_after(sum(s.iterations for s in spent), sum(s.cpu_time_s for s in spent), sum(s.wall_time_s for s in spent))
+
+
+def _report(name: str, solution: OcpSolution) -> StageResult:
+    """The result's ``stages[*]`` entry: the solution's statistics under the stage's name."""
+    return StageResult(name=name, **{field: getattr(solution, field) for field in StageResult.model_fields if field != "name"})
+
+
+class _Stage2Start(NamedTuple):
+    """Where stage 2 starts from: its stage name, a simplified-model trajectory and the goal heading that ends on."""
+
+    name: str
+    trajectory: OcpGuess
+    goal_heading_rad: float | None
+
+
+class _MethodRun:
+    """One method's attempts on one floor, in order: the instance as the latest guess left it, the
+    stage reports so far, stage 1's answers (what is spent of its caps) and the warm starts' CPU time.
+
+    Each guess along a path rewrites the goal heading to the equivalent (``2 pi k`` away) its own
+    end arrives at, and the attempt from it is solved with that heading; ``instance`` is replaced
+    with :func:`dataclasses.replace`, never changed, so the caller's stays as given.
+    """
+
+    def __init__(self, instance: OcpInstance, guide_xy: np.ndarray, m_guide: int, stage1: OcpStructure, stage1_caps: IpoptCaps) -> None:
+        self.instance = instance
+        self.guide_xy = guide_xy
+        self.m_guide = m_guide
+        self.stage1 = stage1
+        self.stage1_caps = stage1_caps
+        self.stages: list[StageResult] = []
+        self.attempts: list[tuple[OcpSolution, float | None]] = []  # stage 1's answers and the goal heading each guess ended on
+        started = time.process_time()
+        # The gear is decided once, from the poses as given: each guess rewrites the goal heading to
+        # its equivalent, and on a tie the rounding of the rewritten one could flip a later decision.
+        self.forward_misfit_rad, self.reverse_misfit_rad = path_gear_misfits_rad(
+            guide_xy, m_guide, instance.start_heading_rad, instance.goal_heading_rad
+        )
+        self.first_reverse = self.reverse_misfit_rad < self.forward_misfit_rad
+        self.guess_cpu_s = time.process_time() - started
+        # The first gear's latest guess (the relaxed one replaces it) and the goal heading it ends on.
+        self.guess = self.guess_along_guide(1.0, self.first_reverse)
+        self.first_gear_goal_rad = self.instance.goal_heading_rad
+        self.other_gear_name = f"stage-1 ({'forward' if self.first_reverse else 'reverse'} guess)"
+
+    def _set_goal_heading(self, goal_heading_rad: float | None) -> None:
+        """The instance from now on: a copy with this goal heading."""
+        self.instance = replace(self.instance, goal_heading_rad=goal_heading_rad)
+
+    def timed_guess(self, build: Callable[[], _Guess]) -> _Guess:
+        """A stage-1 warm start (or None); the goal heading becomes its end's equivalent, and its CPU time counts."""
+        started = time.process_time()
+        guess = build()
+        if guess is not None and self.instance.goal_heading_rad is not None:
+            self._set_goal_heading(float(guess.states[2, -1]))
+        self.guess_cpu_s += time.process_time() - started
+        return guess
+
+    def along_guide(self) -> dict[str, Any]:
+        """What every stage-1 guess along the guide is built from (the goal heading as it stands now)."""
+        return {
+            "start_heading_rad": self.instance.start_heading_rad,
+            "start_phi_rad": self.instance.start_phi_rad,
+            "goal_heading_rad": self.instance.goal_heading_rad,
+            "vehicle": self.instance.vehicle,
+            "n_intervals": self.stage1.n_intervals,
+            "m_points": self.m_guide,
+            "t_f_max_s": self.instance.t_f_max_s,
+        }
+
+    def guess_along_guide(self, steering_rate_factor: float, reverse: bool) -> OcpGuess:
+        """The warm start along the guide in one gear."""
+        return self.timed_guess(
+            lambda: path_guess(self.guide_xy, **self.along_guide(), steering_rate_factor=steering_rate_factor, reverse=reverse)
+        )
+
+    def answers(self) -> list[OcpSolution]:
+        """Stage 1's answers so far."""
+        return [answer for answer, _ in self.attempts]
+
+    def caps_left(self) -> IpoptCaps:
+        """What is left of stage 1's caps."""
+        return _left_after(self.stage1_caps, self.answers())
+
+    def has_optimum(self) -> bool:
+        """Whether some stage-1 attempt is optimal."""
+        return any(answer.status == "optimal" for answer, _ in self.attempts)
+
+    def room_left(self) -> bool:
+        """Whether stage 1's caps leave room for another attempt."""
+        return self.caps_left().exhausted_status() is None
+
+    def go_on(self) -> bool:
+        """Whether no attempt has an optimum yet and stage 1's caps leave room for another."""
+        return not self.has_optimum() and self.room_left()
+
+    def attempt(self, name: str, guess: OcpGuess, max_iter: int | None = None, *, afresh: bool = False) -> OcpSolution:
+        """Stage 1 from ``guess`` within what is left of its caps (all of them ``afresh``), at most ``max_iter``."""
+        caps = self.stage1_caps if afresh else self.caps_left()
+        if max_iter is not None:
+            caps = replace(caps, max_iter=min(caps.max_iter, max_iter))
+        # Only caps that recur from floor to floor (the first attempt's, or all of them) keep their IPOPT instance.
+        answer = solve_ocp(self.stage1, self.instance, guess, caps, cache_solver=afresh or not self.attempts)
+        self.stages.append(_report(name, answer))
+        self.attempts.append((answer, self.instance.goal_heading_rad))
+        return answer
+
+    def stage1_starts(self, *, retries: bool, straight_xy: np.ndarray, aligned_xy: np.ndarray | None) -> list[_Stage2Start]:
+        """Stage 1's attempts (with ``retries``, hierarchical's ladder), and where stage 2 starts from."""
+        doubtful = retries and min(self.forward_misfit_rad, self.reverse_misfit_rad) > GEAR_RETRY_MISFIT_RAD
+        first = self.attempt("stage-1", self.guess, GEAR_RETRY_ITERATIONS if doubtful else None)
+        if doubtful and self.go_on():
+            self.try_other_gears(first)
+        # Only the GVD path turns: a straight guide gives the same guess at any steering rate.
+        if retries and self.go_on():
+            self.try_relaxed_guess()
+        if retries and not doubtful and self.go_on():
+            self.attempt(self.other_gear_name, self.guess_along_guide(1.0, not self.first_reverse), GEAR_RETRY_ITERATIONS)
+        if retries and not self.has_optimum():
+            self.try_straight_guess(straight_xy)
+        aligned_answer = None
+        if retries and aligned_xy is not None and _aligned_could_be_quicker(aligned_xy, self.instance, self.answers()):
+            aligned_answer = self.try_aligned_path(aligned_xy)
+        return self.stage2_starts(aligned_answer)
+
+    def try_other_gears(self, first: OcpSolution) -> None:
+        """The gear was doubtful and gave no quick optimum: the other gear, then (for poses that want
+        different gears at the two ends) the gear-change guess, then the first gear resumed."""
+        self.attempt(self.other_gear_name, self.guess_along_guide(1.0, not self.first_reverse), GEAR_RETRY_ITERATIONS)
+        if self.go_on():
+            self._set_goal_heading(self.first_gear_goal_rad)
+            change = self.timed_guess(lambda: gear_change_guess(self.guide_xy, **self.along_guide()))
+            if change is not None:
+                self.attempt("stage-1 (gear-change guess)", change, GEAR_RETRY_ITERATIONS)
+        # A first gear stopped by its iteration cap (not refused by IPOPT) goes on from its last
+        # iterate (IPOPT restarts its barrier there): as briefly as the others when one of them has
+        # an optimum to compare with (it may be slower but better), else with all that is left.
+        if first.ipopt_status == "Maximum_Iterations_Exceeded" and self.room_left():
+            self._set_goal_heading(self.first_gear_goal_rad)
+            resumed = OcpGuess(first.states, first.controls, first.t_f_s)
+            self.attempt("stage-1 (resumed)", resumed, GEAR_RETRY_ITERATIONS if self.has_optimum() else None)
+
+    def try_relaxed_guess(self) -> None:
+        """The first gear again from the guess driven at a relaxed steering rate, which becomes the first gear's guess."""
+        self._set_goal_heading(self.first_gear_goal_rad)
+        self.guess = self.guess_along_guide(GUESS_STEERING_RATE_FACTOR, self.first_reverse)
+        self.first_gear_goal_rad = self.instance.goal_heading_rad
+        self.attempt("stage-1 (relaxed guess)", self.guess)
+
+    def try_straight_guess(self, straight_xy: np.ndarray) -> None:
+        """Every guess along the GVD path failed: the straight segment's guess (two-stage's), which can
+        lead round obstacles the path passes the other way, with stage 1's caps afresh."""
+        self._set_goal_heading(self.first_gear_goal_rad)
+        straight_guess = self.timed_guess(
+            lambda: path_guess(straight_xy, **{**self.along_guide(), "m_points": 2})
+        )  # its gear from its own misfits
+        # A path that is the straight segment (start and goal at one place) gave this guess already.
+        if not (np.array_equal(straight_guess.states, self.guess.states) and straight_guess.t_f_s == self.guess.t_f_s):
+            self.attempt(f"stage-1 {STRAIGHT_GUESS_TAG}", straight_guess, afresh=True)
+
+    def try_aligned_path(self, aligned_xy: np.ndarray) -> OcpSolution:
+        """The GVD path that leaves and arrives along the poses' headings (an aisle entered from its far
+        end), with stage 1's caps afresh; its answer."""
+        self._set_goal_heading(self.first_gear_goal_rad)
+        aligned_guess = self.timed_guess(lambda: path_guess(aligned_xy, **self.along_guide()))
+        return self.attempt(f"stage-1 {ALIGNED_PATH_TAG}", aligned_guess, afresh=True)
+
+    def stage2_starts(self, aligned_answer: OcpSolution | None) -> list[_Stage2Start]:
+        """The optimum of the shortest t_f (and the aligned path's, when both converged); with none,
+        the first gear's last warm start rather than an iterate of unknown quality."""
+        optimal = [(answer, goal_rad) for answer, goal_rad in self.attempts if answer.status == "optimal"]
+        aligned = [item for item in optimal if item[0] is aligned_answer]
+        others = [item for item in optimal if item[0] is not aligned_answer]
+        if aligned and others:
+            # Both routes converged: stage 2 decides between them, since stage 1's t_f misjudged such a pair.
+            picks = [("stage-2", min(others, key=lambda item: item[0].t_f_s)), (f"stage-2 {ALIGNED_PATH_TAG}", aligned[0])]
+        elif optimal:
+            picks = [("stage-2", min(optimal, key=lambda item: item[0].t_f_s))]  # the earliest among equals
+        else:
+            picks = []
+        starts = [_Stage2Start(name, OcpGuess(best.states, best.controls, best.t_f_s), goal_rad) for name, (best, goal_rad) in picks]
+        return starts or [_Stage2Start("stage-2", self.guess, self.first_gear_goal_rad)]
+
+    def stage2(self, starts: list[_Stage2Start], structure: OcpStructure, caps: IpoptCaps) -> MethodOutcome:
+        """Stage 2 from each start; the shortest optimum is the answer, the other optima its alternatives."""
+        finals: list[OcpSolution] = []
+        for name, trajectory, goal_heading_rad in starts:
+            instance = replace(self.instance, goal_heading_rad=goal_heading_rad)
+            started = time.process_time()
+            guess = full_guess_from_simple(trajectory, structure.n_intervals, instance.vehicle)
+            self.guess_cpu_s += time.process_time() - started
+            solution = solve_ocp(structure, instance, guess, caps)
+            self.stages.append(_report(name, solution))
+            finals.append(solution)
+        solved = sorted((solution for solution in finals if solution.status == "optimal"), key=lambda solution: solution.t_f_s)
+        return MethodOutcome(solved[0] if solved else finals[0], self.stages, self.guess_cpu_s, tuple(solved[1:]))
+
+
+def solve_method(
+    method: str,
+    instance: OcpInstance,
+    path_xy: np.ndarray,
+    *,
+    n_intervals: int,
+    n_intervals_stage1: int,
+    m_points: int,
+    obstacle_model: str,
+    obstacle_slots: int,
+    stage1_caps: IpoptCaps,
+    stage2_caps: IpoptCaps,
+    aligned_xy: np.ndarray | None = None,
+) -> MethodOutcome:
+    """Run ``method`` on one floor; ``path_xy`` is the GVD path and ``aligned_xy`` the one held to
+    the poses' headings (:func:`planner_core.selection.search.aligned_path`), both used by ``hierarchical`` only."""
+    if method not in METHODS:
+        raise ValueError(f"unknown method '{method}'; expected one of {METHODS}")
+    n_slots = n_slots_for(len(instance.obstacles), obstacle_slots)
+    n_vertices = n_vertices_bucket(instance.obstacles)
+    stage1 = OcpStructure("simplified", n_intervals_stage1, n_slots, n_vertices, obstacle_model)
+    stage2 = OcpStructure("full", n_intervals, n_slots, n_vertices, obstacle_model)
+    hierarchical = method == "hierarchical"
+    straight_xy = np.array([instance.start_xy, instance.goal_xy], dtype=float)
+    guide_xy = np.asarray(path_xy, dtype=float) if hierarchical else straight_xy
+    run = _MethodRun(instance, guide_xy, m_points if hierarchical else 2, stage1, stage1_caps)
+    if method == "direct":
+        starts = [_Stage2Start("stage-2", run.guess, run.instance.goal_heading_rad)]
+    else:
+        starts = run.stage1_starts(retries=hierarchical, straight_xy=straight_xy, aligned_xy=aligned_xy)
+    return run.stage2(starts, stage2, stage2_caps)

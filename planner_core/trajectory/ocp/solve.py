@@ -1,0 +1,143 @@
+"""Solving one OCP with IPOPT: warm start, obstacle slot rounds, statistics and status.
+
+The paper solves each stage's OCP once (Sec. III-B). Departure, and why: every check point is
+constrained against only its nearest parts (:mod:`.obstacles`), so an answer may meet a part
+outside a point's slots; :func:`solve_ocp` then solves again from the same warm start with the
+slots refilled, within what is left of the stage's caps, and its last round constrains every part
+at every point, so no part is missed. The verifier still checks every raw obstacle.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import replace
+
+import numpy as np
+
+from planner_core.trajectory.ocp.blocks import _global_parameters
+from planner_core.trajectory.ocp.bounds import _constraint_bounds, _variable_bounds, end_allowance
+from planner_core.trajectory.ocp.nlp import _solver_for, compiled_nlp
+from planner_core.trajectory.ocp.obstacles import (
+    _obstacle_rows,
+    _slot_parameters,
+    check_points,
+    meets_parts_outside_slots,
+    nearest_slots,
+    obstacle_values,
+)
+from planner_core.trajectory.ocp.problem import IpoptCaps, OcpGuess, OcpInstance, OcpSolution, OcpStructure
+
+logger = logging.getLogger(__name__)
+
+
+# A solve whose points meet a part outside their slots is repeated with slots from its answer, at most this often.
+SLOT_ROUNDS = 3
+
+
+def ipopt_status_to_status(ipopt_status: str) -> str:
+    """Map IPOPT's return status onto the result's status vocabulary."""
+    if ipopt_status in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
+        return "optimal"
+    if ipopt_status in ("Infeasible_Problem_Detected", "Restoration_Failed", "Not_Enough_Degrees_Of_Freedom"):
+        return "infeasible"
+    if ipopt_status == "Maximum_Iterations_Exceeded":
+        return "iteration-limit"
+    if ipopt_status in ("Maximum_CpuTime_Exceeded", "Maximum_WallTime_Exceeded"):
+        return "time-limit"
+    return "error"
+
+
+def solve_ocp(
+    structure: OcpStructure, instance: OcpInstance, guess: OcpGuess, caps: IpoptCaps, *, cache_solver: bool = True
+) -> OcpSolution:
+    """Solve one OCP from ``guess``; build (or reuse) the NLP and its IPOPT instance first.
+
+    ``cache_solver=False`` for one-off caps (what is left of a stage's budget): the IPOPT instance
+    made for them is not kept, and the time spent making it counts as this solve's, not as a build.
+
+    The obstacle slots of every check point are filled with its nearest parts at the guess. When
+    the answer meets a part outside its slots, the problem is solved again from the guess with
+    each point's slots refilled from the parts nearest to it at the guess or in the answer, within
+    what is left of the stage's caps; the last of the ``SLOT_ROUNDS`` rounds constrains every part
+    at every point, so it cannot miss one. The iterations and times reported are those of all
+    rounds together (builds apart).
+    """
+    if structure.n_slots > len(instance.obstacles):
+        raise ValueError(f"{structure.n_slots} obstacle slots per point but only {len(instance.obstacles)} obstacles; see n_slots_for")
+    n, nx = structure.n_intervals, len(structure.state_names)
+    vehicle = instance.vehicle
+    global_parameters = _global_parameters(structure, instance)
+    rows = _obstacle_rows(structure, instance)
+    lbx, ubx = _variable_bounds(structure, instance)
+    w = np.concatenate([guess.states.ravel(order="F"), guess.controls.ravel(order="F"), [guess.t_f_s]])
+    w = np.clip(w, lbx, ubx)
+    n_state_values = nx * (n + 1)
+
+    def states_of(values: np.ndarray) -> np.ndarray:
+        """The state rows of a vector of NLP variables."""
+        return values[:n_state_values].reshape((nx, n + 1), order="F")
+
+    # The builds are timed apart on both clocks: their wall time exceeds their CPU time on a busy
+    # machine, and subtracting it from the CPU time made a floor's cpu_time_s negative.
+    iterations, build_time_s, build_cpu_s = 0, 0.0, 0.0
+    cpu_started, wall_started = time.process_time(), time.perf_counter()
+    active, round_caps = structure, caps
+    d = vehicle.center_offset_m
+    nearness = obstacle_values(structure, instance, rows, check_points(structure, states_of(w), d))
+    t_f_guess_s = float(w[-1])  # the docked ends' windows are timed on the (clipped) warm start
+    allowance = end_allowance(structure, instance, rows, t_f_guess_s)
+    start_w = w
+    for round_index in range(SLOT_ROUNDS):
+        if round_index == SLOT_ROUNDS - 1:
+            active = replace(structure, n_slots=len(rows))
+        build_cpu_started = time.process_time()
+        compiled, build_nlp_s = compiled_nlp(active)
+        build_cpu_s += time.process_time() - build_cpu_started
+        build_time_s += build_nlp_s
+        keep_solver = cache_solver and round_index == 0
+        solver_cpu_started = time.process_time()
+        solver, build_solver_s = _solver_for(compiled, round_caps, cache=keep_solver)
+        if keep_solver:  # made once for these caps and kept: a one-time build; a one-off instance is this solve's cost
+            build_cpu_s += time.process_time() - solver_cpu_started
+            build_time_s += build_solver_s
+        slots = nearest_slots(nearness, active.n_slots)
+        obstacle_lower = np.take_along_axis(allowance, slots, axis=1).T.ravel()  # slot-major, as the rows are
+        lbg, ubg = _constraint_bounds(compiled, instance, obstacle_lower, t_f_guess_s)
+        result = solver(
+            x0=start_w, p=np.concatenate([global_parameters, _slot_parameters(rows, slots)]), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg
+        )
+        stats = solver.stats()
+        iterations += int(stats.get("iter_count", 0))
+        ipopt_status = str(stats.get("return_status", "unknown"))
+        w = np.asarray(result["x"]).ravel()
+        if ipopt_status_to_status(ipopt_status) != "optimal" or active.n_slots == len(rows):
+            break
+        answer = obstacle_values(active, instance, rows, check_points(active, states_of(w), d))
+        if not meets_parts_outside_slots(answer - allowance, slots):
+            break
+        round_caps = caps.left_after(
+            iterations, time.process_time() - cpu_started - build_cpu_s, time.perf_counter() - wall_started - build_time_s
+        )
+        if round_caps.exhausted_status() is not None:
+            ipopt_status = round_caps.exhausted_status()
+            break
+        # Again from the same start, each point now constrained against the parts nearest to it at
+        # the start or in the answer: an answer inside a part is a poor start (the area model is
+        # flat inside), while the start was clear of it.
+        logger.debug("%s: round %d met parts outside the slots; solving again", structure, round_index + 1)
+        nearness = np.minimum(nearness, answer)
+    states = states_of(w)
+    controls = w[n_state_values:-1].reshape((len(structure.control_names), n), order="F")
+    return OcpSolution(
+        states=states,
+        controls=controls,
+        t_f_s=float(w[-1]),
+        status=ipopt_status_to_status(ipopt_status),
+        ipopt_status=ipopt_status,
+        iterations=iterations,
+        cpu_time_s=time.process_time() - cpu_started - build_cpu_s,
+        wall_time_s=time.perf_counter() - wall_started - build_time_s,
+        build_time_s=build_time_s,
+        t_f_max_s=instance.t_f_max_s,
+    )
