@@ -16,16 +16,15 @@ import sys
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import Any, get_args
 
 from pydantic import ValidationError
 
-from planner_core import InvalidMissionError, PlannerError
+from planner_core import METHODS, InvalidMissionError, PlannerError, Rule
 
 EXIT_BAD_INPUT = 2
 DEFAULT_OPENAPI_PATH = Path("openapi/openapi.json")
-RULES = ("utopia", "weighted", "shortest", "most-open")
-METHODS = ("hierarchical", "direct", "two-stage")
+RULES: tuple[str, ...] = get_args(Rule)
 
 
 class CommandError(Exception):
