@@ -97,9 +97,13 @@ def _standing_trajectory(start: StartPose, heading_rad: float) -> Trajectory:
 
 
 def _trajectory(solution: OcpSolution) -> Trajectory:
-    """The result's ``trajectory``: states at the N + 1 nodes, controls per interval."""
+    """The result's ``trajectory``: states at the N + 1 nodes, controls per interval.
+
+    Not validated here: a diverged answer (NaN) must reach the verifier, which refuses it, and a
+    later attempt may replace it; the floor's result validates the trajectory it keeps.
+    """
     n = solution.controls.shape[1]
-    return Trajectory(
+    return Trajectory.model_construct(
         t=np.linspace(0.0, solution.t_f_s, n + 1).tolist(),
         **{name: solution.states[row].tolist() for row, name in enumerate(("x", "y", "v", "a", "theta", "phi"))},
         jerk=solution.controls[0].tolist(),
@@ -216,8 +220,8 @@ class _FloorSolve:
         return FloorResult.model_validate(
             {
                 "level": task.level,
-                "from": task.start,
-                "to": task.goal,
+                "from": task.start.model_copy(update={"level": task.level}),
+                "to": task.goal.model_copy(update={"level": task.level}),
                 "obstacles": self.obstacles,
                 "wall_time_s": time.perf_counter() - self.wall_started,
                 **fields,
@@ -364,6 +368,6 @@ class _FloorSolve:
             cpu_time_s=prep_cpu_s + self.guess_cpu_s + sum(stage.cpu_time_s for stage in self.stages),
             build_time_s=sum(stage.build_time_s for stage in self.stages),
             stages=self.stages,
-            trajectory=answer.trajectory,
+            trajectory=answer.trajectory.model_dump(),
             verification=verification,
         )

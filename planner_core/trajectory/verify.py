@@ -73,7 +73,7 @@ def verify_trajectory(
     vehicle: VehicleProfile,
     raw_parts: list[np.ndarray],
     bounds: tuple[float, float, float, float],
-    start: StartPose | None = None,
+    start: StartPose | Pose | None = None,
     goal: Pose | None = None,
     spacing_m: float = 0.05,
     heading_step_rad: float = 0.02,
@@ -111,6 +111,9 @@ def verify_trajectory(
             problems.append("node times are not evenly spaced")
         # Dynamics: a coarse replay sizes the dense one so that samples are close enough.
         coarse = _replay(states, controls, dt_s, vehicle.wheelbase_m, substeps)
+        if not np.all(np.isfinite(coarse)):
+            # tan(phi) near pi/2 or huge controls overflow: nothing downstream is a number.
+            return _refused_outright("the replay of the controls diverged (non-finite states)")
         interval_defects = np.max(np.abs(coarse[:, -1, :] - states[1:]), axis=1)
         max_defect = float(np.max(interval_defects))
         if max_defect > DEFECT_TOLERANCE:
@@ -160,7 +163,7 @@ def verify_trajectory(
             if abs(gap) > HEADING_TOLERANCE_RAD:
                 poses_ok = False
                 problems.append(f"trajectory does not match the {label} heading")
-        if node == 0 and start is not None and abs(states[0, 5] - start.phi) > tol:
+        if node == 0 and start is not None and abs(states[0, 5] - getattr(start, "phi", 0.0)) > tol:
             poses_ok = False
             problems.append("trajectory does not start with the start's steering angle")
 

@@ -1,3 +1,4 @@
+import json
 import math
 from pathlib import Path
 
@@ -730,3 +731,22 @@ def test_a_stage_2_tolerance_looser_than_the_verifiers_is_named_not_blamed_on_th
     assert floor["status"] == "error", floor["message"]
     assert "solver.stage2.tol = 0.1 is looser than the verifier's defect tolerance" in floor["message"]
     assert [stage["name"] for stage in floor["stages"]] == ["stage-1", "stage-2"]
+
+
+def test_a_task_stored_before_poses_carried_their_level_is_solved_as_its_level():
+    """Jobs queued across the upgrade hold tasks whose start and goal have no ``level``: the task's is taken."""
+    task = floor_task(EASY_OBSTACLES, EASY_PATH)
+    stored = {**task, "level": 4, "start": {k: v for k, v in task["start"].items() if k != "level"}}
+    stored["goal"] = {k: v for k, v in task["goal"].items() if k != "level"}
+    result = solve_floor_data(json.loads(json.dumps(stored)))
+    assert result["status"] == "optimal", result["message"]
+    assert result["level"] == result["from"]["level"] == result["to"]["level"] == 4
+
+
+def test_a_diverged_trajectory_is_refused_by_the_verifier_not_raised():
+    """NaN states reach the verifier, which refuses them outright; only a trajectory kept in a result is validated."""
+    trajectory = Trajectory.model_construct(
+        t=[0.0, 1.0], x=[1.0, math.nan], y=[1.0, 1.0], v=[0.0, 0.0], a=[0.0, 0.0], theta=[0.0, 0.0], phi=[0.0, 0.0], jerk=[0.0], omega=[0.0]
+    )
+    report = verify_trajectory(trajectory, vehicle=VehicleProfile(), raw_parts=[], bounds=(0.0, 0.0, 12.0, 8.0))
+    assert not report.passed and "finite" in report.problems[0]
