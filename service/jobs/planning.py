@@ -1,8 +1,8 @@
 """How a trajectory job meets the planner: prepare in the request, solve in a worker, assemble at the end.
 
-``prepare_job`` runs in the request (so refusals are 4xx before anything is queued) and returns the
-typed plan; the store keeps it and one task per driven floor as JSON. Workers run
-``planner_core.solve_floor_data`` (plain data across the process boundary). ``assemble_job`` turns
+``planner_core.prepare_mission`` runs in the request (so refusals are 4xx before anything is
+queued); ``stored_plan`` turns its plan into what the store keeps, the plan and one task per
+driven floor as JSON. Workers run ``planner_core.solve_floor_data`` (plain data across the process boundary). ``assemble_job`` turns
 the stored plan and floor results into the job's ``result`` and the problem that fails the job
 despite it, if any.
 """
@@ -11,40 +11,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from planner_core import (
-    Building,
-    FloorResult,
-    Method,
-    Mission,
-    MissionPlan,
-    OpennessParameters,
-    Rule,
-    RuleWeights,
-    SolverOptions,
-    VehicleProfile,
-    assemble_result,
-    prepare_mission,
-    undriveable_floors,
-)
+from planner_core import FloorResult, MissionPlan, assemble_result, undriveable_floors
 from service.problems import problem
-
-
-def prepare_job(
-    *,
-    building: Building,
-    mission: Mission,
-    vehicle: VehicleProfile | None,
-    openness: OpennessParameters | None,
-    method: Method,
-    exits: list[str] | None,
-    rule: Rule,
-    weights: RuleWeights | None,
-    solver: SolverOptions | None,
-) -> MissionPlan:
-    """Choose the exits (or evaluate the given ones) and build the floor tasks."""
-    return prepare_mission(
-        building, mission, vehicle=vehicle, method=method, exits=exits, openness=openness, rule=rule, weights=weights, solver=solver
-    )
 
 
 def stored_plan(plan: MissionPlan) -> tuple[dict[str, Any], list[dict[str, Any]]]:

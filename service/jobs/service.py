@@ -6,9 +6,9 @@ import hashlib
 import json
 import uuid
 
-from planner_core import SolverOptions
+from planner_core import SolverOptions, prepare_mission
 from service.buildings import request_defaults
-from service.jobs.planning import prepare_job, stored_plan
+from service.jobs.planning import stored_plan
 from service.jobs.runner import JobRunner
 from service.models import Job, JobList, JobStatus, Progress, TrajectoryJobRequest
 from service.pagination import decode_seq_cursor, encode_seq_cursor
@@ -43,7 +43,7 @@ def submit_job(*, store: Store, runner: JobRunner, request: TrajectoryJobRequest
                 return existing, False
         inputs = request_defaults(store=store, source=request)
         plan, tasks = stored_plan(
-            prepare_job(
+            prepare_mission(
                 **inputs, method=request.method, exits=request.exits, rule=request.rule, weights=request.weights, solver=request.solver
             )
         )
