@@ -218,7 +218,9 @@ def _select_exits(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(body, indent=2))
         return 0
-    start, goal = mission.start, mission.goal
+    with _planner_errors(args.building, args.mission):
+        resolved = mission.resolved(scenario)
+    start, goal = resolved.start_pose, resolved.goal_pose
     rows = [
         {
             "case": option["case"],

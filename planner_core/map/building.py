@@ -19,6 +19,7 @@ from pydantic import BaseModel, ConfigDict, Field, Strict, TypeAdapter, Validati
 from pydantic_core import InitErrorDetails, PydanticCustomError
 from shapely.geometry import Polygon as ShapelyPolygon
 
+from planner_core.errors import InvalidMissionError
 from planner_core.selection.openness import OpennessParameters
 from planner_core.vehicle import VehicleProfile
 
@@ -40,6 +41,11 @@ Coordinate = Annotated[float, Strict(), Field(ge=-MAX_COORDINATE_M, le=MAX_COORD
 # star kept a request busy for minutes); rectangles count 4.
 MAX_POLYGON_VERTICES = 500
 MAX_FLOOR_VERTICES = 5000
+# A floor's outline: real floors (imported Open-RMF floor polygons, traced occupancy grids) have
+# hundreds to thousands of vertices; what lies outside it is decomposed like an obstacle.
+MAX_OUTLINE_VERTICES = 5000
+# Places (named poses) per building.
+MAX_PLACES = 2000
 # Headings [rad] are angles modulo 2*pi, written as any real within 1e4 rad: 1e308 made the warm
 # start's unwrapping NaN (a 500), and beyond about 1e15 rad a float no longer resolves a degree.
 MAX_HEADING_RAD = 1e4
@@ -105,6 +111,14 @@ def _errors_naming_owner(owner: str, loc: Location, validate: Callable[[Any], An
             for item in error.errors()
         ]
     return []
+
+
+def _relocated(item: Any, prefix: Location) -> InitErrorDetails:
+    """One of pydantic's errors (``ValidationError.errors()``) again, its location below ``prefix``."""
+    details = InitErrorDetails(type=item["type"], loc=prefix + tuple(item["loc"]), input=item["input"])
+    if "ctx" in item:
+        details["ctx"] = item["ctx"]
+    return details
 
 
 def _raise_errors(errors: list[InitErrorDetails]) -> None:
@@ -195,18 +209,7 @@ class Obstacle(StrictModel):
                 f"obstacle '{self.id}': polygon has {len(self.polygon or [])} vertices, more than {MAX_POLYGON_VERTICES}",
                 len(self.polygon or []),
             )
-        vertices = _drop_repeated_vertices(list(self.polygon or []))
-        if len(vertices) < 3:
-            _refuse(("polygon",), f"obstacle '{self.id}': polygon needs at least 3 distinct vertices", self.polygon)
-        shape = ShapelyPolygon(vertices)
-        # GEOS calls a zero-area ring invalid too: test collinear outlines first, so they are
-        # reported as degenerate rather than as self-intersecting.
-        if shape.convex_hull.area <= 1e-12:
-            _refuse(("polygon",), f"obstacle '{self.id}': polygon is degenerate (zero area)", self.polygon)
-        if not shape.is_valid:
-            _refuse(("polygon",), f"obstacle '{self.id}': polygon is self-intersecting", self.polygon)
-        if shape.area <= 1e-12:
-            _refuse(("polygon",), f"obstacle '{self.id}': polygon is degenerate (zero area)", self.polygon)
+        _check_simple_ring(list(self.polygon or []), f"obstacle '{self.id}'", ("polygon",))
         return self
 
     def vertices(self) -> list[tuple[float, float]]:
@@ -220,12 +223,34 @@ class Obstacle(StrictModel):
         return vertices[::-1]
 
 
+def _check_simple_ring(points: list[tuple[float, float]], what: str, loc: Location) -> list[tuple[float, float]]:
+    """The ring without repeated vertices; refused when it has fewer than 3, no area or crosses itself."""
+    vertices = _drop_repeated_vertices(points)
+    if len(vertices) < 3:
+        _refuse(loc, f"{what}: polygon needs at least 3 distinct vertices", points)
+    shape = ShapelyPolygon(vertices)
+    # GEOS calls a zero-area ring invalid too: test collinear outlines first, so they are
+    # reported as degenerate rather than as self-intersecting.
+    if shape.convex_hull.area <= 1e-12:
+        _refuse(loc, f"{what}: polygon is degenerate (zero area)", points)
+    if not shape.is_valid:
+        _refuse(loc, f"{what}: polygon is self-intersecting", points)
+    if shape.area <= 1e-12:
+        _refuse(loc, f"{what}: polygon is degenerate (zero area)", points)
+    return vertices
+
+
 class Floor(StrictModel):
-    """One level of the building: a rectangle with obstacles."""
+    """One level of the building: a rectangle with obstacles and, optionally, the outline of its drivable region."""
 
     level: Level
     name: str | None = None
+    elevation_m: Coordinate | None = Field(None, description="Height of the floor [m] (imported maps carry it; planning does not use it).")
     bounds: Bounds
+    outline: list[tuple[Coordinate, Coordinate]] | None = Field(
+        None,
+        description="The drivable region, a simple polygon [[x, y], ...] [m] inside the bounds; what lies outside it is an obstacle.",
+    )
     obstacles: list[Obstacle] = Field(default_factory=list)
 
     @model_validator(mode="before")
@@ -234,6 +259,27 @@ class Floor(StrictModel):
         if isinstance(data, dict) and "bounds" in data:
             _raise_errors(_errors_naming_owner(f"level {data.get('level')}", ("bounds",), Bounds.model_validate, data["bounds"]))
         return data
+
+    @model_validator(mode="after")
+    def _check_outline(self) -> Self:
+        """Refuse an outline with too many vertices, one that is not a simple polygon, or one reaching outside the bounds."""
+        if self.outline is None:
+            return self
+        what = f"level {self.level}: outline"
+        if len(self.outline) > MAX_OUTLINE_VERTICES:
+            _refuse(("outline",), f"{what} has {len(self.outline)} vertices, more than {MAX_OUTLINE_VERTICES}", len(self.outline))
+        _check_simple_ring(list(self.outline), what, ("outline",))
+        outside = [(x_m, y_m) for x_m, y_m in self.outline if not self.bounds.contains(x_m, y_m)]
+        if outside:
+            _refuse(("outline",), f"{what}: vertex ({outside[0][0]:g}, {outside[0][1]:g}) is outside the floor's bounds", list(outside[0]))
+        return self
+
+    def outline_vertices(self) -> list[tuple[float, float]] | None:
+        """The outline as a counter-clockwise vertex list without repeats, or None when the floor has none."""
+        if self.outline is None:
+            return None
+        vertices = _drop_repeated_vertices(list(self.outline))
+        return vertices if ShapelyPolygon(vertices).exterior.is_ccw else vertices[::-1]
 
     @model_validator(mode="after")
     def _check_obstacles(self) -> Self:
@@ -272,7 +318,9 @@ class Floor(StrictModel):
 
     def content_hash(self) -> str:
         """A hash of the floor's geometry, the key under which its GVD is cached."""
-        payload = self.model_dump(mode="json", exclude={"name", "level"})
+        # A floor without an outline hashes as it did before outlines existed (cached GVDs stay valid).
+        excluded = {"name", "level", "elevation_m"} | ({"outline"} if self.outline is None else set())
+        payload = self.model_dump(mode="json", exclude=excluded)
         return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
 
 
@@ -287,6 +335,16 @@ class Pose(StrictModel):
 
 class Stop(Pose):
     """Where a connector can be boarded on one level; ``heading`` [rad] is optional."""
+
+
+class Place(StrictModel):
+    """A named pose robots are sent to (``{"place": "lobby"}`` in a mission); ``heading`` [rad] is optional."""
+
+    name: str = Field(min_length=1, max_length=200, description="Unique within the building.")
+    level: Level = Field(description="The level the place is on.")
+    x: Coordinate = Field(description="x [m].")
+    y: Coordinate = Field(description="y [m].")
+    heading: Heading | None = Field(None, description="Heading [rad], counter-clockwise from +x; null leaves it free.")
 
 
 class Connector(StrictModel):
@@ -335,6 +393,29 @@ class Building(StrictModel):
     description: str | None = None
     floors: list[Floor] = Field(min_length=1)
     connectors: list[Connector] = Field(default_factory=list)
+    places: list[Place] = Field(
+        default_factory=list, max_length=MAX_PLACES, description="Named poses a mission can name instead of coordinates."
+    )
+
+    @model_validator(mode="after")
+    def _check_places(self) -> Self:
+        """Refuse two places with one name, and a place on a missing level or outside its floor's bounds."""
+        problems = _repeats(
+            [place.name for place in self.places], lambda index, name: (("places", index, "name"), f"duplicate place name '{name}'", name)
+        )
+        floors = {floor.level: floor for floor in reversed(self.floors)}
+        for index, place in enumerate(self.places):
+            floor = floors.get(place.level)
+            if floor is None:
+                problems.append(
+                    (("places", index, "level"), f"place '{place.name}' is on level {place.level}, which does not exist", place.level)
+                )
+            elif not floor.bounds.contains(place.x, place.y):
+                problems.append(
+                    (("places", index), f"place '{place.name}' ({place.x}, {place.y}) is outside level {place.level}", [place.x, place.y])
+                )
+        _refuse_all(problems)
+        return self
 
     @model_validator(mode="after")
     def _check_references(self) -> Self:
@@ -376,6 +457,13 @@ class Building(StrictModel):
         """The building's levels in ascending order."""
         return sorted(floor.level for floor in self.floors)
 
+    def place(self, name: str) -> Place:
+        """The place called ``name``; KeyError when there is none."""
+        for place in self.places:
+            if place.name == name:
+                return place
+        raise KeyError(name)
+
     def connector(self, connector_id: str) -> Connector:
         """The connector with ``connector_id``; KeyError when there is none."""
         for connector in self.connectors:
@@ -390,11 +478,87 @@ class StartPose(Pose):
     phi: SteeringAngle = 0.0
 
 
-class Mission(StrictModel):
-    """Drive from ``start`` to ``goal``, possibly on another level."""
+class PlaceGoal(StrictModel):
+    """A pose given by the name of one of the building's places; ``heading`` [rad], when given, replaces the place's."""
 
-    start: StartPose
-    goal: Pose
+    place: str = Field(min_length=1, max_length=200, description="The name of a place of the building.")
+    heading: Heading | None = Field(None, description="Heading [rad]; default: the place's own (which may be free).")
+
+    def resolve(self, building: Building, what: str) -> dict[str, Any]:
+        """The pose's fields from the place; InvalidMissionError naming ``what`` when the building has no such place."""
+        try:
+            place = building.place(self.place)
+        except KeyError:
+            known = ", ".join(f"'{p.name}'" for p in building.places[:10]) or "none"
+            raise InvalidMissionError(
+                f"{what}: the building has no place '{self.place}' (its places: {known})", subject=f"{what}.place"
+            ) from None
+        heading = self.heading if self.heading is not None else place.heading
+        return {"level": place.level, "x": place.x, "y": place.y, "heading": heading}
+
+
+class PlaceStart(PlaceGoal):
+    """A start given by a place's name; it may carry the initial steering angle ``phi`` [rad]."""
+
+    phi: SteeringAngle = 0.0
+
+
+class Mission(StrictModel):
+    """Drive from ``start`` to ``goal``, possibly on another level; either may name a place of the building.
+
+    The planner works on coordinates: :meth:`resolved` replaces places by their poses, and every
+    entry point of the planner calls it first.
+    """
+
+    start: StartPose | PlaceStart
+    goal: Pose | PlaceGoal
+
+    @model_validator(mode="before")
+    @classmethod
+    def _validate_poses(cls, data: Any) -> Any:
+        """Validate each pose as the one form it takes (``place`` or coordinates), so an error names
+        the pose's own field (``start.x``) rather than both forms of the union."""
+        if not isinstance(data, dict):
+            return data
+        errors: list[InitErrorDetails] = []
+        validated = dict(data)
+        for name, by_place, by_coordinates in (("start", PlaceStart, StartPose), ("goal", PlaceGoal, Pose)):
+            value = data.get(name)
+            if not isinstance(value, dict):
+                continue
+            model = by_place if "place" in value else by_coordinates
+            try:
+                validated[name] = model.model_validate(value)
+            except ValidationError as error:
+                errors += [_relocated(item, (name,)) for item in error.errors()]
+        _raise_errors(errors)
+        return validated
+
+    def resolved(self, building: Building) -> Mission:
+        """The mission with every place replaced by its pose (itself when it names none)."""
+        if not isinstance(self.start, PlaceStart) and not isinstance(self.goal, PlaceGoal):
+            return self
+        start = self.start
+        if isinstance(start, PlaceStart):
+            start = StartPose(**start.resolve(building, "start"), phi=start.phi)
+        goal = self.goal
+        if isinstance(goal, PlaceGoal):
+            goal = Pose(**goal.resolve(building, "goal"))
+        return Mission(start=start, goal=goal)
+
+    @property
+    def start_pose(self) -> StartPose:
+        """The start as coordinates (a resolved mission's); TypeError while it still names a place."""
+        if not isinstance(self.start, StartPose):
+            raise TypeError(f"the mission's start names place '{self.start.place}': resolve the mission against its building first")
+        return self.start
+
+    @property
+    def goal_pose(self) -> Pose:
+        """The goal as coordinates (a resolved mission's); TypeError while it still names a place."""
+        if not isinstance(self.goal, Pose):
+            raise TypeError(f"the mission's goal names place '{self.goal.place}': resolve the mission against its building first")
+        return self.goal
 
 
 class Scenario(Building):
@@ -403,6 +567,16 @@ class Scenario(Building):
     mission: Mission | None = None
     vehicle: VehicleProfile | None = None
     openness: OpennessParameters | None = None
+
+    @model_validator(mode="after")
+    def _check_mission_places(self) -> Self:
+        """Refuse a default mission naming a place the building does not have."""
+        if self.mission is not None:
+            try:
+                self.mission.resolved(self)
+            except InvalidMissionError as error:
+                _refuse(("mission", *(error.subject or "").split(".")), str(error), None)
+        return self
 
     def building(self) -> Building:
         """The building part alone, without the scenario's defaults."""

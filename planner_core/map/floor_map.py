@@ -13,6 +13,8 @@ from dataclasses import dataclass, field
 from functools import cached_property, lru_cache
 
 import numpy as np
+import shapely
+from shapely.geometry import Polygon as ShapelyPolygon
 
 from planner_core.errors import InvalidBuildingError, InvalidMissionError
 from planner_core.map.building import Building, Floor
@@ -21,13 +23,17 @@ from planner_core.map.geometry import (
     clip_convex_to_box,
     convex_decomposition,
     inflate_convex,
+    nearest_segment_distances,
     polygon_edges,
-    segment_distances,
+    region_convex_parts,
 )
 from planner_core.vehicle import VehicleProfile
 
 _FREE_TOLERANCE_M = 1e-9
 SEAM_CLOSURE_M = 1e-6
+# The obstacle id of the parts outside a floor's outline (not a valid id of the user's: ids are
+# non-empty strings, and this one is reserved by the messages that name it).
+OUTSIDE_OUTLINE_ID = "(outside the outline)"
 
 
 @dataclass(frozen=True)
@@ -79,7 +85,7 @@ class FloorMap:
         )
         distance = np.maximum(walls, 0.0)
         if len(self.edge_starts):
-            distance = np.minimum(distance, segment_distances(points, self.edge_starts, self.edge_ends).min(axis=1))
+            distance = np.minimum(distance, nearest_segment_distances(points, self.edge_starts, self.edge_ends))
         return np.where(self.is_free(points), distance, 0.0)
 
     def is_free(self, points: np.ndarray) -> np.ndarray:
@@ -88,7 +94,7 @@ class FloorMap:
         x_min, y_min, x_max, y_max = self.free_box
         tol = _FREE_TOLERANCE_M
         free = (points[:, 0] >= x_min - tol) & (points[:, 0] <= x_max + tol) & (points[:, 1] >= y_min - tol) & (points[:, 1] <= y_max + tol)
-        return free & ~np.any(self.inflated_set.inside(points, margin_m=tol), axis=1)
+        return free & ~self.inflated_set.inside_any(points, margin_m=tol)
 
     def segments_free(self, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
         """Mask of segments whose points all lie in free space (both ends free, no obstacle crossed)."""
@@ -97,14 +103,14 @@ class FloorMap:
         free = self.is_free(starts) & self.is_free(ends)  # the box is convex: free ends keep the segment in it
         candidates = np.flatnonzero(free)
         if candidates.size:
-            crossed = np.any(self.inflated_set.crossed(starts[candidates], ends[candidates]), axis=1)
+            crossed = self.inflated_set.crossed_any(starts[candidates], ends[candidates])
             free[candidates[crossed]] = False
         return free
 
     def obstacle_id_at(self, x_m: float, y_m: float) -> str | None:
         """The id of an inflated obstacle containing the point, or None."""
-        inside = np.flatnonzero(self.inflated_set.inside(np.array([[x_m, y_m]]), margin_m=_FREE_TOLERANCE_M)[0])
-        return self.inflated_parts[inside[0]].obstacle_id if inside.size else None
+        _, parts = self.inflated_set.inside_pairs(np.array([[x_m, y_m]]), margin_m=_FREE_TOLERANCE_M)
+        return self.inflated_parts[int(parts.min())].obstacle_id if parts.size else None
 
 
 def inflation_radius_m(building: Building, vehicle: VehicleProfile) -> float:
@@ -130,6 +136,7 @@ def _prepare_floor_cached(content_hash: str, radius_m: float, floor_json: str) -
                 subject=obstacle.id,
             ) from error
         raw_parts.extend(ConvexPart(obstacle.id, part) for part in parts)
+    raw_parts.extend(ConvexPart(OUTSIDE_OUTLINE_ID, part) for part in outside_outline_parts(floor))
     # Parts of one obstacle, and obstacles that touch, share edges; each part is open, so with no
     # inflation a shared edge would read as free space (a path could run along the seam).
     # A micrometre of growth closes such seams.
@@ -155,6 +162,15 @@ def _prepare_floor_cached(content_hash: str, radius_m: float, floor_json: str) -
     )
 
 
+def outside_outline_parts(floor: Floor) -> list[np.ndarray]:
+    """Convex parts covering what lies inside the floor's bounds but outside its outline (none without one)."""
+    outline = floor.outline_vertices()
+    if outline is None:
+        return []
+    b = floor.bounds
+    return region_convex_parts(shapely.box(b.x_min, b.y_min, b.x_max, b.y_max).difference(ShapelyPolygon(outline)))
+
+
 def _not_free(floor_map: FloorMap, x_m: float, y_m: float) -> str | None:
     """Why the point is not in free space ("outside level 3", "inside (inflated) obstacle 'x'",
     "closer to a wall than ..."), or None when it is."""
@@ -162,6 +178,13 @@ def _not_free(floor_map: FloorMap, x_m: float, y_m: float) -> str | None:
     if not (x_min <= x_m <= x_max and y_min <= y_m <= y_max):
         return f"outside level {floor_map.level}"
     obstacle_id = floor_map.obstacle_id_at(x_m, y_m)
+    if obstacle_id == OUTSIDE_OUTLINE_ID:
+        margin = (
+            f" or closer to it than the vehicle's half-diagonal ({floor_map.inflation_radius_m:.3f} m)"
+            if floor_map.inflation_radius_m > 0
+            else ""
+        )
+        return f"outside the outline of level {floor_map.level}{margin}"
     if obstacle_id is not None:
         return f"inside (inflated) obstacle '{obstacle_id}'"
     if not floor_map.is_free(np.array([[x_m, y_m]]))[0]:

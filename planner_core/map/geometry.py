@@ -18,6 +18,8 @@ _COLLINEAR_TOLERANCE = 1e-9
 # Inflating a corner by a sharp mitre overshoots the disc by r / cos(turn / 2); above this factor
 # the corner is bevelled instead, so needle-like obstacles do not grow needle-like spikes.
 _MAX_MITRE_FACTOR = 1.5
+# How far the R-tree's boxes reach past their parts [m]: more than any margin a sparse query takes.
+_BOX_SLACK_M = 1e-6
 
 
 def _cross(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
@@ -75,6 +77,26 @@ def convex_decomposition(vertices: list[tuple[float, float]] | np.ndarray) -> li
         return [ring]
     triangles = shapely.constrained_delaunay_triangles(ShapelyPolygon(ring))
     return _merged_across_diagonals([_ccw(np.asarray(t.exterior.coords)[:-1]) for t in shapely.get_parts(triangles) if t.area > 0])
+
+
+def region_convex_parts(region: shapely.Geometry) -> list[np.ndarray]:
+    """Split a region (a polygon, with holes or not, or several) into convex parts whose union is it.
+
+    The same Hertel-Mehlhorn merge as :func:`convex_decomposition`, on GEOS's constrained Delaunay
+    triangulation, which takes holes: the outside of a floor's outline within its bounds is such a region.
+    """
+    parts: list[np.ndarray] = []
+    for polygon in shapely.get_parts(region):
+        if polygon.is_empty or polygon.area <= 0:
+            continue
+        if not polygon.interiors:
+            parts.extend(convex_decomposition(np.asarray(polygon.exterior.coords)[:-1]))
+            continue
+        triangles = shapely.constrained_delaunay_triangles(polygon)
+        parts.extend(
+            _merged_across_diagonals([_ccw(np.asarray(t.exterior.coords)[:-1]) for t in shapely.get_parts(triangles) if t.area > 0])
+        )
+    return parts
 
 
 def _directed_edges(ring: np.ndarray) -> list[tuple[tuple[float, float], tuple[float, float]]]:
@@ -225,6 +247,13 @@ class ConvexSet:
             self.part_starts = np.cumsum([0] + [len(polygon) for polygon in polygons[:-1]])
         else:
             self.normals, self.offsets, self.part_starts = np.zeros((0, 2)), np.zeros(0), np.zeros(0, dtype=int)
+        self.part_sizes = np.array([len(polygon) for polygon in polygons], dtype=int)
+        # Bounding boxes, grown by more than any margin the queries use, in an R-tree: the sparse
+        # queries test only the parts whose box a point or segment meets (a real floor has hundreds
+        # of parts, and a dense query costs points x edges).
+        lows = np.array([polygon.min(axis=0) for polygon in polygons]).reshape(-1, 2) - _BOX_SLACK_M
+        highs = np.array([polygon.max(axis=0) for polygon in polygons]).reshape(-1, 2) + _BOX_SLACK_M
+        self._tree = shapely.STRtree(shapely.box(lows[:, 0], lows[:, 1], highs[:, 0], highs[:, 1]))
 
     def inside(self, points: np.ndarray, margin_m: float = 0.0) -> np.ndarray:
         """Mask ``(points, parts)``: strictly inside the part shrunk by ``margin_m`` (negative grows it)."""
@@ -256,6 +285,80 @@ class ConvexSet:
         lengths = np.maximum(np.linalg.norm(direction, axis=1), eps)
         # Overlap of positive length (in metres) inside every open half-plane.
         return (t_exit - t_enter) * lengths[:, None] > 1e-9
+
+    def _pair_edges(self, parts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """For pairs whose part is ``parts[k]``: each pair-edge's pair and edge index, and where each pair's edges start."""
+        counts = self.part_sizes[parts]
+        pair_starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(int)
+        pair_of_edge = np.repeat(np.arange(len(parts)), counts)
+        edge = self.part_starts[parts][pair_of_edge] + np.arange(int(counts.sum())) - pair_starts[pair_of_edge]
+        return pair_of_edge, edge, pair_starts
+
+    def inside_pairs(self, points: np.ndarray, margin_m: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """The (point, part) index pairs of :meth:`inside` that hold, found through the R-tree (``margin_m >= -1e-6``)."""
+        if margin_m < -_BOX_SLACK_M:
+            raise ValueError(f"a sparse query grows parts by at most {_BOX_SLACK_M} m (got margin_m = {margin_m})")
+        points = np.atleast_2d(np.asarray(points, dtype=float))
+        point_index, parts = self._tree.query(shapely.points(points), predicate="intersects")
+        if point_index.size == 0:
+            return point_index, parts
+        pair_of_edge, edge, pair_starts = self._pair_edges(parts)
+        xy = points[point_index[pair_of_edge]]
+        signed = xy[:, 0] * self.normals[edge, 0] + xy[:, 1] * self.normals[edge, 1] - self.offsets[edge]
+        keep = np.maximum.reduceat(signed, pair_starts) < -margin_m
+        return point_index[keep], parts[keep]
+
+    def inside_any(self, points: np.ndarray, margin_m: float = 0.0) -> np.ndarray:
+        """Mask of points strictly inside some part shrunk by ``margin_m``: :meth:`inside` ``.any(axis=1)``, sparse."""
+        points = np.atleast_2d(np.asarray(points, dtype=float))
+        hit = np.zeros(len(points), dtype=bool)
+        hit[self.inside_pairs(points, margin_m)[0]] = True
+        return hit
+
+    def crossed_any(self, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+        """Mask of segments passing through some part's interior: :meth:`crossed` ``.any(axis=1)``, sparse."""
+        starts = np.atleast_2d(np.asarray(starts, dtype=float))
+        ends = np.atleast_2d(np.asarray(ends, dtype=float))
+        hit = np.zeros(len(starts), dtype=bool)
+        segment, parts = self._tree.query(shapely.linestrings(np.stack([starts, ends], axis=1)), predicate="intersects")
+        if segment.size == 0:
+            return hit
+        eps = 1e-12
+        pair_of_edge, edge, pair_starts = self._pair_edges(parts)
+        start = starts[segment[pair_of_edge]]
+        direction = ends[segment[pair_of_edge]] - start
+        normal = self.normals[edge]
+        numerator = self.offsets[edge] - (start[:, 0] * normal[:, 0] + start[:, 1] * normal[:, 1])
+        denominator = direction[:, 0] * normal[:, 0] + direction[:, 1] * normal[:, 1]
+        parallel = np.abs(denominator) <= eps
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = numerator / np.where(parallel, 1.0, denominator)
+        t_enter = np.where(~parallel & (denominator < 0), t, 0.0)
+        t_exit = np.where(~parallel & (denominator > 0), t, 1.0)
+        t_exit = np.where(parallel & (numerator <= eps), -1.0, t_exit)
+        t_enter = np.maximum(np.maximum.reduceat(t_enter, pair_starts), 0.0)
+        t_exit = np.minimum(np.minimum.reduceat(t_exit, pair_starts), 1.0)
+        lengths = np.maximum(np.linalg.norm(ends[segment] - starts[segment], axis=1), eps)
+        hit[segment[(t_exit - t_enter) * lengths > 1e-9]] = True
+        return hit
+
+
+def nearest_segment_distances(points: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    """Distance from each point to the nearest segment: ``segment_distances(...).min(axis=1)`` through an R-tree.
+
+    GEOS finds each point's nearest segments (ties included); the distance is then computed as
+    :func:`segment_distances` does, so both agree to the last bit on the segment they pick.
+    """
+    points = np.atleast_2d(np.asarray(points, dtype=float))
+    tree = shapely.STRtree(shapely.linestrings(np.stack([starts, ends], axis=1)))
+    point_index, segment = tree.query_nearest(shapely.points(points), all_matches=True)
+    dx, dy = ends[segment, 0] - starts[segment, 0], ends[segment, 1] - starts[segment, 1]
+    length_sq = np.maximum(dx * dx + dy * dy, 1e-300)
+    rel_x, rel_y = points[point_index, 0] - starts[segment, 0], points[point_index, 1] - starts[segment, 1]
+    t = np.clip((rel_x * dx + rel_y * dy) / length_sq, 0.0, 1.0)
+    distance = np.full(len(points), np.inf)
+    np.minimum.at(distance, point_index, np.hypot(rel_x - t * dx, rel_y - t * dy))
+    return distance
 
 
 def polyline_length_m(points: np.ndarray) -> float:

@@ -191,12 +191,12 @@ def _boundary_samples(floor_map: FloorMap, resolution_m: float) -> tuple[np.ndar
     labels = np.concatenate(chunk_labels)
 
     parts_set = ConvexSet(parts)
-    covering = parts_set.inside(samples, margin_m=-1e-9)  # inside or on the part
-    strictly_inside = parts_set.inside(samples, margin_m=1e-9)
-    own = labels[:, None] == np.arange(len(parts))[None, :]
     # Walls lose the samples an obstacle covers or touches; parts lose those strictly inside another.
-    dropped = np.where(labels[:, None] < 0, covering, strictly_inside & ~own)
-    on_free_boundary = ~np.any(dropped, axis=1)
+    covered = parts_set.inside_any(samples, margin_m=-1e-9)  # inside or on some part
+    inside_sample, inside_part = parts_set.inside_pairs(samples, margin_m=1e-9)
+    inside_other = np.zeros(len(samples), dtype=bool)
+    inside_other[inside_sample[labels[inside_sample] != inside_part]] = True
+    on_free_boundary = ~np.where(labels < 0, covered, inside_other)
     samples, labels = samples[on_free_boundary], labels[on_free_boundary]
 
     rounded = np.round(samples, 9)

@@ -106,7 +106,7 @@ def select_exits(
     infeasible = [InfeasiblePlan(exits=list(v.exits), reason=v.reason or "") for v in values if v.reason is not None]
     if not feasible:
         raise NoFeasiblePlanError(
-            f"none of the {total} exit plans from level {mission.start.level} to level {mission.goal.level} can be driven",
+            f"none of the {total} exit plans from level {table.chain[0]} to level {table.chain[-1]} can be driven",
             subject="mission",
             reasons=[f"{list(p.exits)}: {p.reason}" for p in infeasible],
         )

@@ -110,6 +110,7 @@ class LegTable:
 
 def level_chain(building: Building, mission: Mission) -> list[int]:
     """The levels driven through, from the start's level to the goal's, in travel order."""
+    mission = mission.resolved(building)
     levels = building.levels()
     for name, pose in (("start", mission.start), ("goal", mission.goal)):
         if pose.level not in levels:
@@ -122,6 +123,7 @@ def level_chain(building: Building, mission: Mission) -> list[int]:
 def check_mission_poses(building: Building, mission: Mission) -> None:
     """Refuse a mission no vehicle can start: a level the building lacks, a pose off its floor or
     inside an obstacle (what depends on the vehicle, its room from the walls, is left to the solve)."""
+    mission = mission.resolved(building)
     level_chain(building, mission)
     for name, pose in (("start", mission.start), ("goal", mission.goal)):
         check_point_free(prepare_floor(building.floor(pose.level), 0.0), pose.x, pose.y, what=name)
@@ -147,7 +149,11 @@ def build_leg_table(
     vehicle: VehicleProfile | None = None,
     openness: OpennessParameters | None = None,
 ) -> LegTable:
-    """Validate the mission against the building and the vehicle, and prepare every floor of its level chain."""
+    """Validate the mission against the building and the vehicle, and prepare every floor of its level chain.
+
+    Places the mission names are resolved here: every search and plan starts from this table.
+    """
+    mission = mission.resolved(building)
     vehicle = vehicle or VehicleProfile()
     check_start_steering(mission, vehicle)
     radius_m = inflation_radius_m(building, vehicle)
