@@ -4,10 +4,11 @@ The public face is the names below (``__all__``); the sub-packages hold the meth
 ``map`` (building models, geometry, floor maps, the GVD), ``selection`` (A*, legs, openness,
 Pareto choice of exits), ``trajectory`` (vehicle dynamics, the OCP, warm starts, the hierarchical
 method, the time grid, the verifier), and ``bench`` (the reproduction harness, with its own
-public names). Errors, all :class:`PlannerError`::
+public names); ``importers`` bring Open-RMF building maps and ROS map_server grids in. Errors, all :class:`PlannerError`::
 
     PlannerError              a request the planner refuses; ``subject`` names the object
     ├── InvalidBuildingError  malformed in a way only geometry shows
+    │   └── MapImportError    an Open-RMF or ROS map the importers refuse (file, level, element)
     ├── InvalidMissionError   a start, goal or stop that cannot be used
     ├── NoPathError           two poses on one floor not connected
     ├── NoFeasiblePlanError   no exit plan connects start and goal (``reasons``)
@@ -31,9 +32,15 @@ from planner_core.errors import (  # noqa: E402  (after the BLAS setting, which 
     PlannerError,
     SearchTooLargeError,
 )
+from planner_core.importers.open_rmf import LiftStop, import_open_rmf, import_open_rmf_file  # noqa: E402
+from planner_core.importers.result import ImportedBuilding, MapImportError  # noqa: E402
+from planner_core.importers.ros_maps import import_ros_maps, import_ros_maps_file  # noqa: E402
 from planner_core.map.building import (  # noqa: E402
     Building,
     Mission,
+    Place,
+    PlaceGoal,
+    PlaceStart,
     Pose,
     Scenario,
     StartPose,
@@ -74,15 +81,18 @@ from planner_core.trajectory.verify import verify_trajectory  # noqa: E402
 from planner_core.vehicle import VehicleProfile  # noqa: E402
 
 __all__ = [
-    "METHODS",
     "Backend",
     "Building",
     "ExitSelection",
     "FloorDone",
     "FloorResult",
     "FloorTask",
+    "ImportedBuilding",
     "InvalidBuildingError",
     "InvalidMissionError",
+    "LiftStop",
+    "METHODS",
+    "MapImportError",
     "Method",
     "Mission",
     "MissionPlan",
@@ -90,6 +100,9 @@ __all__ = [
     "NoFeasiblePlanError",
     "NoPathError",
     "OpennessParameters",
+    "Place",
+    "PlaceGoal",
+    "PlaceStart",
     "PlannerError",
     "Pose",
     "Rule",
@@ -102,12 +115,16 @@ __all__ = [
     "StartPose",
     "Status",
     "Trajectory",
-    "Verification",
     "VehicleProfile",
+    "Verification",
     "assemble_result",
     "check_mission_poses",
     "dotted_location",
     "evaluate_plan",
+    "import_open_rmf",
+    "import_open_rmf_file",
+    "import_ros_maps",
+    "import_ros_maps_file",
     "load_mission",
     "load_scenario",
     "plan_mission",

@@ -9,7 +9,7 @@ from contextlib import asynccontextmanager
 from fastapi import FastAPI
 
 from planner_core import solve_floor_data
-from service.api.routes import buildings, exit_selections, health, trajectory_jobs
+from service.api.routes import building_imports, buildings, exit_selections, health, trajectory_jobs
 from service.body_limit import BodySizeLimit
 from service.jobs.executors import FloorExecutor, make_executor
 from service.jobs.planning import assemble_job
@@ -72,6 +72,6 @@ def create_app(settings: Settings | None = None, *, executor: FloorExecutor | No
     app.state.settings = settings
     install_problem_handlers(app)
     app.add_middleware(BodySizeLimit, max_body_bytes=settings.max_body_bytes)
-    for module in (health, buildings, exit_selections, trajectory_jobs):
+    for module in (health, buildings, building_imports, exit_selections, trajectory_jobs):
         app.include_router(module.router)
     return app

@@ -74,6 +74,19 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--out", type=Path, metavar="FILE", help="write the full result JSON here")
     plan.set_defaults(handler=_plan)
 
+    importer = commands.add_parser("import", help="convert an Open-RMF building map or ROS map_server maps to agv-building/1")
+    sources = importer.add_subparsers(dest="source", required=True, metavar="FORMAT")
+    open_rmf = sources.add_parser("open-rmf", help="an Open-RMF .building.yaml")
+    open_rmf.add_argument("file", type=Path, metavar="FILE", help="the .building.yaml file")
+    open_rmf.add_argument(
+        "--lift-stop", choices=("door", "cabin"), default="door", help="lift stops in front of each door (default) or inside the cabin"
+    )
+    ros_maps = sources.add_parser("ros-maps", help="a ros-maps/1 manifest naming one ROS map YAML per level")
+    ros_maps.add_argument("file", type=Path, metavar="MANIFEST", help="the manifest (YAML or JSON; map paths relative to it)")
+    for source in (open_rmf, ros_maps):
+        source.add_argument("--out", type=Path, metavar="FILE", help="write the building here (default: stdout)")
+        source.set_defaults(handler=_import)
+
     export = commands.add_parser("export-openapi", help="write the app's OpenAPI document")
     export.add_argument("--out", type=Path, default=DEFAULT_OPENAPI_PATH, help=f"output file (default {DEFAULT_OPENAPI_PATH})")
     export.set_defaults(handler=_export_openapi)
@@ -81,12 +94,15 @@ def build_parser() -> argparse.ArgumentParser:
     bench = commands.add_parser("bench", help="run a benchmark and print its rows")
     bench.add_argument(
         "suite",
-        choices=("core", "ocp", "service", "paper"),
-        help="core: GVD and exit selection; ocp: floor solves; service: HTTP API; paper: the paper's tables, Monte Carlo, peer and figures",
+        choices=("core", "ocp", "buildings", "service", "paper"),
+        help="core: GVD and exit selection; ocp: floor solves; buildings: real maps, import to trajectories; service: HTTP API; "
+        "paper: the paper's tables, Monte Carlo, peer and figures",
     )
     bench.add_argument("--json", action="store_true", help="print the rows as JSON")
     bench.add_argument(
-        "--quick", action="store_true", help="service: a shorter run (fewer jobs, 3 s of load); paper: 20 Monte Carlo samples"
+        "--quick",
+        action="store_true",
+        help="service: a shorter run (fewer jobs, 3 s of load); paper: 20 Monte Carlo samples; buildings: import, GVDs and exit selection without the trajectories",
     )
     bench.add_argument("--out", type=Path, default=Path("bench-out/paper"), help="paper: output directory (default bench-out/paper)")
     bench.add_argument("--seed", type=int, default=0, help="paper: Monte Carlo and peer seed; ocp: the hard starts' seed (default 0)")
@@ -206,6 +222,33 @@ def _planner_errors(building_path: Path, mission_path: Path | None) -> Iterator[
         raise CommandError(_planner_line(mission_path or building_path, error)) from error
     except PlannerError as error:
         raise CommandError(_planner_line(building_path, error)) from error
+
+
+def _import(args: argparse.Namespace) -> int:
+    """Convert a map to agv-building/1: the document on stdout or in ``--out``, warnings on stderr."""
+    from planner_core import MapImportError, Scenario, import_open_rmf_file, import_ros_maps_file
+
+    try:
+        if args.source == "open-rmf":
+            imported = import_open_rmf_file(args.file, lift_stop=args.lift_stop)
+        else:
+            imported = import_ros_maps_file(args.file)
+    except MapImportError as error:
+        raise CommandError(str(error)) from error
+    try:
+        scenario = Scenario.model_validate(imported.document)
+    except ValidationError as error:
+        raise CommandError(_validation_line(f"{args.file} (imported)", error)) from error
+    for warning in imported.warnings:
+        print(f"agv-planner: warning: {args.file.name}: {warning}", file=sys.stderr)
+    text = scenario.model_dump_json(indent=1, exclude_none=True) + "\n"
+    if args.out is None:
+        sys.stdout.write(text)
+    else:
+        args.out.write_text(text)
+        floors = ", ".join(f"level {f.level} ({len(f.obstacles)} obstacles)" for f in scenario.floors)
+        print(f"wrote {args.out}: {floors}; {len(scenario.connectors)} connectors, {len(scenario.places)} places", file=sys.stderr)
+    return 0
 
 
 def _select_exits(args: argparse.Namespace) -> int:
@@ -358,6 +401,10 @@ def _bench_rows(suite: str, *, quick: bool) -> list[dict[str, Any]]:
             from planner_core.bench import benchmark_floors
 
             return benchmark_floors(OCP_SCENARIOS)
+        if suite == "buildings":
+            from planner_core.bench import run_buildings_bench
+
+            return run_buildings_bench(solve=not quick)
     except ImportError as error:
         raise CommandError(f"bench {suite}: not available in this build ({error})") from error
     from service.bench import run_service_bench

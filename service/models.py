@@ -132,3 +132,11 @@ class Health(BaseModel):
     """Liveness."""
 
     status: Literal["ok"] = "ok"
+
+
+class BuildingImport(BaseModel):
+    """The answer of ``POST /v1/building-imports``: the building in ``agv-building/1`` and what the importer could not use."""
+
+    building: dict[str, Any] = Field(description="The imported building (format agv-building/1), as `PUT /v1/buildings/{id}` takes it.")
+    warnings: list[str] = Field(description="What the source holds that the planner does not use (models, lanes, renamed places).")
+    stored: StoredBuilding | None = Field(None, description="With `building_id`: the building as stored (without its body).")

@@ -21,6 +21,7 @@ from starlette.routing import Match
 from planner_core import (
     InvalidBuildingError,
     InvalidMissionError,
+    MapImportError,
     NoFeasiblePlanError,
     NoPathError,
     PlannerError,
@@ -92,6 +93,7 @@ def validation_problem(errors: list[dict[str, Any]], prefix: tuple[Any, ...] = (
 
 
 _PLANNER_PROBLEMS: list[tuple[type[PlannerError], int, str, str]] = [
+    (MapImportError, 422, "invalid-map", "Map cannot be imported"),  # before its base class, InvalidBuildingError
     (InvalidBuildingError, 422, "invalid-building", "Invalid building"),
     (InvalidMissionError, 422, "invalid-mission", "Invalid mission"),
     (NoPathError, 422, "no-path", "No path on the floor"),

@@ -1,8 +1,17 @@
-"""The benchmark harness behind ``agv-planner bench``: core (GVD, exit selection), ocp (floor solves)
-and paper (the paper's tables, Monte Carlo, a peer planner, figures). Needs the ``bench`` extra."""
+"""The benchmark harness behind ``agv-planner bench``: core (GVD, exit selection), ocp (floor solves),
+buildings (real maps from import to trajectories) and paper (the paper's tables, Monte Carlo, a peer planner, figures). Needs the ``bench`` extra."""
 
+from planner_core.bench.buildings import run_buildings_bench
 from planner_core.bench.core import run_core_bench
 from planner_core.bench.ocp import benchmark_floors, benchmark_hard_starts, benchmark_perturbed, summarise
 from planner_core.bench.paper import run_paper_bench
 
-__all__ = ["benchmark_floors", "benchmark_hard_starts", "benchmark_perturbed", "run_core_bench", "run_paper_bench", "summarise"]
+__all__ = [
+    "benchmark_floors",
+    "benchmark_hard_starts",
+    "benchmark_perturbed",
+    "run_buildings_bench",
+    "run_core_bench",
+    "run_paper_bench",
+    "summarise",
+]

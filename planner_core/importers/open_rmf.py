@@ -96,7 +96,7 @@ def import_open_rmf_file(path: str | Path, **options: Any) -> ImportedBuilding:
     try:
         text = path.read_bytes()
     except OSError as error:
-        raise MapImportError(f"cannot read the file: {error.strerror}", file=path.name) from error
+        raise MapImportError(f"cannot read the file: {error.strerror}", file=str(path)) from error
     return import_open_rmf(text, file_name=path.name, **options)
 
 

@@ -504,11 +504,10 @@ class PlaceStart(PlaceGoal):
 
 
 class Mission(StrictModel):
-    """Drive from ``start`` to ``goal``, possibly on another level; either may name a place of the building.
+    """Drive from ``start`` to ``goal``, possibly on another level; either may name a place of the building."""
 
-    The planner works on coordinates: :meth:`resolved` replaces places by their poses, and every
-    entry point of the planner calls it first.
-    """
+    # The planner works on coordinates: resolved() replaces places by their poses, and every entry
+    # point of the planner (the leg table, the pose checks) calls it first.
 
     start: StartPose | PlaceStart
     goal: Pose | PlaceGoal

@@ -24,8 +24,19 @@ def l_building(**extra) -> dict:
     return {
         "format": "agv-building/1",
         "name": "L",
-        "floors": [{"level": 1, "name": "ground", "elevation_m": 0.0, "bounds": {"x_min": 0, "y_min": 0, "x_max": 10, "y_max": 10}, "outline": L_OUTLINE}],
-        "places": [{"name": "north", "level": 1, "x": 1.5, "y": 8.5, "heading": -math.pi / 2}, {"name": "east", "level": 1, "x": 8.5, "y": 1.5}],
+        "floors": [
+            {
+                "level": 1,
+                "name": "ground",
+                "elevation_m": 0.0,
+                "bounds": {"x_min": 0, "y_min": 0, "x_max": 10, "y_max": 10},
+                "outline": L_OUTLINE,
+            }
+        ],
+        "places": [
+            {"name": "north", "level": 1, "x": 1.5, "y": 8.5, "heading": -math.pi / 2},
+            {"name": "east", "level": 1, "x": 8.5, "y": 1.5},
+        ],
         **extra,
     }
 
@@ -66,10 +77,18 @@ def test_a_pose_outside_the_outline_is_refused_by_name():
 
 
 def test_a_floor_without_outline_hashes_as_before_outlines_existed():
-    floor_dict = {"level": 2, "name": "x", "bounds": {"x_min": 0, "y_min": 0, "x_max": 5, "y_max": 5}, "obstacles": [{"id": "a", "rect": [1, 1, 2, 2]}]}
+    floor_dict = {
+        "level": 2,
+        "name": "x",
+        "bounds": {"x_min": 0, "y_min": 0, "x_max": 5, "y_max": 5},
+        "obstacles": [{"id": "a", "rect": [1, 1, 2, 2]}],
+    }
     floor = Scenario.model_validate({"floors": [floor_dict]}).floors[0]
     # The payload hashed before outlines existed: the floor's dump without name and level (floats as pydantic writes them).
-    before = {"bounds": {"x_min": 0.0, "y_min": 0.0, "x_max": 5.0, "y_max": 5.0}, "obstacles": [{"id": "a", "rect": [1.0, 1.0, 2.0, 2.0], "polygon": None}]}
+    before = {
+        "bounds": {"x_min": 0.0, "y_min": 0.0, "x_max": 5.0, "y_max": 5.0},
+        "obstacles": [{"id": "a", "rect": [1.0, 1.0, 2.0, 2.0], "polygon": None}],
+    }
     expected = hashlib.sha256(json.dumps(before, sort_keys=True).encode()).hexdigest()
     assert floor.content_hash() == expected
     with_outline = Scenario.model_validate({"floors": [{**floor_dict, "outline": [[0, 0], [5, 0], [5, 5]]}]}).floors[0]
@@ -96,7 +115,11 @@ def test_bad_outlines_are_refused_at_the_outline(outline, location, message):
 @pytest.mark.parametrize(
     "places, location, message",
     [
-        ([{"name": "a", "level": 1, "x": 1, "y": 1}, {"name": "a", "level": 1, "x": 2, "y": 2}], "places.1.name", "duplicate place name 'a'"),
+        (
+            [{"name": "a", "level": 1, "x": 1, "y": 1}, {"name": "a", "level": 1, "x": 2, "y": 2}],
+            "places.1.name",
+            "duplicate place name 'a'",
+        ),
         ([{"name": "a", "level": 4, "x": 1, "y": 1}], "places.0.level", "place 'a' is on level 4, which does not exist"),
         ([{"name": "a", "level": 1, "x": 11, "y": 1}], "places.0", r"place 'a' \(11.0, 1.0\) is outside level 1"),
     ],
@@ -109,7 +132,9 @@ def test_bad_places_are_refused_naming_the_place(places, location, message):
 
 def test_a_pose_by_place_takes_the_place_and_may_replace_its_heading():
     building = Scenario.model_validate(l_building()).building()
-    mission = Mission.model_validate({"start": {"place": "north", "phi": 0.1}, "goal": {"place": "east", "heading": 1.0}}).resolved(building)
+    mission = Mission.model_validate({"start": {"place": "north", "phi": 0.1}, "goal": {"place": "east", "heading": 1.0}}).resolved(
+        building
+    )
     assert (mission.start_pose.level, mission.start_pose.x, mission.start_pose.y) == (1, 1.5, 8.5)
     assert mission.start_pose.heading == pytest.approx(-math.pi / 2) and mission.start_pose.phi == 0.1
     assert (mission.goal_pose.x, mission.goal_pose.y, mission.goal_pose.heading) == (8.5, 1.5, 1.0)
