@@ -4,8 +4,8 @@ Each real map under ``scenarios/`` (Open-RMF building maps, the ROS map_server p
 and each scenario file loaded; per floor the benchmark reports obstacles, vertices, the cold GVD's
 time and size; per building the exit selection's time cold (GVDs computed) and warm (cached); and
 for a documented mission between named places, each floor's status, J* and CPU of the
-hierarchical solve. Peak memory (the process's maximum resident set) is reported after each
-building, so growth across buildings shows.
+hierarchical solve. Memory is reported after each building: the resident set then (it stays
+flat when nothing accumulates across buildings) and the process's peak so far.
 """
 
 from __future__ import annotations
@@ -33,11 +33,11 @@ SCENARIOS_DIR = Path(__file__).resolve().parents[2] / "scenarios"
 
 @dataclass(frozen=True)
 class BuildingCase:
-    """A building to benchmark: how it is read, and the mission driven in it (places or poses)."""
+    """A building to benchmark: how it is read, and the missions driven in it (places or poses; none: the file's own)."""
 
     name: str
     load: Callable[[], tuple[Scenario, float]]
-    mission: dict[str, Any] | None
+    missions: tuple[dict[str, Any], ...] = ()
 
 
 def _imported(reader: Callable[[Path], Any], path: Path) -> Callable[[], tuple[Scenario, float]]:
@@ -58,39 +58,57 @@ def _scenario(path: Path) -> Callable[[], tuple[Scenario, float]]:
     return load
 
 
-def _places(start: str, goal: str) -> dict[str, Any]:
-    return {"start": {"place": start}, "goal": {"place": goal}}
+def _places(start: str, goal: str, start_heading_rad: float | None = None) -> dict[str, Any]:
+    start_pose: dict[str, Any] = {"place": start}
+    if start_heading_rad is not None:
+        start_pose["heading"] = start_heading_rad
+    return {"start": start_pose, "goal": {"place": goal}}
 
 
 OPEN_RMF = SCENARIOS_DIR / "open-rmf"
 ROS_MAPS = SCENARIOS_DIR / "ros-maps"
-# The missions: across the building, between places its authors named (the clinic's from a
-# treatment room on L1 to the nurse centre on L2, through a lift).
+# The missions run between places the maps' authors named, across the building: up and down
+# through lifts where there are lifts, the longest leg of the airport (130 m), and one start with a
+# heading forced against the way out (the office's pantry facing +x), which is hard for the OCP.
 CASES = [
     BuildingCase(
         "clinic (Open-RMF)",
         _imported(import_open_rmf_file, OPEN_RMF / "clinic.building.yaml"),
-        _places("L1_left_treatment_1", "L2_right_nurse_center"),
+        (_places("L1_left_treatment_1", "L2_right_nurse_center"), _places("L2_east_counter", "L1_sub_waiting_area_1")),
     ),
-    BuildingCase("office (Open-RMF)", _imported(import_open_rmf_file, OPEN_RMF / "office.building.yaml"), _places("pantry", "supplies")),
+    BuildingCase(
+        "office (Open-RMF)",
+        _imported(import_open_rmf_file, OPEN_RMF / "office.building.yaml"),
+        (_places("pantry", "supplies"), _places("patrol_C", "coe"), _places("pantry", "supplies", start_heading_rad=0.0)),
+    ),
     BuildingCase(
         "airport_terminal (Open-RMF)",
         _imported(import_open_rmf_file, OPEN_RMF / "airport_terminal.building.yaml"),
-        _places("junction_n02", "junction_n12"),
+        (_places("junction_n02", "junction_n12"), _places("junction_n02", "junction_n18")),
     ),
     BuildingCase(
         "depot + warehouse (ROS maps)",
         _imported(import_ros_maps_file, ROS_MAPS / "depot-warehouse.manifest.yaml"),
-        _places("depot-dock", "warehouse-far"),
+        (_places("depot-dock", "warehouse-far"), _places("warehouse-aisle-a", "depot-east")),
     ),
-    BuildingCase("scenario-1", _scenario(SCENARIOS_DIR / "scenario-1.json"), None),
-    BuildingCase("scenario-2", _scenario(SCENARIOS_DIR / "scenario-2.json"), None),
-    BuildingCase("hospital-upward", _scenario(SCENARIOS_DIR / "hospital-upward.json"), None),
+    BuildingCase("scenario-1", _scenario(SCENARIOS_DIR / "scenario-1.json")),
+    BuildingCase("scenario-2", _scenario(SCENARIOS_DIR / "scenario-2.json")),
+    BuildingCase("hospital-upward", _scenario(SCENARIOS_DIR / "hospital-upward.json")),
 ]
 
 
 def _peak_rss_mb() -> float:
+    """The process's largest resident set so far [MB] (Linux reports kilobytes)."""
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def _rss_mb() -> float | None:
+    """The process's resident set now [MB], from /proc (None where there is none)."""
+    try:
+        pages = int(Path("/proc/self/statm").read_text().split()[1])
+    except (OSError, IndexError, ValueError):
+        return None
+    return pages * resource.getpagesize() / 2**20
 
 
 def _vertex_count(floor: Any) -> int:
@@ -124,40 +142,54 @@ def run_buildings_bench(*, solve: bool = True, names: list[str] | None = None) -
                     "gvd_nodes": len(gvd.positions),
                 }
             )
-        mission = Mission.model_validate(case.mission) if case.mission is not None else scenario.mission
-        if mission is None:
-            continue
-        clear_gvd_cache()
-        start = time.perf_counter()
-        selection = select_exits(building, mission)
-        cold_s = time.perf_counter() - start
-        start = time.perf_counter()
-        select_exits(building, mission)
-        warm_ms = 1e3 * (time.perf_counter() - start)
-        chosen = selection.chosen_option()
-        row = {
-            "building": case.name,
-            "what": "exit selection",
+        missions = [Mission.model_validate(m) for m in case.missions] or ([scenario.mission] if scenario.mission is not None else [])
+        for number, mission in enumerate(missions, start=1):
+            rows += _mission_rows(case.name, number, building, mission, solve=solve)
+        rss_mb = _rss_mb()
+        rows[-1]["rss_mb"] = None if rss_mb is None else round(rss_mb)
+        rows[-1]["peak_rss_mb"] = round(_peak_rss_mb())
+        logger.info("%s done", case.name)
+    return rows
+
+
+def _describe(pose: Any) -> str:
+    heading = "" if pose.heading is None else f" heading {pose.heading:g}"
+    return f"{pose.place}{heading}" if hasattr(pose, "place") else f"L{pose.level} ({pose.x:g}, {pose.y:g}){heading}"
+
+
+def _mission_rows(building_name: str, number: int, building: Any, mission: Mission, *, solve: bool) -> list[dict[str, Any]]:
+    """The exit selection (cold, then warm) of one mission and, with ``solve``, each floor's hierarchical solve."""
+    clear_gvd_cache()
+    start = time.perf_counter()
+    selection = select_exits(building, mission)
+    cold_s = time.perf_counter() - start
+    start = time.perf_counter()
+    select_exits(building, mission)
+    warm_ms = 1e3 * (time.perf_counter() - start)
+    chosen = selection.chosen_option()
+    rows: list[dict[str, Any]] = [
+        {
+            "building": building_name,
+            "what": f"mission {number}: {_describe(mission.start)} -> {_describe(mission.goal)}",
             "plans": len(selection.options),
             "chosen": ",".join(chosen.exits) or "-",
             "length_m": round(chosen.length_m, 2),
             "cold_s": round(cold_s, 3),
             "warm_ms": round(warm_ms, 2),
         }
-        rows.append(row)
-        if solve:
-            result = plan_mission(building, mission)
-            for floor_result in result.floors:
-                rows.append(
-                    {
-                        "building": case.name,
-                        "what": f"level {floor_result.level} trajectory",
-                        "status": floor_result.status,
-                        "j_star_s": None if floor_result.j_star is None else round(floor_result.j_star, 2),
-                        "cpu_s": round(floor_result.cpu_time_s, 2),
-                        "verified": floor_result.verification.passed if floor_result.verification is not None else None,
-                    }
-                )
-        rows[-1]["peak_rss_mb"] = round(_peak_rss_mb(), 0)
-        logger.info("%s done", case.name)
+    ]
+    if not solve:
+        return rows
+    result = plan_mission(building, mission)
+    for floor in result.floors:
+        rows.append(
+            {
+                "building": building_name,
+                "what": f"mission {number}: level {floor.level}",
+                "status": floor.status,
+                "j_star_s": None if floor.j_star is None else round(floor.j_star, 2),
+                "cpu_s": round(floor.cpu_time_s, 2),
+                "verified": floor.verification.passed if floor.verification is not None else None,
+            }
+        )
     return rows

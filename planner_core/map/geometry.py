@@ -9,6 +9,7 @@ validity checks and the constrained Delaunay triangulation behind the convex dec
 from __future__ import annotations
 
 import math
+from functools import cached_property
 
 import numpy as np
 import shapely
@@ -248,12 +249,16 @@ class ConvexSet:
         else:
             self.normals, self.offsets, self.part_starts = np.zeros((0, 2)), np.zeros(0), np.zeros(0, dtype=int)
         self.part_sizes = np.array([len(polygon) for polygon in polygons], dtype=int)
-        # Bounding boxes, grown by more than any margin the queries use, in an R-tree: the sparse
-        # queries test only the parts whose box a point or segment meets (a real floor has hundreds
-        # of parts, and a dense query costs points x edges).
-        lows = np.array([polygon.min(axis=0) for polygon in polygons]).reshape(-1, 2) - _BOX_SLACK_M
-        highs = np.array([polygon.max(axis=0) for polygon in polygons]).reshape(-1, 2) + _BOX_SLACK_M
-        self._tree = shapely.STRtree(shapely.box(lows[:, 0], lows[:, 1], highs[:, 0], highs[:, 1]))
+        self._polygons = polygons
+
+    @cached_property
+    def _tree(self) -> shapely.STRtree:
+        """The parts' bounding boxes, grown by more than any margin the queries use, in an R-tree: the
+        sparse queries test only the parts whose box a point or segment meets (a real floor has
+        hundreds of parts, and a dense query costs points x edges). Built on first use."""
+        lows = np.array([polygon.min(axis=0) for polygon in self._polygons]).reshape(-1, 2) - _BOX_SLACK_M
+        highs = np.array([polygon.max(axis=0) for polygon in self._polygons]).reshape(-1, 2) + _BOX_SLACK_M
+        return shapely.STRtree(shapely.box(lows[:, 0], lows[:, 1], highs[:, 0], highs[:, 1]))
 
     def inside(self, points: np.ndarray, margin_m: float = 0.0) -> np.ndarray:
         """Mask ``(points, parts)``: strictly inside the part shrunk by ``margin_m`` (negative grows it)."""

@@ -11,7 +11,7 @@ import pytest
 from pydantic import ValidationError
 from shapely.geometry import Point, Polygon
 
-from planner_core import InvalidMissionError, Mission, Scenario, plan_mission, select_exits
+from planner_core import InvalidMissionError, Mission, Scenario, Trajectory, plan_mission, select_exits, verify_trajectory
 from planner_core.map.floor_map import OUTSIDE_OUTLINE_ID, prepare_floor
 from planner_core.map.gvd import floor_gvd
 from planner_core.vehicle import VehicleProfile
@@ -66,6 +66,31 @@ def test_a_trajectory_keeps_the_real_footprint_inside_the_outline():
         assert outline.buffer(1e-6).contains(Polygon(vehicle.footprint_corners(x, y, theta)))
     assert (trajectory.x[-1], trajectory.y[-1]) == (pytest.approx(8.5, abs=1e-3), pytest.approx(1.5, abs=1e-3))
     assert trajectory.theta[0] == pytest.approx(-math.pi / 2, abs=1e-6)
+
+
+def test_the_verifier_sees_the_outside_of_the_outline_as_an_obstacle():
+    building = Scenario.model_validate(l_building()).building()
+    floor_map = prepare_floor(building.floor(1), VehicleProfile().half_diagonal_m)
+    # A straight drive at rest-to-rest speed 0 along y = 6 from x = 1 to x = 8 cuts through the missing quarter.
+    n = 40
+    xs = np.linspace(1.0, 8.0, n + 1)
+    trajectory = Trajectory.model_construct(
+        t=np.linspace(0.0, 20.0, n + 1).tolist(),
+        x=xs.tolist(),
+        y=[6.0] * (n + 1),
+        v=[0.35] * (n + 1),
+        a=[0.0] * (n + 1),
+        theta=[0.0] * (n + 1),
+        phi=[0.0] * (n + 1),
+        jerk=[0.0] * n,
+        omega=[0.0] * n,
+    )
+    report = verify_trajectory(
+        trajectory, vehicle=VehicleProfile(), raw_parts=[part.vertices for part in floor_map.raw_parts], bounds=floor_map.bounds
+    )
+    assert not report.collision_free and not report.passed
+    inside_only = [part.vertices for part in floor_map.raw_parts if part.obstacle_id != OUTSIDE_OUTLINE_ID]
+    assert verify_trajectory(trajectory, vehicle=VehicleProfile(), raw_parts=inside_only, bounds=floor_map.bounds).collision_free
 
 
 def test_a_pose_outside_the_outline_is_refused_by_name():

@@ -7,6 +7,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from tests.service.conftest import poll
 from tests.service.test_api import assert_problem
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
@@ -103,3 +104,16 @@ def test_a_ros_map_image_missing_from_the_upload_is_named(client):
     assert client.get("/v1/buildings/depot").status_code == 404
     missing = assert_problem(client.post("/v1/building-imports?format=ros-maps", files=_ros_files("depot.yaml")), 422, "validation-error")
     assert missing["errors"][0]["location"] == "body.manifest"
+
+
+def test_a_trajectory_job_between_places_of_an_imported_building(client):
+    client.post("/v1/building-imports?format=open-rmf&building_id=office", content=OFFICE, headers=YAML).raise_for_status()
+    mission = {"start": {"place": "pantry"}, "goal": {"place": "supplies"}}
+    submitted = client.post("/v1/trajectory-jobs", json={"building_id": "office", "mission": mission})
+    assert submitted.status_code == 202, submitted.text
+    job = poll(client, submitted.json()["id"])
+    assert job["status"] == "succeeded", job
+    floor = job["result"]["floors"][0]
+    places = {p["name"]: p for p in client.get("/v1/buildings/office").json()["building"]["places"]}
+    assert (floor["from"]["x"], floor["from"]["y"]) == (places["pantry"]["x"], places["pantry"]["y"])
+    assert floor["status"] == "optimal" and floor["verification"]["passed"]

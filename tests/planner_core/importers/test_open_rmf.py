@@ -103,6 +103,25 @@ def test_a_level_drawn_turned_zoomed_and_shifted_lands_on_the_reference(turn_rad
         assert (upper.level, upper.x, upper.y) == (2, pytest.approx(x_m, abs=1e-6), pytest.approx(y_m, abs=1e-6))
 
 
+def test_cartesian_meters_are_taken_as_they_are():
+    document = {
+        "coordinate_system": "cartesian_meters",
+        "levels": {
+            "L1": {
+                "elevation": 0,
+                "vertices": [[0, 0, 0, ""], [20, 0, 0, ""], [20, 10, 0, ""], [0, 10, 0, ""], [3.5, 7.25, 0, "bay"]],
+                "floors": [{"vertices": [0, 1, 2, 3]}],
+                "walls": [[0, 1, {}]],
+            }
+        },
+    }
+    building = Scenario.model_validate(import_open_rmf(yaml.safe_dump(document)).document)
+    assert (building.place("bay").x, building.place("bay").y) == (3.5, 7.25)
+    assert Polygon(building.floor(1).outline).equals(Polygon([(0, 0), (20, 0), (20, 10), (0, 10)]))
+    wall = Polygon(building.floor(1).obstacles[0].vertices())
+    assert wall.bounds == pytest.approx((-0.05, -0.05, 20.05, 0.05))
+
+
 def test_every_wall_segment_lies_inside_a_wall_obstacle(clinic_yaml, clinic):
     scale = _reference_scale(clinic_yaml["levels"]["L1"])
     for number, name in ((1, "L1"), (2, "L2")):
