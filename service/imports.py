@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from typing import Any, Literal
+import threading
+from typing import Any
 
 from pydantic import ValidationError
 
@@ -12,25 +13,46 @@ from service.models import BuildingImport
 from service.problems import ProblemError, validation_detail, validation_errors
 from service.store import Store
 
-ImportFormat = Literal["open-rmf", "ros-maps"]
+# Imports decode images and compute GVDs: at most this many at once, so a burst of them queues
+# instead of taking the server's memory (each may hold a few hundred MB while it runs).
+MAX_CONCURRENT_IMPORTS = 2
+_import_slots = threading.BoundedSemaphore(MAX_CONCURRENT_IMPORTS)
 
 
 def open_rmf_document(body: bytes, *, lift_stop: LiftStop) -> ImportedBuilding:
     """An Open-RMF ``.building.yaml`` sent as the request body."""
-    return import_open_rmf(body, file_name="body", lift_stop=lift_stop)
+    with _import_slots:
+        return import_open_rmf(body, file_name="body", lift_stop=lift_stop)
+
+
+class UploadedFiles:
+    """Uploaded parts by file name, read by the paths a manifest and its map YAMLs give.
+
+    A part is found by the full path, else by its last component (curl sends ``-F files=@maps/depot.pgm``
+    as ``depot.pgm``); one part that two different paths would both take is refused, not guessed.
+    """
+
+    def __init__(self, files: dict[str, bytes]) -> None:
+        self.files = files
+        self.taken_by: dict[str, str] = {}  # part name -> the path that read it
+
+    def read(self, relative_path: str) -> bytes:
+        path = relative_path.replace("\\", "/")
+        part = path if path in self.files else path.rsplit("/", 1)[-1]
+        if part not in self.files:
+            raise FileNotFoundError(relative_path)
+        other = self.taken_by.setdefault(part, path)
+        if other != path:
+            raise FileNotFoundError(
+                f"{relative_path}: the one part '{part}' would serve both it and {other}; name the parts by their full paths"
+            )
+        return self.files[part]
 
 
 def ros_maps_document(manifest: bytes, manifest_name: str, files: dict[str, bytes]) -> ImportedBuilding:
-    """A ``ros-maps/1`` manifest and its maps' files, by the names the manifest gives them."""
-
-    def read_file(relative_path: str) -> bytes:
-        name = relative_path.replace("\\", "/")
-        for candidate in (name, name.rsplit("/", 1)[-1]):
-            if candidate in files:
-                return files[candidate]
-        raise FileNotFoundError(relative_path)
-
-    return import_ros_maps(manifest, read_file, manifest_name=manifest_name)
+    """A ``ros-maps/1`` manifest and its maps' files (see :class:`UploadedFiles`)."""
+    with _import_slots:
+        return import_ros_maps(manifest, UploadedFiles(files).read, manifest_name=manifest_name)
 
 
 def finish_import(imported: ImportedBuilding, *, store: Store, building_id: str | None) -> tuple[BuildingImport, bool]:

@@ -110,7 +110,7 @@ def run_paper_bench(
 
     mc_scenario = loaded[MONTE_CARLO_SCENARIO]
     mc_plan = prepare_mission(mc_scenario.building(), mc_scenario.mission, vehicle=mc_scenario.vehicle, openness=mc_scenario.openness)
-    mc_task = next(task for task in mc_plan.floor_tasks if task.level == mc_scenario.mission.start.level)
+    mc_task = next(task for task in mc_plan.floor_tasks if task.level == mc_scenario.mission.resolved(mc_scenario).start_pose.level)
     mc_floor_map = prepare_floor(mc_scenario.building().floor(mc_task.level), mc_task.inflation_radius_m)
     mc_starts, redraws = draw_monte_carlo_starts(mc_task, mc_floor_map, samples, seed)
 

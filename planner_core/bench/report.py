@@ -58,7 +58,8 @@ def machine_info() -> dict:
 
 def table2_rows(name: str, scenario: Any, selection: Any) -> list[dict]:
     """Table II: one row per exit option of ``selection`` (scenario ``name``)."""
-    start, goal = scenario.mission.start, scenario.mission.goal
+    mission = scenario.mission.resolved(scenario)
+    start, goal = mission.start_pose, mission.goal_pose
     return [
         {
             "scenario": name,

@@ -23,6 +23,7 @@ become places. Models, lanes and the rest are named in warnings.
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,12 +31,13 @@ from typing import Any, Literal
 
 import numpy as np
 import shapely
-import yaml
 from shapely.geometry import LineString, Polygon
 
 from planner_core.importers.result import ImportedBuilding, MapImportError
+from planner_core.importers.yaml_source import load_yaml, short
 from planner_core.map.building import MAX_OUTLINE_VERTICES
 
+logger = logging.getLogger(__name__)
 LiftStop = Literal["door", "cabin"]
 WALL_THICKNESS_M = 0.1  # Open-RMF's wall.py
 SHAFT_GAP_M = 0.05  # lift.py: the gap between the cabin and its shaft on every side
@@ -87,7 +89,12 @@ def import_open_rmf(
     """Read an Open-RMF ``.building.yaml`` (its text); :class:`MapImportError` names what it refuses."""
     reader = _Reader(file_name)
     root = reader.load(text)
-    return reader.building(root, lift_stop, door_stop_distance_m)
+    try:
+        return reader.building(root, lift_stop, door_stop_distance_m)
+    except (TypeError, ValueError, KeyError, IndexError, AttributeError, ZeroDivisionError, shapely.errors.GEOSException) as error:
+        # The typed reads below refuse what they expect; anything else malformed still gets a clear refusal, not a 500.
+        logger.warning("Open-RMF import of %s refused by a fallback: %r", file_name, error)
+        raise reader.fail(f"malformed map: {short(str(error))}") from error
 
 
 def import_open_rmf_file(path: str | Path, **options: Any) -> ImportedBuilding:
@@ -111,26 +118,64 @@ class _Reader:
         return MapImportError(message, file=self.file, level=level, element=element)
 
     def load(self, text: str | bytes) -> dict[str, Any]:
-        try:
-            root = yaml.load(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
-        except yaml.YAMLError as error:
-            mark = getattr(error, "problem_mark", None)
-            where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
-            raise self.fail(f"malformed YAML{where}: {getattr(error, 'problem', None) or error}") from error
+        root = load_yaml(text, file=self.file)
         if not isinstance(root, dict) or not isinstance(root.get("levels"), dict) or not root["levels"]:
             raise self.fail("not an Open-RMF building map: no 'levels' mapping")
         return root
 
+    # Typed reads of client data: each refuses, naming where, what is not of the form Open-RMF writes.
+
+    def mapping(self, value: Any, what: str, level: str | None = None) -> dict[str, Any]:
+        if value is None:
+            return {}
+        if not isinstance(value, dict):
+            raise self.fail(f"must be a mapping, not {short(value)}", level=level, element=what)
+        return value
+
+    def sequence(self, value: Any, what: str, level: str | None = None) -> list[Any]:
+        if value is None:
+            return []
+        if not isinstance(value, list):
+            raise self.fail(f"must be a list, not {short(value)}", level=level, element=what)
+        return value
+
+    def number(self, value: Any, what: str, level: str | None = None, *, positive: bool = False) -> float:
+        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) or (positive and value <= 0):
+            kind = "a positive number" if positive else "a finite number"
+            raise self.fail(f"must be {kind}, not {short(value)}", level=level, element=what)
+        return float(value)
+
+    def name(self, value: Any, what: str, level: str | None = None) -> str:
+        if isinstance(value, bool) or not isinstance(value, str | int) or len(str(value)) > 200:
+            raise self.fail(f"must be a name (a string), not {short(value)}", level=level, element=what)
+        return str(value)
+
+    def index(self, value: Any, count: int, what: str, level: str | None = None) -> int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.fail(f"vertex indices must be integers, not {short(value)}", level=level, element=what)
+        if not 0 <= value < count:
+            raise self.fail(f"names vertex {value}, but the level has {count}", level=level, element=what)
+        return value
+
     def building(self, root: dict[str, Any], lift_stop: LiftStop, door_stop_distance_m: float) -> ImportedBuilding:
         system = root.get("coordinate_system", "reference_image")
         if system not in ("reference_image", "cartesian_meters"):
-            raise self.fail(f"coordinate_system '{system}' is not supported (reference_image or cartesian_meters)")
+            raise self.fail(f"coordinate_system {short(system)} is not supported (reference_image or cartesian_meters)")
         y_flip = -1.0 if system == "reference_image" else 1.0
-        levels = {name: self.level(str(name), data, y_flip) for name, data in root["levels"].items()}
+        levels: dict[str, _Level] = {}
+        for key, data in root["levels"].items():
+            name = self.name(key, "levels")
+            if name in levels:
+                raise self.fail("two levels have this name", level=name)
+            levels[name] = self.level(name, data, y_flip)
+        reference_name = self.name(root.get("reference_level_name") or next(iter(levels)), "reference_level_name")
+        if reference_name not in levels:
+            raise self.fail(f"reference_level_name '{reference_name}' names no level")
         if system == "reference_image":
-            self.fit_levels(levels, str(root.get("reference_level_name") or next(iter(levels))))
+            self.fit_levels(levels, reference_name)
         numbers = {level.name: number for number, level in enumerate(sorted(levels.values(), key=lambda lv: lv.elevation_m), start=1)}
-        lifts = [self.lift(str(name), data, levels, y_flip) for name, data in (root.get("lifts") or {}).items()]
+        lifts_data = self.mapping(root.get("lifts"), "lifts")
+        lifts = [self.lift(self.name(name, "lifts"), data, levels, reference_name, y_flip) for name, data in lifts_data.items()]
         floors = [self.floor(level, numbers[level.name], lifts, lift_stop) for level in levels.values()]
         connectors = [c for c in (lift.connector(numbers, lift_stop, door_stop_distance_m) for lift in lifts) if c is not None]
         places = self.places(levels, numbers)
@@ -138,7 +183,7 @@ class _Reader:
         floors.sort(key=lambda floor: floor["level"])
         document = {
             "format": "agv-building/1",
-            "name": str(root.get("name") or root.get("building_name") or Path(self.file).name.split(".")[0]),
+            "name": self.name(root.get("name") or root.get("building_name") or Path(self.file).name.split(".")[0], "name")[:200],
             "source": f"Open-RMF building map {self.file} ({system}; lift stops: {lift_stop})",
             "floors": floors,
             "connectors": connectors,
@@ -162,17 +207,18 @@ class _Reader:
             floor["bounds"] = {"x_min": float(low[0]), "y_min": float(low[1]), "x_max": float(high[0]), "y_max": float(high[1])}
 
     def level(self, name: str, data: Any, y_flip: float) -> _Level:
-        if not isinstance(data, dict):
-            raise self.fail("a level must be a mapping", level=name)
-        raw = data.get("vertices") or []
-        try:
-            vertices = np.array([[float(v[0]), float(v[1]) * y_flip] for v in raw], dtype=float).reshape(-1, 2)
-            names = [str(v[3]) if len(v) > 3 and v[3] is not None else "" for v in raw]
-            elevation = float(data.get("elevation", 0.0))
-        except (TypeError, ValueError, IndexError) as error:
-            raise self.fail(f"vertices must be [x, y, z, name] with numbers: {error}", level=name, element="vertices") from error
-        if not np.all(np.isfinite(vertices)):
-            raise self.fail("a vertex has a non-finite coordinate", level=name, element="vertices")
+        data = self.mapping(data, "the level", level=name)
+        coordinates: list[list[float]] = []
+        names: list[str] = []
+        for index, vertex in enumerate(self.sequence(data.get("vertices"), "vertices", name)):
+            what = f"vertices[{index}]"
+            if not isinstance(vertex, list) or len(vertex) < 2:
+                raise self.fail(f"a vertex is [x, y, z, name], not {short(vertex)}", level=name, element=what)
+            coordinates.append([self.number(vertex[0], what, name), self.number(vertex[1], what, name) * y_flip])
+            label = vertex[3] if len(vertex) > 3 and vertex[3] is not None else ""
+            names.append(self.name(label, what, name) if label != "" else "")
+        vertices = np.array(coordinates, dtype=float).reshape(-1, 2)
+        elevation = self.number(data.get("elevation", 0.0), "elevation", name)
         unused = [key for key in _UNUSED_LEVEL_KEYS if data.get(key)]
         if unused:
             counts = ", ".join(f"{key} ({len(data[key]) if hasattr(data[key], '__len__') else 1})" for key in unused)
@@ -181,19 +227,16 @@ class _Reader:
 
     def fit_levels(self, levels: dict[str, _Level], reference_name: str) -> None:
         """Scale the reference level by its measurements and map every other level onto it by shared fiducials."""
-        if reference_name not in levels:
-            raise self.fail(f"reference_level_name '{reference_name}' names no level")
         reference = levels[reference_name]
         ratios = []
-        for index, edge in enumerate(reference.data.get("measurements") or []):
-            a, b = self.edge_ends(reference, edge, f"measurements[{index}]")
-            distance = _param(edge, "distance")
+        for index, edge in enumerate(self.sequence(reference.data.get("measurements"), "measurements", reference.name)):
+            what = f"measurements[{index}]"
+            a, b = self.edge_ends(reference, edge, what)
+            distance = self.number(_param(edge, "distance"), f"{what}: distance", reference.name, positive=True)
             length = float(np.linalg.norm(reference.vertices[a] - reference.vertices[b]))
-            if distance is None or length <= 0:
-                raise self.fail(
-                    "a measurement needs a distance and two distinct vertices", level=reference.name, element=f"measurements[{index}]"
-                )
-            ratios.append(float(distance) / length)
+            if length <= 0:
+                raise self.fail("a measurement needs two distinct vertices", level=reference.name, element=what)
+            ratios.append(distance / length)
         if not ratios:
             raise self.fail(
                 "the reference level has no measurements, so no scale (metres per pixel)", level=reference.name, element="measurements"
@@ -205,8 +248,8 @@ class _Reader:
 
     def fiducial_fit(self, reference: _Level, level: _Level) -> _Transform:
         """transform.py's ``set_from_fiducials``: the level's transform from the fiducials it shares with the reference."""
-        ours = _fiducials(level)
-        pairs = [(np.array(ref_xy), np.array(ours[name])) for name, ref_xy in _fiducials(reference).items() if name in ours]
+        ours = self.fiducials(level)
+        pairs = [(np.array(ref_xy), np.array(ours[name])) for name, ref_xy in self.fiducials(reference).items() if name in ours]
         if len(pairs) < 2:
             raise self.fail(
                 f"shares {len(pairs)} fiducial(s) with the reference level '{reference.name}'; at least 2 are needed to place it",
@@ -218,6 +261,10 @@ class _Reader:
         for i in range(len(pairs)):
             for j in range(i + 1, len(pairs)):
                 ref_d, our_d = pairs[j][0] - pairs[i][0], pairs[j][1] - pairs[i][1]
+                if np.linalg.norm(ref_d) <= 1e-9 or np.linalg.norm(our_d) <= 1e-9:
+                    raise self.fail(
+                        "two shared fiducials sit at one point, so they cannot place the level", level=level.name, element="fiducials"
+                    )
                 turn = math.atan2(our_d[1], our_d[0]) - math.atan2(ref_d[1], ref_d[0])
                 sin_sum, cos_sum = sin_sum + math.sin(turn), cos_sum + math.cos(turn)
                 ratio_sum += float(np.linalg.norm(our_d) / np.linalg.norm(ref_d))
@@ -230,41 +277,52 @@ class _Reader:
         translation = -ref_scale * np.mean(offsets, axis=0)
         return _Transform(scale=ref_scale / ratio, rotation_rad=rotation, translation=(float(translation[0]), float(translation[1])))
 
-    def edge_ends(self, level: _Level, edge: Any, element: str) -> tuple[int, int]:
-        try:
-            a, b = int(edge[0]), int(edge[1])
-        except (TypeError, ValueError, IndexError) as error:
-            raise self.fail("an edge must start with two vertex indices", level=level.name, element=element) from error
-        if not (0 <= a < len(level.vertices) and 0 <= b < len(level.vertices)):
-            raise self.fail(f"names vertex {max(a, b)}, but the level has {len(level.vertices)}", level=level.name, element=element)
-        return a, b
+    def fiducials(self, level: _Level) -> dict[str, tuple[float, float]]:
+        """A level's fiducials by name, y negated (``[x, y, name]`` in pixels)."""
+        found: dict[str, tuple[float, float]] = {}
+        for index, fiducial in enumerate(self.sequence(level.data.get("fiducials"), "fiducials", level.name)):
+            what = f"fiducials[{index}]"
+            if not isinstance(fiducial, list) or len(fiducial) < 3:
+                raise self.fail(f"a fiducial is [x, y, name], not {short(fiducial)}", level=level.name, element=what)
+            found[self.name(fiducial[2], what, level.name)] = (
+                self.number(fiducial[0], what, level.name),
+                -self.number(fiducial[1], what, level.name),
+            )
+        return found
 
-    def polygon(self, level: _Level, spec: Any, element: str) -> Polygon:
-        indices = spec.get("vertices") if isinstance(spec, dict) else None
+    def edge_ends(self, level: _Level, edge: Any, element: str) -> tuple[int, int]:
+        if not isinstance(edge, list) or len(edge) < 2:
+            raise self.fail(f"an edge is [vertex, vertex, parameters], not {short(edge)}", level=level.name, element=element)
+        count = len(level.vertices)
+        return self.index(edge[0], count, element, level.name), self.index(edge[1], count, element, level.name)
+
+    def polygon(self, level: _Level, spec: Any, element: str) -> shapely.Geometry:
+        indices = self.mapping(spec, element, level.name).get("vertices")
         if not isinstance(indices, list) or len(indices) < 3:
             raise self.fail("a polygon needs at least 3 vertex indices", level=level.name, element=element)
-        if any(not isinstance(i, int) or not 0 <= i < len(level.vertices) for i in indices):
-            raise self.fail(f"names a vertex the level does not have ({len(level.vertices)} vertices)", level=level.name, element=element)
-        return shapely.make_valid(Polygon(level.transform.apply(level.vertices[indices])))
+        rows = [self.index(i, len(level.vertices), element, level.name) for i in indices]
+        return shapely.make_valid(Polygon(level.transform.apply(level.vertices[rows])))
 
     def floor(self, level: _Level, number: int, lifts: list[_Lift], lift_stop: LiftStop) -> dict[str, Any]:
         points = level.transform.apply(level.vertices) if len(level.vertices) else level.vertices
         obstacles: list[dict[str, Any]] = []
-        for index, wall in enumerate(level.data.get("walls") or []):
+        for index, wall in enumerate(self.sequence(level.data.get("walls"), "walls", level.name)):
             a, b = self.edge_ends(level, wall, f"walls[{index}]")
             if np.allclose(points[a], points[b]):
                 self.warnings.append(f"level '{level.name}': walls[{index}] has zero length; skipped")
                 continue
             footprint = LineString([points[a], points[b]]).buffer(WALL_THICKNESS_M / 2, cap_style="square", join_style="mitre")
             obstacles.append({"id": f"wall-{index}", "polygon": _ring(footprint)})
-        floor_area = shapely.union_all([self.polygon(level, spec, f"floors[{i}]") for i, spec in enumerate(level.data.get("floors") or [])])
-        for index, spec in enumerate(level.data.get("holes") or []):
+        floor_specs = self.sequence(level.data.get("floors"), "floors", level.name)
+        floor_area = shapely.union_all([self.polygon(level, spec, f"floors[{i}]") for i, spec in enumerate(floor_specs)])
+        for index, spec in enumerate(self.sequence(level.data.get("holes"), "holes", level.name)):
             floor_area = floor_area.difference(self.polygon(level, spec, f"holes[{index}]"))
         for lift in lifts:
             if lift.passes(level):
                 if lift_stop == "cabin" and lift.serves(level.name):
                     if not floor_area.is_empty:  # without floor polygons the whole level is drivable already
-                        floor_area = floor_area.union(lift.cabin)
+                        # Open-RMF's floors have the shaft cut out: the cabin and its door openings join the floor.
+                        floor_area = floor_area.union(lift.cabin).union(shapely.union_all(lift.door_openings(level.name)))
                     obstacles += [
                         {"id": f"{lift.name}-wall-{i}", "polygon": _ring(part)} for i, part in enumerate(lift.cabin_walls(level.name))
                     ]
@@ -283,6 +341,8 @@ class _Reader:
     def outline(self, level: _Level, area: shapely.Geometry) -> tuple[list[list[float]], list[list[list[float]]]]:
         """The largest part of the floor area as the outline (others named in a warning) and its holes as obstacles."""
         parts = sorted((p for p in shapely.get_parts(area) if isinstance(p, Polygon) and p.area > 0), key=lambda p: -p.area)
+        if not parts:
+            raise self.fail("its floor polygons enclose no area", level=level.name, element="floors")
         if len(parts) > 1:
             lost = sum(p.area for p in parts[1:])
             self.warnings.append(
@@ -297,38 +357,44 @@ class _Reader:
         holes = [_ring(Polygon(ring)) for ring in main.interiors if Polygon(ring).area > 1e-9]
         return _ring(Polygon(main.exterior)), holes
 
-    def lift(self, name: str, data: Any, levels: dict[str, _Level], y_flip: float) -> _Lift:
-        if not isinstance(data, dict):
-            raise self.fail("a lift must be a mapping", element=f"lift '{name}'")
-        reference = str(data.get("reference_floor_name") or next(iter(levels)))
-        if reference not in levels:
-            raise self.fail(f"its reference_floor_name '{reference}' names no level", element=f"lift '{name}'")
-        for key in ("level_doors", "lowest_floor", "highest_floor"):
-            named = data.get(key) or {}
-            for level_name in named if isinstance(named, dict) else [named]:
-                if str(level_name) not in levels:
-                    raise self.fail(f"its {key} names level '{level_name}', which the file does not have", element=f"lift '{name}'")
-        try:
-            centre = levels[reference].transform.apply(np.array([[float(data["x"]), float(data["y"]) * y_flip]]))[0]
-            width, depth, yaw = float(data["width"]), float(data["depth"]), float(data.get("yaw", 0.0))
-            doors = {
-                str(door): (float(spec["x"]), float(spec["y"]), float(spec.get("width", 1.0)))
-                for door, spec in (data.get("doors") or {}).items()
-            }
-        except (KeyError, TypeError, ValueError) as error:
-            raise self.fail(f"needs numeric x, y, width, depth and doors with x, y: {error}", element=f"lift '{name}'") from error
-        level_doors = {str(level): [str(d) for d in names or []] for level, names in (data.get("level_doors") or {}).items()}
-        for level_name, names in level_doors.items():
-            for door in names:
+    def lift(self, name: str, data: Any, levels: dict[str, _Level], reference_level: str, y_flip: float) -> _Lift:
+        """A lift in metres; its position is in its ``reference_floor_name``'s pixels (default: the reference level's)."""
+        what = f"lift '{name}'"
+        data = self.mapping(data, what)
+
+        def level_named(key: str) -> str:
+            level_name = self.name(data[key], f"{what}: {key}")
+            if level_name not in levels:
+                raise self.fail(f"its {key} names level '{level_name}', which the file does not have", element=what)
+            return level_name
+
+        reference = level_named("reference_floor_name") if data.get("reference_floor_name") else reference_level
+        x_px, y_px = self.number(data.get("x"), f"{what}: x"), self.number(data.get("y"), f"{what}: y")
+        centre = levels[reference].transform.apply(np.array([[x_px, y_px * y_flip]]))[0]
+        width = self.number(data.get("width"), f"{what}: width", positive=True)
+        depth = self.number(data.get("depth"), f"{what}: depth", positive=True)
+        yaw = self.number(data.get("yaw", 0.0), f"{what}: yaw")
+        doors: dict[str, tuple[float, float, float]] = {}
+        for door, spec in self.mapping(data.get("doors"), f"{what}: doors").items():
+            door_what = f"{what}: door {short(door)}"
+            spec = self.mapping(spec, door_what)
+            doors[self.name(door, door_what)] = (
+                self.number(spec.get("x"), f"{door_what}: x"),
+                self.number(spec.get("y"), f"{door_what}: y"),
+                self.number(spec.get("width", 1.0), f"{door_what}: width", positive=True),
+            )
+        level_doors: dict[str, list[str]] = {}
+        for level_key, names in self.mapping(data.get("level_doors"), f"{what}: level_doors").items():
+            level_name = self.name(level_key, f"{what}: level_doors")
+            if level_name not in levels:
+                raise self.fail(f"its level_doors names level '{level_name}', which the file does not have", element=what)
+            level_doors[level_name] = [self.name(door, f"{what}: level_doors") for door in self.sequence(names, f"{what}: level_doors")]
+            for door in level_doors[level_name]:
                 if door not in doors:
-                    raise self.fail(
-                        f"level_doors names door '{door}' on '{level_name}', which the lift does not have", element=f"lift '{name}'"
-                    )
-        elevations = [
-            levels[str(data[key])].elevation_m if data.get(key) else bound
-            for key, bound in (("lowest_floor", -math.inf), ("highest_floor", math.inf))
-        ]
-        return _Lift(name, centre, width, depth, yaw, doors, level_doors, (elevations[0], elevations[1]), self)
+                    raise self.fail(f"level_doors names door '{door}' on '{level_name}', which the lift does not have", element=what)
+        low = levels[level_named("lowest_floor")].elevation_m if data.get("lowest_floor") else -math.inf
+        high = levels[level_named("highest_floor")].elevation_m if data.get("highest_floor") else math.inf
+        return _Lift(name, centre, width, depth, yaw, doors, level_doors, (low, high), self)
 
     def places(self, levels: dict[str, _Level], numbers: dict[str, int]) -> list[dict[str, Any]]:
         """Named vertices as places. Real maps reuse a name (the airport terminal has seven, on vertices
@@ -392,9 +458,10 @@ class _Lift:
         return bool(self.level_doors.get(level_name))
 
     def passes(self, level: _Level) -> bool:
-        """Whether the shaft is on this level: a level it serves, or one between its lowest and highest floor."""
+        """Whether the shaft is on this level, as Open-RMF's ``set_lift_vert_lists`` decides: the lift serves
+        some level and this one lies between its lowest and highest floor (unbounded when not given)."""
         low, high = self.elevations_m
-        return self.serves(level.name) or (low <= level.elevation_m <= high and math.isfinite(low + high))
+        return bool(self.level_doors) and low <= level.elevation_m <= high
 
     def door_frame(self, door: str) -> tuple[np.ndarray, np.ndarray, float]:
         """The shaft door's centre and outward normal in the cabin frame (lift.py's side rule), and its width."""
@@ -407,9 +474,9 @@ class _Lift:
             centre = np.array([x, normal[1] * (self.depth_m / 2 + SHAFT_GAP_M)])
         return centre, normal, width
 
-    def cabin_walls(self, level_name: str) -> list[Polygon]:
-        """The shaft's ring round the cabin, open at the doors of this level."""
-        walls = self.shaft.difference(self.cabin)
+    def door_openings(self, level_name: str) -> list[Polygon]:
+        """Each door of this level as a strip across the shaft's ring (door wide, reaching a gap beyond either side)."""
+        openings = []
         for door in self.level_doors.get(level_name, []):
             centre, normal, width = self.door_frame(door)
             along = np.array([-normal[1], normal[0]])
@@ -417,7 +484,12 @@ class _Lift:
                 centre + sign_a * along * width / 2 + sign_n * normal * SHAFT_GAP_M * 2
                 for sign_a, sign_n in ((-1, -1), (1, -1), (1, 1), (-1, 1))
             ]
-            walls = walls.difference(Polygon(self._world(np.array(corners))))
+            openings.append(Polygon(self._world(np.array(corners))))
+        return openings
+
+    def cabin_walls(self, level_name: str) -> list[Polygon]:
+        """The shaft's ring round the cabin, open at the doors of this level."""
+        walls = self.shaft.difference(self.cabin).difference(shapely.union_all(self.door_openings(level_name)))
         return [part for part in shapely.get_parts(walls) if isinstance(part, Polygon) and part.area > 1e-9]
 
     def connector(self, numbers: dict[str, int], lift_stop: LiftStop, distance_m: float) -> dict[str, Any] | None:
@@ -446,18 +518,11 @@ class _Lift:
         return {"id": self.name, "kind": "lift", "stops": stops}
 
 
-def _fiducials(level: _Level) -> dict[str, tuple[float, float]]:
-    return {str(f[2]): (float(f[0]), -float(f[1])) for f in level.data.get("fiducials") or [] if len(f) > 2}
-
-
-def _param(edge: Any, name: str) -> float | None:
-    """An Open-RMF edge parameter's value (``{distance: [3, 0.7]}``: type code, value)."""
+def _param(edge: list[Any], name: str) -> Any:
+    """An Open-RMF edge parameter's value as written (``{distance: [3, 0.7]}``: type code, value), or None."""
     params = edge[2] if len(edge) > 2 and isinstance(edge[2], dict) else {}
     value = params.get(name)
-    try:
-        return float(value[1]) if isinstance(value, list) else None
-    except (TypeError, ValueError):
-        return None
+    return value[1] if isinstance(value, list) and len(value) > 1 else None
 
 
 def _ring(polygon: Polygon) -> list[list[float]]:

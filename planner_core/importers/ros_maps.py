@@ -45,11 +45,11 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-import yaml
 from PIL import Image
 
 from planner_core.importers.occupancy import MapFrame, OccupancyError, grid_to_floor, simplify_step_cells
 from planner_core.importers.result import ImportedBuilding, MapImportError
+from planner_core.importers.yaml_source import load_yaml, short
 
 logger = logging.getLogger(__name__)
 
@@ -58,6 +58,8 @@ MapMode = Literal["trinary", "scale", "raw"]
 MAP_MODES: tuple[MapMode, ...] = ("trinary", "scale", "raw")
 # Cells per map: about 0.1 s of tracing per million cells; 25 million is a 250 m square at 5 cm.
 MAX_MAP_CELLS = 25_000_000
+# Levels per manifest: with MAX_MAP_CELLS each, what one import may make the server decode.
+MAX_LEVELS = 100
 _MANIFEST_KEYS = ("format", "name", "description", "levels", "connectors", "places")
 _LEVEL_KEYS = ("level", "name", "map", "elevation_m")
 _MAP_KEYS = ("image", "resolution", "origin", "negate", "occupied_thresh", "free_thresh")
@@ -99,7 +101,7 @@ def import_ros_maps(
 ) -> ImportedBuilding:
     """Read a ``ros-maps/1`` manifest and the maps it lists; :class:`MapImportError` names what it refuses."""
     simplify_step_cells(tolerance_cells)
-    manifest = _load_yaml(manifest_text, file=manifest_name)
+    manifest = load_yaml(manifest_text, file=manifest_name)
     levels = _manifest_levels(manifest, manifest_name)
     known = {entry.level: entry for entry in levels}
     connectors = _checked_connectors(manifest.get("connectors", []), known, manifest_name)
@@ -133,7 +135,7 @@ def import_ros_maps_file(path: str | Path, **options: Any) -> ImportedBuilding:
 
 def read_map_metadata(text: str | bytes, *, file: str, level: str | None = None) -> MapMetadata:
     """A map_server YAML's fields, checked; :class:`MapImportError` naming ``file`` and ``level`` when one is missing or wrong."""
-    data = _load_yaml(text, file=file, level=level)
+    data = load_yaml(text, file=file, level=level)
 
     def fail(message: str) -> MapImportError:
         return MapImportError(message, file=file, level=level)
@@ -145,16 +147,16 @@ def read_map_metadata(text: str | bytes, *, file: str, level: str | None = None)
         raise fail("missing " + ", ".join(missing))
     image = data["image"]
     if not isinstance(image, str) or not image.strip() or posixpath.isabs(image):
-        raise fail(f"image must be a file name relative to the map YAML, not {image!r}")
+        raise fail(f"image must be a file name relative to the map YAML, not {short(image)}")
     resolution_m = _number(data["resolution"], "resolution", fail)
     if resolution_m <= 0:
         raise fail(f"resolution must be positive, not {resolution_m:g}")
     origin = data["origin"]
     if not isinstance(origin, list) or len(origin) != 3:
-        raise fail(f"origin must be [x, y, yaw], not {origin!r}")
+        raise fail(f"origin must be [x, y, yaw], not {short(origin)}")
     x_m, y_m, yaw_rad = (_number(value, f"origin[{index}]", fail) for index, value in enumerate(origin))
     if data["negate"] not in (0, 1):  # also true and false
-        raise fail(f"negate must be 0 or 1, not {data['negate']!r}")
+        raise fail(f"negate must be 0 or 1, not {short(data['negate'])}")
     free_thresh = _number(data["free_thresh"], "free_thresh", fail)
     occupied_thresh = _number(data["occupied_thresh"], "occupied_thresh", fail)
     for key, value in (("free_thresh", free_thresh), ("occupied_thresh", occupied_thresh)):
@@ -164,7 +166,7 @@ def read_map_metadata(text: str | bytes, *, file: str, level: str | None = None)
         raise fail(f"free_thresh ({free_thresh:g}) must be below occupied_thresh ({occupied_thresh:g})")
     mode = data.get("mode", "trinary")
     if mode not in MAP_MODES:
-        raise fail(f"mode must be one of {', '.join(MAP_MODES)}, not {mode!r}")
+        raise fail(f"mode must be one of {', '.join(MAP_MODES)}, not {short(mode)}")
     return MapMetadata(
         image=image,
         frame=MapFrame(resolution_m=resolution_m, origin_x_m=x_m, origin_y_m=y_m, yaw_rad=yaw_rad),
@@ -206,11 +208,14 @@ def free_cells(value: np.ndarray, alpha: np.ndarray | None, metadata: MapMetadat
 
 def _pixel_values(image: Image.Image) -> tuple[np.ndarray, np.ndarray | None]:
     """Per pixel, the mean of the colour channels and the alpha, both 0..255 (alpha None when the image has none)."""
+    # One float array per image at most (8 bytes a cell): the channels stay 8-bit until averaged.
     if image.mode in _SIXTEEN_BIT_MODES:
         return np.asarray(image, dtype=np.float64) / 257, None
+    if image.mode == "L":
+        return np.asarray(image, dtype=np.float64), None
     has_alpha = "A" in image.getbands() or "transparency" in image.info
-    channels = np.asarray(image.convert("RGBA" if has_alpha else "RGB"), dtype=np.float64)
-    return channels[..., :3].mean(axis=2), channels[..., 3] if has_alpha else None
+    channels = np.asarray(image.convert("RGBA" if has_alpha else "RGB"))
+    return channels[..., :3].mean(axis=2, dtype=np.float64), channels[..., 3].astype(np.float64) if has_alpha else None
 
 
 def _import_level(entry: _Level, read_file: ReadFile, manifest_name: str, tolerance_cells: float) -> tuple[dict[str, Any], list[str]]:
@@ -264,12 +269,14 @@ def _manifest_levels(manifest: Any, file: str) -> list[_Level]:
     if unknown:
         raise MapImportError(f"unknown keys {', '.join(unknown)} (known: {', '.join(_MANIFEST_KEYS)})", file=file)
     if manifest.get("format") != MANIFEST_FORMAT:
-        raise MapImportError(f"format must be '{MANIFEST_FORMAT}', not {manifest.get('format')!r}", file=file)
+        raise MapImportError(f"format must be '{MANIFEST_FORMAT}', not {short(manifest.get('format'))}", file=file)
     if not isinstance(manifest.get("name", ""), str):
-        raise MapImportError(f"name must be a string, not {manifest['name']!r}", file=file)
+        raise MapImportError(f"name must be a string, not {short(manifest['name'])}", file=file)
     entries = manifest.get("levels")
     if not isinstance(entries, list) or not entries:
         raise MapImportError("levels must be a non-empty list of {level, name, map, elevation_m}", file=file)
+    if len(entries) > MAX_LEVELS:
+        raise MapImportError(f"{len(entries)} levels, more than {MAX_LEVELS}", file=file)
     levels: list[_Level] = []
     for index, entry in enumerate(entries):
         level = _manifest_level(entry, index, file)
@@ -283,7 +290,7 @@ def _manifest_level(entry: Any, index: int, file: str) -> _Level:
     """One entry of ``levels``, checked."""
     element = f"levels[{index}]"
     if not isinstance(entry, dict):
-        raise MapImportError(f"a level must be a mapping of {', '.join(_LEVEL_KEYS)}, not {entry!r}", file=file, element=element)
+        raise MapImportError(f"a level must be a mapping of {', '.join(_LEVEL_KEYS)}, not {short(entry)}", file=file, element=element)
     name = entry.get("name")
     label = name if isinstance(name, str) else None
 
@@ -295,12 +302,12 @@ def _manifest_level(entry: Any, index: int, file: str) -> _Level:
         raise fail(f"unknown keys {', '.join(unknown)} (known: {', '.join(_LEVEL_KEYS)})")
     level = entry.get("level")
     if not isinstance(level, int) or isinstance(level, bool):
-        raise fail(f"level must be an integer, not {level!r}")
+        raise fail(f"level must be an integer, not {short(level)}")
     if name is not None and not (isinstance(name, str) and name):
-        raise fail(f"name must be a non-empty string, not {name!r}")
+        raise fail(f"name must be a non-empty string, not {short(name)}")
     map_path = entry.get("map")
     if not isinstance(map_path, str) or not map_path.strip() or posixpath.isabs(map_path):
-        raise fail(f"map must be a map YAML's path relative to the manifest, not {map_path!r}")
+        raise fail(f"map must be a map YAML's path relative to the manifest, not {short(map_path)}")
     elevation = entry.get("elevation_m")
     elevation_m = None if elevation is None else _number(elevation, "elevation_m", fail)
     return _Level(level=level, name=name, map_path=posixpath.normpath(map_path), elevation_m=elevation_m)
@@ -318,7 +325,7 @@ def _checked_connectors(connectors: Any, levels: dict[int, _Level], file: str) -
         for stop in stops:
             level = stop.get("level") if isinstance(stop, dict) else None
             if not _is_known_level(level, levels):
-                raise MapImportError(f"has a stop on level {level!r}, which the manifest does not list", file=file, element=element)
+                raise MapImportError(f"has a stop on level {short(level)}, which the manifest does not list", file=file, element=element)
     return connectors
 
 
@@ -333,7 +340,7 @@ def _checked_places(places: Any, levels: dict[int, _Level], file: str) -> list[A
         if not isinstance(name, str):
             raise MapImportError("a place must be a mapping with a name", file=file, element=element)
         if not _is_known_level(place.get("level"), levels):
-            raise MapImportError(f"is on level {place.get('level')!r}, which the manifest does not list", file=file, element=element)
+            raise MapImportError(f"is on level {short(place.get('level'))}, which the manifest does not list", file=file, element=element)
         if name in names:
             raise MapImportError("the name is used by two places", file=file, element=element)
         names.add(name)
@@ -350,23 +357,15 @@ def _read(read_file: ReadFile, path: str, *, file: str, level: str, element: str
     try:
         return read_file(path)
     except FileNotFoundError as error:
-        raise MapImportError(f"'{path}' not found", file=file, level=level, element=element) from error
+        reason = error.args[0] if error.args and isinstance(error.args[0], str) and error.args[0] != path else None
+        message = f"'{path}' not found" + (f" ({reason})" if reason else "")
+        raise MapImportError(message, file=file, level=level, element=element) from error
     except OSError as error:
         raise MapImportError(f"cannot read '{path}': {error.strerror or error}", file=file, level=level, element=element) from error
-
-
-def _load_yaml(text: str | bytes, *, file: str, level: str | None = None) -> Any:
-    """Parsed YAML (JSON is YAML too); :class:`MapImportError` naming the line when it is malformed."""
-    try:
-        return yaml.load(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
-    except yaml.YAMLError as error:
-        mark = getattr(error, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
-        raise MapImportError(f"malformed YAML{where}: {getattr(error, 'problem', None) or error}", file=file, level=level) from error
 
 
 def _number(value: Any, key: str, fail: Callable[[str], MapImportError]) -> float:
     """A finite JSON/YAML number (not a boolean) as a float."""
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise fail(f"{key} must be a finite number, not {value!r}")
+        raise fail(f"{key} must be a finite number, not {short(value)}")
     return float(value)

@@ -256,8 +256,11 @@ class ConvexSet:
         """The parts' bounding boxes, grown by more than any margin the queries use, in an R-tree: the
         sparse queries test only the parts whose box a point or segment meets (a real floor has
         hundreds of parts, and a dense query costs points x edges). Built on first use."""
-        lows = np.array([polygon.min(axis=0) for polygon in self._polygons]).reshape(-1, 2) - _BOX_SLACK_M
-        highs = np.array([polygon.max(axis=0) for polygon in self._polygons]).reshape(-1, 2) + _BOX_SLACK_M
+        # A part grown by m along its normals reaches m / cos(turn / 2) past a vertex where the
+        # boundary turns by ``turn``: needle-like parts reach far past their box.
+        slack = np.array([_BOX_SLACK_M * _vertex_reach_factor(polygon) for polygon in self._polygons]).reshape(-1, 1)
+        lows = np.array([polygon.min(axis=0) for polygon in self._polygons]).reshape(-1, 2) - slack
+        highs = np.array([polygon.max(axis=0) for polygon in self._polygons]).reshape(-1, 2) + slack
         return shapely.STRtree(shapely.box(lows[:, 0], lows[:, 1], highs[:, 0], highs[:, 1]))
 
     def inside(self, points: np.ndarray, margin_m: float = 0.0) -> np.ndarray:
@@ -266,30 +269,6 @@ class ConvexSet:
             return np.zeros((len(points), 0), dtype=bool)
         signed = points @ self.normals.T - self.offsets  # all < 0 inside a part
         return np.maximum.reduceat(signed, self.part_starts, axis=1) < -margin_m
-
-    def crossed(self, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
-        """Mask ``(segments, parts)``: the segment passes through the part's interior (Cyrus-Beck).
-
-        Touching an edge or a vertex does not count: free space is closed, obstacles are open.
-        """
-        if self.part_count == 0:
-            return np.zeros((len(starts), 0), dtype=bool)
-        eps = 1e-12
-        direction = ends - starts
-        numerator = self.offsets[None, :] - starts @ self.normals.T  # > 0: start inside that half-plane
-        denominator = direction @ self.normals.T
-        parallel = np.abs(denominator) <= eps
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = numerator / np.where(parallel, 1.0, denominator)
-        t_enter = np.where(~parallel & (denominator < 0), t, 0.0)
-        t_exit = np.where(~parallel & (denominator > 0), t, 1.0)
-        # A segment parallel to an edge and on or outside its line never enters the open part.
-        t_exit = np.where(parallel & (numerator <= eps), -1.0, t_exit)
-        t_enter = np.maximum(np.maximum.reduceat(t_enter, self.part_starts, axis=1), 0.0)
-        t_exit = np.minimum(np.minimum.reduceat(t_exit, self.part_starts, axis=1), 1.0)
-        lengths = np.maximum(np.linalg.norm(direction, axis=1), eps)
-        # Overlap of positive length (in metres) inside every open half-plane.
-        return (t_exit - t_enter) * lengths[:, None] > 1e-9
 
     def _pair_edges(self, parts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """For pairs whose part is ``parts[k]``: each pair-edge's pair and edge index, and where each pair's edges start."""
@@ -321,31 +300,48 @@ class ConvexSet:
         return hit
 
     def crossed_any(self, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
-        """Mask of segments passing through some part's interior: :meth:`crossed` ``.any(axis=1)``, sparse."""
+        """Mask of segments passing through some part's open interior (touching an edge or a vertex does not
+        count: free space is closed, obstacles are open); Cyrus-Beck on the parts the R-tree finds."""
         starts = np.atleast_2d(np.asarray(starts, dtype=float))
         ends = np.atleast_2d(np.asarray(ends, dtype=float))
         hit = np.zeros(len(starts), dtype=bool)
-        segment, parts = self._tree.query(shapely.linestrings(np.stack([starts, ends], axis=1)), predicate="intersects")
-        if segment.size == 0:
+        if self.part_count == 0:
             return hit
+        segment, parts = self._tree.query(shapely.linestrings(np.stack([starts, ends], axis=1)), predicate="intersects")
+        hit[segment[self._crossing(starts, ends, segment, parts)]] = True
+        return hit
+
+    def _crossing(self, starts: np.ndarray, ends: np.ndarray, segment: np.ndarray, parts: np.ndarray) -> np.ndarray:
+        """Per (segment, part) pair: whether the segment passes through the part's open interior (Cyrus-Beck)."""
+        if segment.size == 0:
+            return np.zeros(0, dtype=bool)
         eps = 1e-12
         pair_of_edge, edge, pair_starts = self._pair_edges(parts)
         start = starts[segment[pair_of_edge]]
         direction = ends[segment[pair_of_edge]] - start
         normal = self.normals[edge]
-        numerator = self.offsets[edge] - (start[:, 0] * normal[:, 0] + start[:, 1] * normal[:, 1])
+        numerator = self.offsets[edge] - (start[:, 0] * normal[:, 0] + start[:, 1] * normal[:, 1])  # > 0: start inside the half-plane
         denominator = direction[:, 0] * normal[:, 0] + direction[:, 1] * normal[:, 1]
         parallel = np.abs(denominator) <= eps
         with np.errstate(divide="ignore", invalid="ignore"):
             t = numerator / np.where(parallel, 1.0, denominator)
         t_enter = np.where(~parallel & (denominator < 0), t, 0.0)
         t_exit = np.where(~parallel & (denominator > 0), t, 1.0)
+        # A segment parallel to an edge and on or outside its line never enters the open part.
         t_exit = np.where(parallel & (numerator <= eps), -1.0, t_exit)
         t_enter = np.maximum(np.maximum.reduceat(t_enter, pair_starts), 0.0)
         t_exit = np.minimum(np.minimum.reduceat(t_exit, pair_starts), 1.0)
         lengths = np.maximum(np.linalg.norm(ends[segment] - starts[segment], axis=1), eps)
-        hit[segment[(t_exit - t_enter) * lengths > 1e-9]] = True
-        return hit
+        # Overlap of positive length (in metres) inside every open half-plane.
+        return (t_exit - t_enter) * lengths > 1e-9
+
+
+def _vertex_reach_factor(polygon: np.ndarray) -> float:
+    """How far, in units of the growth, a convex polygon grown along its edge normals reaches past its vertices (at least 1)."""
+    normals = outward_normals(polygon)
+    cos_turn = np.einsum("ij,ij->i", normals, np.roll(normals, 1, axis=0))
+    cos_half = np.sqrt(np.clip((1.0 + cos_turn) / 2.0, 0.0, 1.0))
+    return float(1.0 / max(cos_half.min(), 1e-6)) if len(polygon) else 1.0
 
 
 def nearest_segment_distances(points: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:

@@ -171,7 +171,7 @@ def crosses_interior(start, end, shape: ShapelyPolygon) -> bool:
 def test_segments_through_an_obstacle_agree_with_shapely(polygon, segments):
     shape = ShapelyPolygon(polygon)
     segments = np.array(segments)
-    hits = ConvexSet([polygon]).crossed(segments[:, :2], segments[:, 2:])[:, 0]
+    hits = ConvexSet([polygon]).crossed_any(segments[:, :2], segments[:, 2:])
     for (x0, y0, x1, y1), hit in zip(segments, hits):
         line = LineString([(x0, y0), (x1, y1)])
         if line.length < 1e-6:
@@ -193,7 +193,7 @@ def test_segments_between_obstacle_vertices_cross_it_unless_they_are_edges(polyg
     assume(i != j)
     start, end = polygon[i], polygon[j]
     is_edge = (j - i) % count in (1, count - 1)
-    hit = ConvexSet([polygon]).crossed(start[None, :], end[None, :])[0, 0]
+    hit = ConvexSet([polygon]).crossed_any(start[None, :], end[None, :])[0]
     assert hit == (not is_edge)
     assert hit == crosses_interior(start, end, shape)
 
@@ -218,7 +218,7 @@ SQUARE = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]])
     ],
 )
 def test_touching_an_obstacle_is_not_passing_through_it(start, end, expected):
-    hit = ConvexSet([SQUARE]).crossed(np.array([start]), np.array([end]))[0, 0]
+    hit = ConvexSet([SQUARE]).crossed_any(np.array([start]), np.array([end]))[0]
     assert hit == expected
     if start != end:
         assert crosses_interior(start, end, ShapelyPolygon(SQUARE)) == expected

@@ -29,11 +29,11 @@ def test_sparse_inside_finds_exactly_the_dense_pairs(polygons, points, margin_m)
 
 @FAST
 @given(st.lists(convex_polygons(), min_size=1, max_size=6), points_lists, points_lists)
-def test_sparse_crossing_agrees_with_the_dense_test(polygons, starts, ends):
-    parts = ConvexSet(polygons)
+def test_crossing_several_parts_is_crossing_any_one_of_them(polygons, starts, ends):
     count = min(len(starts), len(ends))
     starts, ends = np.array(starts[:count]), np.array(ends[:count])
-    assert np.array_equal(parts.crossed_any(starts, ends), parts.crossed(starts, ends).any(axis=1))
+    one_by_one = np.any([ConvexSet([polygon]).crossed_any(starts, ends) for polygon in polygons], axis=0)
+    assert np.array_equal(ConvexSet(polygons).crossed_any(starts, ends), one_by_one)
 
 
 def test_segments_on_an_edge_or_through_a_vertex_do_not_cross():
@@ -56,3 +56,11 @@ def test_nearest_segment_distance_is_the_dense_minimum(polygons, points):
     assert np.allclose(
         nearest_segment_distances(points, starts, ends), segment_distances(points, starts, ends).min(axis=1), rtol=0, atol=1e-12
     )
+
+
+def test_a_needle_grown_by_a_margin_is_found_past_its_box():
+    # A part grown along its normals reaches margin / cos(turn / 2) past a sharp vertex: 5 mm here for 1e-9.
+    needle = ConvexSet([np.array([[0.0, 0.0], [1.0, -1e-7], [1.0, 1e-7]])])
+    point = np.array([[-0.005, 0.0]])
+    assert needle.inside(point, -1e-9)[0, 0]
+    assert needle.inside_any(point, -1e-9)[0]

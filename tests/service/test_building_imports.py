@@ -117,3 +117,26 @@ def test_a_trajectory_job_between_places_of_an_imported_building(client):
     places = {p["name"]: p for p in client.get("/v1/buildings/office").json()["building"]["places"]}
     assert (floor["from"]["x"], floor["from"]["y"]) == (places["pantry"]["x"], places["pantry"]["y"])
     assert floor["status"] == "optimal" and floor["verification"]["passed"]
+
+
+def test_ros_parts_are_found_by_full_path_and_never_guessed_between_two(client):
+    depot_yaml = (ROS / "depot.yaml").read_bytes()
+    manifest = yaml.safe_dump(
+        {
+            "format": "ros-maps/1",
+            "name": "two-folders",
+            "levels": [{"level": 1, "name": "ground", "map": "ground/map.yaml"}, {"level": 2, "name": "first", "map": "first/map.yaml"}],
+        }
+    ).encode()
+    # curl -F files=@ground/map.yaml sends the part as "map.yaml": two levels, one part, is refused.
+    files = [("manifest", ("m.yaml", manifest)), ("files", ("map.yaml", depot_yaml)), ("files", ("depot.pgm", (ROS / "depot.pgm").read_bytes()))]
+    body = assert_problem(client.post("/v1/building-imports?format=ros-maps", files=files), 422, "invalid-map")
+    assert "first/map.yaml" in body["detail"] and "full paths" in body["detail"]
+    files = [("manifest", ("m.yaml", manifest)), ("files", ("ground/map.yaml", depot_yaml)), ("files", ("first/map.yaml", depot_yaml))]
+    files += [("files", ("ground/depot.pgm", (ROS / "depot.pgm").read_bytes())), ("files", ("first/depot.pgm", (ROS / "depot.pgm").read_bytes()))]
+    response = client.post("/v1/building-imports?format=ros-maps", files=files)
+    assert response.status_code == 200, response.text
+    assert [f["name"] for f in response.json()["building"]["floors"]] == ["ground", "first"]
+    twice = [("manifest", ("m.yaml", manifest)), ("files", ("a.pgm", b"1")), ("files", ("a.pgm", b"2"))]
+    body = assert_problem(client.post("/v1/building-imports?format=ros-maps", files=twice), 422, "validation-error")
+    assert "two parts are named 'a.pgm'" in body["detail"]

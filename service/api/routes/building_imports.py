@@ -120,17 +120,23 @@ def _require_media_type(media_type: str, accepted: tuple[str, ...], message: str
 
 async def _ros_parts(request: Request) -> tuple[str, bytes, dict[str, bytes]]:
     """The manifest's name and bytes, and every file part's bytes by its file name."""
-    form = await request.form()
-    manifest = form.get("manifest")
-    if manifest is None:
-        errors = validation_errors([{"loc": ("body", "manifest"), "msg": "the ros-maps/1 manifest part is missing", "type": "missing"}])
-        raise ProblemError(422, "validation-error", "Request validation failed", validation_detail(errors), errors=errors)
-    if isinstance(manifest, UploadFile):
-        manifest_name, manifest_bytes = manifest.filename or "manifest", await manifest.read()
-    else:
-        manifest_name, manifest_bytes = "manifest", manifest.encode()
-    files: dict[str, bytes] = {}
-    for part in form.getlist("files"):
-        if isinstance(part, UploadFile) and part.filename:
+    async with request.form() as form:
+        manifest = form.get("manifest")
+        if manifest is None:
+            errors = validation_errors([{"loc": ("body", "manifest"), "msg": "the ros-maps/1 manifest part is missing", "type": "missing"}])
+            raise ProblemError(422, "validation-error", "Request validation failed", validation_detail(errors), errors=errors)
+        if isinstance(manifest, UploadFile):
+            manifest_name, manifest_bytes = manifest.filename or "manifest", await manifest.read()
+        else:
+            manifest_name, manifest_bytes = "manifest", manifest.encode()
+        files: dict[str, bytes] = {}
+        for part in form.getlist("files"):
+            if not isinstance(part, UploadFile) or not part.filename:
+                continue
+            if part.filename in files:
+                errors = validation_errors(
+                    [{"loc": ("body", "files"), "msg": f"two parts are named '{part.filename}'", "type": "value_error"}]
+                )
+                raise ProblemError(422, "validation-error", "Request validation failed", validation_detail(errors), errors=errors)
             files[part.filename] = await part.read()
     return manifest_name, manifest_bytes, files

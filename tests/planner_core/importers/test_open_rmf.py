@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import math
 from pathlib import Path
 
@@ -127,14 +128,17 @@ def test_every_wall_segment_lies_inside_a_wall_obstacle(clinic_yaml, clinic):
     for number, name in ((1, "L1"), (2, "L2")):
         level = clinic_yaml["levels"][name]
         walls = shapely.union_all([Polygon(o.vertices()) for o in clinic.floor(number).obstacles if o.id.startswith("wall-")])
+        covering, core = walls.buffer(1e-9), walls.buffer(-0.049)
+        shapely.prepare(covering)
+        shapely.prepare(core)
         segments = level["walls"]
         assert len([o for o in clinic.floor(number).obstacles if o.id.startswith("wall-")]) == len(segments)
         for a, b, _ in segments:
             (xa, ya), (xb, yb) = level["vertices"][a][:2], level["vertices"][b][:2]
             segment = LineString([(xa * scale, -ya * scale), (xb * scale, -yb * scale)])
-            assert walls.buffer(1e-9).contains(segment)
+            assert covering.contains(segment)
             # 0.1 m thick: the wall's side lies 0.05 m from its centre line.
-            assert walls.buffer(-0.049).intersects(segment.interpolate(0.5, normalized=True))
+            assert core.intersects(segment.interpolate(0.5, normalized=True))
 
 
 def test_floor_polygons_become_the_outline(clinic_yaml, clinic):
@@ -210,10 +214,9 @@ def test_repeated_vertex_names_are_renamed_with_a_warning():
     ],
 )
 def test_bad_maps_are_refused_naming_the_file_level_and_element(clinic_yaml, edit, message):
-    document = yaml.safe_load(yaml.safe_dump(clinic_yaml))
-    edit(document)
+    document = _clinic_edit(clinic_yaml, edit)
     with pytest.raises(MapImportError, match=f"clinic.building.yaml.*{message}"):
-        import_open_rmf(yaml.safe_dump(document), file_name="clinic.building.yaml")
+        import_open_rmf(_dump(document), file_name="clinic.building.yaml")
 
 
 def test_malformed_yaml_is_refused_with_its_line():
@@ -221,3 +224,154 @@ def test_malformed_yaml_is_refused_with_its_line():
         import_open_rmf("levels:\n  L1: [unclosed\n", file_name="x.building.yaml")
     with pytest.raises(MapImportError, match="no 'levels'"):
         import_open_rmf("name: nothing\n", file_name="x.building.yaml")
+
+
+def _clinic_edit(clinic_yaml: dict, edit) -> dict:
+    document = copy.deepcopy(clinic_yaml)
+    edit(document)
+    return document
+
+
+def _dump(document: dict) -> str:
+    """YAML text of a document, through libyaml (PyYAML's pure-Python dumper takes seconds on the clinic)."""
+    return yaml.dump(document, Dumper=getattr(yaml, "CSafeDumper", yaml.SafeDumper))
+
+
+def _level(document: dict, name: str = "L1") -> dict:
+    return document["levels"][name]
+
+
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (
+            lambda d: _level(d)["measurements"].__setitem__(0, [0, 1, {"distance": [3, float("nan")]}]),
+            "distance: must be a positive number, not nan",
+        ),
+        (
+            lambda d: _level(d, "L2")["fiducials"].__setitem__(0, [float("inf"), 0, 1]),
+            "level 'L2', fiducials\\[0\\]: must be a finite number",
+        ),
+        (lambda d: d.__setitem__("lifts", [1, 2]), "lifts: must be a mapping"),
+        (lambda d: _level(d).__setitem__("walls", 5), "walls: must be a list"),
+        (lambda d: _level(d)["measurements"].__setitem__(0, {"a": 1}), "an edge is \\[vertex, vertex, parameters\\]"),
+        (lambda d: _level(d).__setitem__("floors", [{"vertices": [0, 0, 0]}]), "floor polygons enclose no area"),
+        (lambda d: _level(d, "L2").__setitem__("fiducials", [[1, 1, 1], [1, 1, 2]]), "two shared fiducials sit at one point"),
+        (lambda d: d["lifts"]["lift_1"].__setitem__("x", float("nan")), "lift 'lift_1': x: must be a finite number"),
+        (lambda d: d["lifts"]["lift_1"].__setitem__("level_doors", {"L1": 5}), "level_doors: must be a list"),
+        (lambda d: _level(d)["walls"].__setitem__(0, [1.5, 2, {}]), "walls\\[0\\]: vertex indices must be integers, not 1.5"),
+        (lambda d: _level(d)["walls"].__setitem__(0, [True, 2, {}]), "vertex indices must be integers, not True"),
+        (lambda d: d.__setitem__("levels", {1: _level(d), "1": _level(d, "L2")}), "level '1': two levels have this name"),
+        (lambda d: _level(d).__setitem__("elevation", "high"), "elevation: must be a finite number"),
+    ],
+)
+def test_malformed_elements_are_refused_by_name_never_raised_raw(clinic_yaml, edit, message):
+    # NaN reaching GEOS crashed the process (a segfault); every other shape error is a MapImportError too.
+    with pytest.raises(MapImportError, match=message):
+        import_open_rmf(_dump(_clinic_edit(clinic_yaml, edit)), file_name="c.yaml")
+
+
+def test_yaml_aliases_are_refused_and_yaml_1_2_numbers_read():
+    bomb = "a: &a [x, x, x, x, x, x, x, x, x]\nb: &b [*a, *a, *a, *a, *a, *a, *a, *a, *a]\nname: *b\nlevels: {L1: {}}\n"
+    with pytest.raises(MapImportError, match="YAML aliases are not accepted \\(line 2\\)"):
+        import_open_rmf(bomb)
+    text, _ = _two_level_map(0.0, 1.0, (0.0, 0.0))
+    assert Scenario.model_validate(
+        import_open_rmf(text.replace("distance:\n      - 3\n      - 10.0", "distance:\n      - 3\n      - 1e1")).document
+    )
+
+
+def test_the_reference_level_and_a_lift_default_to_reference_level_name():
+    text, metres = _two_level_map(0.6, 2.0, (40.0, -25.0))
+    document = yaml.safe_load(text)
+    document["reference_level_name"] = "upper"
+    document["levels"]["upper"]["measurements"] = [[0, 1, {"distance": [3, 10.0]}]]
+    document["levels"]["ground"].pop("measurements")
+    # A lift without reference_floor_name sits at the reference level's pixels (upper's): there, its vertex 4.
+    x_px, y_px = document["levels"]["upper"]["vertices"][4][:2]
+    document["lifts"] = {
+        "lift": {
+            "x": x_px,
+            "y": y_px,
+            "yaw": 0.0,
+            "width": 2.0,
+            "depth": 2.0,
+            "doors": {"d": {"x": 0, "y": 1.0, "width": 1.0}},
+            "level_doors": {"ground": ["d"], "upper": ["d"]},
+        }
+    }
+    building = Scenario.model_validate(import_open_rmf(yaml.safe_dump(document)).document)
+    shaft = next(o for o in building.floor(1).obstacles if o.id == "lift-shaft")
+    centre = Polygon(shaft.vertices()).centroid
+    upper_centre = building.place("u4")
+    assert (centre.x, centre.y) == (pytest.approx(upper_centre.x, abs=1e-9), pytest.approx(upper_centre.y, abs=1e-9))
+    # The reference scale comes from upper's measurement: 200 of its pixels (twice zoomed) are 10 m.
+    assert math.dist((building.place("u0").x, building.place("u0").y), (building.place("u1").x, building.place("u1").y)) == pytest.approx(
+        10.0
+    )
+    assert [f.name for f in building.floors] == ["ground", "upper"]
+    assert metres
+
+
+def _one_level_with_lift(**lift) -> dict:
+    level = {
+        "elevation": 0,
+        "vertices": [[0, 0, 0, ""], [400, 0, 0, ""], [400, 400, 0, ""], [0, 400, 0, ""], [50, 50, 0, ""], [90, 50, 0, ""], [90, 90, 0, ""]],
+        "measurements": [[0, 1, {"distance": [3, 20.0]}]],  # 20 px per metre
+        "floors": [{"vertices": [0, 1, 2, 3]}],
+        "holes": [{"vertices": [4, 5, 6]}],
+    }
+    levels = {
+        "L1": level,
+        "L2": {**yaml.safe_load(yaml.safe_dump(level)), "elevation": 5},
+        "L3": {**yaml.safe_load(yaml.safe_dump(level)), "elevation": 10},
+    }
+    for name in ("L2", "L3"):
+        levels[name]["fiducials"] = [[0, 0, "a"], [400, 0, "b"], [400, 400, "c"]]
+    levels["L1"]["fiducials"] = [[0, 0, "a"], [400, 0, "b"], [400, 400, "c"]]
+    base = {
+        "x": 200,
+        "y": 200,
+        "yaw": 0.0,
+        "width": 2.0,
+        "depth": 2.0,
+        "doors": {"front": {"x": 0.0, "y": 1.0, "width": 1.0}, "back": {"x": 0.0, "y": -1.0, "width": 1.0}},
+    }
+    return {"levels": levels, "lifts": {"lift": {**base, **lift}}}
+
+
+def test_a_lift_shaft_blocks_the_levels_it_passes_and_holes_are_obstacles():
+    document = _one_level_with_lift(level_doors={"L1": ["front"], "L3": ["front", "back"]})
+    imported = import_open_rmf(yaml.safe_dump(document))
+    building = Scenario.model_validate(imported.document)
+    for level in (1, 2, 3):  # L2 is passed, not served: its shaft is still there
+        assert any(o.id == "lift-shaft" for o in building.floor(level).obstacles)
+    hole = next(o for o in building.floor(1).obstacles if o.id == "not-floor-0")
+    assert Polygon(hole.vertices()).area == pytest.approx(0.5 * 2.0 * 2.0)  # 40 px legs: 2 m
+    assert [s.level for s in building.connector("lift").stops] == [1, 3]
+    assert any("level 'L3' has 2 doors; its stop uses the first, 'front'" in w for w in imported.warnings)
+    limited = Scenario.model_validate(
+        import_open_rmf(yaml.safe_dump(_one_level_with_lift(level_doors={"L1": ["front"], "L2": ["front"]}, highest_floor="L2"))).document
+    )
+    assert not any(o.id == "lift-shaft" for o in limited.floor(3).obstacles)
+
+
+def test_a_turned_lift_puts_its_door_stop_on_the_turned_side():
+    building = Scenario.model_validate(
+        import_open_rmf(yaml.safe_dump(_one_level_with_lift(yaw=math.pi / 2, level_doors={"L1": ["front"], "L2": ["front"]}))).document
+    )
+    stop = building.connector("lift").stops[0]
+    # The cabin's front (+y in its frame) turned a quarter: -x in the world; the stop 1 + 0.05 + 1.0 m out, facing +x.
+    assert (stop.x, stop.y) == (pytest.approx(10.0 - 2.05, abs=1e-9), pytest.approx(-10.0, abs=1e-9))
+    assert stop.heading == pytest.approx(0.0, abs=1e-9)
+
+
+def test_separate_floor_regions_keep_the_largest_with_a_warning():
+    text, _ = _two_level_map(0.0, 1.0, (0.0, 0.0))
+    document = yaml.safe_load(text)
+    ground = document["levels"]["ground"]
+    ground["vertices"] += [[400, 100, 0, ""], [450, 100, 0, ""], [450, 150, 0, ""]]
+    ground["floors"].append({"vertices": [5, 6, 7]})
+    imported = import_open_rmf(yaml.safe_dump(document))
+    assert any("form 2 separate regions" in w for w in imported.warnings)
+    assert Polygon(imported.document["floors"][0]["outline"]).area == pytest.approx(10.0 * 7.5)
