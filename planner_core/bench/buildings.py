@@ -18,6 +18,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from planner_core.importers.open_rmf import import_open_rmf_file
 from planner_core.importers.ros_maps import import_ros_maps_file
 from planner_core.map.building import Mission, Scenario, load_scenario
@@ -58,6 +60,25 @@ def _scenario(path: Path) -> Callable[[], tuple[Scenario, float]]:
     return load
 
 
+def _random_rectangles(count: int, size_m: float, seed: int = 1) -> Callable[[], tuple[Scenario, float]]:
+    """A floor of ``count`` small random rectangles (0.2-1 m) in a ``size_m`` square: the 1,249-rectangle floor whose
+    PUT once took 59 s (its GVD was computed with dense matrices of samples x half-planes)."""
+
+    def load() -> tuple[Scenario, float]:
+        rng = np.random.default_rng(seed)
+        start = time.perf_counter()
+        obstacles = []
+        for index in range(count):
+            x_m, y_m = rng.uniform(0.0, size_m - 2.0, size=2)
+            width_m, depth_m = rng.uniform(0.2, 1.0, size=2)
+            obstacles.append({"id": f"box-{index}", "rect": [x_m, y_m, x_m + width_m, y_m + depth_m]})
+        bounds = {"x_min": 0.0, "y_min": 0.0, "x_max": size_m, "y_max": size_m}
+        scenario = Scenario.model_validate({"name": "boxes", "floors": [{"level": 1, "bounds": bounds, "obstacles": obstacles}]})
+        return scenario, time.perf_counter() - start
+
+    return load
+
+
 def _places(start: str, goal: str, start_heading_rad: float | None = None) -> dict[str, Any]:
     start_pose: dict[str, Any] = {"place": start}
     if start_heading_rad is not None:
@@ -91,6 +112,7 @@ CASES = [
         _imported(import_ros_maps_file, ROS_MAPS / "depot-warehouse.manifest.yaml"),
         (_places("depot-dock", "warehouse-far"), _places("warehouse-aisle-a", "depot-east")),
     ),
+    BuildingCase("1,249 random boxes (60 m square)", _random_rectangles(1249, 60.0)),
     BuildingCase("scenario-1", _scenario(SCENARIOS_DIR / "scenario-1.json")),
     BuildingCase("scenario-2", _scenario(SCENARIOS_DIR / "scenario-2.json")),
     BuildingCase("hospital-upward", _scenario(SCENARIOS_DIR / "hospital-upward.json")),

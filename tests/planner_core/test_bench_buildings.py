@@ -10,7 +10,7 @@ def test_every_benchmark_mission_resolves_on_its_building():
     for case in CASES:
         scenario, import_s = case.load()
         assert import_s >= 0
-        missions = [Mission.model_validate(m) for m in case.missions] or [scenario.mission]
+        missions = [Mission.model_validate(m) for m in case.missions] or ([scenario.mission] if scenario.mission else [])
         for mission in missions:
             resolved = mission.resolved(scenario)
             assert resolved.start_pose.level in scenario.levels() and resolved.goal_pose.level in scenario.levels()
