@@ -129,11 +129,18 @@ def test_ros_parts_are_found_by_full_path_and_never_guessed_between_two(client):
         }
     ).encode()
     # curl -F files=@ground/map.yaml sends the part as "map.yaml": two levels, one part, is refused.
-    files = [("manifest", ("m.yaml", manifest)), ("files", ("map.yaml", depot_yaml)), ("files", ("depot.pgm", (ROS / "depot.pgm").read_bytes()))]
+    files = [
+        ("manifest", ("m.yaml", manifest)),
+        ("files", ("map.yaml", depot_yaml)),
+        ("files", ("depot.pgm", (ROS / "depot.pgm").read_bytes())),
+    ]
     body = assert_problem(client.post("/v1/building-imports?format=ros-maps", files=files), 422, "invalid-map")
     assert "first/map.yaml" in body["detail"] and "full paths" in body["detail"]
     files = [("manifest", ("m.yaml", manifest)), ("files", ("ground/map.yaml", depot_yaml)), ("files", ("first/map.yaml", depot_yaml))]
-    files += [("files", ("ground/depot.pgm", (ROS / "depot.pgm").read_bytes())), ("files", ("first/depot.pgm", (ROS / "depot.pgm").read_bytes()))]
+    files += [
+        ("files", ("ground/depot.pgm", (ROS / "depot.pgm").read_bytes())),
+        ("files", ("first/depot.pgm", (ROS / "depot.pgm").read_bytes())),
+    ]
     response = client.post("/v1/building-imports?format=ros-maps", files=files)
     assert response.status_code == 200, response.text
     assert [f["name"] for f in response.json()["building"]["floors"]] == ["ground", "first"]
