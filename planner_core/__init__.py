@@ -32,11 +32,13 @@ from planner_core.errors import (  # noqa: E402  (after the BLAS setting, which 
     PlannerError,
     SearchTooLargeError,
 )
+from planner_core.exports.vda5050 import vda5050_order  # noqa: E402
 from planner_core.importers.open_rmf import LiftStop, import_open_rmf, import_open_rmf_file  # noqa: E402
 from planner_core.importers.result import ImportedBuilding, MapImportError  # noqa: E402
 from planner_core.importers.ros_maps import import_ros_maps, import_ros_maps_file  # noqa: E402
 from planner_core.map.building import (  # noqa: E402
     Building,
+    ConnectorTiming,
     Mission,
     Place,
     PlaceGoal,
@@ -69,13 +71,16 @@ from planner_core.tasks import (  # noqa: E402
     Method,
     MissionPlan,
     MissionResult,
+    Ride,
     SolverOptions,
     StageCaps,
     StageResult,
     Status,
+    TimelineEvent,
     Trajectory,
     Verification,
 )
+from planner_core.timeline import NoTimelineError, mission_timeline  # noqa: E402
 from planner_core.trajectory.floor_solve import solve_floor  # noqa: E402
 from planner_core.trajectory.verify import verify_trajectory  # noqa: E402
 from planner_core.vehicle import VehicleProfile  # noqa: E402
@@ -83,6 +88,7 @@ from planner_core.vehicle import VehicleProfile  # noqa: E402
 __all__ = [
     "Backend",
     "Building",
+    "ConnectorTiming",
     "ExitSelection",
     "FloorDone",
     "FloorResult",
@@ -99,12 +105,14 @@ __all__ = [
     "MissionResult",
     "NoFeasiblePlanError",
     "NoPathError",
+    "NoTimelineError",
     "OpennessParameters",
     "Place",
     "PlaceGoal",
     "PlaceStart",
     "PlannerError",
     "Pose",
+    "Ride",
     "Rule",
     "RuleWeights",
     "Scenario",
@@ -114,6 +122,7 @@ __all__ = [
     "StageResult",
     "StartPose",
     "Status",
+    "TimelineEvent",
     "Trajectory",
     "VehicleProfile",
     "Verification",
@@ -127,6 +136,7 @@ __all__ = [
     "import_ros_maps_file",
     "load_mission",
     "load_scenario",
+    "mission_timeline",
     "plan_mission",
     "prepare_building_gvds",
     "prepare_mission",
@@ -135,5 +145,6 @@ __all__ = [
     "solve_floor_data",
     "solve_mission",
     "undriveable_floors",
+    "vda5050_order",
     "verify_trajectory",
 ]

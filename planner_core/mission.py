@@ -20,7 +20,7 @@ from planner_core.selection.exits import evaluate_plan, select_exits
 from planner_core.selection.openness import OpennessParameters
 from planner_core.selection.pareto import Rule, RuleWeights
 from planner_core.selection.search import aligned_path
-from planner_core.tasks import METHODS, Backend, FloorResult, FloorTask, Method, MissionPlan, MissionResult, SolverOptions
+from planner_core.tasks import METHODS, Backend, FloorResult, FloorTask, Method, MissionPlan, MissionResult, Ride, SolverOptions
 from planner_core.trajectory.floor_solve import solve_floor
 from planner_core.vehicle import VehicleProfile
 
@@ -87,7 +87,26 @@ def prepare_mission(
                 solver=solver or SolverOptions(),
             )
         )
-    return MissionPlan(exits=list(option.exits), method=method, vehicle=vehicle, chosen_case=chosen_case, floor_tasks=tasks)
+    return MissionPlan(
+        exits=list(option.exits),
+        method=method,
+        vehicle=vehicle,
+        chosen_case=chosen_case,
+        floor_tasks=tasks,
+        rides=rides_of(building, [leg.level for leg in option.legs], list(option.exits)),
+        floor_names=[building.floor(leg.level).name for leg in option.legs],
+    )
+
+
+def rides_of(building: Building, levels: list[int], exits: list[str]) -> list[Ride]:
+    """The ride on each exit between consecutive driven levels, timed by its connector's ``timing``."""
+    order = building.levels()
+    rides = []
+    for connector_id, here, there in zip(exits, levels[:-1], levels[1:]):
+        passed = abs(order.index(there) - order.index(here))
+        timing = building.connector(connector_id).timing
+        rides.append(Ride(connector=connector_id, from_level=here, to_level=there, levels=passed, duration_s=timing.ride_s(passed)))
+    return rides
 
 
 def solve_floor_data(task: dict[str, Any]) -> dict[str, Any]:
@@ -98,14 +117,19 @@ def solve_floor_data(task: dict[str, Any]) -> dict[str, Any]:
 def assemble_result(plan: MissionPlan, floors: list[FloorResult], backend: Backend) -> MissionResult:
     """The DESIGN.md ``result``; ``j_star_total`` is null unless every floor is optimal."""
     all_optimal = all(floor.status == "optimal" for floor in floors)
+    j_star_total = sum(floor.j_star or 0.0 for floor in floors) if all_optimal else None
+    # Plans stored before rides were recorded have none: their mission time is unknown.
+    timed = j_star_total is not None and len(plan.rides) == len(floors) - 1
     return MissionResult(
         exits=list(plan.exits),
         method=plan.method,
         backend=backend,
-        j_star_total=sum(floor.j_star for floor in floors) if all_optimal else None,
+        j_star_total=j_star_total,
         cpu_time_s_total=sum(floor.cpu_time_s for floor in floors),
         vehicle=plan.vehicle,
         floors=floors,
+        rides=list(plan.rides),
+        mission_time_s=j_star_total + sum(ride.duration_s for ride in plan.rides) if timed else None,
     )
 
 

@@ -192,6 +192,28 @@ class FloorResult(_Plain):
     verification: Verification | None = Field(description="The independent check (null when there is no trajectory).")
 
 
+class Ride(_Plain):
+    """A ride on a connector between two driven floors, and how long it takes (its ``timing``)."""
+
+    connector: str = Field(description="The connector ridden.")
+    from_level: int
+    to_level: int
+    levels: int = Field(description="Levels passed (1 between neighbouring levels).")
+    duration_s: float = Field(description="wait_s + 2 door_s + per_level_s * levels [s].")
+
+
+class TimelineEvent(_Plain):
+    """One drive or ride of a mission, with its start and end time from the mission's start [s]."""
+
+    kind: Literal["drive", "ride"]
+    level: int | None = Field(None, description="drive: the level driven.")
+    connector: str | None = Field(None, description="ride: the connector ridden.")
+    from_level: int | None = Field(None, description="ride: where it starts.")
+    to_level: int | None = Field(None, description="ride: where it ends.")
+    start_s: float
+    end_s: float
+
+
 class MissionResult(_Plain):
     """A trajectory job's ``result`` (DESIGN.md): the exits, and each driven floor's solve in travel order."""
 
@@ -202,6 +224,10 @@ class MissionResult(_Plain):
     cpu_time_s_total: float = Field(description="Sum of the floors' CPU times [s].")
     vehicle: VehicleProfile = Field(description="The resolved vehicle profile the floors were solved for.")
     floors: list[FloorResult]
+    rides: list[Ride] = Field(default_factory=list, description="The rides between the floors, in travel order.")
+    mission_time_s: float | None = Field(
+        None, description="Drives (J*) and rides (connector timing) end to end [s]; null unless every floor is `optimal`."
+    )
 
 
 class MissionPlan(_Plain):
@@ -212,3 +238,5 @@ class MissionPlan(_Plain):
     vehicle: VehicleProfile
     chosen_case: int | None = Field(description="The exit selection's chosen case; null for an explicit plan.")
     floor_tasks: list[FloorTask]
+    rides: list[Ride] = Field(default_factory=list, description="The rides between the floors (empty in plans stored before rides were).")
+    floor_names: list[str | None] = Field(default_factory=list, description="Each driven floor's name, as floor_tasks (VDA 5050 map ids).")

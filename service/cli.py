@@ -87,6 +87,17 @@ def build_parser() -> argparse.ArgumentParser:
         source.add_argument("--out", type=Path, metavar="FILE", help="write the building here (default: stdout)")
         source.set_defaults(handler=_import)
 
+    export_order = commands.add_parser("export", help="hand a planned mission on: a VDA 5050 order")
+    formats = export_order.add_subparsers(dest="format", required=True, metavar="FORMAT")
+    vda5050 = formats.add_parser("vda5050", help="a VDA 5050 2.1.0 order of a result written by `plan --out`")
+    vda5050.add_argument("result", type=Path, metavar="RESULT", help="the result JSON (agv-planner plan --out)")
+    vda5050.add_argument("--building", type=Path, metavar="FILE", help="the building it was planned in: its floor names become the mapIds")
+    vda5050.add_argument("--order-id", default="order-1", help="the order's orderId (default order-1)")
+    vda5050.add_argument("--manufacturer", default="agv-planner", help="the header's manufacturer")
+    vda5050.add_argument("--serial-number", default="agv-1", help="the header's serialNumber")
+    vda5050.add_argument("--out", type=Path, metavar="FILE", help="write the order here (default: stdout)")
+    vda5050.set_defaults(handler=_export_vda5050)
+
     export = commands.add_parser("export-openapi", help="write the app's OpenAPI document")
     export.add_argument("--out", type=Path, default=DEFAULT_OPENAPI_PATH, help=f"output file (default {DEFAULT_OPENAPI_PATH})")
     export.set_defaults(handler=_export_openapi)
@@ -94,8 +105,9 @@ def build_parser() -> argparse.ArgumentParser:
     bench = commands.add_parser("bench", help="run a benchmark and print its rows")
     bench.add_argument(
         "suite",
-        choices=("core", "ocp", "buildings", "service", "paper"),
-        help="core: GVD and exit selection; ocp: floor solves; buildings: real maps, import to trajectories; service: HTTP API; "
+        choices=("core", "ocp", "buildings", "fastest", "service", "paper"),
+        help="core: GVD and exit selection; ocp: floor solves; buildings: real maps, import to trajectories; "
+        "fastest: the time estimate's ranking of exit plans against solved ones; service: HTTP API; "
         "paper: the paper's tables, Monte Carlo, peer and figures",
     )
     bench.add_argument("--json", action="store_true", help="print the rows as JSON")
@@ -248,6 +260,30 @@ def _import(args: argparse.Namespace) -> int:
         args.out.write_text(text)
         floors = ", ".join(f"level {f.level} ({len(f.obstacles)} obstacles)" for f in scenario.floors)
         print(f"wrote {args.out}: {floors}; {len(scenario.connectors)} connectors, {len(scenario.places)} places", file=sys.stderr)
+    return 0
+
+
+def _export_vda5050(args: argparse.Namespace) -> int:
+    """A result file as a VDA 5050 order: on stdout, or in ``--out``."""
+    from planner_core import MissionResult, load_scenario, vda5050_order
+
+    result = _read(args.result, lambda path: MissionResult.model_validate_json(path.read_text()))
+    map_ids = None
+    if args.building is not None:
+        building = _read(args.building, load_scenario)
+        names = {floor.level: floor.name for floor in building.floors}
+        map_ids = [names.get(floor.level) or f"level-{floor.level}" for floor in result.floors]
+    try:
+        order = vda5050_order(
+            result, order_id=args.order_id, manufacturer=args.manufacturer, serial_number=args.serial_number, map_ids=map_ids
+        )
+    except ValueError as error:
+        raise CommandError(f"{args.result}: {error}") from error
+    text = json.dumps(order, indent=1) + "\n"
+    if args.out is None:
+        sys.stdout.write(text)
+    else:
+        args.out.write_text(text)
     return 0
 
 
@@ -405,6 +441,10 @@ def _bench_rows(suite: str, *, quick: bool) -> list[dict[str, Any]]:
             from planner_core.bench import run_buildings_bench
 
             return run_buildings_bench(solve=not quick)
+        if suite == "fastest":
+            from planner_core.bench import run_fastest_bench
+
+            return run_fastest_bench()
     except ImportError as error:
         raise CommandError(f"bench {suite}: not available in this build ({error})") from error
     from service.bench import run_service_bench

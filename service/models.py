@@ -6,7 +6,18 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from planner_core import Method, Mission, MissionResult, OpennessParameters, Rule, RuleWeights, Scenario, SolverOptions, VehicleProfile
+from planner_core import (
+    Method,
+    Mission,
+    MissionResult,
+    OpennessParameters,
+    Rule,
+    RuleWeights,
+    Scenario,
+    SolverOptions,
+    TimelineEvent,
+    VehicleProfile,
+)
 
 SelectionRule = Rule
 JobStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]
@@ -140,3 +151,11 @@ class BuildingImport(BaseModel):
     building: dict[str, Any] = Field(description="The imported building (format agv-building/1), as `PUT /v1/buildings/{id}` takes it.")
     warnings: list[str] = Field(description="What the source holds that the planner does not use (models, lanes, renamed places).")
     stored: StoredBuilding | None = Field(None, description="With `building_id`: the building as stored (without its body).")
+
+
+class Timeline(BaseModel):
+    """A succeeded job's drives (each floor's J*) and rides (each connector's timing), end to end."""
+
+    job_id: str
+    mission_time_s: float = Field(description="When the last drive ends [s from the mission's start].")
+    events: list[TimelineEvent]

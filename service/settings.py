@@ -40,6 +40,12 @@ class Settings(BaseSettings):
     max_body_bytes: int = Field(
         16 * 2**20, ge=1024, description="Largest request body [bytes]; a larger one gets a 413 problem before it is parsed."
     )
+    vda5050_manufacturer: str = Field(
+        "agv-planner", min_length=1, max_length=200, description="VDA 5050 orders: the header's manufacturer, unless a request names one."
+    )
+    vda5050_serial_number: str = Field(
+        "agv-1", min_length=1, max_length=200, description="VDA 5050 orders: the header's serialNumber, unless a request names one."
+    )
     log_level: Literal["critical", "error", "warning", "info", "debug"] = Field(
         "info", description="Logging level of the server and uvicorn (any case)."
     )

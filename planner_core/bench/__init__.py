@@ -1,8 +1,9 @@
 """The benchmark harness behind ``agv-planner bench``: core (GVD, exit selection), ocp (floor solves),
-buildings (real maps from import to trajectories) and paper (the paper's tables, Monte Carlo, a peer planner, figures). Needs the ``bench`` extra."""
+buildings (real maps from import to trajectories), fastest (the time estimate's ranking) and paper (the paper's tables, Monte Carlo, a peer planner, figures). Needs the ``bench`` extra."""
 
 from planner_core.bench.buildings import run_buildings_bench
 from planner_core.bench.core import run_core_bench
+from planner_core.bench.fastest import run_fastest_bench
 from planner_core.bench.ocp import benchmark_floors, benchmark_hard_starts, benchmark_perturbed, summarise
 from planner_core.bench.paper import run_paper_bench
 
@@ -12,6 +13,7 @@ __all__ = [
     "benchmark_perturbed",
     "run_buildings_bench",
     "run_core_bench",
+    "run_fastest_bench",
     "run_paper_bench",
     "summarise",
 ]

@@ -44,6 +44,11 @@ SHAFT_GAP_M = 0.05  # lift.py: the gap between the cabin and its shaft on every 
 # A ``door`` stop's rear axle, out from the shaft door: our default vehicle's footprint centre is
 # then 0.8 m out, 0.47 m more than its half-diagonal.
 DOOR_STOP_DISTANCE_M = 1.0
+# Open-RMF's lift plugin defaults (lift.py): each door panel slides half the door's width at
+# 0.3 m/s, 0.2 m/s^2; the cabin travels at 2 m/s, 1.2 m/s^2. The files carry no motion parameters,
+# so a lift's ``timing`` is worked out from these, its doors' widths and its levels' elevations.
+DOOR_SPEED_M_S, DOOR_ACCELERATION_M_S2 = 0.3, 0.2
+CABIN_SPEED_M_S, CABIN_ACCELERATION_M_S2 = 2.0, 1.2
 # Bounds reach this far past everything a level holds.
 BOUNDS_MARGIN_M = 1.0
 # Outline vertices closer than this to the straight line of their neighbours are dropped: the
@@ -177,7 +182,8 @@ class _Reader:
         lifts_data = self.mapping(root.get("lifts"), "lifts")
         lifts = [self.lift(self.name(name, "lifts"), data, levels, reference_name, y_flip) for name, data in lifts_data.items()]
         floors = [self.floor(level, numbers[level.name], lifts, lift_stop) for level in levels.values()]
-        connectors = [c for c in (lift.connector(numbers, lift_stop, door_stop_distance_m) for lift in lifts) if c is not None]
+        elevations = {level.name: level.elevation_m for level in levels.values()}
+        connectors = [c for c in (lift.connector(numbers, elevations, lift_stop, door_stop_distance_m) for lift in lifts) if c is not None]
         places = self.places(levels, numbers)
         self.set_bounds(floors, connectors, places)
         floors.sort(key=lambda floor: floor["level"])
@@ -492,7 +498,9 @@ class _Lift:
         walls = self.shaft.difference(self.cabin).difference(shapely.union_all(self.door_openings(level_name)))
         return [part for part in shapely.get_parts(walls) if isinstance(part, Polygon) and part.area > 1e-9]
 
-    def connector(self, numbers: dict[str, int], lift_stop: LiftStop, distance_m: float) -> dict[str, Any] | None:
+    def connector(
+        self, numbers: dict[str, int], elevations_m: dict[str, float], lift_stop: LiftStop, distance_m: float
+    ) -> dict[str, Any] | None:
         stops = []
         for level_name, doors in self.level_doors.items():
             if not doors:
@@ -515,7 +523,28 @@ class _Lift:
             self.reader.warnings.append(f"lift '{self.name}' serves {len(stops)} level(s); a connector needs 2, so it is left out")
             return None
         stops.sort(key=lambda stop: stop["level"])
-        return {"id": self.name, "kind": "lift", "stops": stops}
+        return {"id": self.name, "kind": "lift", "stops": stops, "timing": self.timing(elevations_m)}
+
+    def timing(self, elevations_m: dict[str, float]) -> dict[str, float]:
+        """Door and travel times from Open-RMF's plugin defaults: the widest door of the lift, the mean height between served levels."""
+        widest_m = max((width for _, _, width in self.doors.values()), default=0.0)
+        heights = sorted(elevations_m[level] for level, doors in self.level_doors.items() if doors)
+        gaps = [high - low for low, high in zip(heights[:-1], heights[1:])]
+        per_level_m = sum(gaps) / len(gaps) if gaps else 0.0
+        return {
+            "door_s": round(_trapezoid_s(widest_m / 2, DOOR_SPEED_M_S, DOOR_ACCELERATION_M_S2), 3),
+            "per_level_s": round(_trapezoid_s(per_level_m, CABIN_SPEED_M_S, CABIN_ACCELERATION_M_S2), 3),
+            "wait_s": 0.0,
+        }
+
+
+def _trapezoid_s(distance_m: float, speed_m_s: float, acceleration_m_s2: float) -> float:
+    """Rest-to-rest time over ``distance_m`` with a speed and an acceleration limit (a trapezoid, or a triangle when short)."""
+    if distance_m <= 0:
+        return 0.0
+    if distance_m >= speed_m_s**2 / acceleration_m_s2:
+        return distance_m / speed_m_s + speed_m_s / acceleration_m_s2
+    return 2.0 * math.sqrt(distance_m / acceleration_m_s2)
 
 
 def _param(edge: list[Any], name: str) -> Any:

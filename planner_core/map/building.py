@@ -347,12 +347,29 @@ class Place(StrictModel):
     heading: Heading | None = Field(None, description="Heading [rad], counter-clockwise from +x; null leaves it free.")
 
 
+# A ride's parts [s]: at most a day each (a unit slip, milliseconds for seconds, is refused).
+Duration = Annotated[float, Strict(), Field(ge=0, le=86_400)]
+
+
+class ConnectorTiming(StrictModel):
+    """How long a ride takes [s]: ``wait_s + 2 door_s + per_level_s * levels`` (all 0 by default, the paper's case)."""
+
+    door_s: Duration = Field(0.0, description="Doors opening or closing, once each way [s].")
+    per_level_s: Duration = Field(0.0, description="Travel per level passed [s].")
+    wait_s: Duration = Field(0.0, description="Waiting for the cabin [s].")
+
+    def ride_s(self, levels: int) -> float:
+        """The time of a ride over ``levels`` levels [s]."""
+        return self.wait_s + 2.0 * self.door_s + self.per_level_s * levels
+
+
 class Connector(StrictModel):
     """A lift, stair or ramp joining the levels it has stops on."""
 
     id: str = Field(min_length=1, max_length=200)
     kind: Literal["lift", "stairs", "ramp", "other"] = "lift"
     stops: list[Stop] = Field(min_length=2)
+    timing: ConnectorTiming = Field(default_factory=ConnectorTiming, description="How long a ride takes; default 0 s (the paper's case).")
 
     @model_validator(mode="before")
     @classmethod

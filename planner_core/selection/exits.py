@@ -24,6 +24,7 @@ from planner_core.selection.label_setting import pareto_plans
 from planner_core.selection.legs import LegTable, PlanValue, build_leg_table, check_stop, evaluate, plans_total
 from planner_core.selection.openness import OpennessParameters, openness_from_sum
 from planner_core.selection.pareto import Rule, RuleWeights, choose, pareto_mask
+from planner_core.trajectory.lower_bound import min_time_s
 from planner_core.vehicle import VehicleProfile
 
 # Enumeration answers with every plan and its leg paths; past this many, the label-setting
@@ -50,6 +51,10 @@ class ExitOption(BaseModel):
     exits: list[str]
     length_m: float
     openness: float
+    time_s: float = Field(
+        description="Estimated mission time [s]: each leg's rest-to-rest time over its GVD length at the vehicle's limits, plus the rides "
+        "(connector timing). What rule 'fastest' minimises."
+    )
     pareto_optimal: bool
     legs: list[Leg]
 
@@ -113,16 +118,21 @@ def select_exits(
     params = table.openness
     lengths = np.array([v.length_m for v in feasible])
     opens = np.array([_plan_openness(v, params) for v in feasible])
+    legs = [_legs(table, value) for value in feasible]
+    times = np.array(
+        [estimated_time_s(building, plan_legs, value.exits, vehicle or VehicleProfile()) for plan_legs, value in zip(legs, feasible)]
+    )
     on_front = pareto_mask(lengths, opens)
-    chosen_index = choose(lengths, opens, rule, weights)
+    chosen_index = choose(lengths, opens, rule, weights, times)
     options = [
         ExitOption(
             case=case,
             exits=list(value.exits),
             length_m=float(lengths[case - 1]),
             openness=float(opens[case - 1]),
+            time_s=float(times[case - 1]),
             pareto_optimal=bool(on_front[case - 1]),
-            legs=_legs(table, value),
+            legs=legs[case - 1],
         )
         for case, value in enumerate(feasible, start=1)
     ]
@@ -161,14 +171,32 @@ def evaluate_plan(
     value = evaluate(table, tuple(exits))
     if value.reason is not None:
         raise NoFeasiblePlanError(f"plan {exits} cannot be driven: {value.reason}", subject="exits", reasons=[value.reason])
+    legs = _legs(table, value)
     return ExitOption(
         case=1,
         exits=list(exits),
         length_m=value.length_m,
         openness=_plan_openness(value, table.openness),
+        time_s=estimated_time_s(building, legs, list(exits), vehicle or VehicleProfile()),
         pareto_optimal=True,
-        legs=_legs(table, value),
+        legs=legs,
     )
+
+
+def estimated_time_s(building: Building, legs: list[Leg], exits: list[str], vehicle: VehicleProfile) -> float:
+    """A plan's estimated mission time [s]: each leg driven rest to rest along its GVD length at the
+    vehicle's speed, acceleration and jerk limits (an S-curve, no turns), plus each ride's timing.
+
+    It ignores turning and steering, so it underestimates twisty legs; ``docs/benchmarks.md``
+    measures how well it ranks plans against the solved J*.
+    """
+    drive_s = sum(min_time_s(leg.length_m, vehicle.v_max_m_s, vehicle.a_max_m_s2, vehicle.jerk_max_m_s3) for leg in legs)
+    order = building.levels()
+    ride_s = sum(
+        building.connector(connector_id).timing.ride_s(abs(order.index(there.level) - order.index(here.level)))
+        for connector_id, here, there in zip(exits, legs[:-1], legs[1:])
+    )
+    return drive_s + ride_s
 
 
 def prepare_building_gvds(building: Building, vehicle: VehicleProfile | None = None) -> dict[int, Gvd]:

@@ -18,7 +18,7 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-Rule = Literal["utopia", "weighted", "shortest", "most-open"]
+Rule = Literal["utopia", "weighted", "shortest", "most-open", "fastest"]
 OBJECTIVE_TOLERANCE = 1e-9
 
 
@@ -52,11 +52,18 @@ def choose(
     openness: np.ndarray,
     rule: Rule = "utopia",
     weights: RuleWeights | None = None,
+    times_s: np.ndarray | None = None,
 ) -> int:
-    """Index of the plan the rule picks; always a member of the Pareto front."""
+    """Index of the plan the rule picks: a member of the Pareto front, except for ``fastest``, which
+    takes the least estimated mission time ``times_s`` among all the plans (ties: the shorter)."""
     lengths_m, openness = np.asarray(lengths_m, dtype=float), np.asarray(openness, dtype=float)
     if lengths_m.size == 0:
         raise ValueError("no plans to choose from")
+    if rule == "fastest":
+        if times_s is None:
+            raise ValueError("rule 'fastest' needs the plans' estimated times")
+        times = np.asarray(times_s, dtype=float)
+        return int(min(range(len(times)), key=lambda i: (times[i], lengths_m[i])))
     front = np.flatnonzero(pareto_mask(lengths_m, openness))
     front_lengths, front_openness = lengths_m[front], openness[front]
     if rule == "shortest":

@@ -9,8 +9,8 @@ from service.models import ProblemDetails
 _PROBLEM_CONTENT = {"application/problem+json": {"schema": {"$ref": "#/components/schemas/ProblemDetails"}}}
 
 
-def problems(*statuses: int) -> dict[int | str, dict[str, Any]]:
-    """``responses=`` entries documenting problem+json answers."""
+def problems(*statuses: int, **overrides: str) -> dict[int | str, dict[str, Any]]:
+    """``responses=`` entries documenting problem+json answers; ``s409="..."`` replaces the description of 409."""
     descriptions = {
         400: "The body is not decodable JSON (a syntax error, not UTF-8, nested too deep, a number too long) (problem+json).",
         404: "Unknown id (problem+json).",
@@ -20,6 +20,7 @@ def problems(*statuses: int) -> dict[int | str, dict[str, Any]]:
         422: "Invalid input: each field with its location, or the planner's refusal naming the object (problem+json).",
         503: "The executor is unavailable (problem+json).",
     }
+    descriptions.update({int(key[1:]): text for key, text in overrides.items()})
     return {
         status: {"model": ProblemDetails, "description": descriptions.get(status, "Problem (problem+json)."), "content": _PROBLEM_CONTENT}
         for status in statuses

@@ -94,7 +94,11 @@ def test_paper_scenario_two_front_and_single_objective_rules():
 
 def test_unknown_rule_and_empty_input_are_refused():
     with pytest.raises(ValueError, match="unknown rule"):
-        choose([1.0, 2.0], [0.5, 0.9], "fastest")  # type: ignore[arg-type]
+        choose([1.0, 2.0], [0.5, 0.9], "quickest")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="needs the plans' estimated times"):
+        choose([1.0, 2.0], [0.5, 0.9], "fastest")
+    # fastest may leave the front: plan 2 is dominated (longer, less open) but quicker.
+    assert choose([1.0, 2.0], [0.9, 0.5], "fastest", times_s=[30.0, 20.0]) == 1
     with pytest.raises(ValueError, match="no plans"):
         choose([], [], "utopia")
 

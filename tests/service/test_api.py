@@ -321,14 +321,14 @@ def test_exit_selection_inline_equals_stored(client, scenario_1, building_1, mis
 
 
 def test_exit_selection_rules_and_weights(client, building_1, mission_1):
-    for rule in ("utopia", "weighted", "shortest", "most-open"):
+    for rule in ("utopia", "weighted", "shortest", "most-open", "fastest"):
         response = client.post(
             "/v1/exit-selections",
             json={"building": building_1, "mission": mission_1, "rule": rule, "weights": {"length": 1, "openness": 0}},
         )
         assert response.status_code == 200 and response.json()["rule"] == rule
     body = assert_problem(
-        client.post("/v1/exit-selections", json={"building": building_1, "mission": mission_1, "rule": "fastest"}), 422, "validation-error"
+        client.post("/v1/exit-selections", json={"building": building_1, "mission": mission_1, "rule": "quickest"}), 422, "validation-error"
     )
     assert body["errors"][0]["location"] == "body.rule"
 

@@ -2,20 +2,22 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Any
 
 from fastapi import APIRouter, Body, Header, Path, Query, Response, status
 
 from service.api.deps import JsonBody, RunnerDep, SettingsDep, StoreDep
 from service.api.responses import problems
 from service.examples import trajectory_job_examples
+from service.jobs import exports
 from service.jobs import service as jobs
-from service.models import Job, JobList, JobStatus, TrajectoryJobRequest
+from service.models import Job, JobList, JobStatus, Timeline, TrajectoryJobRequest
 from service.store import JobRecord
 
 router = APIRouter(prefix="/v1/trajectory-jobs", tags=["trajectory jobs"])
 
 JobId = Annotated[str, Path(description="The job id returned on submission.")]
+_NOT_SUCCEEDED = "The job has not succeeded (still running, failed or cancelled), or was planned before rides were recorded (problem+json)."
 _UNFINISHED_HEADERS = {
     "Retry-After": {"description": "Seconds to wait before polling again (while the job is unfinished).", "schema": {"type": "integer"}},
 }
@@ -111,3 +113,45 @@ def get_trajectory_job(job_id: JobId, store: StoreDep, settings: SettingsDep) ->
 def cancel_trajectory_job(job_id: JobId, store: StoreDep, runner: RunnerDep, settings: SettingsDep) -> Response:
     """Floors not yet started are not solved; floors already running finish and are discarded."""
     return _job_response(jobs.cancel_job(store=store, runner=runner, job_id=job_id), settings.retry_after_s)
+
+
+@router.get(
+    "/{job_id}/timeline",
+    response_model=Timeline,
+    summary="A succeeded job's drives and lift rides with their times",
+    responses=problems(404, 409, s409=_NOT_SUCCEEDED),
+)
+def get_trajectory_job_timeline(job_id: JobId, store: StoreDep) -> Timeline:
+    """Every drive (lasting its floor's J*) and ride (lasting its connector's `wait_s + 2 door_s + per_level_s * levels`) in
+    travel order, with start and end times from the mission's start; 409 until the job has succeeded."""
+    return exports.job_timeline(store=store, job_id=job_id)
+
+
+@router.get(
+    "/{job_id}/vda5050-order",
+    summary="A succeeded job as a VDA 5050 2.1.0 order",
+    responses={
+        200: {"description": "The order (VDA 5050 2.1.0 `order` message): nodes, edges with NURBS trajectories, one mapId per floor."},
+        **problems(404, 409, 422, s409=_NOT_SUCCEEDED),
+    },
+)
+def get_trajectory_job_vda5050_order(
+    job_id: JobId,
+    store: StoreDep,
+    settings: SettingsDep,
+    manufacturer: Annotated[str | None, Query(min_length=1, max_length=200, description="Header `manufacturer`; default: setting.")] = None,
+    serial_number: Annotated[
+        str | None, Query(min_length=1, max_length=200, description="Header `serialNumber`; default: setting.")
+    ] = None,
+    header_id: Annotated[int, Query(ge=0, le=2**32 - 1, description="Header `headerId`.")] = 0,
+) -> dict[str, Any]:
+    """The mission as one order: each floor's start, direction changes and end as nodes on the floor's map, drive edges with
+    `maxSpeed` and a NURBS within 5 cm of the planned path, and each lift ride as a `liftRide` node action and an edge across maps
+    (`docs/exports.md`)."""
+    return exports.job_vda5050_order(
+        store=store,
+        job_id=job_id,
+        manufacturer=manufacturer or settings.vda5050_manufacturer,
+        serial_number=serial_number or settings.vda5050_serial_number,
+        header_id=header_id,
+    )

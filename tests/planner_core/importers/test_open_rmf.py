@@ -375,3 +375,13 @@ def test_separate_floor_regions_keep_the_largest_with_a_warning():
     imported = import_open_rmf(yaml.safe_dump(document))
     assert any("form 2 separate regions" in w for w in imported.warnings)
     assert Polygon(imported.document["floors"][0]["outline"]).area == pytest.approx(10.0 * 7.5)
+
+
+def test_lift_timing_comes_from_open_rmf_plugin_defaults(clinic):
+    # lift.py: door panels slide half the 1.4 m door at 0.3 m/s, 0.2 m/s^2; the cabin 10 m (L1 -> L2) at 2 m/s, 1.2 m/s^2.
+    door_s = 0.7 / 0.3 + 0.3 / 0.2
+    travel_s = 10.0 / 2.0 + 2.0 / 1.2
+    for connector in clinic.connectors:
+        assert connector.timing.door_s == pytest.approx(door_s, abs=1e-3)
+        assert connector.timing.per_level_s == pytest.approx(travel_s, abs=1e-3)
+        assert connector.timing.wait_s == 0.0
