@@ -20,7 +20,8 @@ from planner_core.selection.exits import evaluate_plan, select_exits
 from planner_core.selection.openness import OpennessParameters
 from planner_core.selection.pareto import Rule, RuleWeights
 from planner_core.selection.search import aligned_path
-from planner_core.tasks import METHODS, Backend, FloorResult, FloorTask, Method, MissionPlan, MissionResult, Ride, SolverOptions
+from planner_core.tasks import METHODS, Backend, FloorResult, FloorTask, Method, MissionPlan, MissionResult, SolverOptions
+from planner_core.timeline import rides_of
 from planner_core.trajectory.floor_solve import solve_floor
 from planner_core.vehicle import VehicleProfile
 
@@ -96,17 +97,6 @@ def prepare_mission(
         rides=rides_of(building, [leg.level for leg in option.legs], list(option.exits)),
         floor_names=[building.floor(leg.level).name for leg in option.legs],
     )
-
-
-def rides_of(building: Building, levels: list[int], exits: list[str]) -> list[Ride]:
-    """The ride on each exit between consecutive driven levels, timed by its connector's ``timing``."""
-    order = building.levels()
-    rides = []
-    for connector_id, here, there in zip(exits, levels[:-1], levels[1:]):
-        passed = abs(order.index(there) - order.index(here))
-        timing = building.connector(connector_id).timing
-        rides.append(Ride(connector=connector_id, from_level=here, to_level=there, levels=passed, duration_s=timing.ride_s(passed)))
-    return rides
 
 
 def solve_floor_data(task: dict[str, Any]) -> dict[str, Any]:

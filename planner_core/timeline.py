@@ -6,12 +6,32 @@ A drive lasts its floor's J* (the OCP's minimum time, rest to rest); a ride last
 
 from __future__ import annotations
 
+import itertools
+
 from planner_core.errors import PlannerError
-from planner_core.tasks import MissionResult, TimelineEvent
+from planner_core.map.building import Building
+from planner_core.tasks import MissionResult, Ride, TimelineEvent
 
 
 class NoTimelineError(PlannerError):
     """The result has no timeline: a floor without a trajectory, or a plan stored before rides were."""
+
+
+def rides_of(building: Building, driven_levels: list[int], exits: list[str]) -> list[Ride]:
+    """The rides between consecutive driven floors, timed by their connectors.
+
+    ``exits`` has one connector per level change; a connector taken twice in a row is one ride
+    over both levels (the vehicle stays in the cabin and drives nothing on the level between), so
+    there is one ride per run of equal exits, and one fewer than the floors driven.
+    """
+    order = building.levels()
+    runs = [connector for connector, _ in itertools.groupby(exits)]
+    rides = []
+    for connector_id, here, there in zip(runs, driven_levels[:-1], driven_levels[1:]):
+        passed = abs(order.index(there) - order.index(here))
+        timing = building.connector(connector_id).timing
+        rides.append(Ride(connector=connector_id, from_level=here, to_level=there, levels=passed, duration_s=timing.ride_s(passed)))
+    return rides
 
 
 def mission_timeline(result: MissionResult) -> list[TimelineEvent]:

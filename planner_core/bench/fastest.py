@@ -11,6 +11,7 @@ ranking and counted.
 from __future__ import annotations
 
 import logging
+import math
 from pathlib import Path
 from typing import Any
 
@@ -53,6 +54,7 @@ def rank_plans(scenario: Scenario) -> dict[str, Any]:
         times.append(sum(floor.j_star or 0.0 for floor in floors) + sum(ride.duration_s for ride in plan.rides))
     pick = min(range(len(estimates)), key=lambda i: estimates[i]) if estimates else None
     tau = float(kendalltau(estimates, times).statistic) if len(estimates) > 1 else None
+    tau = None if tau is not None and math.isnan(tau) else tau  # every estimate tied: no ranking
     return {
         "plans": len(selection.options),
         "solved": len(times),

@@ -33,9 +33,16 @@ from shapely.geometry import LineString
 
 from planner_core.tasks import FloorResult, MissionResult, Ride
 
+# FITPACK warns when a small smoothing cannot be met ("s too small"); the deviation check below
+# judges every fit, so the warning says nothing here. (A filter, not catch_warnings: requests fit
+# curves in several threads at once, and catch_warnings is not thread-safe.)
+warnings.filterwarnings("ignore", message=r"\s*The maximal number of iterations", category=RuntimeWarning, module="scipy.interpolate")
+
 VDA5050_VERSION = "2.1.0"
 DEFAULT_TOLERANCE_M = 0.05
 NURBS_DEGREE = 3
+# Stretches of travel shorter than this [m] are not edges of their own (a reversal of millimetres).
+MIN_EDGE_M = 0.01
 # Fewer distinct positions than this on an edge: the polyline (degree 1).
 _MIN_SPLINE_POINTS = NURBS_DEGREE + 1
 # Smoothing tries, each with an eighth of the last one's smoothing, before the exact polyline.
@@ -77,9 +84,7 @@ def fit_nurbs(points: np.ndarray, tolerance_m: float = DEFAULT_TOLERANCE_M) -> N
     path = LineString(points)
     smoothing = len(points) * (tolerance_m / 3.0) ** 2
     for _ in range(_SMOOTHING_STEPS):
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)  # FITPACK: "s too small", which the deviation check judges
-            (knots, coefficients, degree), _ = splprep(points.T, u=u, k=NURBS_DEGREE, s=smoothing)
+        (knots, coefficients, degree), _ = splprep(points.T, u=u, k=NURBS_DEGREE, s=smoothing)
         count = len(knots) - degree - 1
         control = np.column_stack([coefficients[0][:count], coefficients[1][:count]])
         control[0], control[-1] = points[0], points[-1]  # a clamped curve starts and ends at its end control points: the nodes
@@ -117,23 +122,37 @@ def _wrapped(theta_rad: float) -> float:
     return math.atan2(math.sin(theta_rad), math.cos(theta_rad))
 
 
-def _segments(floor: FloorResult) -> list[tuple[int, int, bool]]:
-    """The floor's drive split where the direction of travel changes: (first node, last node, reversing)."""
+def _segments(floor: FloorResult, v_max_m_s: float) -> list[tuple[int, int, bool]]:
+    """The floor's drive split where the direction of travel changes: (first node, last node, reversing).
+
+    A sample moves when ``|v|`` exceeds a thousandth of the speed limit (solver noise round a stop
+    is not a reversal); the cusp is the slowest sample between the two directions, and a stretch
+    shorter than :data:`MIN_EDGE_M` joins its neighbour.
+    """
     trajectory = floor.trajectory
     assert trajectory is not None
-    v = np.asarray(trajectory.v)
-    moving = np.flatnonzero(np.abs(v) > 1e-6)
+    v = np.asarray(trajectory.v, dtype=float)
+    xy = np.column_stack([trajectory.x, trajectory.y])
+    moving = np.flatnonzero(np.abs(v) > 1e-3 * v_max_m_s)
     if moving.size == 0:
         return [(0, len(v) - 1, False)]
-    segments: list[tuple[int, int, bool]] = []
-    start, reversing = 0, bool(v[moving[0]] < 0)
-    for index in moving[1:]:
-        if bool(v[index] < 0) != reversing:
-            cusp = int(index - 1)
-            segments.append((start, cusp, reversing))
-            start, reversing = cusp, bool(v[index] < 0)
-    segments.append((start, len(v) - 1, reversing))
-    return segments
+    cuts, directions = [0], [bool(v[moving[0]] < 0)]
+    for before, after in zip(moving[:-1], moving[1:]):
+        if bool(v[after] < 0) != directions[-1]:
+            cuts.append(int(before + np.argmin(np.abs(v[before : after + 1]))))
+            directions.append(bool(v[after] < 0))
+    cuts.append(len(v) - 1)
+    segments = [(first, last, reversing) for first, last, reversing in zip(cuts[:-1], cuts[1:], directions)]
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))])
+    merged: list[tuple[int, int, bool]] = []
+    for first, last, reversing in segments:
+        if merged and arc[last] - arc[first] < MIN_EDGE_M:
+            merged[-1] = (merged[-1][0], last, merged[-1][2])
+        elif merged and arc[merged[-1][1]] - arc[merged[-1][0]] < MIN_EDGE_M:
+            merged[-1] = (merged[-1][0], last, reversing)
+        else:
+            merged.append((first, last, reversing))
+    return merged
 
 
 def vda5050_order(
@@ -142,17 +161,23 @@ def vda5050_order(
     order_id: str,
     manufacturer: str,
     serial_number: str,
-    map_ids: list[str] | None = None,
+    map_ids: list[str | None] | None = None,
     header_id: int = 0,
     timestamp: datetime | None = None,
     tolerance_m: float = DEFAULT_TOLERANCE_M,
 ) -> dict[str, Any]:
     """The result as one VDA 5050 2.1.0 order (see the module); every floor must have its trajectory."""
-    missing = [floor.level for floor in result.floors if floor.trajectory is None]
-    if missing:
-        raise ValueError(f"level(s) {', '.join(map(str, missing))} have no trajectory to export")
-    map_ids = map_ids or [f"level-{floor.level}" for floor in result.floors]
-    builder = _OrderBuilder(tolerance_m)
+    refused = [
+        f"level {floor.level} " + (floor.status if floor.trajectory is not None else "without trajectory")
+        for floor in result.floors
+        if floor.status != "optimal" or floor.trajectory is None
+    ]
+    if refused:
+        raise ValueError(f"only optimal, verified floors are exported: {', '.join(refused)}")
+    if len(result.rides) != len(result.floors) - 1:
+        raise ValueError("the result has no rides between its floors (planned before rides were recorded); plan it again")
+    map_ids = _unique_map_ids(map_ids, result)
+    builder = _OrderBuilder(tolerance_m, result.vehicle.v_max_m_s, order_id)
     for index, floor in enumerate(result.floors):
         ride = result.rides[index] if index < len(result.rides) else None
         next_map = map_ids[index + 1] if ride is not None else None
@@ -170,11 +195,20 @@ def vda5050_order(
     }
 
 
+def _unique_map_ids(map_ids: list[str | None] | None, result: MissionResult) -> list[str]:
+    """The floors' map ids: the names given, else (and where two floors share one) ``level-N``."""
+    names = list(map_ids) if map_ids is not None else [None] * len(result.floors)
+    repeated = {name for name in names if name is not None and names.count(name) > 1}
+    return [name if name is not None and name not in repeated else f"level-{floor.level}" for name, floor in zip(names, result.floors)]
+
+
 class _OrderBuilder:
     """Nodes and edges in travel order, numbered by ``sequenceId``: node 0, edge 1, node 2, ... (an edge before the node it reaches)."""
 
-    def __init__(self, tolerance_m: float) -> None:
+    def __init__(self, tolerance_m: float, v_max_m_s: float, order_id: str) -> None:
         self.tolerance_m = tolerance_m
+        self.v_max_m_s = v_max_m_s
+        self.order_id = order_id
         self.nodes: list[dict[str, Any]] = []
         self.edges: list[dict[str, Any]] = []
         self.ride_from: tuple[str, str] | None = None  # (node id, description) of a ride still to arrive
@@ -213,7 +247,7 @@ class _OrderBuilder:
             self._edge(self.ride_from[0], previous, edgeDescription=self.ride_from[1])
             self.ride_from = None
         self._node(previous, float(x[0]), float(y[0]), float(theta[0]), map_id)
-        segments = _segments(floor)
+        segments = _segments(floor, self.v_max_m_s)
         for number, (first, last, reversing) in enumerate(segments, start=1):
             final = number == len(segments)
             node_id = f"level-{floor.level}-end" if final else f"level-{floor.level}-cusp-{number}"
@@ -227,14 +261,14 @@ class _OrderBuilder:
                 length=float(np.sum(np.linalg.norm(np.diff(points, axis=0), axis=1))),
                 trajectory=fit_nurbs(points, self.tolerance_m).as_vda5050(),
             )
-            actions = _ride_action(ride, next_map_id) if final and ride is not None else None
+            actions = _ride_action(ride, next_map_id, self.order_id) if final and ride is not None else None
             self._node(node_id, float(x[last]), float(y[last]), float(theta[last]), map_id, actions)
             previous = node_id
         if ride is not None:
             self.ride_from = (previous, f"lift ride on {ride.connector} from level {ride.from_level} to level {ride.to_level}")
 
 
-def _ride_action(ride: Ride, next_map_id: str | None) -> list[dict[str, Any]]:
+def _ride_action(ride: Ride, next_map_id: str | None, order_id: str) -> list[dict[str, Any]]:
     """The ``liftRide`` node action (ours: VDA 5050 2.1 has no lift action) at the stop the vehicle leaves from."""
     parameters = {
         "connector": ride.connector,
@@ -246,7 +280,7 @@ def _ride_action(ride: Ride, next_map_id: str | None) -> list[dict[str, Any]]:
     return [
         {
             "actionType": "liftRide",
-            "actionId": f"ride-{ride.connector}-{ride.from_level}-{ride.to_level}",
+            "actionId": f"{order_id}-ride-{ride.connector}-{ride.from_level}-{ride.to_level}",
             "actionDescription": f"ride {ride.connector} from level {ride.from_level} to level {ride.to_level}",
             "blockingType": "HARD",
             "actionParameters": [{"key": key, "value": value} for key, value in parameters.items()],

@@ -24,6 +24,7 @@ from planner_core.selection.label_setting import pareto_plans
 from planner_core.selection.legs import LegTable, PlanValue, build_leg_table, check_stop, evaluate, plans_total
 from planner_core.selection.openness import OpennessParameters, openness_from_sum
 from planner_core.selection.pareto import Rule, RuleWeights, choose, pareto_mask
+from planner_core.timeline import rides_of
 from planner_core.trajectory.lower_bound import min_time_s
 from planner_core.vehicle import VehicleProfile
 
@@ -191,12 +192,7 @@ def estimated_time_s(building: Building, legs: list[Leg], exits: list[str], vehi
     measures how well it ranks plans against the solved J*.
     """
     drive_s = sum(min_time_s(leg.length_m, vehicle.v_max_m_s, vehicle.a_max_m_s2, vehicle.jerk_max_m_s3) for leg in legs)
-    order = building.levels()
-    ride_s = sum(
-        building.connector(connector_id).timing.ride_s(abs(order.index(there.level) - order.index(here.level)))
-        for connector_id, here, there in zip(exits, legs[:-1], legs[1:])
-    )
-    return drive_s + ride_s
+    return drive_s + sum(ride.duration_s for ride in rides_of(building, [leg.level for leg in legs], exits))
 
 
 def prepare_building_gvds(building: Building, vehicle: VehicleProfile | None = None) -> dict[int, Gvd]:

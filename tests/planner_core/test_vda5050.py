@@ -116,5 +116,25 @@ def test_a_fitted_curve_stays_within_its_tolerance_both_ways(seed, tolerance_m):
 def test_a_result_with_a_floor_without_trajectory_is_not_exported(scenario_1_result):
     _, result = scenario_1_result
     broken = result.model_copy(update={"floors": [result.floors[0].model_copy(update={"trajectory": None}), *result.floors[1:]]})
-    with pytest.raises(ValueError, match="no trajectory"):
+    with pytest.raises(ValueError, match="only optimal, verified floors are exported: level 3 without trajectory"):
         vda5050_order(broken, order_id="o", manufacturer="m", serial_number="s")
+    # A floor the verifier refused keeps its trajectory, but no vehicle must be sent along it.
+    refused = result.model_copy(update={"floors": [result.floors[0].model_copy(update={"status": "error"}), *result.floors[1:]]})
+    with pytest.raises(ValueError, match="level 3 error"):
+        vda5050_order(refused, order_id="o", manufacturer="m", serial_number="s")
+    with pytest.raises(ValueError, match="planned before rides were recorded"):
+        vda5050_order(result.model_copy(update={"rides": []}), order_id="o", manufacturer="m", serial_number="s")
+
+
+def test_solver_noise_round_a_stop_is_no_reversal_and_names_repeat_safely(scenario_1_result):
+    _, result = scenario_1_result
+    floor = result.floors[1]  # level 2 drives forwards only
+    noisy_v = list(floor.trajectory.v)
+    noisy_v[1], noisy_v[2], noisy_v[-2] = 2e-6, -2e-6, -3e-6
+    noisy = floor.model_copy(update={"trajectory": floor.trajectory.model_copy(update={"v": noisy_v})})
+    only = result.model_copy(update={"floors": [noisy], "rides": []})
+    order = vda5050_order(only, order_id="o", manufacturer="m", serial_number="s", map_ids=["L2"])
+    assert [e["orientation"] for e in order["edges"]] == [0.0]
+    twice = vda5050_order(result, order_id="o", manufacturer="m", serial_number="s", map_ids=["same", "same", "L1"])
+    assert [n["nodePosition"]["mapId"] for n in twice["nodes"] if n["nodeId"].endswith("-start")] == ["level-3", "level-2", "L1"]
+    assert all(a["actionId"].startswith("o-ride-") for n in twice["nodes"] for a in n["actions"])

@@ -17,7 +17,7 @@ from service.store import JobRecord
 router = APIRouter(prefix="/v1/trajectory-jobs", tags=["trajectory jobs"])
 
 JobId = Annotated[str, Path(description="The job id returned on submission.")]
-_NOT_SUCCEEDED = "The job has not succeeded (still running, failed or cancelled), or was planned before rides were recorded (problem+json)."
+_NOT_SUCCEEDED = "The job has not succeeded (still running, failed or cancelled), or was planned before rides were recorded, or its stored result no longer reads (problem+json)."
 _UNFINISHED_HEADERS = {
     "Retry-After": {"description": "Seconds to wait before polling again (while the job is unfinished).", "schema": {"type": "integer"}},
 }
