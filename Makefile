@@ -12,8 +12,9 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install --quiet -e '.[service,bench,peer,test]'
 	touch $(STAMP)
 
+# make serve PORT=8100 DB=var/other.sqlite3 (defaults: the settings', AGV_PLANNER_PORT and AGV_PLANNER_DB too)
 serve: $(STAMP)
-	$(BIN)/agv-planner serve --host 127.0.0.1 --port 8000
+	$(BIN)/agv-planner serve --host 127.0.0.1 $(if $(PORT),--port $(PORT)) $(if $(DB),--db $(DB))
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

@@ -7,6 +7,8 @@ from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
+from fastapi.routing import APIRoute
+from fastapi_offline import FastAPIOffline
 
 from planner_core import solve_floor_data
 from service.api.routes import building_imports, buildings, exit_selections, health, trajectory_jobs
@@ -29,6 +31,11 @@ solved in parallel). Errors are RFC 9457 `application/problem+json`.
 Try it: `PUT /v1/buildings/scenario-1` with the example body, then `POST /v1/exit-selections`
 and `POST /v1/trajectory-jobs` with their `stored-building` examples, and poll the job's `Location`.
 """
+
+
+def _operation_id(route: APIRoute) -> str:
+    """``post_exit_selection`` rather than FastAPI's ``post_exit_selection_v1_exit_selections_post``."""
+    return route.name
 
 
 def create_app(settings: Settings | None = None, *, executor: FloorExecutor | None = None) -> FastAPI:
@@ -68,7 +75,15 @@ def create_app(settings: Settings | None = None, *, executor: FloorExecutor | No
                 store.release_running()
                 store.close()
 
-    app = FastAPI(title="AGV multi-floor planner", version=API_VERSION, description=DESCRIPTION.strip(), lifespan=lifespan)
+    # The docs pages' scripts and styles are served by the app itself (fastapi-offline ships them):
+    # /docs and /redoc work on a closed network. Operation ids are the route functions' names.
+    app = FastAPIOffline(
+        title="AGV multi-floor planner",
+        version=API_VERSION,
+        description=DESCRIPTION.strip(),
+        lifespan=lifespan,
+        generate_unique_id_function=_operation_id,
+    )
     app.state.settings = settings
     install_problem_handlers(app)
     app.add_middleware(BodySizeLimit, max_body_bytes=settings.max_body_bytes)

@@ -11,13 +11,24 @@ from service.problems import ProblemError, validation_detail, validation_errors
 from service.settings import Settings
 from service.store import Store
 
+_NOT_STARTED = (
+    "the app's {what} is not open: create_app() starts it in the app's lifespan, so use the app inside it "
+    "(`with TestClient(create_app(Settings(db=...))) as client:`, or serve it with uvicorn)"
+)
+
 
 def _store(request: Request) -> Store:
-    return request.app.state.store
+    store = getattr(request.app.state, "store", None)
+    if store is None:
+        raise RuntimeError(_NOT_STARTED.format(what="store"))
+    return store
 
 
 def _runner(request: Request) -> JobRunner:
-    return request.app.state.runner
+    runner = getattr(request.app.state, "runner", None)
+    if runner is None:
+        raise RuntimeError(_NOT_STARTED.format(what="job runner"))
+    return runner
 
 
 def _settings(request: Request) -> Settings:

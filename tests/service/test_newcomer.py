@@ -1,0 +1,58 @@
+"""The newcomer's path: docs that load nothing from outside, readable operation ids, a clear error
+without the lifespan, and `make serve PORT= DB=`."""
+
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+from fastapi.testclient import TestClient
+
+from service.app import create_app
+from service.settings import Settings
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.mark.parametrize("page", ["/docs", "/redoc"])
+def test_the_docs_pages_load_only_the_apps_own_assets(client, page):
+    response = client.get(page)
+    assert response.status_code == 200 and response.headers["content-type"].startswith("text/html")
+    html = response.text
+    assert "googleapis" not in html and "cdn.jsdelivr" not in html
+    urls = re.findall(r'(?:src|href)="([^"]+)"', html) + re.findall(r"url: ?'([^']+)'", html)
+    assets = [url for url in urls if url.endswith((".js", ".css", ".png"))]
+    assert assets, html
+    for url in urls:
+        assert url.startswith("/"), f"{page} refers to {url}, outside the app"
+    for url in assets:
+        asset = client.get(url)
+        assert asset.status_code == 200 and len(asset.content) > 1000, url
+
+
+def test_operation_ids_are_the_route_names(client):
+    operations = [op for path in client.get("/openapi.json").json()["paths"].values() for op in path.values()]
+    ids = [op["operationId"] for op in operations]
+    assert len(ids) == len(set(ids))
+    assert {"post_exit_selection", "put_building", "post_trajectory_job", "get_trajectory_job_timeline"} <= set(ids)
+    assert not any("_v1_" in operation_id for operation_id in ids)
+
+
+def test_an_app_used_without_its_lifespan_says_how_to_use_it(tmp_path):
+    client = TestClient(create_app(Settings(db=tmp_path / "x.sqlite3", workers=1)))  # no `with`: the lifespan never runs
+    with pytest.raises(RuntimeError, match="lifespan.*with TestClient"):
+        client.get("/v1/buildings")
+
+
+@pytest.mark.skipif(shutil.which("make") is None, reason="needs make")
+def test_make_serve_takes_a_port_and_a_database():
+    def dry_run(*variables: str) -> str:
+        return subprocess.run(["make", "-n", "-s", "serve", *variables], cwd=ROOT, capture_output=True, text=True, check=True).stdout
+
+    given = dry_run("PORT=8100", "DB=var/other.sqlite3")
+    assert "--port 8100" in given and "--db var/other.sqlite3" in given
+    plain = dry_run()
+    assert "--port" not in plain and "--db" not in plain  # so AGV_PLANNER_PORT and AGV_PLANNER_DB apply
