@@ -140,6 +140,16 @@ class ProcessPoolFloorExecutor:
         self.rebuilds += 1
         old.shutdown(wait=False, cancel_futures=True)
 
+    def warm_up(self, function: TaskFunction, task: dict[str, Any]) -> list[Future[dict[str, Any]]]:
+        """Start every worker now with one small solve each, so the first job does not pay for the
+        workers' start (spawn, imports, IPOPT's libraries); the pool starts a worker per task waiting."""
+        with self._lock:
+            futures = [self._pool.submit(function, task) for _ in range(self._workers)]
+        started_s = time.monotonic()
+        for future in futures:
+            future.add_done_callback(lambda done, t0=started_s: _log_warm_up(done, time.monotonic() - t0))
+        return futures
+
     def worker_pids(self) -> list[int]:
         """Process ids of the current pool's live workers (for diagnostics and tests)."""
         processes = getattr(self._pool, "_processes", None) or {}
@@ -200,6 +210,26 @@ class DaskFloorExecutor:
             self._executor.shutdown(wait=False)
         finally:
             self._client.close()
+
+
+def _log_warm_up(future: Future[dict[str, Any]], elapsed_s: float) -> None:
+    if future.cancelled() or future.exception() is not None:
+        logger.warning("pool warm-up did not finish: %r", None if future.cancelled() else future.exception())
+    else:
+        logger.info("pool worker warmed up in %.2f s", elapsed_s)
+
+
+def warm_up_task() -> dict[str, Any]:
+    """A floor task that costs a worker a tenth of a second: 2 m straight on an empty 6 m x 4 m floor."""
+    from planner_core import Mission, Scenario, prepare_mission
+
+    building = Scenario.model_validate(
+        {"name": "warm-up", "floors": [{"level": 1, "bounds": {"x_min": 0, "y_min": 0, "x_max": 6, "y_max": 4}}]}
+    )
+    mission = Mission.model_validate(
+        {"start": {"level": 1, "x": 1, "y": 2, "heading": 0}, "goal": {"level": 1, "x": 3, "y": 2, "heading": 0}}
+    )
+    return prepare_mission(building.building(), mission).floor_tasks[0].model_dump(mode="json")
 
 
 def make_executor(*, workers: int, dask_scheduler: str | None, pool_context: str = "spawn", worker_niceness: int = 10) -> FloorExecutor:

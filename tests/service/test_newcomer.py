@@ -6,6 +6,7 @@ from __future__ import annotations
 import re
 import shutil
 import subprocess
+import time
 from pathlib import Path
 
 import pytest
@@ -56,3 +57,14 @@ def test_make_serve_takes_a_port_and_a_database():
     assert "--port 8100" in given and "--db var/other.sqlite3" in given
     plain = dry_run()
     assert "--port" not in plain and "--db" not in plain  # so AGV_PLANNER_PORT and AGV_PLANNER_DB apply
+
+
+def test_the_pool_starts_its_workers_with_the_server(tmp_path):
+    """The first job must not pay for the workers' start: every worker is up before any job is sent."""
+    with TestClient(create_app(Settings(db=tmp_path / "x.sqlite3", workers=2))) as client:
+        executor = client.app.state.executor
+        deadline = time.monotonic() + 60.0
+        while len(executor.worker_pids()) < 2 and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert len(executor.worker_pids()) == 2
+        assert client.get("/v1/trajectory-jobs").json()["items"] == []  # no job asked for them
