@@ -316,6 +316,24 @@ def test_the_gear_path_guess_chooses_is_the_one_that_misses_the_poses_headings_l
     assert not np.array_equal(chosen.states, path_guess(path, **poses, reverse=not reverse).states)
 
 
+def _box_floor_instance(start_xy, start_heading_rad, goal_xy, goal_heading_rad) -> OcpInstance:
+    """An OCP on the empty 12 m x 8 m floor with one box near its top edge (5-6 m, 7-7.5 m)."""
+    floor_map = prepare_floor(twelve_by_eight([]), VEHICLE.half_diagonal_m)
+    return OcpInstance(
+        bounds=floor_map.bounds,
+        free_box=floor_map.free_box,
+        vehicle=VEHICLE,
+        start_xy=start_xy,
+        start_heading_rad=start_heading_rad,
+        start_phi_rad=0.0,
+        goal_xy=goal_xy,
+        goal_heading_rad=goal_heading_rad,
+        obstacles=[np.array([[5.0, 7.0], [6.0, 7.0], [6.0, 7.5], [5.0, 7.5]])],
+        t_f_min_s=1.0,
+        t_f_max_s=60.0,
+    )
+
+
 def _scripted_stage_1(monkeypatch, stage_1_answers):
     """``solve_ocp`` replaced: stage 1 answers from the script in turn, stage 2 records what it was given.
 
@@ -382,20 +400,7 @@ FAILED, SLOW = ("infeasible", 20.0, 80), ("iteration-limit", 20.0, 80)
 def test_stage_2_gets_the_goal_heading_its_warm_start_ends_on(monkeypatch, answers, names, stage_2_from):
     """East, then north into the goal, to be reached facing south: the start fits forward, the goal
     reverse. The gears end on goal headings 2 pi apart (-1.27 and 5.01 rad): stage 2 must get the one of its start."""
-    floor_map = prepare_floor(twelve_by_eight([]), VEHICLE.half_diagonal_m)
-    instance = OcpInstance(
-        bounds=floor_map.bounds,
-        free_box=floor_map.free_box,
-        vehicle=VEHICLE,
-        start_xy=(1.0, 2.0),
-        start_heading_rad=0.2,
-        start_phi_rad=0.0,
-        goal_xy=(9.0, 6.0),
-        goal_heading_rad=-math.pi / 2 + 0.3,
-        obstacles=[np.array([[5.0, 7.0], [6.0, 7.0], [6.0, 7.5], [5.0, 7.5]])],
-        t_f_min_s=1.0,
-        t_f_max_s=60.0,
-    )
+    instance = _box_floor_instance((1.0, 2.0), 0.2, (9.0, 6.0), -math.pi / 2 + 0.3)
     calls = _scripted_stage_1(monkeypatch, list(answers))
     outcome = hierarchical.solve_method(
         "hierarchical",
@@ -423,20 +428,8 @@ def test_stage_2_gets_the_goal_heading_its_warm_start_ends_on(monkeypatch, answe
 
 
 def _straight_instance(start_heading_rad, goal_heading_rad):
-    floor_map = prepare_floor(twelve_by_eight([]), VEHICLE.half_diagonal_m)
-    return OcpInstance(
-        bounds=floor_map.bounds,
-        free_box=floor_map.free_box,
-        vehicle=VEHICLE,
-        start_xy=(1.0, 4.0),
-        start_heading_rad=start_heading_rad,
-        start_phi_rad=0.0,
-        goal_xy=(9.0, 4.0),
-        goal_heading_rad=goal_heading_rad,
-        obstacles=[np.array([[5.0, 7.0], [6.0, 7.0], [6.0, 7.5], [5.0, 7.5]])],
-        t_f_min_s=1.0,
-        t_f_max_s=60.0,
-    )
+    """From (1, 4) to (9, 4) along the middle of the box floor."""
+    return _box_floor_instance((1.0, 4.0), start_heading_rad, (9.0, 4.0), goal_heading_rad)
 
 
 STRAIGHT_STAGE1_CAPS = IpoptCaps(1e-3, 500, 5.0, 10.0)
@@ -506,20 +499,7 @@ def test_when_every_guess_along_the_path_fails_stage_1_is_tried_from_the_straigh
 
 def test_with_no_optimum_stage_2_gets_the_first_gears_heading_not_the_straight_guesss(monkeypatch):
     """Facing 0.5 rad, the first gear (reverse) ends on 5.01 rad and the straight segment's guess on -1.27: 2 pi apart."""
-    floor_map = prepare_floor(twelve_by_eight([]), VEHICLE.half_diagonal_m)
-    instance = OcpInstance(
-        bounds=floor_map.bounds,
-        free_box=floor_map.free_box,
-        vehicle=VEHICLE,
-        start_xy=(1.0, 2.0),
-        start_heading_rad=0.5,
-        start_phi_rad=0.0,
-        goal_xy=(9.0, 6.0),
-        goal_heading_rad=-math.pi / 2 + 0.3,
-        obstacles=[np.array([[5.0, 7.0], [6.0, 7.0], [6.0, 7.5], [5.0, 7.5]])],
-        t_f_min_s=1.0,
-        t_f_max_s=60.0,
-    )
+    instance = _box_floor_instance((1.0, 2.0), 0.5, (9.0, 6.0), -math.pi / 2 + 0.3)
     calls = _scripted_stage_1(monkeypatch, [SLOW, FAILED, FAILED, ("infeasible", 20.0, 200), FAILED, FAILED])
     outcome = hierarchical.solve_method(
         "hierarchical",
@@ -573,20 +553,7 @@ def test_a_start_the_path_guesses_cannot_leave_is_solved_from_the_straight_segme
 def test_only_a_gear_that_misses_the_poses_is_given_a_short_first_attempt(monkeypatch, start_heading_rad, retried):
     """Facing along the path (no misfit) stage 1 has all its caps; 2 rad off it the gear is doubtful:
     80 iterations, then the other gear, then the first resumed as briefly to compare."""
-    floor_map = prepare_floor(twelve_by_eight([]), VEHICLE.half_diagonal_m)
-    instance = OcpInstance(
-        bounds=floor_map.bounds,
-        free_box=floor_map.free_box,
-        vehicle=VEHICLE,
-        start_xy=(1.0, 4.0),
-        start_heading_rad=start_heading_rad,
-        start_phi_rad=0.0,
-        goal_xy=(9.0, 4.0),
-        goal_heading_rad=0.0,
-        obstacles=[np.array([[5.0, 7.0], [6.0, 7.0], [6.0, 7.5], [5.0, 7.5]])],
-        t_f_min_s=1.0,
-        t_f_max_s=60.0,
-    )
+    instance = _straight_instance(start_heading_rad, 0.0)
     path = np.array([[1.0, 4.0], [5.0, 4.0], [9.0, 4.0]])
     assert (min(path_gear_misfits_rad(path, 5, start_heading_rad, 0.0)) > GEAR_RETRY_MISFIT_RAD) == retried
     answers = [("iteration-limit", 20.0, 80), ("optimal", 25.0, 60), ("optimal", 20.0, 30)] if retried else [("optimal", 20.0, 100)]
