@@ -79,6 +79,19 @@ def validation_detail(entries: list[dict[str, Any]]) -> str:
     return "; ".join(f"{entry['location'] or 'body'}: {entry['message']}" for entry in entries)
 
 
+def field_problem(status: int, slug: str, title: str, loc: tuple[Any, ...], message: str, error_type: str) -> ProblemError:
+    """A problem about one field at ``loc``, listed in ``errors`` as a validation problem lists its fields."""
+    errors = validation_errors([{"loc": loc, "msg": message, "type": error_type}])
+    return ProblemError(status, slug, title, validation_detail(errors), errors=errors)
+
+
+def unsupported_media_type(message: str) -> ProblemError:
+    """The 415 for a body of the wrong ``Content-Type``, located at the header."""
+    return field_problem(
+        415, "unsupported-media-type", "Unsupported media type", ("header", "content-type"), message, "unsupported_media_type"
+    )
+
+
 # The most invalid fields one problem lists: 12,000 bad connectors in a 1 MB body made a 9 MB answer.
 MAX_LISTED_ERRORS = 100
 

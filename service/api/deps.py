@@ -7,7 +7,7 @@ from typing import Annotated
 from fastapi import Depends, Request
 
 from service.jobs.runner import JobRunner
-from service.problems import ProblemError, validation_detail, validation_errors
+from service.problems import unsupported_media_type
 from service.settings import Settings
 from service.store import Store
 
@@ -51,9 +51,7 @@ def require_json_body(request: Request) -> None:
     if media_type == "application/json" or (media_type.startswith("application/") and media_type.endswith("+json")):
         return
     sent = f"'{content_type}'" if content_type else "none"
-    message = f"the body must be sent as application/json (Content-Type was {sent})"
-    errors = validation_errors([{"loc": ("header", "content-type"), "msg": message, "type": "unsupported_media_type"}])
-    raise ProblemError(415, "unsupported-media-type", "Unsupported media type", validation_detail(errors), errors=errors)
+    raise unsupported_media_type(f"the body must be sent as application/json (Content-Type was {sent})")
 
 
 JsonBody = Depends(require_json_body)

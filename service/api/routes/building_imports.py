@@ -13,7 +13,7 @@ from service.api.deps import StoreDep
 from service.api.responses import problems
 from service.imports import finish_import, open_rmf_document, ros_maps_document
 from service.models import BUILDING_ID_PATTERN, BuildingImport
-from service.problems import ProblemError, validation_detail, validation_errors
+from service.problems import ProblemError, field_problem, unsupported_media_type
 
 router = APIRouter(prefix="/v1/building-imports", tags=["buildings"])
 
@@ -104,18 +104,12 @@ async def post_building_import(
 
 
 def _require_media_type(media_type: str, accepted: tuple[str, ...], message: str) -> None:
-    if media_type in accepted:
-        return
-    errors = validation_errors(
-        [
-            {
-                "loc": ("header", "content-type"),
-                "msg": f"{message} (Content-Type was '{media_type or 'none'}')",
-                "type": "unsupported_media_type",
-            }
-        ]
-    )
-    raise ProblemError(415, "unsupported-media-type", "Unsupported media type", validation_detail(errors), errors=errors)
+    if media_type not in accepted:
+        raise unsupported_media_type(f"{message} (Content-Type was '{media_type or 'none'}')")
+
+
+def _part_problem(part: str, message: str, error_type: str) -> ProblemError:
+    return field_problem(422, "validation-error", "Request validation failed", ("body", part), message, error_type)
 
 
 async def _ros_parts(request: Request) -> tuple[str, bytes, dict[str, bytes]]:
@@ -123,8 +117,7 @@ async def _ros_parts(request: Request) -> tuple[str, bytes, dict[str, bytes]]:
     async with request.form() as form:
         manifest = form.get("manifest")
         if manifest is None:
-            errors = validation_errors([{"loc": ("body", "manifest"), "msg": "the ros-maps/1 manifest part is missing", "type": "missing"}])
-            raise ProblemError(422, "validation-error", "Request validation failed", validation_detail(errors), errors=errors)
+            raise _part_problem("manifest", "the ros-maps/1 manifest part is missing", "missing")
         if isinstance(manifest, UploadFile):
             manifest_name, manifest_bytes = manifest.filename or "manifest", await manifest.read()
         else:
@@ -134,9 +127,6 @@ async def _ros_parts(request: Request) -> tuple[str, bytes, dict[str, bytes]]:
             if not isinstance(part, UploadFile) or not part.filename:
                 continue
             if part.filename in files:
-                errors = validation_errors(
-                    [{"loc": ("body", "files"), "msg": f"two parts are named '{part.filename}'", "type": "value_error"}]
-                )
-                raise ProblemError(422, "validation-error", "Request validation failed", validation_detail(errors), errors=errors)
+                raise _part_problem("files", f"two parts are named '{part.filename}'", "value_error")
             files[part.filename] = await part.read()
     return manifest_name, manifest_bytes, files
