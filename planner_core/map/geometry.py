@@ -347,18 +347,14 @@ def _vertex_reach_factor(polygon: np.ndarray) -> float:
 def nearest_segment_distances(points: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
     """Distance from each point to the nearest segment: ``segment_distances(...).min(axis=1)`` through an R-tree.
 
-    GEOS finds each point's nearest segments (ties included); the distance is then computed as
-    :func:`segment_distances` does, so both agree to the last bit on the segment they pick.
+    GEOS finds each point's nearest segments (ties included); the distance is then computed by the
+    same formula as :func:`segment_distances`, so both agree to the last bit on the segment they pick.
     """
     points = np.atleast_2d(np.asarray(points, dtype=float))
     tree = shapely.STRtree(shapely.linestrings(np.stack([starts, ends], axis=1)))
     point_index, segment = tree.query_nearest(shapely.points(points), all_matches=True)
-    dx, dy = ends[segment, 0] - starts[segment, 0], ends[segment, 1] - starts[segment, 1]
-    length_sq = np.maximum(dx * dx + dy * dy, 1e-300)
-    rel_x, rel_y = points[point_index, 0] - starts[segment, 0], points[point_index, 1] - starts[segment, 1]
-    t = np.clip((rel_x * dx + rel_y * dy) / length_sq, 0.0, 1.0)
     distance = np.full(len(points), np.inf)
-    np.minimum.at(distance, point_index, np.hypot(rel_x - t * dx, rel_y - t * dy))
+    np.minimum.at(distance, point_index, _point_segment_distance(points[point_index], starts[segment], ends[segment]))
     return distance
 
 
@@ -369,10 +365,14 @@ def polyline_length_m(points: np.ndarray) -> float:
 
 def segment_distances(points: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
     """Distance from each point to each segment, shape ``(points, segments)``."""
-    dx, dy = ends[:, 0] - starts[:, 0], ends[:, 1] - starts[:, 1]
+    return _point_segment_distance(points[:, None, :], starts[None, :, :], ends[None, :, :])
+
+
+def _point_segment_distance(points: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    """Distance from ``points[..., :]`` to the segments ``starts[...] -> ends[...]``, elementwise (numpy broadcasting)."""
+    dx, dy = ends[..., 0] - starts[..., 0], ends[..., 1] - starts[..., 1]
     length_sq = np.maximum(dx * dx + dy * dy, 1e-300)
-    rel_x = points[:, :1] - starts[None, :, 0]
-    rel_y = points[:, 1:] - starts[None, :, 1]
+    rel_x, rel_y = points[..., 0] - starts[..., 0], points[..., 1] - starts[..., 1]
     t = np.clip((rel_x * dx + rel_y * dy) / length_sq, 0.0, 1.0)
     return np.hypot(rel_x - t * dx, rel_y - t * dy)
 
