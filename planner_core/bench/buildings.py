@@ -42,41 +42,36 @@ class BuildingCase:
     missions: tuple[dict[str, Any], ...] = ()
 
 
+def _timed(read: Callable[[], Scenario]) -> Callable[[], tuple[Scenario, float]]:
+    """A case's loader: the building ``read`` gives, and how long reading (and importing) it took [s]."""
+
+    def load() -> tuple[Scenario, float]:
+        start = time.perf_counter()
+        scenario = read()
+        return scenario, time.perf_counter() - start
+
+    return load
+
+
 def _imported(reader: Callable[[Path], Any], path: Path) -> Callable[[], tuple[Scenario, float]]:
-    def load() -> tuple[Scenario, float]:
-        start = time.perf_counter()
-        scenario = Scenario.model_validate(reader(path).document)
-        return scenario, time.perf_counter() - start
-
-    return load
-
-
-def _scenario(path: Path) -> Callable[[], tuple[Scenario, float]]:
-    def load() -> tuple[Scenario, float]:
-        start = time.perf_counter()
-        scenario = load_scenario(path)
-        return scenario, time.perf_counter() - start
-
-    return load
+    return _timed(lambda: Scenario.model_validate(reader(path).document))
 
 
 def _random_rectangles(count: int, size_m: float, seed: int = 1) -> Callable[[], tuple[Scenario, float]]:
     """A floor of ``count`` small random rectangles (0.2-1 m) in a ``size_m`` square: the 1,249-rectangle floor whose
     PUT once took 59 s (its GVD was computed with dense matrices of samples x half-planes)."""
 
-    def load() -> tuple[Scenario, float]:
+    def read() -> Scenario:
         rng = np.random.default_rng(seed)
-        start = time.perf_counter()
         obstacles = []
         for index in range(count):
             x_m, y_m = rng.uniform(0.0, size_m - 2.0, size=2)
             width_m, depth_m = rng.uniform(0.2, 1.0, size=2)
             obstacles.append({"id": f"box-{index}", "rect": [x_m, y_m, x_m + width_m, y_m + depth_m]})
         bounds = {"x_min": 0.0, "y_min": 0.0, "x_max": size_m, "y_max": size_m}
-        scenario = Scenario.model_validate({"name": "boxes", "floors": [{"level": 1, "bounds": bounds, "obstacles": obstacles}]})
-        return scenario, time.perf_counter() - start
+        return Scenario.model_validate({"name": "boxes", "floors": [{"level": 1, "bounds": bounds, "obstacles": obstacles}]})
 
-    return load
+    return _timed(read)
 
 
 def _places(start: str, goal: str, start_heading_rad: float | None = None) -> dict[str, Any]:
@@ -113,9 +108,9 @@ CASES = [
         (_places("depot-dock", "warehouse-far"), _places("warehouse-aisle-a", "depot-east")),
     ),
     BuildingCase("1,249 random boxes (60 m square)", _random_rectangles(1249, 60.0)),
-    BuildingCase("scenario-1", _scenario(SCENARIOS_DIR / "scenario-1.json")),
-    BuildingCase("scenario-2", _scenario(SCENARIOS_DIR / "scenario-2.json")),
-    BuildingCase("hospital-upward", _scenario(SCENARIOS_DIR / "hospital-upward.json")),
+    BuildingCase("scenario-1", _timed(lambda: load_scenario(SCENARIOS_DIR / "scenario-1.json"))),
+    BuildingCase("scenario-2", _timed(lambda: load_scenario(SCENARIOS_DIR / "scenario-2.json"))),
+    BuildingCase("hospital-upward", _timed(lambda: load_scenario(SCENARIOS_DIR / "hospital-upward.json"))),
 ]
 
 

@@ -167,6 +167,12 @@ def _drop_repeated_vertices(points: list[tuple[float, float]]) -> list[tuple[flo
     return cleaned
 
 
+def _counter_clockwise(points: list[tuple[float, float]]) -> list[tuple[float, float]]:
+    """A validated ring without repeated vertices, turned counter-clockwise."""
+    vertices = _drop_repeated_vertices(points)
+    return vertices if ShapelyPolygon(vertices).exterior.is_ccw else vertices[::-1]
+
+
 _FINITE = ConfigDict(allow_inf_nan=False)
 _RECT = TypeAdapter(tuple[Coordinate, Coordinate, Coordinate, Coordinate], config=_FINITE)
 _POLYGON = TypeAdapter(list[tuple[Coordinate, Coordinate]], config=_FINITE)
@@ -217,10 +223,7 @@ class Obstacle(StrictModel):
         if self.rect is not None:
             x_min, y_min, x_max, y_max = self.rect
             return [(x_min, y_min), (x_max, y_min), (x_max, y_max), (x_min, y_max)]
-        vertices = _drop_repeated_vertices(list(self.polygon or []))
-        if ShapelyPolygon(vertices).exterior.is_ccw:
-            return vertices
-        return vertices[::-1]
+        return _counter_clockwise(list(self.polygon or []))
 
 
 def _check_simple_ring(points: list[tuple[float, float]], what: str, loc: Location) -> list[tuple[float, float]]:
@@ -276,10 +279,7 @@ class Floor(StrictModel):
 
     def outline_vertices(self) -> list[tuple[float, float]] | None:
         """The outline as a counter-clockwise vertex list without repeats, or None when the floor has none."""
-        if self.outline is None:
-            return None
-        vertices = _drop_repeated_vertices(list(self.outline))
-        return vertices if ShapelyPolygon(vertices).exterior.is_ccw else vertices[::-1]
+        return None if self.outline is None else _counter_clockwise(list(self.outline))
 
     @model_validator(mode="after")
     def _check_obstacles(self) -> Self:
