@@ -34,7 +34,7 @@ import shapely
 from shapely.geometry import LineString, Polygon
 
 from planner_core.importers.result import ImportedBuilding, MapImportError
-from planner_core.importers.yaml_source import load_yaml, short
+from planner_core.importers.yaml_source import finite_number, load_yaml, short
 from planner_core.map.building import MAX_OUTLINE_VERTICES
 
 logger = logging.getLogger(__name__)
@@ -145,10 +145,11 @@ class _Reader:
         return value
 
     def number(self, value: Any, what: str, level: str | None = None, *, positive: bool = False) -> float:
-        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) or (positive and value <= 0):
+        number = finite_number(value)
+        if number is None or (positive and number <= 0):
             kind = "a positive number" if positive else "a finite number"
             raise self.fail(f"must be {kind}, not {short(value)}", level=level, element=what)
-        return float(value)
+        return number
 
     def name(self, value: Any, what: str, level: str | None = None) -> str:
         if isinstance(value, bool) or not isinstance(value, str | int) or len(str(value)) > 200:

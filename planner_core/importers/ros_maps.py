@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import io
 import logging
-import math
 import posixpath
 import time
 from collections.abc import Callable
@@ -49,7 +48,7 @@ from PIL import Image
 
 from planner_core.importers.occupancy import MapFrame, OccupancyError, grid_to_floor, simplify_step_cells
 from planner_core.importers.result import ImportedBuilding, MapImportError
-from planner_core.importers.yaml_source import load_yaml, short
+from planner_core.importers.yaml_source import finite_number, load_yaml, short
 
 logger = logging.getLogger(__name__)
 
@@ -366,6 +365,7 @@ def _read(read_file: ReadFile, path: str, *, file: str, level: str, element: str
 
 def _number(value: Any, key: str, fail: Callable[[str], MapImportError]) -> float:
     """A finite JSON/YAML number (not a boolean) as a float."""
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+    number = finite_number(value)
+    if number is None:
         raise fail(f"{key} must be a finite number, not {short(value)}")
-    return float(value)
+    return number

@@ -11,6 +11,7 @@ is there. Two departures from PyYAML's defaults, because the files come from cli
 
 from __future__ import annotations
 
+import math
 import re
 import reprlib
 from typing import Any
@@ -35,6 +36,13 @@ _Loader.add_implicit_resolver(
     re.compile(r"^[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)[eE][-+]?[0-9]+$"),
     list("-+0123456789."),
 )
+
+
+def finite_number(value: Any) -> float | None:
+    """A YAML or JSON number that is finite (not a boolean, which YAML also reads as 0 and 1), as a float; else None."""
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        return None
+    return float(value)
 
 
 def short(value: Any) -> str:
