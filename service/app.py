@@ -13,7 +13,7 @@ from fastapi_offline import FastAPIOffline
 from planner_core import solve_floor_data
 from service.api.routes import building_imports, buildings, exit_selections, health, trajectory_jobs
 from service.body_limit import BodySizeLimit
-from service.jobs.executors import FloorExecutor, ProcessPoolFloorExecutor, make_executor, warm_up_task
+from service.jobs.executors import FloorExecutor, make_executor, warm_up_task
 from service.jobs.planning import assemble_job
 from service.jobs.runner import JobRunner, worker_lost_problem
 from service.problems import install_problem_handlers
@@ -65,8 +65,7 @@ def create_app(settings: Settings | None = None, *, executor: FloorExecutor | No
                 max_floor_attempts=settings.max_floor_attempts,
             )
             app.state.store, app.state.runner, app.state.executor = store, runner, job_executor
-            if isinstance(job_executor, ProcessPoolFloorExecutor):  # Dask workers are started by whoever runs them
-                job_executor.warm_up(solve_floor_data, warm_up_task())
+            job_executor.warm_up(solve_floor_data, warm_up_task())
             runner.start()
             logger.info("serving with db %s and backend %s", settings.db, job_executor.backend)
             try:

@@ -49,6 +49,10 @@ class FloorExecutor(Protocol):
         """Replace broken machinery if ``generation`` is still the current one."""
         ...
 
+    def warm_up(self, function: TaskFunction, task: dict[str, Any]) -> None:
+        """Start the workers this executor owns with ``function(task)`` each, before the first job needs them."""
+        ...
+
     def shutdown(self) -> None:
         """Stop accepting tasks and release workers."""
         ...
@@ -140,7 +144,7 @@ class ProcessPoolFloorExecutor:
         self.rebuilds += 1
         old.shutdown(wait=False, cancel_futures=True)
 
-    def warm_up(self, function: TaskFunction, task: dict[str, Any]) -> list[Future[dict[str, Any]]]:
+    def warm_up(self, function: TaskFunction, task: dict[str, Any]) -> None:
         """Start every worker now with one small solve each, so the first job does not pay for the
         workers' start (spawn, imports, IPOPT's libraries); the pool starts a worker per task waiting."""
         with self._lock:
@@ -148,7 +152,6 @@ class ProcessPoolFloorExecutor:
         started_s = time.monotonic()
         for future in futures:
             future.add_done_callback(lambda done, t0=started_s: _log_warm_up(done, time.monotonic() - t0))
-        return futures
 
     def worker_pids(self) -> list[int]:
         """Process ids of the current pool's live workers (for diagnostics and tests)."""
@@ -203,6 +206,9 @@ class DaskFloorExecutor:
 
     def recover(self, generation: int) -> None:
         """Nothing to rebuild: the scheduler replaces lost workers' tasks."""
+
+    def warm_up(self, function: TaskFunction, task: dict[str, Any]) -> None:
+        """Nothing to start: the cluster's workers are started, and kept warm, by whoever runs the cluster."""
 
     def shutdown(self) -> None:
         """Close the client (the cluster keeps running)."""
