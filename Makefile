@@ -9,7 +9,7 @@ STAMP := $(VENV)/.installed
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[service,bench,peer,test]'
+	$(BIN)/pip install --quiet -e '.[service,peer,test]'
 	touch $(STAMP)
 
 # make serve PORT=8100 DB=var/other.sqlite3 (defaults: the settings', AGV_PLANNER_PORT and AGV_PLANNER_DB too)

@@ -8,8 +8,9 @@
 * :func:`plot_profiles`: states and controls against time (Figs. 9-10);
 * :func:`plot_method_comparison`: the three methods on one floor (Fig. 11).
 
-The paper's figures are blank in its source, so these are what it describes, not copies. Uses
-matplotlib's object API with the Agg canvas (no pyplot, no global backend switch). Inputs are
+The paper's figures are blank in its source, so these are what it describes, not copies. Drawn with
+:mod:`planner_core.pictures.draw` (shared with the service's SVG pictures) on matplotlib's Agg
+canvas (no pyplot, no global backend switch). Inputs are
 plain dicts and lists as written to ``paper.json``.
 """
 
@@ -20,8 +21,8 @@ from pathlib import Path
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
-from matplotlib.patches import Polygon as PolygonPatch
 
+from planner_core.pictures import draw
 from planner_core.vehicle import VehicleProfile
 
 METHOD_COLOURS = {"hierarchical": "tab:blue", "direct": "tab:red", "two-stage": "tab:green"}
@@ -44,27 +45,11 @@ def _save(figure: Figure, path: Path) -> Path:
 
 
 def _draw_floor(axes, floor: dict) -> None:
-    x_min, y_min, x_max, y_max = floor["bounds"]
-    for part in floor["inflated_parts"]:
-        axes.add_patch(PolygonPatch(part, closed=True, facecolor="0.9", edgecolor="0.75", linewidth=0.5))
-    for part in floor["raw_parts"]:
-        axes.add_patch(PolygonPatch(part, closed=True, facecolor="0.35", edgecolor="0.2", linewidth=0.5))
-    positions = np.asarray(floor.get("gvd_positions") or np.zeros((0, 2)), dtype=float)
-    for first, second in floor.get("gvd_edges") or []:
-        axes.plot(*positions[[first, second]].T, color="tab:orange", linewidth=0.4, alpha=0.6)
-    axes.set_xlim(x_min, x_max)
-    axes.set_ylim(y_min, y_max)
-    axes.set_aspect("equal")
-    axes.set_xlabel("x [m]")
-    axes.set_ylabel("y [m]")
-
-
-def _draw_trajectory(axes, trajectory: dict, vehicle: VehicleProfile, colour: str, label: str, footprints: int = 8) -> None:
-    axes.plot(trajectory["x"], trajectory["y"], color=colour, linewidth=1.4, label=label)
-    count = len(trajectory["x"])
-    for index in np.linspace(0, count - 1, footprints).astype(int):
-        corners = vehicle.footprint_corners(trajectory["x"][index], trajectory["y"][index], trajectory["theta"][index])
-        axes.add_patch(PolygonPatch(corners, closed=True, fill=False, edgecolor=colour, linewidth=0.6))
+    draw.floor_axes(axes, floor["bounds"])
+    draw.draw_parts(axes, floor["inflated_parts"], inflated=True, label="inflated obstacles")
+    draw.draw_parts(axes, floor["raw_parts"], inflated=False, label="obstacles")
+    if floor.get("gvd_edges"):
+        draw.draw_gvd(axes, np.asarray(floor["gvd_positions"], dtype=float), np.asarray(floor["gvd_edges"]))
 
 
 def plot_floors(path: Path, *, title: str, floors: list[dict]) -> Path:
@@ -74,42 +59,28 @@ def plot_floors(path: Path, *, title: str, floors: list[dict]) -> Path:
         axes = figure.add_subplot(1, len(floors), column)
         _draw_floor(axes, floor)
         leg = np.asarray(floor["leg_path"], dtype=float)
-        axes.plot(leg[:, 0], leg[:, 1], color="purple", linewidth=2.0, alpha=0.6, label="GVD path")
+        draw.draw_path(axes, leg)
         if floor.get("trajectory"):
-            _draw_trajectory(axes, floor["trajectory"], VehicleProfile.model_validate(floor["vehicle"]), "tab:blue", "trajectory")
-        axes.plot(leg[0, 0], leg[0, 1], "go", markersize=5)
-        axes.plot(leg[-1, 0], leg[-1, 1], "r^", markersize=6)
+            vehicle = VehicleProfile.model_validate(floor["vehicle"])
+            draw.draw_trajectory(axes, floor["trajectory"], vehicle, colour=draw.TRAJECTORY_COLOUR, label="trajectory")
+        axes.plot(leg[0, 0], leg[0, 1], "go", markersize=5, label="start")
+        axes.plot(leg[-1, 0], leg[-1, 1], "r^", markersize=6, label="goal")
         status = floor.get("status", "")
         j_star = floor.get("j_star")
         axes.set_title(f"level {floor['level']}: {status}" + (f", J* = {j_star:.2f} s" if j_star is not None else ""))
-        axes.legend(loc="upper right", fontsize=7)
+    draw.legend_below(figure.axes[0], columns=7)  # below the panels: a legend inside one covered its end markers
     figure.suptitle(title)
+    figure.subplots_adjust(bottom=0.2)
     return _save(figure, path)
 
 
 def plot_pareto(path: Path, *, options_by_scenario: dict[str, list[dict]]) -> Path:
     """Length against openness of every plan; the Pareto front joined, the chosen plan ringed."""
-    figure = Figure(figsize=(5.5 * len(options_by_scenario), 4.2))
+    figure = Figure(figsize=(5.5 * len(options_by_scenario), 4.2), layout="constrained")
     for column, (scenario, options) in enumerate(options_by_scenario.items(), start=1):
         axes = figure.add_subplot(1, len(options_by_scenario), column)
-        lengths = np.array([option["length_m"] for option in options])
-        openness = np.array([option["openness"] for option in options])
-        on_front = np.array([option["pareto_optimal"] for option in options])
-        axes.scatter(lengths[~on_front], openness[~on_front], color="0.6", label="dominated")
-        order = np.argsort(lengths[on_front])
-        axes.plot(lengths[on_front][order], openness[on_front][order], "o-", color="tab:blue", label="Pareto front")
-        for option in options:
-            axes.annotate(
-                f"{option['case']} ({', '.join(e.replace('exit-', '') for e in option['exits'])})",
-                (option["length_m"], option["openness"]),
-                fontsize=7,
-                xytext=(3, 3),
-                textcoords="offset points",
-            )
-            if option["chosen"]:
-                axes.plot(option["length_m"], option["openness"], "o", markersize=14, fillstyle="none", color="tab:red", label="chosen")
-        axes.set_xlabel("length L [m]")
-        axes.set_ylabel("openness P_O")
+        chosen = next((option["case"] for option in options if option["chosen"]), None)
+        draw.draw_pareto(axes, options, chosen)
         axes.set_title(scenario)
         axes.legend(fontsize=7)
     return _save(figure, path)
@@ -117,22 +88,16 @@ def plot_pareto(path: Path, *, options_by_scenario: dict[str, list[dict]]) -> Pa
 
 def plot_profiles(path: Path, *, title: str, trajectories: dict[str, dict]) -> Path:
     """States and controls against time, one line per labelled trajectory (Figs. 9-10)."""
-    figure = Figure(figsize=(10, 8))
+    figure = Figure(figsize=(10, 8), layout="constrained")
     for row, (key, label) in enumerate(PROFILE_ROWS, start=1):
         axes = figure.add_subplot(3, 2, row)
         for name, trajectory in trajectories.items():
-            t = np.asarray(trajectory["t"])
-            values = np.asarray(trajectory[key])
-            if len(values) == len(t) - 1:  # controls are held over each interval
-                axes.step(t, np.append(values, values[-1]), where="post", label=name, linewidth=1.0)
-            else:
-                axes.plot(t, values, label=name, linewidth=1.0)
+            draw.draw_profile(axes, trajectory["t"], trajectory[key], label=name)
         axes.set_ylabel(label)
         axes.set_xlabel("t [s]")
         axes.grid(alpha=0.3)
     figure.axes[0].legend(fontsize=7)
     figure.suptitle(title)
-    figure.tight_layout()
     return _save(figure, path)
 
 
@@ -141,7 +106,7 @@ def plot_method_comparison(path: Path, *, title: str, floor: dict, trajectories:
 
     A method whose status is not ``optimal`` is drawn dashed: its last iterate, not a solution.
     """
-    figure = Figure(figsize=(13, 4.2))
+    figure = Figure(figsize=(13, 4.2), layout="constrained")
     axes = figure.add_subplot(1, 3, 1)
     _draw_floor(axes, floor)
     vehicle = VehicleProfile.model_validate(floor["vehicle"])
@@ -152,7 +117,9 @@ def plot_method_comparison(path: Path, *, title: str, floor: dict, trajectories:
         return f"{METHOD_LABELS.get(method, method)} ({outcome})"
 
     for method, trajectory in trajectories.items():
-        _draw_trajectory(axes, trajectory, vehicle, METHOD_COLOURS.get(method, "k"), label(method, trajectory), footprints=4)
+        draw.draw_trajectory(
+            axes, trajectory, vehicle, colour=METHOD_COLOURS.get(method, "k"), label=label(method, trajectory), footprints=4
+        )
     axes.legend(fontsize=7)
     for column, (key, name) in enumerate((("v", "v [m/s]"), ("phi", "φ [rad]")), start=2):
         axes = figure.add_subplot(1, 3, column)
