@@ -73,9 +73,14 @@ def resolve_building(*, store: Store, source: BuildingSource) -> Scenario:
     """The request's inline building, or the stored one it names (404 when unknown)."""
     if source.building is not None:
         return source.building
-    record = _record_or_404(store, source.building_id or "")
+    return stored_scenario(store=store, building_id=source.building_id or "")[1]
+
+
+def stored_scenario(*, store: Store, building_id: str) -> tuple[BuildingRecord, Scenario]:
+    """A stored building's record and its scenario (404 when unknown, 422 when it fails today's validation)."""
+    record = _record_or_404(store, building_id)
     try:
-        return Scenario.model_validate(record.body)
+        return record, Scenario.model_validate(record.body)
     except ValidationError as error:
         # Stored under older validation rules: say which building, and how to repair it.
         entries = validation_errors(error.errors(include_url=False), ("stored", record.id))

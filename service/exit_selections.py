@@ -2,15 +2,14 @@
 
 from __future__ import annotations
 
-from typing import Any
-
+from planner_core import ExitSelection
 from planner_core import select_exits as planner_select_exits
 from service.buildings import request_defaults
 from service.models import ExitSelectionRequest
 from service.store import Store
 
 
-def select_exits(*, store: Store, request: ExitSelectionRequest) -> dict[str, Any]:
+def select_exits(*, store: Store, request: ExitSelectionRequest) -> ExitSelection:
     """Every exit plan, the Pareto front and the chosen plan (DESIGN.md body)."""
     inputs = request_defaults(store=store, source=request)
     selection = planner_select_exits(
@@ -21,4 +20,4 @@ def select_exits(*, store: Store, request: ExitSelectionRequest) -> dict[str, An
         rule=request.rule,
         weights=request.weights,
     )
-    return selection.model_dump(mode="json", by_alias=True)
+    return selection

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import Depends, Request
+from fastapi import Depends, Header, Request
 
 from service.jobs.runner import JobRunner
 from service.problems import unsupported_media_type
@@ -38,6 +38,7 @@ def _settings(request: Request) -> Settings:
 StoreDep = Annotated[Store, Depends(_store)]
 RunnerDep = Annotated[JobRunner, Depends(_runner)]
 SettingsDep = Annotated[Settings, Depends(_settings)]
+IfNoneMatch = Annotated[str | None, Header(description="An ETag from an earlier answer: 304 when the picture is unchanged.")]
 
 
 def require_json_body(request: Request) -> None:

@@ -25,3 +25,12 @@ def problems(*statuses: int, **overrides: str) -> dict[int | str, dict[str, Any]
         status: {"model": ProblemDetails, "description": descriptions.get(status, "Problem (problem+json)."), "content": _PROBLEM_CONTENT}
         for status in statuses
     }
+
+
+def svg_picture(description: str) -> dict[int | str, dict[str, Any]]:
+    """``responses=`` entries of an SVG picture: 200 as ``image/svg+xml`` with its ETag, 304 on a matching ``If-None-Match``."""
+    etag = {"ETag": {"description": "The picture's version; send it back as `If-None-Match` for a 304.", "schema": {"type": "string"}}}
+    return {
+        200: {"description": description, "content": {"image/svg+xml": {"schema": {"type": "string"}}}, "headers": etag},
+        304: {"description": "Not modified: the `If-None-Match` ETag is current.", "headers": etag},
+    }

@@ -6,6 +6,7 @@ from __future__ import annotations
 import re
 import shutil
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -46,6 +47,13 @@ def test_an_app_used_without_its_lifespan_says_how_to_use_it(tmp_path):
     client = TestClient(create_app(Settings(db=tmp_path / "x.sqlite3", workers=1)))  # no `with`: the lifespan never runs
     with pytest.raises(RuntimeError, match="lifespan.*with TestClient"):
         client.get("/v1/buildings")
+
+
+def test_the_test_client_imports_without_a_deprecation_warning():
+    """Starlette deprecated its httpx transport; with httpx2 installed (the test extra) a user's TestClient is warning-free."""
+    command = [sys.executable, "-W", "error::DeprecationWarning", "-c", "import fastapi.testclient"]
+    completed = subprocess.run(command, capture_output=True, text=True)
+    assert completed.returncode == 0, completed.stderr
 
 
 @pytest.mark.skipif(shutil.which("make") is None, reason="needs make")

@@ -7,9 +7,9 @@ from typing import Annotated
 from fastapi import APIRouter, Body, Path, Query, Response, status
 
 from planner_core import Scenario
-from service import buildings
-from service.api.deps import JsonBody, StoreDep
-from service.api.responses import problems
+from service import buildings, pictures
+from service.api.deps import IfNoneMatch, JsonBody, StoreDep
+from service.api.responses import problems, svg_picture
 from service.examples import building_examples
 from service.models import BUILDING_ID_PATTERN, BuildingList, StoredBuilding
 
@@ -65,3 +65,26 @@ def delete_building(building_id: BuildingId, store: StoreDep) -> Response:
     """Remove the building; jobs already submitted keep their copy."""
     buildings.delete_building(store=store, building_id=building_id)
     return Response(status_code=status.HTTP_204_NO_CONTENT)
+
+
+@router.head("/{building_id}/floors/{level}.svg", include_in_schema=False)
+@router.get(
+    "/{building_id}/floors/{level}.svg",
+    response_class=Response,
+    summary="A stored building's floor as SVG",
+    responses={
+        **svg_picture(
+            "The floor: obstacles (raw, and inflated for the building's vehicle), outline, GVD coloured by clearance, "
+            "connectors' stops and places."
+        ),
+        **problems(404, 422, s404="Unknown building, or a level it does not have (problem+json)."),
+    },
+)
+def get_building_floor_svg(
+    building_id: BuildingId,
+    level: Annotated[int, Path(description="The floor's level.", examples=[3])],
+    store: StoreDep,
+    if_none_match: IfNoneMatch = None,
+) -> Response:
+    """The floor as the planner sees it, drawn as SVG (the GVD is the one computed when the building was stored)."""
+    return pictures.building_floor(store=store, building_id=building_id, level=level, if_none_match=if_none_match)

@@ -6,8 +6,9 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Body, Header, Path, Query, Response, status
 
-from service.api.deps import JsonBody, RunnerDep, SettingsDep, StoreDep
-from service.api.responses import problems
+from service import pictures
+from service.api.deps import IfNoneMatch, JsonBody, RunnerDep, SettingsDep, StoreDep
+from service.api.responses import problems, svg_picture
 from service.examples import trajectory_job_examples
 from service.jobs import exports
 from service.jobs import service as jobs
@@ -18,6 +19,9 @@ router = APIRouter(prefix="/v1/trajectory-jobs", tags=["trajectory jobs"])
 
 JobId = Annotated[str, Path(description="The job id returned on submission.")]
 _NOT_SUCCEEDED = "The job has not succeeded (still running, failed or cancelled), or was planned before rides were recorded, or its stored result no longer reads (problem+json)."
+_NO_RESULT = (
+    "The job has no result yet (queued or running), was cancelled, failed before one, or its stored result no longer reads (problem+json)."
+)
 _UNFINISHED_HEADERS = {
     "Retry-After": {"description": "Seconds to wait before polling again (while the job is unfinished).", "schema": {"type": "integer"}},
 }
@@ -155,3 +159,41 @@ def get_trajectory_job_vda5050_order(
         serial_number=serial_number or settings.vda5050_serial_number,
         header_id=header_id,
     )
+
+
+@router.head("/{job_id}/floors/{level}.svg", include_in_schema=False)
+@router.get(
+    "/{job_id}/floors/{level}.svg",
+    response_class=Response,
+    summary="A finished job's floor as SVG",
+    responses={
+        **svg_picture(
+            "The floor as solved: obstacles raw and inflated, the chosen GVD path, the trajectory with the vehicle's rectangle "
+            "along it, start and goal."
+        ),
+        **problems(404, 409, 422, s404="Unknown job, or a level it does not drive (problem+json).", s409=_NO_RESULT),
+    },
+)
+def get_trajectory_job_floor_svg(
+    job_id: JobId,
+    level: Annotated[int, Path(description="A level the job drives.", examples=[3])],
+    store: StoreDep,
+    if_none_match: IfNoneMatch = None,
+) -> Response:
+    """One driven floor of a job with a result (succeeded, or failed with floors that say why), drawn as SVG."""
+    return pictures.job_floor(store=store, job_id=job_id, level=level, if_none_match=if_none_match)
+
+
+@router.head("/{job_id}/profiles.svg", include_in_schema=False)
+@router.get(
+    "/{job_id}/profiles.svg",
+    response_class=Response,
+    summary="A finished job's speed and steering profiles as SVG",
+    responses={
+        **svg_picture("Speed, acceleration, steering angle and steering rate against time for every driven floor, the limits dashed."),
+        **problems(404, 409, 422, s409=_NO_RESULT),
+    },
+)
+def get_trajectory_job_profiles_svg(job_id: JobId, store: StoreDep, if_none_match: IfNoneMatch = None) -> Response:
+    """The states and controls a person checks against the vehicle's limits, drawn as SVG."""
+    return pictures.job_profiles(store=store, job_id=job_id, if_none_match=if_none_match)
