@@ -11,11 +11,12 @@ from fastapi.routing import APIRoute
 from fastapi_offline import FastAPIOffline
 
 from planner_core import solve_floor_data
-from service.api.routes import building_imports, buildings, exit_selections, health, trajectory_jobs
+from service.api.routes import building_imports, buildings, exit_selections, health, trajectory_jobs, viewer
 from service.body_limit import BodySizeLimit
 from service.jobs.executors import FloorExecutor, make_executor, warm_up_task
 from service.jobs.planning import assemble_job
 from service.jobs.runner import JobRunner, worker_lost_problem
+from service.page_policy import PagePolicy
 from service.problems import install_problem_handlers
 from service.settings import Settings
 from service.store import SqliteStore, owned_database
@@ -88,6 +89,8 @@ def create_app(settings: Settings | None = None, *, executor: FloorExecutor | No
     app.state.settings = settings
     install_problem_handlers(app)
     app.add_middleware(BodySizeLimit, max_body_bytes=settings.max_body_bytes)
-    for module in (health, buildings, building_imports, exit_selections, trajectory_jobs):
+    app.add_middleware(PagePolicy)
+    for module in (health, buildings, building_imports, exit_selections, trajectory_jobs, viewer):
         app.include_router(module.router)
+    app.mount("/viewer", viewer.viewer_assets(), name="viewer")
     return app

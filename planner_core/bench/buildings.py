@@ -2,7 +2,7 @@
 
 Each real map under ``scenarios/`` (Open-RMF building maps, the ROS map_server pair) is imported
 and each scenario file loaded; per floor the benchmark reports obstacles, vertices, the cold GVD's
-time and size; per building the exit selection's time cold (GVDs computed) and warm (cached); and
+time and size and its SVG picture's drawing time; per building the exit selection's time cold (GVDs computed) and warm (cached); and
 for a documented mission between named places, each floor's status, J* and CPU of the
 hierarchical solve. Memory is reported after each building: the resident set then (it stays
 flat when nothing accumulates across buildings) and the process's peak so far.
@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import logging
 import resource
+import statistics
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -24,8 +25,9 @@ from planner_core.importers.open_rmf import import_open_rmf_file
 from planner_core.importers.ros_maps import import_ros_maps_file
 from planner_core.map.building import Mission, Scenario, load_scenario
 from planner_core.map.floor_map import prepare_floor
-from planner_core.map.gvd import build_gvd, clear_gvd_cache
+from planner_core.map.gvd import clear_gvd_cache, floor_gvd
 from planner_core.mission import plan_mission
+from planner_core.pictures import building_floor_picture, floor_svg
 from planner_core.selection.exits import select_exits
 from planner_core.vehicle import VehicleProfile
 
@@ -145,7 +147,9 @@ def run_buildings_bench(*, solve: bool = True, names: list[str] | None = None) -
         for floor in building.floors:
             floor_map = prepare_floor(floor, radius_m)
             start = time.perf_counter()
-            gvd = build_gvd(floor_map)
+            gvd = floor_gvd(floor_map)  # cold (the cache was cleared), and cached for the picture
+            gvd_s = time.perf_counter() - start
+            svg_ms = _svg_ms(building, floor.level)
             b = floor.bounds
             rows.append(
                 {
@@ -155,8 +159,9 @@ def run_buildings_bench(*, solve: bool = True, names: list[str] | None = None) -
                     "obstacles": len(floor.obstacles),
                     "vertices": _vertex_count(floor),
                     "import_s": round(import_s, 3),
-                    "gvd_s": round(time.perf_counter() - start, 3),
+                    "gvd_s": round(gvd_s, 3),
                     "gvd_nodes": len(gvd.positions),
+                    "svg_ms": round(svg_ms),
                 }
             )
         missions = [Mission.model_validate(m) for m in case.missions] or ([scenario.mission] if scenario.mission is not None else [])
@@ -167,6 +172,16 @@ def run_buildings_bench(*, solve: bool = True, names: list[str] | None = None) -
         rows[-1]["peak_rss_mb"] = round(_peak_rss_mb())
         logger.info("%s done", case.name)
     return rows
+
+
+def _svg_ms(building: Any, level: int, repeats: int = 3) -> float:
+    """Median time [ms] to draw the floor's SVG picture (``GET /v1/buildings/{id}/floors/{level}.svg``), its GVD cached."""
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        floor_svg(building_floor_picture(building, level))
+        times.append(time.perf_counter() - start)
+    return 1000 * statistics.median(times)
 
 
 def _describe(pose: Any) -> str:
