@@ -13,10 +13,12 @@ from collections.abc import Callable
 from fastapi import Response
 from pydantic import ValidationError
 
-from planner_core import ExitSelection, MissionPlan, MissionResult
-from planner_core.pictures import (
+from planner_core import (
     PICTURE_VERSION,
     SVG_MEDIA_TYPE,
+    ExitSelection,
+    MissionPlan,
+    MissionResult,
     building_floor_picture,
     floor_svg,
     job_floor_picture,

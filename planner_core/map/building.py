@@ -35,7 +35,9 @@ MAX_COORDINATE_M = 1e10
 # (TPCAP case 18 has an obstacle 0.88 of its planning area's size outside it).
 MIN_OBSTACLE_REACH_M = 100.0
 # Numbers are strict (a JSON int or float): lax pydantic read "heading": true as 1 rad and "1.5" as 1.5.
-Coordinate = Annotated[float, Strict(), Field(ge=-MAX_COORDINATE_M, le=MAX_COORDINATE_M)]
+# Each with a realistic example: a schema's documentation page otherwise shows its lower bound
+# (x: -10000000000) as the example value.
+Coordinate = Annotated[float, Strict(), Field(ge=-MAX_COORDINATE_M, le=MAX_COORDINATE_M, examples=[2.5])]
 # Vertices per polygon obstacle and per floor, which bound what one request's convex decomposition
 # can cost: about 0.3 s for a 500-vertex star (before the merge followed shared edges, a 200-vertex
 # star kept a request busy for minutes); rectangles count 4.
@@ -49,10 +51,10 @@ MAX_PLACES = 2000
 # Headings [rad] are angles modulo 2*pi, written as any real within 1e4 rad: 1e308 made the warm
 # start's unwrapping NaN (a 500), and beyond about 1e15 rad a float no longer resolves a degree.
 MAX_HEADING_RAD = 1e4
-Heading = Annotated[float, Strict(), Field(ge=-MAX_HEADING_RAD, le=MAX_HEADING_RAD)]
+Heading = Annotated[float, Strict(), Field(ge=-MAX_HEADING_RAD, le=MAX_HEADING_RAD, examples=[0.0])]
 # A steering angle [rad] is within a quarter turn (each vehicle's own phi_max_rad is checked where
 # vehicle and mission meet, in planner_core.selection.legs.check_start_steering).
-SteeringAngle = Annotated[float, Strict(), Field(gt=-math.pi / 2, lt=math.pi / 2)]
+SteeringAngle = Annotated[float, Strict(), Field(gt=-math.pi / 2, lt=math.pi / 2, examples=[0.0])]
 
 
 Location = tuple[str | int, ...]

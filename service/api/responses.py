@@ -5,8 +5,48 @@ from __future__ import annotations
 from typing import Any
 
 from service.models import ProblemDetails
+from service.problems import problem
 
-_PROBLEM_CONTENT = {"application/problem+json": {"schema": {"$ref": "#/components/schemas/ProblemDetails"}}}
+_PROBLEM_SCHEMA = {"$ref": "#/components/schemas/ProblemDetails"}
+# One realistic problem per status, shown in /docs beside each response (one shared example showed
+# the 422's type under the 400).
+_EXAMPLES = {
+    400: problem(
+        400,
+        "malformed-body",
+        "Malformed request body",
+        "body: Expecting ',' delimiter: line 1 column 15 (char 14); send JSON text in UTF-8",
+    ),
+    404: problem(404, "building-not-found", "Building not found", "no building with id 'scenario-9'", subject="scenario-9"),
+    409: problem(
+        409,
+        "job-finished",
+        "Job already finished",
+        "job 3f6c2a4e-5b1d-4c8e-9a27-0d5e8b1f4c21 already succeeded",
+        subject="3f6c2a4e-5b1d-4c8e-9a27-0d5e8b1f4c21",
+    ),
+    413: problem(
+        413, "too-large", "Too large", "body: larger than the server's limit of 16777216 bytes (setting AGV_PLANNER_MAX_BODY_BYTES)"
+    ),
+    415: problem(
+        415, "unsupported-media-type", "Unsupported media type", "the body must be sent as application/json (Content-Type was 'text/plain')"
+    ),
+    422: problem(
+        422,
+        "validation-error",
+        "Request validation failed",
+        "body.mission.goal.x: Input should be less than or equal to 10000000000",
+        errors=[
+            {
+                "location": "body.mission.goal.x",
+                "loc": ["body", "mission", "goal", "x"],
+                "message": "Input should be less than or equal to 10000000000",
+                "type": "less_than_equal",
+            }
+        ],
+    ),
+    503: problem(503, "executor-unavailable", "Executor unavailable", "the Dask scheduler at tcp://scheduler:8786 does not answer"),
+}
 
 
 def problems(*statuses: int, **overrides: str) -> dict[int | str, dict[str, Any]]:
@@ -22,7 +62,13 @@ def problems(*statuses: int, **overrides: str) -> dict[int | str, dict[str, Any]
     }
     descriptions.update({int(key[1:]): text for key, text in overrides.items()})
     return {
-        status: {"model": ProblemDetails, "description": descriptions.get(status, "Problem (problem+json)."), "content": _PROBLEM_CONTENT}
+        status: {
+            "model": ProblemDetails,
+            "description": descriptions.get(status, "Problem (problem+json)."),
+            "content": {
+                "application/problem+json": {"schema": _PROBLEM_SCHEMA, **({"example": _EXAMPLES[status]} if status in _EXAMPLES else {})}
+            },
+        }
         for status in statuses
     }
 

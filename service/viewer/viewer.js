@@ -80,11 +80,16 @@ async function loadBuildings() {
   select.replaceChildren();
   for (const item of list.items) option(select, item.id, `${item.id} (${item.name}, levels ${item.levels.join(", ")})`);
   $("#no-buildings").hidden = list.items.length > 0;
-  if (list.items.length > 0) await loadBuilding(list.items[0].id);
+  if (list.items.length === 0) return;
+  const linked = new URLSearchParams(location.hash.slice(1)).get("building"); // /#building=ID links to one
+  const first = list.items.some((item) => item.id === linked) ? linked : list.items[0].id;
+  select.value = first;
+  await loadBuilding(first);
 }
 
 async function loadBuilding(id) {
   state.stored = await api(`/v1/buildings/${encodeURIComponent(id)}`);
+  history.replaceState(null, "", `#building=${encodeURIComponent(id)}`);
   state.selection = null;
   state.job = null;
   $("#selection").hidden = true;
@@ -413,6 +418,13 @@ function wire() {
   $("#submit-job").addEventListener("click", () => guarded(submitJob));
   $("#time").addEventListener("input", moveVehicle);
   $("#play").addEventListener("click", togglePlay);
+  window.addEventListener("hashchange", () => {
+    const linked = new URLSearchParams(location.hash.slice(1)).get("building");
+    if (linked && linked !== state.stored?.id) {
+      $("#building").value = linked;
+      guarded(() => loadBuilding(linked));
+    }
+  });
   for (const which of ["start", "goal"]) {
     $(`#${which}-place`).addEventListener("change", () => pickPlace(which));
     for (const field of ["level", "x", "y", "heading"]) {

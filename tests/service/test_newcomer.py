@@ -76,3 +76,30 @@ def test_the_pool_starts_its_workers_with_the_server(tmp_path):
             time.sleep(0.1)
         assert len(executor.worker_pids()) == 2
         assert client.get("/v1/trajectory-jobs").json()["items"] == []  # no job asked for them
+
+
+def test_each_problem_response_shows_its_own_example(client):
+    document = client.get("/openapi.json").json()
+    seen = set()
+    for path in document["paths"].values():
+        for operation in path.values():
+            for status, response in operation["responses"].items():
+                example = response.get("content", {}).get("application/problem+json", {}).get("example")
+                if example is not None:
+                    assert example["status"] == int(status), (operation["operationId"], status)
+                    seen.add(int(status))
+    assert {400, 404, 409, 413, 415, 422} <= seen
+    assert next(
+        response["content"]["application/problem+json"]["example"]["type"]
+        for response in document["paths"]["/v1/exit-selections"]["post"]["responses"].values()
+        if response.get("content", {}).get("application/problem+json", {}).get("example", {}).get("status") == 400
+    ).endswith(":malformed-body")
+
+
+def test_wide_numeric_bounds_come_with_a_realistic_example(client):
+    """Swagger UI shows a number's lower bound as its example value when it has no example: x = -10000000000 m."""
+    schemas = client.get("/openapi.json").json()["components"]["schemas"]
+    for name, schema in schemas.items():
+        for field, spec in schema.get("properties", {}).items():
+            if spec.get("type") == "number" and abs(spec.get("minimum", spec.get("exclusiveMinimum", 0.0))) >= 1e3:
+                assert spec.get("examples") or "default" in spec, f"{name}.{field}"

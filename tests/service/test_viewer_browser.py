@@ -86,6 +86,13 @@ def wait_for(browser, condition, timeout_s: float = WAIT_S, what: str = "conditi
     raise AssertionError(f"{what} not met within {timeout_s} s; page says: {browser.find_element('tag name', 'body').text[:500]}")
 
 
+def open_viewer(browser, url: str) -> None:
+    """Load the viewer afresh (a blank page first: a change of the hash alone does not reload it) and wait for its start."""
+    browser.get("about:blank")
+    browser.get(url)
+    wait_for(browser, lambda b: b.execute_script("return document.body.dataset.ready === 'true'"), what="the viewer's start")
+
+
 def foreign_resources(browser, origin: str) -> list[str]:
     """Every request the page made to anywhere but the app that the browser did not block itself.
 
@@ -123,8 +130,7 @@ def test_the_viewer_selects_exits_runs_a_job_and_plays_it(browser, server, tmp_p
     from selenium.webdriver.common.action_chains import ActionChains
     from selenium.webdriver.common.keys import Keys
 
-    browser.get(f"{server.url}/")
-    wait_for(browser, lambda b: b.execute_script("return document.body.dataset.ready === 'true'"), what="the viewer's start")
+    open_viewer(browser, f"{server.url}/#building=scenario-1")
     ready_ms = browser.execute_script("return performance.getEntriesByName('viewer-ready')[0].startTime")
     paint_ms = wait_for(
         browser,
@@ -190,9 +196,28 @@ def test_the_viewer_selects_exits_runs_a_job_and_plays_it(browser, server, tmp_p
     assert browser.save_screenshot(str(shot)) and shot.stat().st_size > 10_000
 
 
+def test_a_place_sets_a_pose_and_a_link_names_the_building(browser, server):
+    from selenium.webdriver.support.ui import Select
+
+    clinic = load("open-rmf/clinic.json")
+    with httpx.Client(base_url=server.url, timeout=120) as client:
+        assert client.put("/v1/buildings/clinic", json=clinic).status_code in (200, 201)
+    open_viewer(browser, f"{server.url}/#building=clinic")
+    assert Select(browser.find_element("id", "building")).first_selected_option.get_attribute("value") == "clinic"
+    place = clinic["places"][-1]
+    Select(browser.find_element("id", "start-place")).select_by_value(place["name"])
+    assert float(browser.find_element("id", "start-x").get_attribute("value")) == pytest.approx(place["x"], abs=1e-3)
+    assert browser.find_element("id", "start-level").get_attribute("value") == str(place["level"])
+    shown = {element.get_attribute("textContent") for element in browser.find_elements("css selector", "#floor .place title")}
+    level = int(browser.find_element("id", "level").get_attribute("value"))
+    assert shown == {f"place {p['name']}" for p in clinic["places"] if p["level"] == level}
+    browser.execute_script("location.hash = 'building=scenario-1'")  # a link followed in place loads that building
+    wait_for(browser, lambda b: Select(b.find_element("id", "building")).first_selected_option.get_attribute("value") == "scenario-1")
+    wait_for(browser, lambda b: len(b.find_elements("css selector", "#floor .place")) == 0, what="scenario-1's floor (no places)")
+
+
 def test_a_failed_call_shows_the_problems_detail(browser, server):
-    browser.get(f"{server.url}/")
-    wait_for(browser, lambda b: b.execute_script("return document.body.dataset.ready === 'true'"), what="the viewer's start")
+    open_viewer(browser, f"{server.url}/#building=scenario-1")
     goal_x = browser.find_element("id", "goal-x")
     goal_x.clear()
     goal_x.send_keys("500")
@@ -206,8 +231,7 @@ def test_a_failed_call_shows_the_problems_detail(browser, server):
 
 def test_an_empty_store_says_how_to_add_a_building(browser, tmp_path):
     with ServerProcess(db=tmp_path / "empty.sqlite3", workers=1) as empty:
-        browser.get(f"{empty.url}/")
-        wait_for(browser, lambda b: b.execute_script("return document.body.dataset.ready === 'true'"), what="the viewer's start")
+        open_viewer(browser, f"{empty.url}/")
         message = browser.find_element("id", "no-buildings")
         assert message.is_displayed() and "PUT /v1/buildings" in message.text
         assert json.loads(browser.execute_script("return JSON.stringify(document.getElementById('problem').hidden)")) is True
