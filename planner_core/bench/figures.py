@@ -120,7 +120,7 @@ def plot_method_comparison(path: Path, *, title: str, floor: dict, trajectories:
         draw.draw_trajectory(
             axes, trajectory, vehicle, colour=METHOD_COLOURS.get(method, "k"), label=label(method, trajectory), footprints=4
         )
-    axes.legend(fontsize=7)
+    axes.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2, frameon=False)  # below: inside, it hid the GVD
     for column, (key, name) in enumerate((("v", "v [m/s]"), ("phi", "φ [rad]")), start=2):
         axes = figure.add_subplot(1, 3, column)
         for method, trajectory in trajectories.items():
