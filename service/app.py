@@ -6,11 +6,14 @@ import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
-from fastapi import FastAPI
+from fastapi import Depends, FastAPI
 from fastapi.routing import APIRoute
 from fastapi_offline import FastAPIOffline
 
 from planner_core import solve_floor_data
+from service.api.auth import caller
+from service.api.offload import geometry_limiter
+from service.api.responses import problems
 from service.api.routes import building_imports, buildings, exit_selections, health, trajectory_jobs, viewer
 from service.body_limit import BodySizeLimit
 from service.jobs.executors import FloorExecutor, make_executor, warm_up_task
@@ -37,6 +40,22 @@ and `POST /v1/trajectory-jobs` with their `stored-building` examples, and poll t
 def _operation_id(route: APIRoute) -> str:
     """``post_exit_selection`` rather than FastAPI's ``post_exit_selection_v1_exit_selections_post``."""
     return route.name
+
+
+def _declare_key_optional(app: FastAPI) -> None:
+    """On a server without API keys, every operation's ``security`` also allows no credentials (``{}``), as the server does."""
+    generate = app.openapi
+
+    def openapi() -> dict:
+        if app.openapi_schema is None:
+            document = generate()
+            for path in document["paths"].values():
+                for operation in path.values():
+                    if operation.get("security") and {} not in operation["security"]:
+                        operation["security"].append({})
+        return app.openapi_schema  # type: ignore[return-value]
+
+    app.openapi = openapi  # type: ignore[method-assign]
 
 
 def create_app(settings: Settings | None = None, *, executor: FloorExecutor | None = None) -> FastAPI:
@@ -66,6 +85,7 @@ def create_app(settings: Settings | None = None, *, executor: FloorExecutor | No
                 max_floor_attempts=settings.max_floor_attempts,
             )
             app.state.store, app.state.runner, app.state.executor = store, runner, job_executor
+            app.state.geometry_limiter = geometry_limiter(settings.max_concurrent_geometry)
             job_executor.warm_up(solve_floor_data, warm_up_task())
             runner.start()
             logger.info("serving with db %s and backend %s", settings.db, job_executor.backend)
@@ -87,10 +107,15 @@ def create_app(settings: Settings | None = None, *, executor: FloorExecutor | No
         generate_unique_id_function=_operation_id,
     )
     app.state.settings = settings
+    if not settings.api_key_list:
+        _declare_key_optional(app)
     install_problem_handlers(app)
     app.add_middleware(BodySizeLimit, max_body_bytes=settings.max_body_bytes)
     app.add_middleware(PagePolicy)
-    for module in (health, buildings, building_imports, exit_selections, trajectory_jobs, viewer):
+    for module in (health, viewer):
         app.include_router(module.router)
+    # The API proper: an API key when the server has keys (service.api.auth), documented on each route.
+    for module in (buildings, building_imports, exit_selections, trajectory_jobs):
+        app.include_router(module.router, dependencies=[Depends(caller)], responses=problems(401))
     app.mount("/viewer", viewer.viewer_assets(), name="viewer")
     return app

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import threading
 from typing import Any
 
 from pydantic import ValidationError
@@ -13,16 +12,10 @@ from service.models import BuildingImport
 from service.problems import ProblemError, validation_detail, validation_errors
 from service.store import Store
 
-# Imports decode images and compute GVDs: at most this many at once, so a burst of them queues
-# instead of taking the server's memory (each may hold a few hundred MB while it runs).
-MAX_CONCURRENT_IMPORTS = 2
-_import_slots = threading.BoundedSemaphore(MAX_CONCURRENT_IMPORTS)
-
 
 def open_rmf_document(body: bytes, *, lift_stop: LiftStop) -> ImportedBuilding:
     """An Open-RMF ``.building.yaml`` sent as the request body."""
-    with _import_slots:
-        return import_open_rmf(body, file_name="body", lift_stop=lift_stop)
+    return import_open_rmf(body, file_name="body", lift_stop=lift_stop)
 
 
 class UploadedFiles:
@@ -51,8 +44,7 @@ class UploadedFiles:
 
 def ros_maps_document(manifest: bytes, manifest_name: str, files: dict[str, bytes]) -> ImportedBuilding:
     """A ``ros-maps/1`` manifest and its maps' files (see :class:`UploadedFiles`)."""
-    with _import_slots:
-        return import_ros_maps(manifest, UploadedFiles(files).read, manifest_name=manifest_name)
+    return import_ros_maps(manifest, UploadedFiles(files).read, manifest_name=manifest_name)
 
 
 def finish_import(imported: ImportedBuilding, *, store: Store, building_id: str | None) -> tuple[BuildingImport, bool]:

@@ -24,9 +24,17 @@ class ServerProcess:
     """A real server process in its own session, so that a hard kill takes its pool workers with it."""
 
     def __init__(
-        self, *, db: Path, workers: int = 2, dask_scheduler: str | None = None, log_path: Path | None = None, port: int | None = None
+        self,
+        *,
+        db: Path,
+        workers: int = 2,
+        dask_scheduler: str | None = None,
+        log_path: Path | None = None,
+        port: int | None = None,
+        settings: dict[str, str] | None = None,
     ) -> None:
         self.db = db
+        self.settings = settings or {}  # more settings, as AGV_PLANNER_<NAME> variables (names without the prefix)
         self.workers = workers
         self.dask_scheduler = dask_scheduler
         self.port = port or free_loopback_port()
@@ -53,8 +61,14 @@ class ServerProcess:
         if self.dask_scheduler:
             command += ["--dask-scheduler", self.dask_scheduler]
         log = open(self.log_path, "ab")  # noqa: SIM115 - the child owns it for its lifetime
+        environment = {**os.environ, **{f"AGV_PLANNER_{name.upper()}": value for name, value in self.settings.items()}}
         self.process = subprocess.Popen(
-            command, stdout=log, stderr=subprocess.STDOUT, start_new_session=True, cwd=Path(__file__).resolve().parent.parent
+            command,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+            cwd=Path(__file__).resolve().parent.parent,
+            env=environment,
         )
         log.close()
         deadline = time.monotonic() + timeout_s

@@ -46,9 +46,42 @@ class Settings(BaseSettings):
     vda5050_serial_number: str = Field(
         "agv-1", min_length=1, max_length=200, description="VDA 5050 orders: the header's serialNumber, unless a request names one."
     )
+    max_concurrent_geometry: int = Field(
+        2,
+        ge=1,
+        description="Requests computing GVDs at once (building PUTs and imports, exit selections, job submissions); others wait, "
+        "holding no worker thread.",
+    )
+    max_queued_jobs: int = Field(
+        100, ge=1, description="Unfinished (queued or running) jobs past which POST /v1/trajectory-jobs answers 429 with Retry-After."
+    )
+    queue_full_retry_after_s: int = Field(5, ge=1, description="Retry-After [s] of a 429 for a full queue.")
+    # Server-side caps on what a request's `solver` may ask for: beyond one, the request is a 422
+    # naming the field (`{"stage2": {"max_cpu_time_s": 1e9}}` held both workers for hours).
+    max_intervals: int = Field(
+        200, ge=10, le=400, description="Largest `solver.n_intervals` and `solver.n_intervals_stage1` a request may set."
+    )
+    max_stage_iterations: int = Field(5000, ge=1, description="Largest `solver.stage1/stage2.max_iter` a request may set.")
+    max_stage_cpu_time_s: float = Field(60.0, gt=0, description="Largest `solver.stage1/stage2.max_cpu_time_s` [s] a request may set.")
+    max_stage_wall_time_s: float = Field(120.0, gt=0, description="Largest `solver.stage1/stage2.max_wall_time_s` [s] a request may set.")
+    min_stage_tol: float = Field(1e-10, gt=0, description="Smallest `solver.stage1/stage2.tol` a request may set.")
+    max_t_f_s: float = Field(3600.0, gt=0, description="Largest `solver.t_f_max_s` [s] a request may set.")
+    api_keys: str = Field(
+        "",
+        repr=False,
+        description="Comma-separated API keys; when set, every /v1 route needs `Authorization: Bearer KEY` (empty: no keys, open).",
+    )
+    idempotency_ttl_s: int = Field(
+        86_400, ge=1, description="How long an Idempotency-Key stays bound to its job [s]; after it, the key may be used again."
+    )
     log_level: Literal["critical", "error", "warning", "info", "debug"] = Field(
         "info", description="Logging level of the server and uvicorn (any case)."
     )
+
+    @property
+    def api_key_list(self) -> tuple[str, ...]:
+        """The configured API keys (blanks around commas ignored)."""
+        return tuple(key.strip() for key in self.api_keys.split(",") if key.strip())
 
     @field_validator("log_level", mode="before")
     @classmethod

@@ -45,6 +45,12 @@ _EXAMPLES = {
             }
         ],
     ),
+    429: problem(
+        429,
+        "queue-full",
+        "Too many jobs queued",
+        "100 jobs are queued or running, this server's limit is 100: retry later (setting AGV_PLANNER_MAX_QUEUED_JOBS)",
+    ),
     503: problem(503, "executor-unavailable", "Executor unavailable", "the Dask scheduler at tcp://scheduler:8786 does not answer"),
 }
 
@@ -56,8 +62,12 @@ def problems(*statuses: int, **overrides: str) -> dict[int | str, dict[str, Any]
         404: "Unknown id (problem+json).",
         409: "The job already succeeded or failed (problem+json).",
         413: "The body is larger than the server's limit, `AGV_PLANNER_MAX_BODY_BYTES` (16 MiB by default); not parsed (problem+json).",
+        401: "The server has API keys and the request sent none of them: send `Authorization: Bearer KEY` (problem+json).",
         415: "The body is not declared JSON: send `Content-Type: application/json` (problem+json).",
-        422: "Invalid input: each field with its location, or the planner's refusal naming the object (problem+json).",
+        422: "Invalid input: each field with its location, the planner's refusal naming the object, or a `solver` limit beyond the "
+        "server's caps (`limit-exceeded`) (problem+json).",
+        429: "The server holds its limit of unfinished jobs (`AGV_PLANNER_MAX_QUEUED_JOBS`): retry after `Retry-After` seconds "
+        "(problem+json).",
         503: "The executor is unavailable (problem+json).",
     }
     descriptions.update({int(key[1:]): text for key, text in overrides.items()})

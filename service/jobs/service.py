@@ -10,10 +10,12 @@ from planner_core import SolverOptions, prepare_mission
 from service.buildings import request_defaults
 from service.jobs.planning import stored_plan
 from service.jobs.runner import JobRunner
+from service.limits import check_solver_limits
 from service.models import Job, JobList, JobStatus, Progress, TrajectoryJobRequest
 from service.pagination import decode_seq_cursor, encode_seq_cursor
 from service.problems import ProblemError
-from service.store import IdempotencyConflict, JobRecord, Store
+from service.settings import Settings
+from service.store import IdempotencyConflict, JobRecord, QueueFull, Store, utc_ago
 
 
 def request_hash(request: TrajectoryJobRequest) -> str:
@@ -33,12 +35,30 @@ def _hash(payload: dict) -> str:
     return hashlib.sha256(json.dumps(payload, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
 
 
-def submit_job(*, store: Store, runner: JobRunner, request: TrajectoryJobRequest, idempotency_key: str | None) -> tuple[JobRecord, bool]:
-    """Queue a job, or return the one an Idempotency-Key already made; returns it and whether it is new."""
+def submit_job(
+    *,
+    store: Store,
+    runner: JobRunner,
+    request: TrajectoryJobRequest,
+    idempotency_key: str | None,
+    settings: Settings,
+    caller_scope: str = "",
+) -> tuple[JobRecord, bool]:
+    """Queue a job, or return the one an Idempotency-Key already made; returns it and whether it is new.
+
+    Refused before any work: solver limits beyond the server's caps (422); refused at the insert: a
+    full queue (429). Idempotency keys are the caller's own (``caller_scope``, from its API key)
+    and expire after ``settings.idempotency_ttl_s``.
+    """
+    check_solver_limits(request.solver, settings)
     body_hash = request_hash(request)
+    stored_key = None if idempotency_key is None else (f"{caller_scope}:{idempotency_key}" if caller_scope else idempotency_key)
+    keys_created_after = utc_ago(settings.idempotency_ttl_s)
     try:
-        if idempotency_key is not None:
-            existing = store.find_idempotent_job(idempotency_key, body_hash, legacy_hashes=(legacy_request_hash(request),))
+        if stored_key is not None:
+            existing = store.find_idempotent_job(
+                stored_key, body_hash, legacy_hashes=(legacy_request_hash(request),), keys_created_after=keys_created_after
+            )
             if existing is not None:
                 return existing, False
         inputs = request_defaults(store=store, source=request)
@@ -52,13 +72,24 @@ def submit_job(*, store: Store, runner: JobRunner, request: TrajectoryJobRequest
             request=request.model_dump(mode="json", exclude_unset=True),
             plan=plan,
             tasks=tasks,
-            idempotency_key=idempotency_key,
+            idempotency_key=stored_key,
             body_hash=body_hash,
+            keys_created_after=keys_created_after,
+            max_unfinished_jobs=settings.max_queued_jobs,
         )
     except IdempotencyConflict as conflict:
+        detail = f"Idempotency-Key '{idempotency_key}' was already used for job {conflict.job_id} with a different body"
         raise ProblemError(
-            422, "idempotency-key-reused", "Idempotency-Key reused", str(conflict), subject=conflict.key, job_id=conflict.job_id
+            422, "idempotency-key-reused", "Idempotency-Key reused", detail, subject=idempotency_key, job_id=conflict.job_id
         ) from conflict
+    except QueueFull as full:
+        raise ProblemError(
+            429,
+            "queue-full",
+            "Too many jobs queued",
+            f"{full}: retry later (setting AGV_PLANNER_MAX_QUEUED_JOBS)",
+            headers={"Retry-After": str(settings.queue_full_retry_after_s)},
+        ) from full
     if created:
         runner.notify()
     return job, created

@@ -12,7 +12,7 @@ from service.store.base import Store
 from service.store.buildings import SqliteBuildings
 from service.store.database import DatabaseInUse, owned_database
 from service.store.jobs import SqliteJobs
-from service.store.records import FINISHED_STATUSES, BuildingRecord, FloorClaim, IdempotencyConflict, JobRecord, utc_now
+from service.store.records import FINISHED_STATUSES, BuildingRecord, FloorClaim, IdempotencyConflict, JobRecord, QueueFull, utc_ago, utc_now
 from service.store.schema import SCHEMA_VERSION, SchemaVersionError
 
 __all__ = [
@@ -22,11 +22,13 @@ __all__ = [
     "DatabaseInUse",
     "FloorClaim",
     "IdempotencyConflict",
+    "QueueFull",
     "JobRecord",
     "SchemaVersionError",
     "SqliteStore",
     "Store",
     "owned_database",
+    "utc_ago",
     "utc_now",
 ]
 

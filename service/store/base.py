@@ -45,11 +45,18 @@ class Store(Protocol):
         tasks: list[dict[str, Any]],
         idempotency_key: str | None = None,
         body_hash: str | None = None,
+        keys_created_after: str | None = None,
+        max_unfinished_jobs: int | None = None,
     ) -> tuple[JobRecord, bool]:
-        """Insert a queued job with its floor tasks, or the job its idempotency key already made; whether it was created."""
+        """Insert a queued job with its floor tasks, or the job its idempotency key already made; whether it was created.
 
-    def find_idempotent_job(self, key: str, body_hash: str, *, legacy_hashes: tuple[str, ...] = ()) -> JobRecord | None:
-        """The job an Idempotency-Key made for this body; None for a new key; :class:`IdempotencyConflict` for another body."""
+        :class:`QueueFull` when ``max_unfinished_jobs`` are queued or running; keys created before ``keys_created_after`` have expired.
+        """
+
+    def find_idempotent_job(
+        self, key: str, body_hash: str, *, legacy_hashes: tuple[str, ...] = (), keys_created_after: str | None = None
+    ) -> JobRecord | None:
+        """The job an Idempotency-Key made for this body; None for a new or expired key; :class:`IdempotencyConflict` for another body."""
 
     def get_job(self, job_id: str) -> JobRecord | None:
         """The job, or None."""

@@ -8,6 +8,7 @@ transactions. :class:`SqliteDatabase` is the base of the table mixins (buildings
 from __future__ import annotations
 
 import fcntl
+import os
 import sqlite3
 import threading
 from collections.abc import Iterator
@@ -23,24 +24,30 @@ class DatabaseInUse(RuntimeError):
 
 @contextmanager
 def owned_database(path: str | Path) -> Iterator[None]:
-    """Hold the database's lock file for a server's lifetime; refuse when another process holds it.
+    """Hold a lock on the database file for a server's lifetime; refuse when another process holds it.
 
     Start-up recovery re-queues every ``running`` job, and a clean stop releases them: a second
     server on the same file (even one that then failed to bind its port) did both to the jobs
-    the first one was running. The lock is an ``flock`` on ``<db>.lock``, released by the
-    kernel however the process ends, so a killed server does not block its successor.
+    the first one was running. The lock is an ``flock`` on the database file itself, so every
+    path to it (a symlink, another spelling, a hard link) meets the same lock; a lock file named
+    after the path let a symlink start a second server. The kernel releases it however the
+    process ends, so a killed server does not block its successor. (``flock`` locks are apart from
+    the POSIX record locks SQLite takes on the same file, so the two do not interfere.)
     """
-    lock_path = Path(f"{path}.lock")
-    lock_path.parent.mkdir(parents=True, exist_ok=True)
-    with open(lock_path, "a") as lock_file:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    descriptor = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)  # an empty file is a valid new database
+    try:
         try:
-            fcntl.flock(lock_file, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            fcntl.flock(descriptor, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError as error:
             raise DatabaseInUse(f"another server process is using {path} (one server per database)") from error
         try:
             yield
         finally:
-            fcntl.flock(lock_file, fcntl.LOCK_UN)
+            fcntl.flock(descriptor, fcntl.LOCK_UN)
+    finally:
+        os.close(descriptor)
 
 
 class SqliteDatabase:

@@ -13,7 +13,7 @@ import logging
 from typing import Any
 
 from service.store.database import SqliteDatabase
-from service.store.records import FloorClaim, IdempotencyConflict, JobRecord, decode_json, encode_json, utc_now
+from service.store.records import FloorClaim, IdempotencyConflict, JobRecord, QueueFull, decode_json, encode_json, utc_now
 
 logger = logging.getLogger(__name__)
 
@@ -30,20 +30,31 @@ class SqliteJobs(SqliteDatabase):
         tasks: list[dict[str, Any]],
         idempotency_key: str | None = None,
         body_hash: str | None = None,
+        keys_created_after: str | None = None,
+        max_unfinished_jobs: int | None = None,
     ) -> tuple[JobRecord, bool]:
         """Insert a queued job with its floor tasks; with a known idempotency key, the existing job instead.
 
         Returns the job and whether it was created. Raises :class:`IdempotencyConflict` when the key
-        was used with another body.
+        was used with another body, and :class:`QueueFull` when ``max_unfinished_jobs`` jobs are
+        already queued or running (counted in the insert's transaction, so concurrent requests
+        cannot pass the limit together). A key created before ``keys_created_after`` has expired:
+        it is bound anew.
         """
         with self._transaction() as db:
             if idempotency_key is not None:
-                row = db.execute("SELECT body_hash, job_id FROM idempotency_keys WHERE key = ?", (idempotency_key,)).fetchone()
-                if row is not None:
+                row = db.execute("SELECT body_hash, job_id, created_at FROM idempotency_keys WHERE key = ?", (idempotency_key,)).fetchone()
+                if row is not None and keys_created_after is not None and row["created_at"] < keys_created_after:
+                    db.execute("DELETE FROM idempotency_keys WHERE key = ?", (idempotency_key,))
+                elif row is not None:
                     if row["body_hash"] != body_hash:
                         raise IdempotencyConflict(idempotency_key, row["job_id"])
                     job = db.execute("SELECT * FROM jobs WHERE id = ?", (row["job_id"],)).fetchone()
                     return JobRecord.from_row(job), False
+            if max_unfinished_jobs is not None:
+                unfinished = db.execute("SELECT COUNT(*) FROM jobs WHERE status IN ('queued', 'running')").fetchone()[0]
+                if unfinished >= max_unfinished_jobs:
+                    raise QueueFull(unfinished, max_unfinished_jobs)
             now = utc_now()
             db.execute(
                 "INSERT INTO jobs (id, status, created_at, request, plan, floors_total) VALUES (?, 'queued', ?, ?, ?, ?)",
@@ -61,14 +72,17 @@ class SqliteJobs(SqliteDatabase):
             job = db.execute("SELECT * FROM jobs WHERE id = ?", (job_id,)).fetchone()
         return JobRecord.from_row(job), True
 
-    def find_idempotent_job(self, key: str, body_hash: str, *, legacy_hashes: tuple[str, ...] = ()) -> JobRecord | None:
-        """The job an Idempotency-Key made for this body; None for a new key; :class:`IdempotencyConflict` for another body.
+    def find_idempotent_job(
+        self, key: str, body_hash: str, *, legacy_hashes: tuple[str, ...] = (), keys_created_after: str | None = None
+    ) -> JobRecord | None:
+        """The job an Idempotency-Key made for this body; None for a new (or expired) key; :class:`IdempotencyConflict` for another body.
 
         ``legacy_hashes``: the same body under an earlier hashing rule, for keys stored before it changed.
+        ``keys_created_after``: keys created before it have expired.
         """
         with self._lock:
-            row = self._connection.execute("SELECT body_hash, job_id FROM idempotency_keys WHERE key = ?", (key,)).fetchone()
-            if row is None:
+            row = self._connection.execute("SELECT body_hash, job_id, created_at FROM idempotency_keys WHERE key = ?", (key,)).fetchone()
+            if row is None or (keys_created_after is not None and row["created_at"] < keys_created_after):
                 return None
             if row["body_hash"] not in (body_hash, *legacy_hashes):
                 raise IdempotencyConflict(key, row["job_id"])

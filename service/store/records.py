@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
-from datetime import UTC, datetime
+from datetime import UTC, datetime, timedelta
 from typing import Any, Protocol
 
 FINISHED_STATUSES = frozenset({"succeeded", "failed", "cancelled"})
@@ -22,7 +22,12 @@ class Row(Protocol):
 
 def utc_now() -> str:
     """The current time as an ISO 8601 UTC timestamp."""
-    return datetime.now(UTC).isoformat(timespec="milliseconds").replace("+00:00", "Z")
+    return utc_ago(0.0)
+
+
+def utc_ago(seconds: float) -> str:
+    """The time ``seconds`` ago as an ISO 8601 UTC timestamp (ordered as strings like the times it is compared with)."""
+    return (datetime.now(UTC) - timedelta(seconds=seconds)).isoformat(timespec="milliseconds").replace("+00:00", "Z")
 
 
 def encode_json(value: Any) -> str | None:
@@ -42,6 +47,15 @@ class IdempotencyConflict(Exception):
         super().__init__(f"Idempotency-Key '{key}' was already used for job {job_id} with a different body")
         self.key = key
         self.job_id = job_id
+
+
+class QueueFull(Exception):
+    """The server already holds its limit of unfinished jobs."""
+
+    def __init__(self, unfinished: int, limit: int) -> None:
+        super().__init__(f"{unfinished} jobs are queued or running, this server's limit is {limit}")
+        self.unfinished = unfinished
+        self.limit = limit
 
 
 @dataclass(frozen=True)

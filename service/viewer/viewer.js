@@ -26,8 +26,15 @@ class ProblemError extends Error {
   }
 }
 
+const KEY_STORE = "agv-planner-api-key"; // kept for this tab only (sessionStorage)
+
+function authorization() {
+  const key = $("#api-key").value.trim();
+  return key ? { Authorization: `Bearer ${key}` } : {};
+}
+
 async function api(path, { method = "GET", body, accept = "application/json" } = {}) {
-  const headers = { Accept: accept };
+  const headers = { Accept: accept, ...authorization() };
   if (body !== undefined) headers["Content-Type"] = "application/json";
   const response = await fetch(path, { method, headers, body: body === undefined ? undefined : JSON.stringify(body) });
   if (!response.ok) {
@@ -409,7 +416,26 @@ function showJobLevel(level) {
 
 // --- wiring --------------------------------------------------------------------------------------
 
+// A picture or JSON link opens in a new tab; with a key it is fetched with it first (a plain link cannot send one).
+async function openWithKey(event) {
+  if (!$("#api-key").value.trim()) return; // the browser follows the link itself
+  event.preventDefault();
+  const link = event.currentTarget;
+  const accept = link.id === "job-json" ? "application/json" : "image/svg+xml";
+  await guarded(async () => {
+    const response = await fetch(link.href, { headers: { Accept: accept, ...authorization() } });
+    if (!response.ok) throw new ProblemError(await response.json());
+    window.open(URL.createObjectURL(await response.blob()), "_blank");
+  });
+}
+
 function wire() {
+  $("#api-key").value = sessionStorage.getItem(KEY_STORE) || "";
+  $("#api-key").addEventListener("change", (event) => {
+    sessionStorage.setItem(KEY_STORE, event.target.value.trim());
+    guarded(loadBuildings);
+  });
+  for (const link of document.querySelectorAll("a.picture")) link.addEventListener("click", openWithKey);
   $("#building").addEventListener("change", (event) => guarded(() => loadBuilding(event.target.value)));
   $("#level").addEventListener("change", (event) => showLevel(event.target.value));
   $("#floor").addEventListener("click", onFloorClick);

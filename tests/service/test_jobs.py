@@ -294,3 +294,18 @@ def test_a_second_server_on_the_same_database_refuses_to_start_and_leaves_the_ru
         with TestClient(create_app(settings)):
             pass
     assert store.get_job(job_id).status == "running" and store.get_job(job_id).attempts == 1
+
+
+def test_a_symlink_to_the_database_meets_the_same_lock(tmp_path):
+    """The lock is on the file, not its path: a second server through a link to it refuses to start."""
+    from service.store import DatabaseInUse, owned_database
+
+    database = tmp_path / "real" / "agv.sqlite3"
+    link = tmp_path / "link.sqlite3"
+    with owned_database(database):
+        link.symlink_to(database)
+        with pytest.raises(DatabaseInUse):
+            with owned_database(link):
+                pass
+    with owned_database(link):  # released with the first owner
+        pass

@@ -235,3 +235,19 @@ def test_an_empty_store_says_how_to_add_a_building(browser, tmp_path):
         message = browser.find_element("id", "no-buildings")
         assert message.is_displayed() and "PUT /v1/buildings" in message.text
         assert json.loads(browser.execute_script("return JSON.stringify(document.getElementById('problem').hidden)")) is True
+
+
+def test_on_a_server_with_keys_the_viewer_asks_for_one(browser, tmp_path):
+    from selenium.webdriver.common.keys import Keys
+
+    with ServerProcess(db=tmp_path / "keys.sqlite3", workers=1, settings={"api_keys": "viewer-key"}) as keyed:
+        with httpx.Client(base_url=keyed.url, timeout=60, headers={"Authorization": "Bearer viewer-key"}) as client:
+            assert client.put("/v1/buildings/scenario-1", json=load("scenario-1.json")).status_code == 201
+        open_viewer(browser, f"{keyed.url}/")
+        problem = browser.find_element("id", "problem")
+        assert problem.is_displayed() and "API key" in problem.text
+        key = browser.find_element("id", "api-key")
+        key.send_keys("viewer-key", Keys.TAB)  # the change event loads the buildings with the key
+        wait_for(browser, lambda b: "scenario-1" in b.find_element("id", "building").text, what="the buildings, with the key")
+        assert not browser.find_element("id", "problem").is_displayed()
+        browser.execute_script("sessionStorage.clear()")

@@ -5,11 +5,11 @@ from __future__ import annotations
 from typing import Annotated, Literal
 
 from fastapi import APIRouter, Query, Request, Response, status
-from starlette.concurrency import run_in_threadpool
 from starlette.datastructures import UploadFile
 
 from planner_core import LiftStop
 from service.api.deps import StoreDep
+from service.api.offload import offload
 from service.api.responses import problems
 from service.imports import finish_import, open_rmf_document, ros_maps_document
 from service.models import BUILDING_ID_PATTERN, BuildingImport
@@ -87,18 +87,18 @@ async def post_building_import(
     """Read the source, convert it to `agv-building/1` (coordinates as the source's own tools give them), validate it and,
     with `building_id`, store it. Nothing is stored when any part is refused."""
     media_type = (request.headers.get("content-type") or "").split(";")[0].strip().lower()
-    # The import and the GVDs take CPU seconds on real maps: in a worker thread, not on the event loop.
+    # The import and the GVDs take CPU seconds on real maps: in a worker thread, a few at a time (service.api.offload).
     if source_format == "open-rmf":
         _require_media_type(media_type, _YAML_TYPES, "an Open-RMF map is sent as the body with Content-Type application/yaml")
         body = await request.body()
-        imported = await run_in_threadpool(open_rmf_document, body, lift_stop=lift_stop)
+        imported = await offload(request, open_rmf_document, body, lift_stop=lift_stop)
     else:
         _require_media_type(
             media_type, ("multipart/form-data",), "ROS maps are sent as multipart/form-data (a manifest part and files parts)"
         )
         manifest_name, manifest, files = await _ros_parts(request)
-        imported = await run_in_threadpool(ros_maps_document, manifest, manifest_name, files)
-    result, created = await run_in_threadpool(finish_import, imported, store=store, building_id=building_id)
+        imported = await offload(request, ros_maps_document, manifest, manifest_name, files)
+    result, created = await offload(request, finish_import, imported, store=store, building_id=building_id)
     response.status_code = status.HTTP_201_CREATED if created else status.HTTP_200_OK
     return result
 

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Body, Path, Query, Response, status
+from fastapi import APIRouter, Body, Path, Query, Request, Response, status
 
 from planner_core import Scenario
 from service import buildings, pictures
 from service.api.deps import IfNoneMatch, JsonBody, StoreDep
+from service.api.offload import offload
 from service.api.responses import problems, svg_picture
 from service.examples import building_examples
 from service.models import BUILDING_ID_PATTERN, BuildingList, StoredBuilding
@@ -29,14 +30,15 @@ BuildingId = Annotated[str, Path(pattern=BUILDING_ID_PATTERN, description="Your 
     },
     dependencies=[JsonBody],
 )
-def put_building(
+async def put_building(
     building_id: BuildingId,
     scenario: Annotated[Scenario, Body(openapi_examples=building_examples())],
     store: StoreDep,
+    request: Request,
     response: Response,
 ) -> StoredBuilding:
     """Validate the building (a scenario file's mission and vehicle are kept as defaults), compute every floor's GVD and store it."""
-    stored, created = buildings.put_building(store=store, building_id=building_id, scenario=scenario)
+    stored, created = await offload(request, buildings.put_building, store=store, building_id=building_id, scenario=scenario)
     response.status_code = status.HTTP_201_CREATED if created else status.HTTP_200_OK
     return stored
 

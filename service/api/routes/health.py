@@ -11,6 +11,7 @@ router = APIRouter(tags=["health"])
 
 @router.head("/healthz", include_in_schema=False)
 @router.get("/healthz", response_model=Health, summary="Liveness check")
-def healthz() -> Health:
-    """Always `{"status": "ok"}` while the process serves requests (HEAD too, for probes that send it)."""
+async def healthz() -> Health:
+    """Always `{"status": "ok"}` while the process serves requests (HEAD too, for probes that send it); answered on the event
+    loop, so busy worker threads do not delay it."""
     return Health()

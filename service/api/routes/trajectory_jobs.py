@@ -4,10 +4,12 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Body, Header, Path, Query, Response, status
+from fastapi import APIRouter, Body, Header, Path, Query, Request, Response, status
 
 from service import pictures
+from service.api.auth import CallerDep
 from service.api.deps import IfNoneMatch, JsonBody, RunnerDep, SettingsDep, StoreDep
+from service.api.offload import offload
 from service.api.responses import problems, svg_picture
 from service.examples import trajectory_job_examples
 from service.jobs import exports
@@ -51,15 +53,17 @@ def _job_response(
             "description": "Queued (or the job an Idempotency-Key already made).",
             "headers": {"Location": {"description": "The job's URL.", "schema": {"type": "string"}}, **_UNFINISHED_HEADERS},
         },
-        **problems(400, 404, 413, 415, 422),
+        **problems(400, 404, 413, 415, 422, 429),
     },
     dependencies=[JsonBody],
 )
-def post_trajectory_job(
+async def post_trajectory_job(
     request: Annotated[TrajectoryJobRequest, Body(openapi_examples=trajectory_job_examples())],
+    http_request: Request,
     store: StoreDep,
     runner: RunnerDep,
     settings: SettingsDep,
+    caller: CallerDep,
     idempotency_key: Annotated[
         str | None,
         Header(
@@ -71,7 +75,16 @@ def post_trajectory_job(
     ] = None,
 ) -> Response:
     """Validate the request, choose the exits and queue one solve per driven floor."""
-    job, _created = jobs.submit_job(store=store, runner=runner, request=request, idempotency_key=idempotency_key)
+    job, _created = await offload(
+        http_request,
+        jobs.submit_job,
+        store=store,
+        runner=runner,
+        request=request,
+        idempotency_key=idempotency_key,
+        settings=settings,
+        caller_scope=caller.scope,
+    )
     return _job_response(job, settings.retry_after_s, status.HTTP_202_ACCEPTED, headers={"Location": _location(job)})
 
 

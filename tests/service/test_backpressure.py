@@ -1,0 +1,52 @@
+"""Geometry work queues behind a few worker threads while the server keeps answering (a real uvicorn process)."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import httpx
+import numpy as np
+
+from service.server_process import ServerProcess
+
+
+def boxes_building(count: int, size_m: float, seed: int) -> dict:
+    """A floor of ``count`` small random rectangles: a PUT whose GVD takes seconds."""
+    rng = np.random.default_rng(seed)
+    obstacles = []
+    for index in range(count):
+        x_m, y_m = rng.uniform(0.0, size_m - 2.0, size=2)
+        width_m, depth_m = rng.uniform(0.2, 1.0, size=2)
+        obstacles.append({"id": f"box-{index}", "rect": [float(x_m), float(y_m), float(x_m + width_m), float(y_m + depth_m)]})
+    return {
+        "name": "boxes",
+        "floors": [{"level": 1, "bounds": {"x_min": 0.0, "y_min": 0.0, "x_max": size_m, "y_max": size_m}, "obstacles": obstacles}],
+    }
+
+
+def test_health_and_reads_are_answered_while_puts_wait_for_geometry_slots(tmp_path):
+    with ServerProcess(db=tmp_path / "agv.sqlite3", workers=1, settings={"max_concurrent_geometry": "1"}) as server:
+        finished: list[float] = []
+        statuses: list[int] = []
+
+        def put(index: int) -> None:
+            with httpx.Client(base_url=server.url, timeout=120) as client:
+                statuses.append(client.put(f"/v1/buildings/boxes-{index}", json=boxes_building(600, 40.0, index)).status_code)
+            finished.append(time.monotonic())
+
+        threads = [threading.Thread(target=put, args=(index,)) for index in range(3)]
+        for thread in threads:
+            thread.start()
+        time.sleep(0.5)  # the PUTs are in: one computing, two waiting for the slot
+        answered = []
+        with httpx.Client(base_url=server.url, timeout=10) as client:
+            for _ in range(5):
+                assert client.get("/healthz").status_code == 200
+                assert client.get("/v1/buildings").status_code == 200
+                answered.append(time.monotonic())
+        for thread in threads:
+            thread.join()
+        assert statuses == [201, 201, 201]
+        # Every probe came back while PUTs were still queued behind the one slot.
+        assert max(answered) < max(finished), (answered, finished)
