@@ -1,6 +1,8 @@
-# The API with a Dask scheduler and two single-threaded workers; floor solves go to the workers.
+# Two API servers sharing one PostgreSQL database, a Dask scheduler and two single-threaded workers;
+# floor solves go to the workers, and a server that dies has its floors taken over by the other.
 #   docker compose -f docker/compose.yaml up --build
-# The API listens on 127.0.0.1:8000 of the host; the Dask dashboard on 127.0.0.1:8787.
+# The API servers listen on 127.0.0.1:8000 and 127.0.0.1:8001 of the host (put a load balancer in
+# front of both); the Dask dashboard on 127.0.0.1:8787. Set POSTGRES_PASSWORD for anything but a trial.
 name: agv-planner
 
 x-image: &image
@@ -39,20 +41,39 @@ services:
     healthcheck:
       disable: true
 
-  api:
+  postgres:
+    image: postgres:15
+    environment:
+      POSTGRES_USER: agv
+      POSTGRES_PASSWORD: ${POSTGRES_PASSWORD:-agv}
+      POSTGRES_DB: agv
+    volumes:
+      - agv-data:/var/lib/postgresql/data
+    healthcheck:
+      test: ["CMD", "pg_isready", "-U", "agv", "-d", "agv"]
+      interval: 5s
+      timeout: 3s
+      retries: 10
+
+  api-1: &api
     <<: *image
-    command: ["agv-planner", "serve", "--host", "0.0.0.0", "--port", "8000", "--db", "/data/agv-planner.sqlite3", "--dask-scheduler", "tcp://scheduler:8786"]
+    command: ["agv-planner", "serve", "--host", "0.0.0.0", "--port", "8000", "--db", "postgresql://agv:${POSTGRES_PASSWORD:-agv}@postgres:5432/agv", "--dask-scheduler", "tcp://scheduler:8786"]
     ports:
       - "127.0.0.1:8000:8000"
-    volumes:
-      - agv-data:/data
     depends_on:
+      postgres:
+        condition: service_healthy
       scheduler:
         condition: service_healthy
       worker-1:
         condition: service_started
       worker-2:
         condition: service_started
+
+  api-2:
+    <<: *api
+    ports:
+      - "127.0.0.1:8001:8000"
 
 volumes:
   agv-data: {}

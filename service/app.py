@@ -22,7 +22,7 @@ from service.jobs.runner import JobRunner, worker_lost_problem
 from service.page_policy import PagePolicy
 from service.problems import install_problem_handlers
 from service.settings import Settings
-from service.store import SqliteStore, owned_database
+from service.store import open_store
 
 logger = logging.getLogger(__name__)
 
@@ -40,6 +40,16 @@ and `POST /v1/trajectory-jobs` with their `stored-building` examples, and poll t
 def _operation_id(route: APIRoute) -> str:
     """``post_exit_selection`` rather than FastAPI's ``post_exit_selection_v1_exit_selections_post``."""
     return route.name
+
+
+def redacted(database: object) -> str:
+    """The database setting for a log line, without a password a PostgreSQL URL may carry."""
+    text = str(database)
+    scheme, _, rest = text.partition("://")
+    if not rest or "@" not in rest:
+        return text
+    credentials, _, host = rest.rpartition("@")
+    return f"{scheme}://{credentials.split(':')[0]}:***@{host}" if ":" in credentials else text
 
 
 def _declare_key_optional(app: FastAPI) -> None:
@@ -64,13 +74,12 @@ def create_app(settings: Settings | None = None, *, executor: FloorExecutor | No
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        # Owned before recovery: a second server on the same file must not touch its running jobs.
-        with owned_database(settings.db):
-            store = SqliteStore(settings.db)
-            store.recover(
-                max_attempts=settings.max_job_attempts,
-                worker_lost_problem=worker_lost_problem("the worker running this job was lost (the server stopped while it ran)"),
-            )
+        lost = worker_lost_problem("the worker running this job was lost (the server stopped while it ran)")
+        # SQLite: owned (locked) before recovery, so a second server on the file cannot touch its running jobs.
+        with open_store(
+            settings.db, lease_s=settings.lease_s, max_floor_attempts=settings.max_floor_attempts, worker_lost_problem=lost
+        ) as store:
+            store.recover(max_attempts=settings.max_job_attempts, worker_lost_problem=lost)
             job_executor = executor or make_executor(
                 workers=settings.workers,
                 dask_scheduler=settings.dask_scheduler,
@@ -83,19 +92,19 @@ def create_app(settings: Settings | None = None, *, executor: FloorExecutor | No
                 task_function=solve_floor_data,
                 assemble_function=assemble_job,
                 max_floor_attempts=settings.max_floor_attempts,
+                lease_renew_s=settings.lease_s / 3,
             )
             app.state.store, app.state.runner, app.state.executor = store, runner, job_executor
             app.state.geometry_limiter = geometry_limiter(settings.max_concurrent_geometry)
             job_executor.warm_up(solve_floor_data, warm_up_task())
             runner.start()
-            logger.info("serving with db %s and backend %s", settings.db, job_executor.backend)
+            logger.info("serving with db %s and backend %s", redacted(settings.db), job_executor.backend)
             try:
                 yield
             finally:
                 runner.stop()
                 job_executor.shutdown()
                 store.release_running()
-                store.close()
 
     # The docs pages' scripts and styles are served by the app itself (fastapi-offline ships them):
     # /docs and /redoc work on a closed network. Operation ids are the route functions' names.

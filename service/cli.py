@@ -52,7 +52,10 @@ def build_parser() -> argparse.ArgumentParser:
     serve = commands.add_parser("serve", help="run the HTTP API (settings also from AGV_PLANNER_* variables)")
     serve.add_argument("--host", help="bind address (default 127.0.0.1)")
     serve.add_argument("--port", type=int, help="TCP port (default 8000)")
-    serve.add_argument("--db", type=Path, help="SQLite database file (default ./var/agv-planner.sqlite3)")
+    serve.add_argument(
+        "--db",
+        help="SQLite database file (default ./var/agv-planner.sqlite3), or a PostgreSQL URL postgresql://user@host/db (several servers)",
+    )
     serve.add_argument("--workers", type=int, help="process-pool workers (default: CPU count)")
     serve.add_argument("--dask-scheduler", metavar="ADDRESS", help="send floor solves to this Dask scheduler, e.g. tcp://host:8786")
     serve.add_argument("--log-level", help="logging level (default info)")
@@ -164,14 +167,16 @@ def _serve(args: argparse.Namespace) -> int:
     return 0
 
 
-def _check_database_free(db: Path) -> None:
-    """Refuse at once, in one line, when another server owns the database.
+def _check_database_free(db: str | Path) -> None:
+    """Refuse at once, in one line, when another server owns the (SQLite) database; PostgreSQL is shared.
 
     The app takes the database's lock in its lifespan (and keeps it); refused there, uvicorn
     printed a traceback. This probe takes and drops it first, so the usual case reads cleanly.
     """
-    from service.store import DatabaseInUse, owned_database
+    from service.store import DatabaseInUse, is_postgres_url, owned_database
 
+    if is_postgres_url(db):
+        return
     try:
         with owned_database(db):
             pass

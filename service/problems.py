@@ -28,6 +28,7 @@ from planner_core import (
     SearchTooLargeError,
     dotted_location,
 )
+from service.store.records import StoreUnavailable
 
 logger = logging.getLogger(__name__)
 
@@ -177,6 +178,11 @@ def install_problem_handlers(app: FastAPI) -> None:
     @app.exception_handler(ValidationError)
     async def _model_validation(_request: Request, exc: ValidationError) -> JSONResponse:
         return problem_response(validation_problem(exc.errors(include_url=False), ("body",)))
+
+    @app.exception_handler(StoreUnavailable)
+    async def _store_unavailable(_request: Request, exc: StoreUnavailable) -> JSONResponse:
+        body = problem(503, "store-unavailable", "Database unavailable", f"{exc}; retry shortly")
+        return problem_response(body, {"Retry-After": "2"})
 
     @app.exception_handler(PlannerError)
     async def _planner(_request: Request, exc: PlannerError) -> JSONResponse:

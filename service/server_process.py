@@ -26,7 +26,7 @@ class ServerProcess:
     def __init__(
         self,
         *,
-        db: Path,
+        db: Path | str,
         workers: int = 2,
         dask_scheduler: str | None = None,
         log_path: Path | None = None,
@@ -39,7 +39,9 @@ class ServerProcess:
         self.dask_scheduler = dask_scheduler
         self.port = port or free_loopback_port()
         self.url = f"http://127.0.0.1:{self.port}"
-        self.log_path = log_path or db.with_suffix(".log")
+        if log_path is None and not isinstance(db, Path):
+            raise ValueError("a server on a database URL needs a log_path")
+        self.log_path = log_path or Path(db).with_suffix(".log")
         self.process: subprocess.Popen[bytes] | None = None
 
     def start(self, timeout_s: float = 60.0) -> ServerProcess:

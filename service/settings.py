@@ -25,7 +25,16 @@ class Settings(BaseSettings):
 
     host: str = Field("127.0.0.1", description="Address the HTTP server binds to.")
     port: int = Field(8000, ge=0, le=65535, description="TCP port of the HTTP server.")
-    db: Path = Field(Path("var/agv-planner.sqlite3"), description="SQLite database file (WAL mode) for jobs and buildings.")
+    db: Path | str = Field(
+        Path("var/agv-planner.sqlite3"),
+        description="SQLite database file (WAL mode) for jobs and buildings, or a PostgreSQL URL `postgresql://user@host/db` "
+        "(several servers may share it).",
+    )
+    lease_s: float = Field(
+        30.0,
+        gt=0,
+        description="PostgreSQL: how long a server's claim on a floor lasts unrenewed; a dead server's floors are taken over after it.",
+    )
     workers: int = Field(default_factory=default_worker_count, ge=1, description="Process-pool workers (ignored with Dask).")
     dask_scheduler: str | None = Field(None, description="Dask scheduler address, e.g. tcp://host:8786; unset: process pool.")
     pool_context: Literal["spawn", "forkserver"] = Field("spawn", description="multiprocessing start method of the pool.")
@@ -77,6 +86,14 @@ class Settings(BaseSettings):
     log_level: Literal["critical", "error", "warning", "info", "debug"] = Field(
         "info", description="Logging level of the server and uvicorn (any case)."
     )
+
+    @field_validator("db", mode="before")
+    @classmethod
+    def _file_or_url(cls, value: object) -> object:
+        """A PostgreSQL URL stays a string (a Path would fold its //); anything else is a file path."""
+        if isinstance(value, str) and not value.startswith(("postgresql://", "postgres://")):
+            return Path(value)
+        return value
 
     @property
     def api_key_list(self) -> tuple[str, ...]:

@@ -13,6 +13,7 @@ from __future__ import annotations
 import logging
 import queue
 import threading
+import time
 from collections.abc import Callable
 from concurrent.futures import Future
 from dataclasses import dataclass
@@ -58,6 +59,7 @@ class JobRunner:
         assemble_function: AssembleFunction,
         max_floor_attempts: int = 3,
         idle_wait_s: float = 0.5,
+        lease_renew_s: float = 10.0,
     ) -> None:
         self._store = store
         self._executor = executor
@@ -65,6 +67,8 @@ class JobRunner:
         self._assemble = assemble_function
         self._max_floor_attempts = max_floor_attempts
         self._idle_wait_s = idle_wait_s
+        self._lease_renew_s = lease_renew_s
+        self._leases_renewed_at = time.monotonic()
         self._in_flight: dict[Future[dict[str, Any]], _InFlight] = {}
         self._completions: queue.SimpleQueue[Future[dict[str, Any]]] = queue.SimpleQueue()
         self._wake = threading.Event()
@@ -103,6 +107,10 @@ class JobRunner:
             self._wake.clear()
 
     def _step(self) -> None:
+        if self._in_flight and time.monotonic() - self._leases_renewed_at >= self._lease_renew_s:
+            # A shared store's claims last a lease: renewed while the floors are solved (a no-op on SQLite).
+            self._store.renew_leases()
+            self._leases_renewed_at = time.monotonic()
         self._collect_completions()
         self._withdraw_cancelled()
         while len(self._in_flight) < self._executor.capacity and not self._stopping.is_set():
@@ -118,7 +126,7 @@ class JobRunner:
         except Exception as error:  # noqa: BLE001 - e.g. the Dask scheduler is unreachable
             logger.exception("could not submit floor %s of job %s", claim.index, claim.job_id)
             if claim.attempts < self._max_floor_attempts:
-                self._store.requeue_floor(claim.job_id, claim.index)
+                self._store.requeue_floor(claim.job_id, claim.index, attempt=claim.attempts)
                 self._stopping.wait(1.0)  # give a restarting scheduler a moment
             else:
                 detail = f"could not submit {_floor_name(claim)} ({claim.attempts} attempts): {error}"
@@ -152,7 +160,7 @@ class JobRunner:
             self._executor.recover(entry.generation)
             if claim.attempts < self._max_floor_attempts:
                 logger.warning("worker lost on floor %s of job %s (attempt %s); re-queued", claim.index, claim.job_id, claim.attempts)
-                self._store.requeue_floor(claim.job_id, claim.index)
+                self._store.requeue_floor(claim.job_id, claim.index, attempt=claim.attempts)
             else:
                 attempts = "attempt" if claim.attempts == 1 else "attempts"
                 detail = f"{_floor_name(claim)} lost its worker on {claim.attempts} {attempts}"
@@ -164,7 +172,7 @@ class JobRunner:
                 claim.job_id, problem(500, "solve-failed", "Floor solve failed", f"{_floor_name(claim)}: {type(error).__name__}: {error}")
             )
             return
-        job = self._store.finish_floor(claim.job_id, claim.index, future.result())
+        job = self._store.finish_floor(claim.job_id, claim.index, future.result(), attempt=claim.attempts)
         if job.floors_done >= job.floors_total:
             self._assemble_job(claim.job_id, job.plan)
 

@@ -72,11 +72,14 @@ class Store(Protocol):
     def claim_next_floor(self) -> FloorClaim | None:
         """Mark the oldest pending floor of an unfinished, uncancelled job running and return it."""
 
-    def finish_floor(self, job_id: str, index: int, result: dict[str, Any]) -> JobRecord:
-        """Record a floor's result and count it done; returns the updated job."""
+    def finish_floor(self, job_id: str, index: int, result: dict[str, Any], *, attempt: int | None = None) -> JobRecord:
+        """Record a floor's result and count it done, only if the claim of ``attempt`` still holds it; returns the job."""
 
-    def requeue_floor(self, job_id: str, index: int) -> None:
-        """Put a floor whose worker was lost back in line."""
+    def requeue_floor(self, job_id: str, index: int, *, attempt: int | None = None) -> None:
+        """Put a floor whose worker was lost back in line, only if the claim of ``attempt`` still holds it."""
+
+    def renew_leases(self) -> int:
+        """Extend the leases of the floors this server is solving (stores shared by several servers); how many."""
 
     def cancel_floor(self, job_id: str, index: int) -> None:
         """A running floor of a cancelled job returned or was withdrawn: it will not count."""

@@ -143,12 +143,13 @@ class SqliteJobs(SqliteDatabase):
             )
         return FloorClaim(row["job_id"], row["idx"], row["attempts"] + 1, decode_json(row["task"]))
 
-    def finish_floor(self, job_id: str, index: int, result: dict[str, Any]) -> JobRecord:
-        """Record a floor's result and count it done; returns the updated job."""
+    def finish_floor(self, job_id: str, index: int, result: dict[str, Any], *, attempt: int | None = None) -> JobRecord:
+        """Record a floor's result and count it done (only from the claim of ``attempt``, when given); returns the updated job."""
+        fence, fence_params = ("", ()) if attempt is None else (" AND attempts = ?", (attempt,))
         with self._transaction() as db:
             changed = db.execute(
-                "UPDATE job_floors SET status = 'done', result = ? WHERE job_id = ? AND idx = ? AND status = 'running'",
-                (encode_json(result), job_id, index),
+                f"UPDATE job_floors SET status = 'done', result = ? WHERE job_id = ? AND idx = ? AND status = 'running'{fence}",
+                (encode_json(result), job_id, index, *fence_params),
             ).rowcount
             if changed:
                 db.execute("UPDATE jobs SET floors_done = floors_done + 1 WHERE id = ?", (job_id,))
@@ -166,10 +167,18 @@ class SqliteJobs(SqliteDatabase):
             ).fetchall()
         return [JobRecord.from_row(row) for row in rows]
 
-    def requeue_floor(self, job_id: str, index: int) -> None:
-        """Put a floor whose worker was lost back in line."""
+    def requeue_floor(self, job_id: str, index: int, *, attempt: int | None = None) -> None:
+        """Put a floor whose worker was lost back in line (only from the claim of ``attempt``, when given)."""
+        fence, fence_params = ("", ()) if attempt is None else (" AND attempts = ?", (attempt,))
         with self._transaction() as db:
-            db.execute("UPDATE job_floors SET status = 'pending' WHERE job_id = ? AND idx = ? AND status = 'running'", (job_id, index))
+            db.execute(
+                f"UPDATE job_floors SET status = 'pending' WHERE job_id = ? AND idx = ? AND status = 'running'{fence}",
+                (job_id, index, *fence_params),
+            )
+
+    def renew_leases(self) -> int:
+        """Nothing to renew: one server owns a SQLite database (its lock), so its claims need no lease."""
+        return 0
 
     def succeed_job(self, job_id: str, result: dict[str, Any]) -> None:
         """Mark a job succeeded with its result."""

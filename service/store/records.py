@@ -49,6 +49,10 @@ class IdempotencyConflict(Exception):
         self.job_id = job_id
 
 
+class StoreUnavailable(RuntimeError):
+    """The database cannot be reached (a PostgreSQL server restarting, say); the request may be retried."""
+
+
 class QueueFull(Exception):
     """The server already holds its limit of unfinished jobs."""
 

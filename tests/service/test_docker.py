@@ -33,15 +33,20 @@ def _exec_form(instruction: str, keyword: str) -> list[str]:
     return json.loads(instruction.split(keyword, 1)[1].strip())
 
 
-def test_compose_has_api_scheduler_and_two_workers_wired_by_dask_scheduler():
+def test_compose_has_two_api_servers_on_postgres_a_scheduler_and_two_workers():
     services = _compose()["services"]
-    assert set(services) == {"api", "scheduler", "worker-1", "worker-2"}
+    assert set(services) == {"api-1", "api-2", "postgres", "scheduler", "worker-1", "worker-2"}
     scheduler_port = services["scheduler"]["command"][services["scheduler"]["command"].index("--port") + 1]
-    api_command = services["api"]["command"]
-    address = api_command[api_command.index("--dask-scheduler") + 1]
-    assert address == f"tcp://scheduler:{scheduler_port}"
+    for api in ("api-1", "api-2"):
+        api_command = services[api]["command"]
+        address = api_command[api_command.index("--dask-scheduler") + 1]
+        assert address == f"tcp://scheduler:{scheduler_port}"
+        database = api_command[api_command.index("--db") + 1]
+        assert database.startswith("postgresql://") and "@postgres:5432/agv" in database
+        assert services[api]["depends_on"]["postgres"] == {"condition": "service_healthy"}
+    assert services["api-1"]["command"] == services["api-2"]["command"]
     for worker in ("worker-1", "worker-2"):
-        assert services[worker]["command"][:3] == ["dask", "worker", address]
+        assert services[worker]["command"][:3] == ["dask", "worker", f"tcp://scheduler:{scheduler_port}"]
     assert all(port.startswith("127.0.0.1:") for service in services.values() for port in service.get("ports", []))
 
 
@@ -50,7 +55,7 @@ def test_agv_planner_commands_in_the_image_parse():
     scripts = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]["scripts"]
     assert scripts["agv-planner"] == "service.cli:main"
     cmd = next(_exec_form(line, "CMD") for line in _dockerfile_instructions() if line.startswith("CMD"))
-    for command in (cmd, _compose()["services"]["api"]["command"]):
+    for command in (cmd, _compose()["services"]["api-1"]["command"]):
         assert command[0] == "agv-planner"
         args = parser.parse_args(command[1:])
         assert args.command == "serve" and args.host == "0.0.0.0"
