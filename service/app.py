@@ -18,7 +18,7 @@ from service.api.routes import building_imports, buildings, exit_selections, hea
 from service.body_limit import BodySizeLimit
 from service.jobs.executors import FloorExecutor, make_executor, warm_up_task
 from service.jobs.planning import assemble_job
-from service.jobs.runner import JobRunner, worker_lost_problem
+from service.jobs.runner import JobRunner
 from service.page_policy import PagePolicy
 from service.problems import install_problem_handlers
 from service.settings import Settings
@@ -74,17 +74,16 @@ def create_app(settings: Settings | None = None, *, executor: FloorExecutor | No
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        lost = worker_lost_problem("the worker running this job was lost (the server stopped while it ran)")
         # SQLite: owned (locked) before recovery, so a second server on the file cannot touch its running jobs.
-        with open_store(
-            settings.db, lease_s=settings.lease_s, max_floor_attempts=settings.max_floor_attempts, worker_lost_problem=lost
-        ) as store:
-            store.recover(max_attempts=settings.max_job_attempts, worker_lost_problem=lost)
+        with open_store(settings.db, lease_s=settings.lease_s) as store:
+            store.recover()
             job_executor = executor or make_executor(
                 workers=settings.workers,
                 dask_scheduler=settings.dask_scheduler,
                 pool_context=settings.pool_context,
                 worker_niceness=settings.worker_niceness,
+                task_time_limit_s=settings.floor_time_limit_s,
+                memory_limit_mb=settings.floor_memory_limit_mb,
             )
             runner = JobRunner(
                 store=store,

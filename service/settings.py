@@ -41,10 +41,13 @@ class Settings(BaseSettings):
     worker_niceness: int = Field(
         10, ge=0, le=19, description="Nice increment of pool workers, so the API stays responsive while they solve."
     )
-    max_job_attempts: int = Field(
-        3, ge=1, description="Starts a job may have; a job found running at start-up beyond it fails (worker lost)."
+    max_floor_attempts: int = Field(
+        3, ge=1, description="Worker deaths a floor may cause before its job fails `worker-lost` (a server's own crash counts none)."
     )
-    max_floor_attempts: int = Field(3, ge=1, description="Submissions a floor may have when pool workers die under it.")
+    floor_time_limit_s: float = Field(
+        900.0, ge=0, description="Hard limit [s] of one floor's solve; past it the worker is ended and the job fails (0: none)."
+    )
+    floor_memory_limit_mb: int = Field(4096, ge=0, description="Address-space cap [MiB] of each local worker process (RLIMIT_AS); 0: none.")
     retry_after_s: int = Field(1, ge=0, description="Retry-After [s] sent while a job is unfinished.")
     max_body_bytes: int = Field(
         16 * 2**20, ge=1024, description="Largest request body [bytes]; a larger one gets a 413 problem before it is parsed."

@@ -5,7 +5,8 @@ flight, so floors not handed out stay ``pending`` in the store, where a cancel w
 before they start (DESIGN.md: floors not yet started are not solved). Each finished floor is
 written to the store at once (progress); when the last floor of a job is in, the job's result is
 assembled from the stored floor results. The runner holds nothing a restart would need: on
-start-up the store re-queues what was running (:meth:`Store.recover`).
+start-up the store re-queues what was running (:meth:`Store.recover`). A cancelled or failed
+job's floors are aborted in the executor, running ones included (their workers are ended).
 """
 
 from __future__ import annotations
@@ -158,13 +159,20 @@ class JobRunner:
         error = None if future.cancelled() else future.exception()
         if future.cancelled() or (error is not None and self._executor.is_worker_lost(error)):
             self._executor.recover(entry.generation)
-            if claim.attempts < self._max_floor_attempts:
+            # Charged to this floor alone: its worker died under it (a server's crash is not).
+            losses = self._store.record_worker_loss(claim.job_id, claim.index, attempt=claim.attempts)
+            if losses is None:
+                return  # the claim no longer holds the floor (taken over): nothing of ours to record
+            if losses < self._max_floor_attempts:
                 logger.warning("worker lost on floor %s of job %s (attempt %s); re-queued", claim.index, claim.job_id, claim.attempts)
-                self._store.requeue_floor(claim.job_id, claim.index, attempt=claim.attempts)
             else:
-                attempts = "attempt" if claim.attempts == 1 else "attempts"
-                detail = f"{_floor_name(claim)} lost its worker on {claim.attempts} {attempts}"
+                times = "attempt" if losses == 1 else "attempts"
+                detail = f"{_floor_name(claim)} lost its worker on {losses} {times}"
                 self._fail(claim.job_id, worker_lost_problem(f"{detail} ({error})" if error is not None else detail))
+            return
+        if error is not None and self._executor.is_time_limit(error):
+            detail = f"{_floor_name(claim)}: {error}; its worker was ended (setting AGV_PLANNER_FLOOR_TIME_LIMIT_S)"
+            self._fail(claim.job_id, problem(500, "floor-time-limit", "Floor over its time limit", detail))
             return
         if error is not None:
             logger.error("floor %s of job %s raised %r", claim.index, claim.job_id, error)
@@ -196,10 +204,10 @@ class JobRunner:
         self._withdraw(job_id)
 
     def _withdraw(self, job_id: str) -> None:
-        """Cancel the job's floors still waiting in the executor; running ones finish and are discarded."""
+        """Stop the job's floors in the executor, running ones too (their workers are ended and replaced)."""
         for future, entry in list(self._in_flight.items()):
             if entry.claim.job_id == job_id:
-                future.cancel()
+                self._executor.abort(future)
 
     def _withdraw_cancelled(self) -> None:
         job_ids = {entry.claim.job_id for entry in self._in_flight.values()}

@@ -14,7 +14,6 @@ import uuid
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
 
 from service.store.base import Store
 from service.store.buildings import SqliteBuildings
@@ -64,21 +63,13 @@ def is_postgres_url(database: str | Path) -> bool:
 
 
 @contextmanager
-def open_store(
-    database: str | Path, *, lease_s: float = 30.0, max_floor_attempts: int = 3, worker_lost_problem: dict[str, Any] | None = None
-) -> Iterator[Store]:
+def open_store(database: str | Path, *, lease_s: float = 30.0) -> Iterator[Store]:
     """The store a server uses for its lifetime: PostgreSQL for a ``postgresql://`` URL (shared, floors under leases
     of this server's own id), else the SQLite file, owned by this one server (:func:`owned_database`)."""
     if is_postgres_url(database):
         from service.store.postgres import PostgresStore  # psycopg is needed only here
 
-        store = PostgresStore(
-            str(database),
-            owner=f"server-{uuid.uuid4()}",
-            lease_s=lease_s,
-            max_floor_attempts=max_floor_attempts,
-            worker_lost_problem=worker_lost_problem,
-        )
+        store = PostgresStore(str(database), owner=f"server-{uuid.uuid4()}", lease_s=lease_s)
         try:
             yield store
         finally:

@@ -78,6 +78,9 @@ class Store(Protocol):
     def requeue_floor(self, job_id: str, index: int, *, attempt: int | None = None) -> None:
         """Put a floor whose worker was lost back in line, only if the claim of ``attempt`` still holds it."""
 
+    def record_worker_loss(self, job_id: str, index: int, *, attempt: int) -> int | None:
+        """Charge a floor whose worker died under the claim of ``attempt`` and re-queue it; its losses, or None if not held."""
+
     def renew_leases(self) -> int:
         """Extend the leases of the floors this server is solving (stores shared by several servers); how many."""
 
@@ -98,8 +101,8 @@ class Store(Protocol):
 
     # Server start and stop.
 
-    def recover(self, *, max_attempts: int, worker_lost_problem: dict[str, Any]) -> tuple[list[str], list[str]]:
-        """At start-up: re-queue jobs left running, or fail those out of attempts; the re-queued and the failed ids."""
+    def recover(self) -> list[str]:
+        """At start-up: re-queue, uncharged, what a dead server of this store left running (its own store only); the ids."""
 
     def release_running(self) -> list[str]:
         """On a clean shutdown: put running jobs back in the queue without counting the interrupted start."""

@@ -176,6 +176,19 @@ class SqliteJobs(SqliteDatabase):
                 (job_id, index, *fence_params),
             )
 
+    def record_worker_loss(self, job_id: str, index: int, *, attempt: int) -> int | None:
+        """The floor's worker died under the claim of ``attempt``: charge the floor one loss and put it back in line.
+
+        Returns its losses so far, or None when that claim no longer holds the floor.
+        """
+        with self._transaction() as db:
+            row = db.execute(
+                "UPDATE job_floors SET status = 'pending', worker_losses = worker_losses + 1 "
+                "WHERE job_id = ? AND idx = ? AND status = 'running' AND attempts = ? RETURNING worker_losses",
+                (job_id, index, attempt),
+            ).fetchone()
+        return None if row is None else int(row["worker_losses"])
+
     def renew_leases(self) -> int:
         """Nothing to renew: one server owns a SQLite database (its lock), so its claims need no lease."""
         return 0
@@ -228,34 +241,26 @@ class SqliteJobs(SqliteDatabase):
             logger.info("shutdown: re-queued running jobs %s", released)
         return released
 
-    def recover(self, *, max_attempts: int, worker_lost_problem: dict[str, Any]) -> tuple[list[str], list[str]]:
-        """At start-up: re-queue jobs left ``running`` (bounded by attempts, unless every floor is done) or fail them.
+    def recover(self) -> list[str]:
+        """At start-up: put the jobs left ``running`` by a server that died back in the queue, uncharged.
 
-        Returns the re-queued and the failed job ids.
+        Their floors were interrupted by the server's death, not by anything they did: the start
+        is not counted (a floor is charged only for a worker death the runner saw, see
+        :meth:`record_worker_loss`), so a crash loop fails no job. Floors of jobs that finished
+        meanwhile are withdrawn. Returns the re-queued ids.
         """
-        requeued, failed = [], []
         with self._transaction() as db:
-            rows = db.execute("SELECT id, attempts, floors_done, floors_total FROM jobs WHERE status = 'running' ORDER BY seq").fetchall()
-            now = utc_now()
-            for row in rows:
-                db.execute("UPDATE job_floors SET status = 'pending' WHERE job_id = ? AND status = 'running'", (row["id"],))
-                # A job with every floor done needs no worker, only its result assembled: never failed here.
-                if row["attempts"] >= max_attempts and row["floors_done"] < row["floors_total"]:
-                    problem = dict(worker_lost_problem)
-                    problem["detail"] = f"{problem['detail']} (the job was started {row['attempts']} times)"
-                    db.execute(
-                        "UPDATE jobs SET status = 'failed', finished_at = ?, error = ? WHERE id = ?", (now, encode_json(problem), row["id"])
-                    )
-                    db.execute("UPDATE job_floors SET status = 'cancelled' WHERE job_id = ? AND status = 'pending'", (row["id"],))
-                    failed.append(row["id"])
-                else:
-                    db.execute("UPDATE jobs SET status = 'queued' WHERE id = ?", (row["id"],))
-                    requeued.append(row["id"])
-            # Floors that were running for jobs finished meanwhile (cancelled, failed) will never return.
+            rows = db.execute("SELECT id FROM jobs WHERE status = 'running' ORDER BY seq").fetchall()
+            db.execute(
+                "UPDATE job_floors SET status = 'pending', attempts = MAX(attempts - 1, 0) WHERE status = 'running' "
+                "AND job_id IN (SELECT id FROM jobs WHERE status = 'running')"
+            )
+            db.execute("UPDATE jobs SET status = 'queued', attempts = MAX(attempts - 1, 0) WHERE status = 'running'")
             db.execute(
                 "UPDATE job_floors SET status = 'cancelled' WHERE status = 'running' "
                 "AND job_id IN (SELECT id FROM jobs WHERE status IN ('succeeded', 'failed', 'cancelled'))"
             )
-        if requeued or failed:
-            logger.warning("start-up recovery: re-queued %s, failed %s", requeued, failed)
-        return requeued, failed
+        requeued = [row["id"] for row in rows]
+        if requeued:
+            logger.warning("start-up recovery: re-queued %s (uncharged: the server stopped, not their floors)", requeued)
+        return requeued

@@ -92,6 +92,7 @@ CREATE TABLE idempotency_keys (
 );
 """,
 }
+MIGRATIONS[2] = "ALTER TABLE job_floors ADD COLUMN worker_losses INTEGER NOT NULL DEFAULT 0"
 SCHEMA_VERSION = max(MIGRATIONS)
 # Advisory lock keys: schema set-up, and job creation (queue limit and idempotency keys).
 _SCHEMA_LOCK, _CREATE_LOCK = 7_240_001, 7_240_002
@@ -110,17 +111,9 @@ class PostgresStore:
         *,
         owner: str,
         lease_s: float = 30.0,
-        max_floor_attempts: int = 3,
-        worker_lost_problem: dict[str, Any] | None = None,
         pool_size: int = 8,
     ) -> None:
         self.url, self.owner, self.lease_s = url, owner, lease_s
-        self._max_floor_attempts = max_floor_attempts
-        self._worker_lost_problem = worker_lost_problem or {
-            "type": "urn:agv-planner:problem:worker-lost",
-            "title": "Worker lost",
-            "status": 500,
-        }
         self._pool = ConnectionPool(
             url,
             min_size=1,
@@ -304,37 +297,43 @@ class PostgresStore:
     def claim_next_floor(self) -> FloorClaim | None:
         """Take the oldest pending floor, or a running one whose lease expired, under a new lease of this server.
 
-        A floor taken over after ``max_floor_attempts`` starts fails its job (worker lost) instead.
+        A takeover is not charged to the floor: its server died, not its worker (see :meth:`record_worker_loss`).
         """
-        while True:
-            with self._transaction() as db:
-                row = db.execute(
-                    "SELECT f.job_id, f.idx, f.status, f.attempts, f.task, j.status AS job_status FROM job_floors f "
-                    "JOIN jobs j ON j.id = f.job_id "
-                    "WHERE j.status IN ('queued', 'running') AND NOT j.cancel_requested "
-                    "AND (f.status = 'pending' OR (f.status = 'running' AND f.lease_expires_at < now())) "
-                    "ORDER BY j.seq, f.idx LIMIT 1 FOR UPDATE OF f SKIP LOCKED"
-                ).fetchone()
-                if row is None:
-                    return None
-                if row["status"] == "running" and row["attempts"] >= self._max_floor_attempts:
-                    self._fail_in(db, row["job_id"], f"floor {row['idx']}'s server was lost on {row['attempts']} attempts")
-                    continue
-                if row["status"] == "running":
-                    logger.warning(
-                        "floor %s of job %s: its lease expired; taken over (attempt %s)", row["idx"], row["job_id"], row["attempts"] + 1
-                    )
-                if row["job_status"] == "queued":
-                    db.execute(
-                        "UPDATE jobs SET status = 'running', started_at = COALESCE(started_at, %s), attempts = attempts + 1 WHERE id = %s",
-                        (utc_now(), row["job_id"]),
-                    )
-                db.execute(
-                    "UPDATE job_floors SET status = 'running', attempts = attempts + 1, lease_owner = %s, "
-                    "lease_expires_at = now() + make_interval(secs => %s) WHERE job_id = %s AND idx = %s",
-                    (self.owner, self.lease_s, row["job_id"], row["idx"]),
+        with self._transaction() as db:
+            row = db.execute(
+                "SELECT f.job_id, f.idx, f.status, f.attempts, f.task, j.status AS job_status FROM job_floors f "
+                "JOIN jobs j ON j.id = f.job_id "
+                "WHERE j.status IN ('queued', 'running') AND NOT j.cancel_requested "
+                "AND (f.status = 'pending' OR (f.status = 'running' AND f.lease_expires_at < now())) "
+                "ORDER BY j.seq, f.idx LIMIT 1 FOR UPDATE OF f SKIP LOCKED"
+            ).fetchone()
+            if row is None:
+                return None
+            if row["status"] == "running":
+                logger.warning(
+                    "floor %s of job %s: its lease expired; taken over (attempt %s)", row["idx"], row["job_id"], row["attempts"] + 1
                 )
-                return FloorClaim(row["job_id"], row["idx"], row["attempts"] + 1, decode_json(row["task"]))
+            if row["job_status"] == "queued":
+                db.execute(
+                    "UPDATE jobs SET status = 'running', started_at = COALESCE(started_at, %s), attempts = attempts + 1 WHERE id = %s",
+                    (utc_now(), row["job_id"]),
+                )
+            db.execute(
+                "UPDATE job_floors SET status = 'running', attempts = attempts + 1, lease_owner = %s, "
+                "lease_expires_at = now() + make_interval(secs => %s) WHERE job_id = %s AND idx = %s",
+                (self.owner, self.lease_s, row["job_id"], row["idx"]),
+            )
+            return FloorClaim(row["job_id"], row["idx"], row["attempts"] + 1, decode_json(row["task"]))
+
+    def record_worker_loss(self, job_id: str, index: int, *, attempt: int) -> int | None:
+        """This server saw the floor's worker die: charge it one loss and put it back in line; its losses, or None if not held."""
+        with self._transaction() as db:
+            row = db.execute(
+                "UPDATE job_floors SET status = 'pending', worker_losses = worker_losses + 1, lease_owner = NULL, lease_expires_at = NULL "
+                "WHERE job_id = %s AND idx = %s AND status = 'running' AND attempts = %s AND lease_owner = %s RETURNING worker_losses",
+                (job_id, index, attempt, self.owner),
+            ).fetchone()
+        return None if row is None else int(row["worker_losses"])
 
     def renew_leases(self) -> int:
         """Extend the leases of every floor this server is solving; how many."""
@@ -414,15 +413,6 @@ class PostgresStore:
         with self._transaction() as db:
             self._finish_in(db, job_id, "failed", result=result, error=error)
 
-    def _fail_in(self, db: psycopg.Connection, job_id: str, detail: str) -> None:
-        problem = dict(self._worker_lost_problem)
-        problem["detail"] = detail
-        self._finish_in(db, job_id, "failed", error=problem)
-        db.execute(
-            "UPDATE job_floors SET status = 'cancelled', lease_owner = NULL, lease_expires_at = NULL WHERE job_id = %s AND status = 'running'",
-            (job_id,),
-        )
-
     @staticmethod
     def _finish_in(
         db: psycopg.Connection, job_id: str, status: str, *, result: dict[str, Any] | None = None, error: dict[str, Any] | None = None
@@ -435,9 +425,9 @@ class PostgresStore:
 
     # Server start and stop.
 
-    def recover(self, *, max_attempts: int, worker_lost_problem: dict[str, Any]) -> tuple[list[str], list[str]]:
+    def recover(self) -> list[str]:
         """Nothing at start-up: running floors belong to their servers' leases, which hand them on when they expire."""
-        return [], []
+        return []
 
     def release_running(self) -> list[str]:
         """On a clean shutdown: hand this server's floors back to the queue, their interrupted attempt not counted."""

@@ -1,8 +1,8 @@
 """The SQLite schema: its DDL and the version check every open runs.
 
 The schema carries a version number; opening a database with a newer version than this code
-knows is refused instead of guessed at. A new database records :data:`SCHEMA_VERSION`; an older
-one would be migrated here (version 1 is the only one so far).
+knows is refused instead of guessed at. :data:`SCHEMA` is version 1; :data:`MIGRATIONS` take a
+database from each version to the next, in order, when it is opened (a new one goes through all).
 """
 
 from __future__ import annotations
@@ -10,7 +10,10 @@ from __future__ import annotations
 import sqlite3
 from pathlib import Path
 
-SCHEMA_VERSION = 1
+# Version 2: each floor counts the worker deaths it was charged (``worker_losses``), apart from its
+# claims (``attempts``): a server's crash re-queues its floors uncharged.
+MIGRATIONS = {2: "ALTER TABLE job_floors ADD COLUMN worker_losses INTEGER NOT NULL DEFAULT 0"}
+SCHEMA_VERSION = max(MIGRATIONS)
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS schema_version (version INTEGER NOT NULL);
@@ -62,9 +65,13 @@ class SchemaVersionError(RuntimeError):
 
 
 def check_schema_version(db: sqlite3.Connection, path: Path) -> None:
-    """Inside a transaction after :data:`SCHEMA` ran: record the version of a new database, refuse a newer one."""
+    """Inside a transaction after :data:`SCHEMA` ran: migrate an older database (a new one is version 1), refuse a newer one."""
     version = db.execute("SELECT MAX(version) AS version FROM schema_version").fetchone()["version"]
     if version is None:
-        db.execute("INSERT INTO schema_version (version) VALUES (?)", (SCHEMA_VERSION,))
-    elif version > SCHEMA_VERSION:
+        version = 1
+        db.execute("INSERT INTO schema_version (version) VALUES (1)")
+    if version > SCHEMA_VERSION:
         raise SchemaVersionError(f"database {path} has schema version {version}; this service knows up to {SCHEMA_VERSION}")
+    for step in range(version + 1, SCHEMA_VERSION + 1):
+        db.execute(MIGRATIONS[step])
+        db.execute("INSERT INTO schema_version (version) VALUES (?)", (step,))

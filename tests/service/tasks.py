@@ -41,3 +41,15 @@ def failing_task(task: dict[str, Any]) -> dict[str, Any]:
 def assemble(plan: dict[str, Any], floor_results: list[dict[str, Any]], backend: str) -> tuple[dict[str, Any], None]:
     """Result of the test jobs: the floor results in order (never a failing problem)."""
     return {"backend": backend, "plan": plan, "floors": floor_results}, None
+
+
+def sleep_task(task: dict[str, Any]) -> dict[str, Any]:
+    """Sleep, then say who did it: a floor that takes as long as asked."""
+    time.sleep(float(task["sleep_s"]))
+    return {"index": task.get("index", 0), "pid": os.getpid()}
+
+
+def allocate_task(task: dict[str, Any]) -> dict[str, Any]:
+    """Ask for ``mb`` MiB at once: a runaway floor."""
+    block = bytearray(int(task["mb"]) * 2**20)
+    return {"allocated": len(block)}

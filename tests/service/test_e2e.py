@@ -111,6 +111,10 @@ def test_pool_workers_exit_when_the_server_alone_is_killed(tmp_path):
 
 
 def test_killing_a_pool_worker_mid_solve_does_not_lose_the_job(server):
+    deadline = time.monotonic() + 60
+    while server.log_path.read_text().count("warmed up") < server.workers:  # the workers hold the job's floors, not warm-ups
+        assert time.monotonic() < deadline, "the pool never warmed up"
+        time.sleep(0.05)
     with httpx.Client(base_url=server.url, timeout=30) as client:
         job_id = client.post("/v1/trajectory-jobs", json={"building": load("scenario-1.json")}).json()["id"]
         poll(client, job_id, until=("running",), timeout_s=60)
@@ -127,7 +131,7 @@ def test_killing_a_pool_worker_mid_solve_does_not_lose_the_job(server):
         assert poll(client, again["id"])["status"] == "succeeded"
     assert victims[0] not in server.pool_worker_pids()
     log = server.log_path.read_text()
-    assert "process pool broken" in log
+    assert f"worker {victims[0]} died" in log
     assert f"of job {job_id} (attempt 1); re-queued" in log, "the killed worker held no floor of the job"
 
 

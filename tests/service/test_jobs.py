@@ -10,7 +10,7 @@ import pytest
 
 from service.jobs.service import legacy_request_hash
 from service.models import TrajectoryJobRequest
-from tests.service.conftest import load
+from tests.service.conftest import load, poll
 from tests.service.test_api import assert_problem
 
 
@@ -258,24 +258,23 @@ def test_job_list_filters_by_status_and_pages_with_a_cursor(client, building_1, 
     assert_problem(client.get("/v1/trajectory-jobs/unknown"), 404, "job-not-found")
 
 
-def test_a_job_left_running_beyond_its_attempts_fails_as_worker_lost_at_start_up(settings, building_1, mission_1):
+def test_a_crash_loop_fails_no_job(settings, building_1, mission_1):
+    """Each start-up used to charge the jobs left running an attempt: 15 server kills failed 5 of 40 jobs."""
     from fastapi.testclient import TestClient
 
     from service.app import create_app
-    from service.store import SqliteStore
 
-    seed = SqliteStore(settings.db)
-    seed.create_job(job_id="lost-job", request={}, plan={}, tasks=[{"index": 0}])
-    for _ in range(settings.max_job_attempts):
-        seed.claim_next_floor()  # a start that the (imagined) crashed server never finished
-        seed.recover(max_attempts=10, worker_lost_problem={"detail": "x"})
-    seed.claim_next_floor()
-    seed.close()
     with TestClient(create_app(settings)) as client:
-        job = client.get("/v1/trajectory-jobs/lost-job").json()
-    assert job["status"] == "failed"
-    assert job["error"]["type"] == "urn:agv-planner:problem:worker-lost"
-    assert "lost" in job["error"]["detail"] and job["finished_at"]
+        client.app.state.runner.stop()
+        job_id = client.post("/v1/trajectory-jobs", json=job_body(building_1, mission_1)).json()["id"]
+        store = client.app.state.store
+        for _ in range(5):  # five crashes, each while the floor ran
+            assert store.claim_next_floor() is not None
+            store.recover()
+    with TestClient(create_app(settings)) as client:
+        job = poll(client, job_id)
+        assert job["status"] == "succeeded", job["error"]
+        assert max(attempts for _, attempts in client.app.state.store.floor_statuses(job_id)) == 1
 
 
 def test_a_second_server_on_the_same_database_refuses_to_start_and_leaves_the_running_job_alone(client, settings, building_1, mission_1):

@@ -6,8 +6,8 @@ import time
 
 import pytest
 
-from service.jobs.executors import ProcessPoolFloorExecutor
-from service.jobs.runner import JobRunner, worker_lost_problem
+from service.jobs.runner import JobRunner
+from service.jobs.worker_processes import WorkerProcessExecutor
 from service.store import SqliteStore
 from tests.service import tasks
 
@@ -31,7 +31,7 @@ def store(tmp_path):
 
 @pytest.fixture(scope="module")
 def pool():
-    executor = ProcessPoolFloorExecutor(2, context="spawn")
+    executor = WorkerProcessExecutor(2, context="spawn")
     yield executor
     executor.shutdown()
 
@@ -68,9 +68,8 @@ def test_a_job_whose_floors_all_finished_before_a_crash_is_assembled_after_resta
     for _ in range(2):
         claim = store.claim_next_floor()
         store.finish_floor(claim.job_id, claim.index, {"index": claim.index, "solved": "before the crash"})
-    # The server died here, between the last floor's commit and the job's result; it had been
-    # started as often as allowed, but with nothing left to solve it is not counted as lost.
-    assert store.recover(max_attempts=1, worker_lost_problem=worker_lost_problem("lost")) == (["j"], [])
+    # The server died here, between the last floor's commit and the job's result.
+    assert store.recover() == ["j"]
     runner = _runner(store, pool, tasks.failing_task)  # a floor solved again would fail the job
     try:
         job = _wait_for(lambda: _finished(store, "j"), timeout_s=10.0)
@@ -80,8 +79,8 @@ def test_a_job_whose_floors_all_finished_before_a_crash_is_assembled_after_resta
     assert job.result["floors"] == [{"index": 0, "solved": "before the crash"}, {"index": 1, "solved": "before the crash"}]
 
 
-def test_a_worker_that_dies_breaks_the_pool_and_its_floor_is_requeued(store, tmp_path):
-    executor = ProcessPoolFloorExecutor(1, context="spawn")
+def test_a_worker_that_dies_is_replaced_and_its_floor_is_requeued(store, tmp_path):
+    executor = WorkerProcessExecutor(1, context="spawn")
     marker = tmp_path / "crash-marker"
     store.create_job(job_id="j", request={}, plan={}, tasks=[{"index": 0, "marker": str(marker)}, {"index": 1, "marker": str(marker)}])
     runner = _runner(store, executor, tasks.crash_once_task)
@@ -92,12 +91,12 @@ def test_a_worker_that_dies_breaks_the_pool_and_its_floor_is_requeued(store, tmp
         executor.shutdown()
     assert marker.exists()
     assert job.status == "succeeded", job.error
-    assert executor.rebuilds >= 1
+    assert executor.replacements >= 1
     assert max(attempts for _status, attempts in store.floor_statuses("j")) == 2
 
 
 def test_a_floor_whose_worker_always_dies_fails_the_job_as_worker_lost(store):
-    executor = ProcessPoolFloorExecutor(1, context="spawn")
+    executor = WorkerProcessExecutor(1, context="spawn")
     store.create_job(job_id="j", request={}, plan={}, tasks=[{"index": 0}])
     runner = _runner(store, executor, tasks.always_crash_task, max_floor_attempts=2)
     try:

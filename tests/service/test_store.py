@@ -6,8 +6,7 @@ import sqlite3
 
 import pytest
 
-from service.jobs.runner import worker_lost_problem
-from service.store import IdempotencyConflict, SchemaVersionError, SqliteStore
+from service.store import SCHEMA_VERSION, IdempotencyConflict, SchemaVersionError, SqliteStore
 
 
 @pytest.fixture
@@ -24,7 +23,7 @@ def _tasks(count):
 def test_database_is_a_wal_file_with_a_schema_version(store, tmp_path):
     assert (tmp_path / "var" / "jobs.sqlite3").is_file()
     assert store.journal_mode() == "wal"
-    assert store.schema_version() == 1
+    assert store.schema_version() == SCHEMA_VERSION == 2
 
 
 def test_a_newer_schema_is_refused(tmp_path):
@@ -82,18 +81,38 @@ def test_cancel_of_a_running_job_withdraws_pending_floors(store):
     assert store.claim_next_floor() is None
 
 
-def test_recovery_requeues_running_jobs_then_fails_them_as_worker_lost(store):
+def test_recovery_requeues_running_jobs_uncharged_however_often_the_server_dies(store):
     store.create_job(job_id="j", request={}, plan={}, tasks=_tasks(1))
-    problem = worker_lost_problem("lost")
-    for attempt in range(1, 3):
-        assert store.claim_next_floor().attempts == attempt
-        assert store.recover(max_attempts=3, worker_lost_problem=problem) == (["j"], [])
+    for _ in range(10):  # a crash loop: each start claims the floor, then the server dies
+        assert store.claim_next_floor().attempts == 1
+        assert store.recover() == ["j"]
         assert store.get_job("j").status == "queued"
-    store.claim_next_floor()
-    assert store.recover(max_attempts=3, worker_lost_problem=problem) == ([], ["j"])
-    job = store.get_job("j")
-    assert job.status == "failed"
-    assert job.error["type"].endswith("worker-lost") and "3 times" in job.error["detail"]
+    assert store.floor_statuses("j") == [("pending", 0)]
+
+
+def test_only_a_worker_death_is_charged_to_a_floor_and_only_by_its_claim(store):
+    store.create_job(job_id="j", request={}, plan={}, tasks=_tasks(1))
+    first = store.claim_next_floor()
+    assert store.record_worker_loss("j", 0, attempt=first.attempts) == 1
+    second = store.claim_next_floor()
+    assert store.record_worker_loss("j", 0, attempt=first.attempts) is None  # a stale claim's report
+    assert store.record_worker_loss("j", 0, attempt=second.attempts) == 2
+    assert store.floor_statuses("j") == [("pending", 2)]
+
+
+def test_a_version_1_database_is_migrated(tmp_path):
+
+    from service.store.schema import SCHEMA
+
+    path = tmp_path / "old.sqlite3"
+    with sqlite3.connect(path) as old:
+        old.executescript(SCHEMA)
+        old.execute("INSERT INTO schema_version (version) VALUES (1)")
+    migrated = SqliteStore(path)
+    assert migrated.schema_version() == SCHEMA_VERSION == 2
+    migrated.create_job(job_id="j", request={}, plan={}, tasks=_tasks(1))
+    assert migrated.record_worker_loss("j", 0, attempt=migrated.claim_next_floor().attempts) == 1
+    migrated.close()
 
 
 def test_job_list_pages_newest_first_with_status_filter(store):

@@ -65,16 +65,17 @@ def test_a_claim_holds_a_floor_under_a_lease_and_only_its_holder_writes(postgres
     b.close()
 
 
-def test_a_floor_taken_over_too_often_fails_its_job(postgres_url):
-    lost = {"type": "urn:agv-planner:problem:worker-lost", "title": "Worker lost", "status": 500}
-    a = store(postgres_url, "a", lease_s=0.2, max_floor_attempts=1, worker_lost_problem=lost)
-    b = store(postgres_url, "b", lease_s=0.2, max_floor_attempts=1, worker_lost_problem=lost)
+def test_a_takeover_is_not_charged_a_worker_death_is(postgres_url):
+    a, b = store(postgres_url, "a", lease_s=0.2), store(postgres_url, "b", lease_s=0.2)
     job(a, "j1")
-    assert a.claim_next_floor() is not None
-    time.sleep(0.4)
-    assert b.claim_next_floor() is None
-    failed = b.get_job("j1")
-    assert failed.status == "failed" and failed.error["type"].endswith("worker-lost") and "1 attempts" in failed.error["detail"]
+    first = a.claim_next_floor()
+    time.sleep(0.4)  # a's server died: b takes the floor over, uncharged
+    taken = b.claim_next_floor()
+    assert taken.attempts == 2 and a.record_worker_loss("j1", 0, attempt=first.attempts) is None  # a's claim is gone
+    assert b.record_worker_loss("j1", 0, attempt=taken.attempts) == 1  # b saw its worker die: charged once
+    with psycopg.connect(postgres_url) as connection:
+        row = connection.execute("SELECT status, worker_losses FROM job_floors WHERE job_id = 'j1'").fetchone()
+    assert row == ("pending", 1)
     a.close()
     b.close()
 
