@@ -16,6 +16,7 @@ from service.api.offload import geometry_limiter
 from service.api.responses import problems
 from service.api.routes import building_imports, buildings, exit_selections, health, trajectory_jobs, viewer
 from service.body_limit import BodySizeLimit
+from service.body_timeout import BodyTimeout
 from service.jobs.executors import FloorExecutor, make_executor, warm_up_task
 from service.jobs.planning import assemble_job
 from service.jobs.runner import JobRunner
@@ -92,6 +93,7 @@ def create_app(settings: Settings | None = None, *, executor: FloorExecutor | No
                 assemble_function=assemble_job,
                 max_floor_attempts=settings.max_floor_attempts,
                 lease_renew_s=settings.lease_s / 3,
+                retention_s=settings.job_retention_s,
             )
             app.state.store, app.state.runner, app.state.executor = store, runner, job_executor
             app.state.geometry_limiter = geometry_limiter(settings.max_concurrent_geometry)
@@ -119,6 +121,7 @@ def create_app(settings: Settings | None = None, *, executor: FloorExecutor | No
         _declare_key_optional(app)
     install_problem_handlers(app)
     app.add_middleware(BodySizeLimit, max_body_bytes=settings.max_body_bytes)
+    app.add_middleware(BodyTimeout, timeout_s=settings.body_timeout_s)
     app.add_middleware(PagePolicy)
     for module in (health, viewer):
         app.include_router(module.router)

@@ -108,8 +108,9 @@ def build_parser() -> argparse.ArgumentParser:
     bench = commands.add_parser("bench", help="run a benchmark and print its rows")
     bench.add_argument(
         "suite",
-        choices=("core", "ocp", "buildings", "fastest", "service", "paper"),
+        choices=("core", "ocp", "buildings", "fastest", "service", "faults", "paper"),
         help="core: GVD and exit selection; ocp: floor solves; buildings: real maps, import to trajectories; "
+        "faults: servers crashed, restarted, loaded and sent hostile bodies (needs PostgreSQL's server); "
         "fastest: the time estimate's ranking of exit plans against solved ones; service: HTTP API; "
         "paper: the paper's tables, Monte Carlo, peer and figures",
     )
@@ -450,6 +451,10 @@ def _bench_rows(suite: str, *, quick: bool) -> list[dict[str, Any]]:
             from planner_core.bench import run_fastest_bench
 
             return run_fastest_bench()
+        if suite == "faults":
+            from service.bench_faults import run_faults_bench
+
+            return run_faults_bench(quick=quick)
     except ImportError as error:
         raise CommandError(f"bench {suite}: not available in this build ({error})") from error
     from service.bench import run_service_bench

@@ -52,6 +52,12 @@ class Settings(BaseSettings):
     max_body_bytes: int = Field(
         16 * 2**20, ge=1024, description="Largest request body [bytes]; a larger one gets a 413 problem before it is parsed."
     )
+    body_timeout_s: float = Field(30.0, gt=0, description="Longest wait [s] for the next part of a request body; past it, a 408 problem.")
+    job_retention_s: int = Field(
+        7 * 86_400,
+        ge=1,
+        description="How long finished jobs (and their floors and idempotency keys) are kept [s]; older ones are deleted.",
+    )
     vda5050_manufacturer: str = Field(
         "agv-planner", min_length=1, max_length=200, description="VDA 5050 orders: the header's manufacturer, unless a request names one."
     )

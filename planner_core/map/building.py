@@ -48,6 +48,11 @@ MAX_FLOOR_VERTICES = 5000
 MAX_OUTLINE_VERTICES = 5000
 # Places (named poses) per building.
 MAX_PLACES = 2000
+# Levels and connectors per building, obstacles per floor (their vertices are capped above too):
+# what one request can ask of the exit search and the GVDs.
+MAX_LEVELS = 200
+MAX_CONNECTORS = 2000
+MAX_OBSTACLES = 2500
 # Headings [rad] are angles modulo 2*pi, written as any real within 1e4 rad: 1e308 made the warm
 # start's unwrapping NaN (a 500), and beyond about 1e15 rad a float no longer resolves a degree.
 MAX_HEADING_RAD = 1e4
@@ -256,7 +261,7 @@ class Floor(StrictModel):
         None,
         description="The drivable region, a simple polygon [[x, y], ...] [m] inside the bounds; what lies outside it is an obstacle.",
     )
-    obstacles: list[Obstacle] = Field(default_factory=list)
+    obstacles: list[Obstacle] = Field(default_factory=list, max_length=MAX_OBSTACLES)
 
     @model_validator(mode="before")
     @classmethod
@@ -410,8 +415,8 @@ class Building(StrictModel):
     obstacles_inflated: Annotated[bool, Strict()] = False
     source: str | None = None
     description: str | None = None
-    floors: list[Floor] = Field(min_length=1)
-    connectors: list[Connector] = Field(default_factory=list)
+    floors: list[Floor] = Field(min_length=1, max_length=MAX_LEVELS)
+    connectors: list[Connector] = Field(default_factory=list, max_length=MAX_CONNECTORS)
     places: list[Place] = Field(
         default_factory=list, max_length=MAX_PLACES, description="Named poses a mission can name instead of coordinates."
     )

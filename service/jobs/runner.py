@@ -22,9 +22,12 @@ from typing import Any
 
 from service.jobs.executors import FloorExecutor, TaskFunction
 from service.problems import problem
-from service.store import FloorClaim, Store
+from service.store import FloorClaim, Store, utc_ago
 
 logger = logging.getLogger(__name__)
+
+# How often finished jobs past their retention are deleted [s] (or more often, for a shorter retention).
+PURGE_INTERVAL_S = 60.0
 
 # (plan, floor results, backend) -> the job's result, and the problem that fails the job despite
 # it (the result is kept with it), or None to succeed.
@@ -61,6 +64,7 @@ class JobRunner:
         max_floor_attempts: int = 3,
         idle_wait_s: float = 0.5,
         lease_renew_s: float = 10.0,
+        retention_s: float | None = None,
     ) -> None:
         self._store = store
         self._executor = executor
@@ -70,6 +74,8 @@ class JobRunner:
         self._idle_wait_s = idle_wait_s
         self._lease_renew_s = lease_renew_s
         self._leases_renewed_at = time.monotonic()
+        self._retention_s = retention_s
+        self._purged_at = -float("inf")
         self._in_flight: dict[Future[dict[str, Any]], _InFlight] = {}
         self._completions: queue.SimpleQueue[Future[dict[str, Any]]] = queue.SimpleQueue()
         self._wake = threading.Event()
@@ -112,6 +118,11 @@ class JobRunner:
             # A shared store's claims last a lease: renewed while the floors are solved (a no-op on SQLite).
             self._store.renew_leases()
             self._leases_renewed_at = time.monotonic()
+        if self._retention_s is not None and time.monotonic() - self._purged_at >= min(PURGE_INTERVAL_S, self._retention_s):
+            self._purged_at = time.monotonic()
+            deleted = self._store.delete_finished_jobs(utc_ago(self._retention_s))
+            if deleted:
+                logger.info("deleted %d jobs finished more than %g s ago (retention)", deleted, self._retention_s)
         self._collect_completions()
         self._withdraw_cancelled()
         while len(self._in_flight) < self._executor.capacity and not self._stopping.is_set():

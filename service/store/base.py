@@ -81,6 +81,9 @@ class Store(Protocol):
     def record_worker_loss(self, job_id: str, index: int, *, attempt: int) -> int | None:
         """Charge a floor whose worker died under the claim of ``attempt`` and re-queue it; its losses, or None if not held."""
 
+    def delete_finished_jobs(self, finished_before: str) -> int:
+        """Delete jobs finished before ``finished_before`` (ISO time), with their floors and idempotency keys; how many."""
+
     def renew_leases(self) -> int:
         """Extend the leases of the floors this server is solving (stores shared by several servers); how many."""
 

@@ -189,6 +189,18 @@ class SqliteJobs(SqliteDatabase):
             ).fetchone()
         return None if row is None else int(row["worker_losses"])
 
+    def delete_finished_jobs(self, finished_before: str) -> int:
+        """Delete the jobs finished before ``finished_before`` (ISO time) with their floors and idempotency keys; how many."""
+        with self._transaction() as db:
+            db.execute(
+                "DELETE FROM idempotency_keys WHERE job_id IN "
+                "(SELECT id FROM jobs WHERE status IN ('succeeded', 'failed', 'cancelled') AND finished_at < ?)",
+                (finished_before,),
+            )
+            return db.execute(
+                "DELETE FROM jobs WHERE status IN ('succeeded', 'failed', 'cancelled') AND finished_at < ?", (finished_before,)
+            ).rowcount
+
     def renew_leases(self) -> int:
         """Nothing to renew: one server owns a SQLite database (its lock), so its claims need no lease."""
         return 0

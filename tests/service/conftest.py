@@ -64,9 +64,9 @@ def client(settings):
 @pytest.fixture(scope="session")
 def postgres_server():
     """One real PostgreSQL server for the session (tests/service/postgres.py)."""
-    from tests.service.postgres import PostgresServer
+    from tests.service.postgres import started_server
 
-    server = PostgresServer().start()
+    server = started_server()
     yield server
     server.stop()
 

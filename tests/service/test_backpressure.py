@@ -50,3 +50,20 @@ def test_health_and_reads_are_answered_while_puts_wait_for_geometry_slots(tmp_pa
         assert statuses == [201, 201, 201]
         # Every probe came back while PUTs were still queued behind the one slot.
         assert max(answered) < max(finished), (answered, finished)
+
+
+def test_a_stalled_body_is_answered_408_and_its_connection_closed(tmp_path):
+    import socket
+
+    with ServerProcess(db=tmp_path / "agv.sqlite3", workers=1, settings={"body_timeout_s": "1"}) as server:
+        with socket.create_connection(("127.0.0.1", server.port), timeout=10) as connection:
+            connection.sendall(
+                b'PUT /v1/buildings/slow HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nContent-Length: 1000\r\n\r\n{"name"'
+            )
+            answer = b""
+            while chunk := connection.recv(65536):  # the server closes the connection after its answer
+                answer += chunk
+        head, _, body = answer.partition(b"\r\n\r\n")
+        assert head.startswith(b"HTTP/1.1 408") and b"connection: close" in head.lower()
+        assert b"body-timeout" in body and b"AGV_PLANNER_BODY_TIMEOUT_S" in body
+        assert httpx.get(server.url + "/healthz").status_code == 200

@@ -129,3 +129,48 @@ def test_idempotency_keys_expire(tmp_path, building_1):
         time.sleep(1.1)
         later = client.post("/v1/trajectory-jobs", json={**body, "method": "direct"}, headers={"Idempotency-Key": "k"})
         assert later.status_code == 202 and later.json()["id"] != first["id"]  # expired: bound anew, not a conflict
+
+
+@pytest.mark.parametrize("backend", ["sqlite", "postgres"])
+def test_finished_jobs_are_deleted_after_their_retention(backend, tmp_path, request):
+    from service.store import utc_ago
+    from service.store.postgres import PostgresStore
+
+    store = (
+        SqliteStore(tmp_path / "agv.sqlite3") if backend == "sqlite" else PostgresStore(request.getfixturevalue("postgres_url"), owner="a")
+    )
+    store.create_job(job_id="done", request={}, plan={}, tasks=[{}], idempotency_key="k", body_hash="h")
+    store.create_job(job_id="open", request={}, plan={}, tasks=[{}])
+    store.succeed_job("done", {"ok": True})
+    assert store.delete_finished_jobs(utc_ago(3600)) == 0  # finished just now: within any retention
+    assert store.delete_finished_jobs(utc_ago(-1)) == 1
+    assert store.get_job("done") is None and store.get_job("open") is not None
+    assert store.find_idempotent_job("k", "other") is None  # its key went with it
+    store.close()
+
+
+def test_the_runner_applies_the_retention(tmp_path, building_1):
+    with app_client(tmp_path, job_retention_s=1) as client:
+        job = client.post("/v1/trajectory-jobs", json={"building": building_1, "mission": SHORT_MISSION}).json()
+        assert poll(client, job["id"])["status"] == "succeeded"
+        deadline = time.monotonic() + 30
+        while client.get(f"/v1/trajectory-jobs/{job['id']}").status_code == 200:
+            assert time.monotonic() < deadline, "the finished job outlived its retention"
+            time.sleep(0.2)
+        assert_problem(client.get(f"/v1/trajectory-jobs/{job['id']}"), 404, "job-not-found")
+
+
+def test_levels_connectors_and_obstacles_per_floor_are_bounded(client, building_1):
+    from planner_core.map.building import MAX_LEVELS, MAX_OBSTACLES
+
+    floor = building_1["floors"][0]
+    tall = {**building_1, "floors": [{**floor, "level": level} for level in range(MAX_LEVELS + 1)], "connectors": []}
+    body = assert_problem(client.put("/v1/buildings/tall", json=tall), 422, "validation-error")
+    assert body["errors"][0]["location"] == "body.floors" and str(MAX_LEVELS) in body["errors"][0]["message"]
+    crowded_floor = {
+        **floor,
+        "obstacles": [{"id": f"o{i}", "polygon": [[0.1, 0.1], [0.2, 0.1], [0.15, 0.2]]} for i in range(MAX_OBSTACLES + 1)],
+    }
+    crowded = {**building_1, "floors": [crowded_floor, *building_1["floors"][1:]]}
+    body = assert_problem(client.put("/v1/buildings/crowded", json=crowded), 422, "validation-error")
+    assert body["errors"][0]["location"] == "body.floors[0].obstacles"
