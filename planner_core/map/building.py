@@ -50,7 +50,7 @@ MAX_OUTLINE_VERTICES = 5000
 MAX_PLACES = 2000
 # Levels and connectors per building, obstacles per floor (their vertices are capped above too):
 # what one request can ask of the exit search and the GVDs.
-MAX_LEVELS = 200
+MAX_LEVELS = 500  # a 345-level building is still a clear SearchTooLargeError (tests), not a 422
 MAX_CONNECTORS = 2000
 MAX_OBSTACLES = 2500
 # Headings [rad] are angles modulo 2*pi, written as any real within 1e4 rad: 1e308 made the warm
