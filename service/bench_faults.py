@@ -28,6 +28,7 @@ import httpx
 import numpy as np
 import psycopg
 
+from planner_core.bench import random_boxes_building
 from service.postgres_server import PostgresServer
 from service.server_process import ServerProcess
 
@@ -373,19 +374,6 @@ def load(root: Path, *, rate_per_s: float = 200, duration_s: float = 60) -> dict
     }
 
 
-def _boxes(count: int, size_m: float) -> dict[str, Any]:
-    rng = np.random.default_rng(1)
-    obstacles = []
-    for index in range(count):
-        x_m, y_m = rng.uniform(0.0, size_m - 2.0, size=2)
-        width_m, depth_m = rng.uniform(0.2, 1.0, size=2)
-        obstacles.append({"id": f"box-{index}", "rect": [float(x_m), float(y_m), float(x_m + width_m), float(y_m + depth_m)]})
-    return {
-        "name": "boxes",
-        "floors": [{"level": 1, "bounds": {"x_min": 0, "y_min": 0, "x_max": size_m, "y_max": size_m}, "obstacles": obstacles}],
-    }
-
-
 def _peak_rss_mb(pid: int) -> float:
     for line in Path(f"/proc/{pid}/status").read_text().splitlines():
         if line.startswith("VmHWM:"):
@@ -414,7 +402,7 @@ def hostile(root: Path) -> list[dict[str, Any]]:
         prober.start()
         started = time.perf_counter()
         with httpx.Client(base_url=server.url, timeout=300) as client:
-            status = client.put("/v1/buildings/boxes", json=_boxes(1250, 100.0)).status_code
+            status = client.put("/v1/buildings/boxes", json=random_boxes_building(1250, 100.0)).status_code
         put_s = time.perf_counter() - started
         done.set()
         prober.join()

@@ -59,21 +59,22 @@ def _imported(reader: Callable[[Path], Any], path: Path) -> Callable[[], tuple[S
     return _timed(lambda: Scenario.model_validate(reader(path).document))
 
 
+def random_boxes_building(count: int, size_m: float, seed: int = 1) -> dict[str, Any]:
+    """An ``agv-building/1`` document: one floor of ``count`` small random rectangles (0.2-1 m) in a ``size_m`` square,
+    the kind of floor whose PUT once took 59 s and 8 GB (its GVD was computed with dense matrices of samples x half-planes)."""
+    rng = np.random.default_rng(seed)
+    obstacles = []
+    for index in range(count):
+        x_m, y_m = rng.uniform(0.0, size_m - 2.0, size=2)
+        width_m, depth_m = rng.uniform(0.2, 1.0, size=2)
+        obstacles.append({"id": f"box-{index}", "rect": [float(x_m), float(y_m), float(x_m + width_m), float(y_m + depth_m)]})
+    bounds = {"x_min": 0.0, "y_min": 0.0, "x_max": size_m, "y_max": size_m}
+    return {"name": "boxes", "floors": [{"level": 1, "bounds": bounds, "obstacles": obstacles}]}
+
+
 def _random_rectangles(count: int, size_m: float, seed: int = 1) -> Callable[[], tuple[Scenario, float]]:
-    """A floor of ``count`` small random rectangles (0.2-1 m) in a ``size_m`` square: the 1,249-rectangle floor whose
-    PUT once took 59 s (its GVD was computed with dense matrices of samples x half-planes)."""
-
-    def read() -> Scenario:
-        rng = np.random.default_rng(seed)
-        obstacles = []
-        for index in range(count):
-            x_m, y_m = rng.uniform(0.0, size_m - 2.0, size=2)
-            width_m, depth_m = rng.uniform(0.2, 1.0, size=2)
-            obstacles.append({"id": f"box-{index}", "rect": [x_m, y_m, x_m + width_m, y_m + depth_m]})
-        bounds = {"x_min": 0.0, "y_min": 0.0, "x_max": size_m, "y_max": size_m}
-        return Scenario.model_validate({"name": "boxes", "floors": [{"level": 1, "bounds": bounds, "obstacles": obstacles}]})
-
-    return _timed(read)
+    """The random boxes as a bench case's loader."""
+    return _timed(lambda: Scenario.model_validate(random_boxes_building(count, size_m, seed)))
 
 
 def _places(start: str, goal: str, start_heading_rad: float | None = None) -> dict[str, Any]:

@@ -16,7 +16,6 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from service.store.base import Store
-from service.store.buildings import SqliteBuildings
 from service.store.database import DatabaseInUse, owned_database
 from service.store.jobs import SqliteJobs
 from service.store.records import (
@@ -53,7 +52,7 @@ __all__ = [
 ]
 
 
-class SqliteStore(SqliteBuildings, SqliteJobs):
+class SqliteStore(SqliteJobs):
     """The service database in one SQLite file (WAL): buildings and jobs, one connection, short transactions."""
 
 

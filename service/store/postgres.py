@@ -31,17 +31,8 @@ import psycopg
 from psycopg.rows import dict_row
 from psycopg_pool import ConnectionPool
 
-from service.store.records import (
-    BuildingRecord,
-    FloorClaim,
-    IdempotencyConflict,
-    JobRecord,
-    QueueFull,
-    StoreUnavailable,
-    decode_json,
-    encode_json,
-    utc_now,
-)
+from service.store.records import FloorClaim, StoreUnavailable, decode_json, utc_now
+from service.store.rows import SharedRows
 
 logger = logging.getLogger(__name__)
 
@@ -102,8 +93,26 @@ class PostgresSchemaError(RuntimeError):
     """The database was written by a newer version of the service."""
 
 
-class PostgresStore:
+class _Qmark:
+    """A psycopg connection taking the shared rows' ``?`` placeholders (psycopg's are ``%s``)."""
+
+    def __init__(self, connection: psycopg.Connection) -> None:
+        self._connection = connection
+
+    def execute(self, sql: str, params: Any = None) -> psycopg.Cursor:
+        return self._connection.execute(sql.replace("?", "%s"), params)
+
+    def executemany(self, sql: str, params_seq: Any) -> None:
+        with self._connection.cursor() as cursor:
+            cursor.executemany(sql.replace("?", "%s"), params_seq)
+
+
+class PostgresStore(SharedRows):
     """The :class:`~service.store.base.Store` on PostgreSQL; ``owner`` names this server in its leases."""
+
+    # A floor leaving ``running`` gives up its lease; ids compare byte-wise, as SQLite's do (cursor pages).
+    _RELEASE = ", lease_owner = NULL, lease_expires_at = NULL"
+    _ID = 'id COLLATE "C"'
 
     def __init__(
         self,
@@ -138,11 +147,11 @@ class PostgresStore:
         self._pool.close()
 
     @contextmanager
-    def _transaction(self) -> Iterator[psycopg.Connection]:
+    def _transaction(self) -> Iterator[_Qmark]:
         """One pooled connection inside one transaction, committed on exit; a lost server is :class:`StoreUnavailable`."""
         try:
             with self._pool.connection(timeout=10.0) as connection:
-                yield connection
+                yield _Qmark(connection)
         except psycopg.OperationalError as error:
             raise StoreUnavailable(f"PostgreSQL is unavailable: {error}") from error
         except Exception as error:
@@ -163,134 +172,19 @@ class PostgresStore:
                 db.execute("INSERT INTO schema_version (version) VALUES (%s)", (step,))
                 logger.info("PostgreSQL schema migrated to version %d", step)
 
+    def _before_create(self, db: _Qmark) -> None:
+        """One creator of jobs at a time across servers: the queue limit and the idempotency keys hold for all of them."""
+        db.execute("SELECT pg_advisory_xact_lock(%s)", (_CREATE_LOCK,))
+
+    def _fence(self, attempt: int | None) -> tuple[str, tuple[Any, ...]]:
+        """Only this server's claim (of ``attempt``, when given) writes a floor: a lost lease's late answer is dropped."""
+        clause, params = super()._fence(attempt)
+        return " AND lease_owner = ?" + clause, (self.owner, *params)
+
     def schema_version(self) -> int:
         """The schema version recorded in the database."""
         with self._transaction() as db:
             return int(db.execute("SELECT MAX(version) AS version FROM schema_version").fetchone()["version"])
-
-    # Buildings.
-
-    def put_building(self, building_id: str, body: dict[str, Any], content_hash: str) -> tuple[BuildingRecord, bool]:
-        """Store or replace a building (a replaced one keeps its ``created_at``); returns it and whether it was new."""
-        now = utc_now()
-        with self._transaction() as db:
-            row = db.execute(
-                "INSERT INTO buildings (id, body, content_hash, created_at, updated_at) VALUES (%s, %s, %s, %s, %s) "
-                "ON CONFLICT (id) DO UPDATE SET body = EXCLUDED.body, content_hash = EXCLUDED.content_hash, updated_at = EXCLUDED.updated_at "
-                "RETURNING created_at, (xmax = 0) AS inserted",
-                (building_id, encode_json(body), content_hash, now, now),
-            ).fetchone()
-        return BuildingRecord(building_id, body, content_hash, row["created_at"], now), bool(row["inserted"])
-
-    def get_building(self, building_id: str) -> BuildingRecord | None:
-        """The stored building, or None."""
-        with self._transaction() as db:
-            row = db.execute("SELECT * FROM buildings WHERE id = %s", (building_id,)).fetchone()
-        return None if row is None else BuildingRecord.from_row(row)
-
-    def list_buildings(self, *, limit: int, after_id: str | None = None) -> list[BuildingRecord]:
-        """Buildings in id order, starting after ``after_id``."""
-        with self._transaction() as db:
-            rows = db.execute('SELECT * FROM buildings WHERE id > %s ORDER BY id COLLATE "C" LIMIT %s', (after_id or "", limit)).fetchall()
-        return [BuildingRecord.from_row(row) for row in rows]
-
-    def delete_building(self, building_id: str) -> bool:
-        """Remove a building; whether it existed."""
-        with self._transaction() as db:
-            return db.execute("DELETE FROM buildings WHERE id = %s", (building_id,)).rowcount > 0
-
-    # Jobs.
-
-    def create_job(
-        self,
-        *,
-        job_id: str,
-        request: dict[str, Any],
-        plan: dict[str, Any],
-        tasks: list[dict[str, Any]],
-        idempotency_key: str | None = None,
-        body_hash: str | None = None,
-        keys_created_after: str | None = None,
-        max_unfinished_jobs: int | None = None,
-    ) -> tuple[JobRecord, bool]:
-        """Insert a queued job with its floor tasks, or the job its idempotency key already made (see the SQLite store)."""
-        with self._transaction() as db:
-            db.execute("SELECT pg_advisory_xact_lock(%s)", (_CREATE_LOCK,))
-            if idempotency_key is not None:
-                row = db.execute("SELECT body_hash, job_id, created_at FROM idempotency_keys WHERE key = %s", (idempotency_key,)).fetchone()
-                if row is not None and keys_created_after is not None and row["created_at"] < keys_created_after:
-                    db.execute("DELETE FROM idempotency_keys WHERE key = %s", (idempotency_key,))
-                elif row is not None:
-                    if row["body_hash"] != body_hash:
-                        raise IdempotencyConflict(idempotency_key, row["job_id"])
-                    return JobRecord.from_row(db.execute("SELECT * FROM jobs WHERE id = %s", (row["job_id"],)).fetchone()), False
-            if max_unfinished_jobs is not None:
-                unfinished = db.execute("SELECT COUNT(*) AS n FROM jobs WHERE status IN ('queued', 'running')").fetchone()["n"]
-                if unfinished >= max_unfinished_jobs:
-                    raise QueueFull(unfinished, max_unfinished_jobs)
-            now = utc_now()
-            db.execute(
-                "INSERT INTO jobs (id, status, created_at, request, plan, floors_total) VALUES (%s, 'queued', %s, %s, %s, %s)",
-                (job_id, now, encode_json(request), encode_json(plan), len(tasks)),
-            )
-            with db.cursor() as cursor:
-                cursor.executemany(
-                    "INSERT INTO job_floors (job_id, idx, status, task) VALUES (%s, %s, 'pending', %s)",
-                    [(job_id, index, encode_json(task)) for index, task in enumerate(tasks)],
-                )
-            if idempotency_key is not None:
-                db.execute(
-                    "INSERT INTO idempotency_keys (key, body_hash, job_id, created_at) VALUES (%s, %s, %s, %s)",
-                    (idempotency_key, body_hash, job_id, now),
-                )
-            job = db.execute("SELECT * FROM jobs WHERE id = %s", (job_id,)).fetchone()
-        return JobRecord.from_row(job), True
-
-    def find_idempotent_job(
-        self, key: str, body_hash: str, *, legacy_hashes: tuple[str, ...] = (), keys_created_after: str | None = None
-    ) -> JobRecord | None:
-        """The job an Idempotency-Key made for this body; None for a new or expired key; :class:`IdempotencyConflict` for another body."""
-        with self._transaction() as db:
-            row = db.execute("SELECT body_hash, job_id, created_at FROM idempotency_keys WHERE key = %s", (key,)).fetchone()
-            if row is None or (keys_created_after is not None and row["created_at"] < keys_created_after):
-                return None
-            if row["body_hash"] not in (body_hash, *legacy_hashes):
-                raise IdempotencyConflict(key, row["job_id"])
-            job = db.execute("SELECT * FROM jobs WHERE id = %s", (row["job_id"],)).fetchone()
-        return JobRecord.from_row(job)
-
-    def get_job(self, job_id: str) -> JobRecord | None:
-        """The job, or None."""
-        with self._transaction() as db:
-            row = db.execute("SELECT * FROM jobs WHERE id = %s", (job_id,)).fetchone()
-        return None if row is None else JobRecord.from_row(row)
-
-    def list_jobs(self, *, status: str | None = None, limit: int = 50, before_seq: int | None = None) -> list[JobRecord]:
-        """Jobs newest first, optionally of one status, starting below ``before_seq``."""
-        clauses, params = [], []
-        if status is not None:
-            clauses.append("status = %s")
-            params.append(status)
-        if before_seq is not None:
-            clauses.append("seq < %s")
-            params.append(before_seq)
-        where = ("WHERE " + " AND ".join(clauses)) if clauses else ""
-        with self._transaction() as db:
-            rows = db.execute(f"SELECT * FROM jobs {where} ORDER BY seq DESC LIMIT %s", (*params, limit)).fetchall()
-        return [JobRecord.from_row(row) for row in rows]
-
-    def request_cancel(self, job_id: str) -> JobRecord | None:
-        """Cancel a queued or running job at once: pending floors are withdrawn, running ones are discarded when they return."""
-        with self._transaction() as db:
-            row = db.execute("SELECT status FROM jobs WHERE id = %s FOR UPDATE", (job_id,)).fetchone()
-            if row is None:
-                return None
-            if row["status"] in ("queued", "running"):
-                db.execute(
-                    "UPDATE jobs SET cancel_requested = TRUE, status = 'cancelled', finished_at = %s WHERE id = %s", (utc_now(), job_id)
-                )
-                db.execute("UPDATE job_floors SET status = 'cancelled' WHERE job_id = %s AND status = 'pending'", (job_id,))
-            return JobRecord.from_row(db.execute("SELECT * FROM jobs WHERE id = %s", (job_id,)).fetchone())
 
     # Floors, under leases.
 
@@ -325,28 +219,6 @@ class PostgresStore:
             )
             return FloorClaim(row["job_id"], row["idx"], row["attempts"] + 1, decode_json(row["task"]))
 
-    def record_worker_loss(self, job_id: str, index: int, *, attempt: int) -> int | None:
-        """This server saw the floor's worker die: charge it one loss and put it back in line; its losses, or None if not held."""
-        with self._transaction() as db:
-            row = db.execute(
-                "UPDATE job_floors SET status = 'pending', worker_losses = worker_losses + 1, lease_owner = NULL, lease_expires_at = NULL "
-                "WHERE job_id = %s AND idx = %s AND status = 'running' AND attempts = %s AND lease_owner = %s RETURNING worker_losses",
-                (job_id, index, attempt, self.owner),
-            ).fetchone()
-        return None if row is None else int(row["worker_losses"])
-
-    def delete_finished_jobs(self, finished_before: str) -> int:
-        """Delete the jobs finished before ``finished_before`` (ISO time) with their floors and idempotency keys; how many."""
-        with self._transaction() as db:
-            db.execute(
-                "DELETE FROM idempotency_keys WHERE job_id IN "
-                "(SELECT id FROM jobs WHERE status IN ('succeeded', 'failed', 'cancelled') AND finished_at < %s)",
-                (finished_before,),
-            )
-            return db.execute(
-                "DELETE FROM jobs WHERE status IN ('succeeded', 'failed', 'cancelled') AND finished_at < %s", (finished_before,)
-            ).rowcount
-
     def renew_leases(self) -> int:
         """Extend the leases of every floor this server is solving; how many."""
         with self._transaction() as db:
@@ -354,86 +226,6 @@ class PostgresStore:
                 "UPDATE job_floors SET lease_expires_at = now() + make_interval(secs => %s) WHERE lease_owner = %s AND status = 'running'",
                 (self.lease_s, self.owner),
             ).rowcount
-
-    def _fenced(self, attempt: int | None) -> tuple[str, tuple[Any, ...]]:
-        """The WHERE clause that lets only this server's claim of this attempt write."""
-        return (" AND lease_owner = %s" + (" AND attempts = %s" if attempt is not None else "")), (
-            (self.owner,) if attempt is None else (self.owner, attempt)
-        )
-
-    def finish_floor(self, job_id: str, index: int, result: dict[str, Any], *, attempt: int | None = None) -> JobRecord:
-        """Record a floor's result and count it done, if this server's claim still holds it; returns the job."""
-        fence, fence_params = self._fenced(attempt)
-        with self._transaction() as db:
-            changed = db.execute(
-                "UPDATE job_floors SET status = 'done', result = %s, lease_owner = NULL, lease_expires_at = NULL "
-                f"WHERE job_id = %s AND idx = %s AND status = 'running'{fence}",
-                (encode_json(result), job_id, index, *fence_params),
-            ).rowcount
-            if changed:
-                db.execute("UPDATE jobs SET floors_done = floors_done + 1 WHERE id = %s", (job_id,))
-            else:
-                logger.warning("floor %s of job %s: a result from a lease no longer held (attempt %s) was dropped", index, job_id, attempt)
-            return JobRecord.from_row(db.execute("SELECT * FROM jobs WHERE id = %s", (job_id,)).fetchone())
-
-    def requeue_floor(self, job_id: str, index: int, *, attempt: int | None = None) -> None:
-        """Put a floor whose worker was lost back in line (if this server's claim still holds it)."""
-        fence, fence_params = self._fenced(attempt)
-        with self._transaction() as db:
-            db.execute(
-                "UPDATE job_floors SET status = 'pending', lease_owner = NULL, lease_expires_at = NULL "
-                f"WHERE job_id = %s AND idx = %s AND status = 'running'{fence}",
-                (job_id, index, *fence_params),
-            )
-
-    def cancel_floor(self, job_id: str, index: int) -> None:
-        """A running floor of a cancelled job returned or was withdrawn: it will not count."""
-        with self._transaction() as db:
-            db.execute(
-                "UPDATE job_floors SET status = 'cancelled', lease_owner = NULL, lease_expires_at = NULL "
-                "WHERE job_id = %s AND idx = %s AND status = 'running'",
-                (job_id, index),
-            )
-
-    def floor_results(self, job_id: str) -> list[dict[str, Any] | None]:
-        """Each floor's result in task order (None where not done)."""
-        with self._transaction() as db:
-            rows = db.execute("SELECT result FROM job_floors WHERE job_id = %s ORDER BY idx", (job_id,)).fetchall()
-        return [decode_json(row["result"]) for row in rows]
-
-    def floor_statuses(self, job_id: str) -> list[tuple[str, int]]:
-        """Each floor's (status, attempts) in task order."""
-        with self._transaction() as db:
-            rows = db.execute("SELECT status, attempts FROM job_floors WHERE job_id = %s ORDER BY idx", (job_id,)).fetchall()
-        return [(row["status"], row["attempts"]) for row in rows]
-
-    def jobs_to_assemble(self, limit: int = 20) -> list[JobRecord]:
-        """Unfinished jobs with every floor done, whose result is still to be assembled (by whichever server comes first)."""
-        with self._transaction() as db:
-            rows = db.execute(
-                "SELECT * FROM jobs WHERE status IN ('queued', 'running') AND floors_done >= floors_total ORDER BY seq LIMIT %s", (limit,)
-            ).fetchall()
-        return [JobRecord.from_row(row) for row in rows]
-
-    def succeed_job(self, job_id: str, result: dict[str, Any]) -> None:
-        """Mark a job succeeded with its result (once: a second server's assembly finds it finished)."""
-        with self._transaction() as db:
-            self._finish_in(db, job_id, "succeeded", result=result)
-
-    def fail_job(self, job_id: str, error: dict[str, Any], *, result: dict[str, Any] | None = None) -> None:
-        """Mark a job failed with a problem object (and the result that failed, if any); its unstarted floors are not solved."""
-        with self._transaction() as db:
-            self._finish_in(db, job_id, "failed", result=result, error=error)
-
-    @staticmethod
-    def _finish_in(
-        db: psycopg.Connection, job_id: str, status: str, *, result: dict[str, Any] | None = None, error: dict[str, Any] | None = None
-    ) -> None:
-        db.execute(
-            "UPDATE jobs SET status = %s, finished_at = %s, result = %s, error = %s WHERE id = %s AND status IN ('queued', 'running')",
-            (status, utc_now(), encode_json(result), encode_json(error), job_id),
-        )
-        db.execute("UPDATE job_floors SET status = 'cancelled' WHERE job_id = %s AND status = 'pending'", (job_id,))
 
     # Server start and stop.
 

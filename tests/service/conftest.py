@@ -30,6 +30,17 @@ def poll(client, job_id: str, *, until=FINISHED, timeout_s: float = 150.0) -> di
     raise AssertionError(f"job {job_id} still {job['status']} after {timeout_s} s")
 
 
+def wait_for(predicate, timeout_s: float = 60.0):
+    """Poll ``predicate()`` until it is truthy and return its value; AssertionError after ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.02)
+    raise AssertionError("condition not met in time")
+
+
 def load(name: str) -> dict:
     """A scenario file as JSON."""
     return json.loads((SCENARIOS / name).read_text())

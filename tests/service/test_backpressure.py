@@ -6,23 +6,9 @@ import threading
 import time
 
 import httpx
-import numpy as np
 
+from planner_core.bench import random_boxes_building
 from service.server_process import ServerProcess
-
-
-def boxes_building(count: int, size_m: float, seed: int) -> dict:
-    """A floor of ``count`` small random rectangles: a PUT whose GVD takes seconds."""
-    rng = np.random.default_rng(seed)
-    obstacles = []
-    for index in range(count):
-        x_m, y_m = rng.uniform(0.0, size_m - 2.0, size=2)
-        width_m, depth_m = rng.uniform(0.2, 1.0, size=2)
-        obstacles.append({"id": f"box-{index}", "rect": [float(x_m), float(y_m), float(x_m + width_m), float(y_m + depth_m)]})
-    return {
-        "name": "boxes",
-        "floors": [{"level": 1, "bounds": {"x_min": 0.0, "y_min": 0.0, "x_max": size_m, "y_max": size_m}, "obstacles": obstacles}],
-    }
 
 
 def test_health_and_reads_are_answered_while_puts_wait_for_geometry_slots(tmp_path):
@@ -32,7 +18,7 @@ def test_health_and_reads_are_answered_while_puts_wait_for_geometry_slots(tmp_pa
 
         def put(index: int) -> None:
             with httpx.Client(base_url=server.url, timeout=120) as client:
-                statuses.append(client.put(f"/v1/buildings/boxes-{index}", json=boxes_building(600, 40.0, index)).status_code)
+                statuses.append(client.put(f"/v1/buildings/boxes-{index}", json=random_boxes_building(600, 40.0, index)).status_code)
             finished.append(time.monotonic())
 
         threads = [threading.Thread(target=put, args=(index,)) for index in range(3)]

@@ -10,16 +10,7 @@ from service.jobs.runner import JobRunner
 from service.jobs.worker_processes import WorkerProcessExecutor
 from service.store import SqliteStore
 from tests.service import tasks
-
-
-def _wait_for(predicate, timeout_s=60.0):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.05)
-    raise AssertionError("condition not met in time")
+from tests.service.conftest import wait_for
 
 
 @pytest.fixture
@@ -53,7 +44,7 @@ def test_floors_run_in_worker_processes_and_results_keep_floor_order(store, pool
     store.create_job(job_id="j", request={}, plan={"exits": ["e1"]}, tasks=[{"index": i, "n": 1000 * (3 - i)} for i in range(3)])
     runner = _runner(store, pool, tasks.cpu_task)
     try:
-        job = _wait_for(lambda: _finished(store, "j"))
+        job = wait_for(lambda: _finished(store, "j"))
     finally:
         runner.stop()
     assert job.status == "succeeded"
@@ -72,7 +63,7 @@ def test_a_job_whose_floors_all_finished_before_a_crash_is_assembled_after_resta
     assert store.recover() == ["j"]
     runner = _runner(store, pool, tasks.failing_task)  # a floor solved again would fail the job
     try:
-        job = _wait_for(lambda: _finished(store, "j"), timeout_s=10.0)
+        job = wait_for(lambda: _finished(store, "j"), timeout_s=10.0)
     finally:
         runner.stop()
     assert job.status == "succeeded"
@@ -85,7 +76,7 @@ def test_a_worker_that_dies_is_replaced_and_its_floor_is_requeued(store, tmp_pat
     store.create_job(job_id="j", request={}, plan={}, tasks=[{"index": 0, "marker": str(marker)}, {"index": 1, "marker": str(marker)}])
     runner = _runner(store, executor, tasks.crash_once_task)
     try:
-        job = _wait_for(lambda: _finished(store, "j"))
+        job = wait_for(lambda: _finished(store, "j"))
     finally:
         runner.stop()
         executor.shutdown()
@@ -100,7 +91,7 @@ def test_a_floor_whose_worker_always_dies_fails_the_job_as_worker_lost(store):
     store.create_job(job_id="j", request={}, plan={}, tasks=[{"index": 0}])
     runner = _runner(store, executor, tasks.always_crash_task, max_floor_attempts=2)
     try:
-        job = _wait_for(lambda: _finished(store, "j"))
+        job = wait_for(lambda: _finished(store, "j"))
     finally:
         runner.stop()
         executor.shutdown()
@@ -113,7 +104,7 @@ def test_a_task_that_raises_fails_the_job_with_the_reason(store, pool):
     store.create_job(job_id="j", request={}, plan={}, tasks=[{"index": 0}])
     runner = _runner(store, pool, tasks.failing_task)
     try:
-        job = _wait_for(lambda: _finished(store, "j"))
+        job = wait_for(lambda: _finished(store, "j"))
     finally:
         runner.stop()
     assert job.status == "failed"
@@ -125,7 +116,7 @@ def test_a_problem_names_a_mission_floor_by_its_level_not_its_place_in_the_job(s
     store.create_job(job_id="j", request={}, plan={}, tasks=[{"index": 0, "level": 7}])
     runner = _runner(store, pool, tasks.failing_task)
     try:
-        job = _wait_for(lambda: _finished(store, "j"))
+        job = wait_for(lambda: _finished(store, "j"))
     finally:
         runner.stop()
     assert job.error["detail"].startswith("level 7: ValueError: floor 0 cannot be solved"), job.error
@@ -138,10 +129,10 @@ def test_cancel_while_running_leaves_unstarted_floors_unsolved(store, pool, tmp_
     store.create_job(job_id="j", request={}, plan={}, tasks=floor_tasks)
     runner = _runner(store, pool, tasks.cpu_task)
     try:
-        _wait_for(lambda: store.get_job("j").status == "running")
+        wait_for(lambda: store.get_job("j").status == "running")
         store.request_cancel("j")
         runner.notify()
-        job = _wait_for(lambda: _finished(store, "j"))
+        job = wait_for(lambda: _finished(store, "j"))
         time.sleep(1.0)
     finally:
         runner.stop()
@@ -157,7 +148,7 @@ def test_twenty_jobs_all_finish_once(store, pool):
         store.create_job(job_id=f"job-{number:02d}", request={}, plan={"n": number}, tasks=[{"index": i, "n": 2000} for i in range(3)])
     runner = _runner(store, pool, tasks.cpu_task)
     try:
-        _wait_for(lambda: all(job.is_finished for job in store.list_jobs(limit=100)), timeout_s=120)
+        wait_for(lambda: all(job.is_finished for job in store.list_jobs(limit=100)), timeout_s=120)
     finally:
         runner.stop()
     jobs = store.list_jobs(limit=100)
@@ -189,7 +180,7 @@ def test_a_dask_worker_that_dies_is_restarted_and_its_floor_rescheduled(store, t
     store.create_job(job_id="j", request={}, plan={}, tasks=[{"index": 0, "marker": str(marker)}, {"index": 1, "marker": str(marker)}])
     runner = _runner(store, executor, tasks.crash_once_task)
     try:
-        job = _wait_for(lambda: _finished(store, "j"), timeout_s=120)
+        job = wait_for(lambda: _finished(store, "j"), timeout_s=120)
     finally:
         runner.stop()
         executor.shutdown()
@@ -208,7 +199,7 @@ def test_a_floor_that_kills_every_dask_worker_fails_the_job_as_worker_lost(store
     store.create_job(job_id="j", request={}, plan={}, tasks=[{"index": 0}])
     runner = _runner(store, executor, tasks.always_crash_task, max_floor_attempts=1)
     try:
-        job = _wait_for(lambda: _finished(store, "j"), timeout_s=120)
+        job = wait_for(lambda: _finished(store, "j"), timeout_s=120)
     finally:
         runner.stop()
         executor.shutdown()

@@ -10,17 +10,7 @@ import pytest
 
 from service.jobs.worker_processes import TaskAborted, TaskTimeLimit, WorkerLost, WorkerProcessExecutor
 from tests.service import tasks
-from tests.service.conftest import SHORT_MISSION, poll
-
-
-def wait_for(predicate, timeout_s: float = 30.0):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.02)
-    raise AssertionError("condition not met in time")
+from tests.service.conftest import SHORT_MISSION, poll, wait_for
 
 
 @pytest.fixture
