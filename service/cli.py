@@ -108,10 +108,11 @@ def build_parser() -> argparse.ArgumentParser:
     bench = commands.add_parser("bench", help="run a benchmark and print its rows")
     bench.add_argument(
         "suite",
-        choices=("core", "ocp", "buildings", "fastest", "service", "faults", "paper"),
+        choices=("core", "ocp", "buildings", "fastest", "tpcap", "service", "faults", "paper"),
         help="core: GVD and exit selection; ocp: floor solves; buildings: real maps, import to trajectories; "
         "faults: servers crashed, restarted, loaded and sent hostile bodies (needs PostgreSQL's server); "
-        "fastest: the time estimate's ranking of exit plans against solved ones; service: HTTP API; "
+        "fastest: the time estimate's ranking of exit plans against solved ones; tpcap: the 20 TPCAP parking cases "
+        "(a time,x,y,heading CSV per planned case in --out); service: HTTP API; "
         "paper: the paper's tables, Monte Carlo, peer and figures",
     )
     bench.add_argument("--json", action="store_true", help="print the rows as JSON")
@@ -120,7 +121,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="service: a shorter run (fewer jobs, 3 s of load); paper: 20 Monte Carlo samples; buildings: import, GVDs and exit selection without the trajectories",
     )
-    bench.add_argument("--out", type=Path, default=Path("bench-out/paper"), help="paper: output directory (default bench-out/paper)")
+    bench.add_argument("--out", type=Path, help="paper, tpcap: output directory (default bench-out/paper, bench-out/tpcap)")
     bench.add_argument("--seed", type=int, default=0, help="paper: Monte Carlo and peer seed; ocp: the hard starts' seed (default 0)")
     bench.add_argument("--samples", type=int, help="paper: Monte Carlo samples (default 200, --quick 20)")
     bench.add_argument("--workers", type=int, help="paper, ocp --hard-starts: worker processes (default: CPU count)")
@@ -399,10 +400,15 @@ def _bench(args: argparse.Namespace) -> int:
     if args.suite == "paper":
         from planner_core.bench import run_paper_bench
 
-        report = run_paper_bench(
-            args.out, quick=args.quick, seed=args.seed, samples=args.samples, workers=args.workers, progress=sys.stderr
-        )
-        print(json.dumps(report, indent=2) if args.json else (args.out / "paper.md").read_text())
+        out = args.out or Path("bench-out/paper")
+        report = run_paper_bench(out, quick=args.quick, seed=args.seed, samples=args.samples, workers=args.workers, progress=sys.stderr)
+        print(json.dumps(report, indent=2) if args.json else (out / "paper.md").read_text())
+        return 0
+    if args.suite == "tpcap":
+        from planner_core.bench import run_tpcap_bench, tpcap_table_rows
+
+        rows = run_tpcap_bench(args.out or Path("bench-out/tpcap"))
+        print(json.dumps(rows, indent=2) if args.json else format_table(tpcap_table_rows(rows)))
         return 0
     rows = _bench_rows(args.suite, quick=args.quick)
     if args.suite == "ocp":

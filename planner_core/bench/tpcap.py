@@ -1,0 +1,79 @@
+"""``agv-planner bench tpcap``: the 20 TPCAP parking cases with their own vehicle, and a CSV per planned case.
+
+Each case under ``scenarios/tpcap/`` is planned in this process (``plan_mission``, the default
+method and solver). A row says how far it got: refused before a solve (the planner's error, which
+names the pose, obstacle or passage), or the floor's status, J*, CPU time and the verifier's verdict
+on the full body (the real rectangle against the raw obstacles, at most 1 cm of travel between
+checks). A planned case's trajectory is written as ``caseNN.csv`` with the columns
+``time,x,y,heading`` (rear-axle midpoint, seconds, metres, radians), one line per node, the input
+of TPCAP's official evaluator. Figures of other planners are quoted in ``docs/benchmarks.md``
+with their sources; this harness computes ours only.
+"""
+
+from __future__ import annotations
+
+import csv
+import logging
+import time
+from pathlib import Path
+from typing import Any
+
+from planner_core.errors import PlannerError
+from planner_core.map.building import load_scenario
+from planner_core.mission import plan_mission
+from planner_core.tasks import Trajectory
+
+logger = logging.getLogger(__name__)
+
+TPCAP_DIR = Path(__file__).resolve().parents[2] / "scenarios" / "tpcap"
+# A refusal's message, cut to this many characters in the table (the JSON rows keep it whole).
+REASON_CHARS = 120
+
+
+def write_tpcap_csv(path: Path, trajectory: Trajectory) -> Path:
+    """The trajectory as TPCAP's evaluator reads it: ``time,x,y,heading`` per node."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(["time", "x", "y", "heading"])
+        writer.writerows(zip(trajectory.t, trajectory.x, trajectory.y, trajectory.theta))
+    return path
+
+
+def run_tpcap_bench(out_dir: Path | None = None, *, cases_dir: Path = TPCAP_DIR, names: list[str] | None = None) -> list[dict[str, Any]]:
+    """One row per case; with ``out_dir``, a CSV per case that has a trajectory."""
+    rows = []
+    for path in sorted(cases_dir.glob("case*.json")):
+        if names is not None and path.stem not in names:
+            continue
+        scenario = load_scenario(path)
+        cpu_started, wall_started = time.process_time(), time.perf_counter()
+        row: dict[str, Any] = {"case": path.stem}
+        try:
+            assert scenario.mission is not None, f"{path.name} has no mission"
+            result = plan_mission(scenario.building(), scenario.mission, vehicle=scenario.vehicle)
+        except PlannerError as error:
+            row.update(status="refused", reason=f"{type(error).__name__}: {error}")
+        else:
+            floor = result.floors[0]
+            verification = floor.verification
+            row.update(
+                status=floor.status,
+                j_star_s=None if floor.j_star is None else round(floor.j_star, 2),
+                cpu_s=round(floor.cpu_time_s, 2),
+                verified=bool(verification and verification.passed),
+                min_clearance_m=None if verification is None else round(verification.min_clearance_m, 3),
+                reason=floor.message,
+            )
+            if out_dir is not None and floor.trajectory is not None:
+                row["csv"] = str(write_tpcap_csv(out_dir / f"{path.stem}.csv", floor.trajectory))
+        row["wall_s"] = round(time.perf_counter() - wall_started, 2)
+        row["process_cpu_s"] = round(time.process_time() - cpu_started, 2)
+        logger.info("%s: %s", path.stem, row["status"])
+        rows.append(row)
+    return rows
+
+
+def tpcap_table_rows(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The rows for a text table: refusals cut to ``REASON_CHARS``."""
+    return [{**row, "reason": (row.get("reason") or "")[:REASON_CHARS]} for row in rows]
