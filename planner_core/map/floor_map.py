@@ -201,11 +201,45 @@ def check_point_free(floor_map: FloorMap, x_m: float, y_m: float, *, what: str) 
     raise InvalidMissionError(f"{what} ({x_m}, {y_m}){where} is {reason}", subject=what)
 
 
+def rectangle_overlap(floor_map: FloorMap, vehicle: VehicleProfile, x_m: float, y_m: float, heading_rad: float) -> str | None:
+    """What the vehicle's real rectangle at this pose overlaps: a raw obstacle's id, "the floor's edge", or None when clear
+    (touching is clear)."""
+    corners = np.asarray(vehicle.footprint_corners(x_m, y_m, heading_rad))
+    x_min, y_min, x_max, y_max = floor_map.bounds
+    if corners[:, 0].min() < x_min or corners[:, 0].max() > x_max or corners[:, 1].min() < y_min or corners[:, 1].max() > y_max:
+        return "the floor's edge"
+    body = ShapelyPolygon(corners)
+    low, high = corners.min(axis=0), corners.max(axis=0)
+    for part in floor_map.raw_parts:
+        if (part.vertices.min(axis=0) > high).any() or (part.vertices.max(axis=0) < low).any():
+            continue
+        if body.intersection(ShapelyPolygon(part.vertices)).area > 1e-9:
+            return "the outline" if part.obstacle_id == OUTSIDE_OUTLINE_ID else f"obstacle '{part.obstacle_id}'"
+    return None
+
+
+def _body_note(floor_map: FloorMap, vehicle: VehicleProfile, x_m: float, y_m: float, heading_rad: float | None) -> str:
+    """For a refused pose with a heading: whether the real rectangle fits there, so the refusal says whose limit it is."""
+    if heading_rad is None or floor_map.inflation_radius_m == 0:
+        return ""
+    overlap = rectangle_overlap(floor_map, vehicle, x_m, y_m, heading_rad)
+    if overlap is not None:
+        return f"; the vehicle's rectangle there overlaps {overlap}"
+    return (
+        "; the vehicle's rectangle there is clear of every obstacle: it is the planner's disc model (obstacles grown by "
+        f"the half-diagonal, {floor_map.inflation_radius_m:.3f} m) that refuses it"
+    )
+
+
 def check_pose_free(floor_map: FloorMap, x_m: float, y_m: float, heading_rad: float | None, vehicle: VehicleProfile, *, what: str) -> None:
     """:func:`check_point_free` for a pose's rear axle and, given a heading, for its footprint
     centre (:meth:`VehicleProfile.footprint_centre`): the point the planner drives through the
-    inflated map, so a pose whose centre is not free cannot be planned from, however free its axle."""
-    check_point_free(floor_map, x_m, y_m, what=what)
+    inflated map, so a pose whose centre is not free cannot be planned from, however free its axle.
+    A refusal with a heading also says whether the real rectangle fits there (the model's limit, or the body's)."""
+    try:
+        check_point_free(floor_map, x_m, y_m, what=what)
+    except InvalidMissionError as error:
+        raise InvalidMissionError(f"{error}{_body_note(floor_map, vehicle, x_m, y_m, heading_rad)}", subject=what) from None
     if heading_rad is None:
         return
     centre = vehicle.footprint_centre(x_m, y_m, heading_rad)
@@ -214,6 +248,7 @@ def check_pose_free(floor_map: FloorMap, x_m: float, y_m: float, heading_rad: fl
         return
     raise InvalidMissionError(
         f"{what} ({x_m}, {y_m}) on level {floor_map.level} with heading {heading_rad:.4g} rad puts the footprint centre "
-        f"({centre[0]:.3f}, {centre[1]:.3f}), {vehicle.center_offset_m:g} m ahead of the rear axle, {reason}; the planner keeps that centre in free space",
+        f"({centre[0]:.3f}, {centre[1]:.3f}), {vehicle.center_offset_m:g} m ahead of the rear axle, {reason}; the planner keeps that centre in free space"
+        f"{_body_note(floor_map, vehicle, x_m, y_m, heading_rad)}",
         subject=what,
     )

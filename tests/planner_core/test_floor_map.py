@@ -14,7 +14,7 @@ from shapely.geometry import Polygon as ShapelyPolygon
 
 from planner_core.errors import InvalidBuildingError, InvalidMissionError
 from planner_core.map.building import Building, Floor, load_scenario
-from planner_core.map.floor_map import check_point_free, inflation_radius_m, prepare_floor
+from planner_core.map.floor_map import check_point_free, check_pose_free, inflation_radius_m, prepare_floor
 from planner_core.vehicle import VehicleProfile
 from tests.planner_core.strategies import building_dict, floors, make_floor
 
@@ -224,6 +224,24 @@ def test_a_pose_outside_the_floor_is_refused_as_outside(room, x_m, y_m):
 def test_a_pose_too_close_to_a_wall_is_refused_naming_the_half_diagonal(room, x_m, y_m):
     with pytest.raises(InvalidMissionError, match=r"stop of lift-2 .* closer to a wall than the vehicle's half-diagonal \(0\.500 m\)"):
         check_point_free(room, x_m, y_m, what="stop of lift-2")
+
+
+@pytest.mark.parametrize(
+    ("x_m", "heading_rad", "says"),
+    [
+        (3.18, 0.0, "clear of every obstacle: it is the planner's disc model"),  # nose 2 cm short of the crate
+        (3.6, 0.0, "overlaps obstacle 'crate-7'"),  # nose 0.1 m into it
+        (0.7, np.pi, "overlaps the floor's edge"),  # nose through the wall ahead
+    ],
+)
+def test_a_refused_pose_says_whether_the_real_rectangle_fits(x_m, heading_rad, says):
+    """The disc round the body refuses poses the body fits; the refusal says whose limit it is."""
+    vehicle = VehicleProfile(wheelbase_m=0.6, front_overhang_m=0.2, rear_overhang_m=0.2, width_m=0.4)
+    floor = make_floor([{"id": "crate-7", "rect": [4, 3, 6, 5]}], level=3)
+    floor_map = prepare_floor(floor, vehicle.half_diagonal_m)
+    with pytest.raises(InvalidMissionError) as caught:
+        check_pose_free(floor_map, x_m, 4.0, heading_rad, vehicle, what="goal")
+    assert says in str(caught.value) and caught.value.subject == "goal"
 
 
 # --- the public TPCAP benchmark ------------------------------------------------------------------
