@@ -2,8 +2,9 @@
 
 Uvicorn waits for a body as long as its client keeps the socket open; 300 sockets each holding a
 partial body stayed open, each with a request parked on the server. This ASGI middleware gives
-every body message ``timeout_s`` to arrive (``AGV_PLANNER_BODY_TIMEOUT_S``); when one does not, the
-request is answered ``408 ...:body-timeout`` (problem+json, ``Connection: close``) and dropped.
+every body message ``timeout_s`` to arrive (``AGV_PLANNER_BODY_TIMEOUT_S``), and the whole body
+``BODY_DEADLINE_FACTOR`` times that (a byte every 29 s would pass the first); when either runs
+out, the request is answered ``408 ...:body-timeout`` (problem+json, ``Connection: close``) and dropped.
 """
 
 from __future__ import annotations
@@ -13,6 +14,9 @@ import asyncio
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from service.problems import problem, problem_response
+
+# The whole body's deadline, in multiples of the per-message timeout (300 s by default: 16 MiB at 56 kB/s).
+BODY_DEADLINE_FACTOR = 10
 
 
 class BodyTimeout:
@@ -32,16 +36,21 @@ class BodyTimeout:
             return
         body_done = False
         timed_out = False
+        deadline = asyncio.get_running_loop().time() + BODY_DEADLINE_FACTOR * self.timeout_s
 
         async def timed_receive() -> Message:
             nonlocal body_done, timed_out
             if body_done:
                 return await receive()  # after the body: a disconnect, waited for as long as it takes
+            left_s = deadline - asyncio.get_running_loop().time()
             try:
-                message = await asyncio.wait_for(receive(), self.timeout_s)
+                message = await asyncio.wait_for(receive(), max(min(self.timeout_s, left_s), 0.0))
             except TimeoutError:
                 timed_out = True
-                detail = f"body: no data for {self.timeout_s:g} s before it was complete (setting AGV_PLANNER_BODY_TIMEOUT_S)"
+                detail = (
+                    f"body: no data for {self.timeout_s:g} s, or not complete within {BODY_DEADLINE_FACTOR * self.timeout_s:g} s "
+                    "(setting AGV_PLANNER_BODY_TIMEOUT_S)"
+                )
                 await problem_response(problem(408, "body-timeout", "Request body timeout", detail), {"Connection": "close"})(
                     scope, receive, send
                 )

@@ -2,8 +2,8 @@
 
 Each picture's ETag is known before it is drawn (a stored building's content hash and level, or a
 finished job's id, finish time and level, with the drawing's version), so a revalidation that
-matches answers ``304`` without rendering. Rendering runs on the route's worker thread (the
-routes are plain ``def``), off the event loop.
+matches answers ``304`` without rendering. The routes hand these functions to a worker thread
+through the app's geometry limiter (:mod:`service.api.offload`): off the event loop, a few at a time.
 """
 
 from __future__ import annotations

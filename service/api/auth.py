@@ -45,10 +45,10 @@ def caller(request: Request, credentials: Annotated[HTTPAuthorizationCredentials
         return Caller(scope="")
     if credentials is None:
         raise _unauthorized("this server needs an API key: send the header Authorization: Bearer KEY")
-    sent = credentials.credentials.encode()
+    sent = hashlib.sha256(credentials.credentials.encode()).digest()  # digests: equal lengths, so no length is told either
     matched = None
     for key in keys:  # every key, whatever matched: constant time in the keys too
-        if hmac.compare_digest(sent, key.encode()):
+        if hmac.compare_digest(sent, hashlib.sha256(key.encode()).digest()):
             matched = key
     if matched is None:
         raise _unauthorized("the API key sent is not one of this server's keys")

@@ -181,6 +181,8 @@ class JobRunner:
                 detail = f"{_floor_name(claim)} lost its worker on {losses} {times}"
                 self._fail(claim.job_id, worker_lost_problem(f"{detail} ({error})" if error is not None else detail))
             return
+        if error is not None:
+            self._store.cancel_floor(claim.job_id, claim.index)  # the floor fails its job: it does not stay running
         if error is not None and self._executor.is_time_limit(error):
             detail = f"{_floor_name(claim)}: {error}; its worker was ended (setting AGV_PLANNER_FLOOR_TIME_LIMIT_S)"
             self._fail(claim.job_id, problem(500, "floor-time-limit", "Floor over its time limit", detail))

@@ -93,9 +93,10 @@ class TaskTimeLimit(RuntimeError):
 
 
 def _portable(error: BaseException) -> BaseException:
-    """The error itself if it pickles, else a RuntimeError that says what it was."""
+    """The error itself if it survives a pickle round trip, else a RuntimeError that says what it was (an
+    exception with required keyword arguments pickles but does not unpickle, and would fail in the server)."""
     try:
-        pickle.dumps(error)
+        pickle.loads(pickle.dumps(error))
         return error
     except Exception:  # noqa: BLE001 - any pickling failure
         return RuntimeError(f"{type(error).__name__}: {error}")

@@ -19,6 +19,12 @@ from typing import Any
 
 from service.store.records import BuildingRecord, IdempotencyConflict, JobRecord, QueueFull, decode_json, encode_json, utc_now
 
+# A key with its job in one read: a retention purge elsewhere cannot come between the two.
+_KEYED_JOB = (
+    "SELECT k.body_hash AS key_body_hash, k.created_at AS key_created_at, j.* FROM idempotency_keys k JOIN jobs j ON j.id = k.job_id "
+    "WHERE k.key = ?"
+)
+
 
 class SharedRows:
     """The store's methods that read and write the same way on both back-ends."""
@@ -98,14 +104,12 @@ class SharedRows:
         with self._transaction() as db:
             self._before_create(db)
             if idempotency_key is not None:
-                row = db.execute("SELECT body_hash, job_id, created_at FROM idempotency_keys WHERE key = ?", (idempotency_key,)).fetchone()
-                if row is not None and keys_created_after is not None and row["created_at"] < keys_created_after:
-                    db.execute("DELETE FROM idempotency_keys WHERE key = ?", (idempotency_key,))
-                elif row is not None:
-                    if row["body_hash"] != body_hash:
-                        raise IdempotencyConflict(idempotency_key, row["job_id"])
-                    job = db.execute("SELECT * FROM jobs WHERE id = ?", (row["job_id"],)).fetchone()
-                    return JobRecord.from_row(job), False
+                row = db.execute(_KEYED_JOB, (idempotency_key,)).fetchone()
+                if row is not None and not (keys_created_after is not None and row["key_created_at"] < keys_created_after):
+                    if row["key_body_hash"] != body_hash:
+                        raise IdempotencyConflict(idempotency_key, row["id"])
+                    return JobRecord.from_row(row), False
+                db.execute("DELETE FROM idempotency_keys WHERE key = ?", (idempotency_key,))  # expired: bound anew
             if max_unfinished_jobs is not None:
                 unfinished = db.execute("SELECT COUNT(*) AS n FROM jobs WHERE status IN ('queued', 'running')").fetchone()["n"]
                 if unfinished >= max_unfinished_jobs:
@@ -136,13 +140,12 @@ class SharedRows:
         ``keys_created_after``: keys created before it have expired.
         """
         with self._reading() as db:
-            row = db.execute("SELECT body_hash, job_id, created_at FROM idempotency_keys WHERE key = ?", (key,)).fetchone()
-            if row is None or (keys_created_after is not None and row["created_at"] < keys_created_after):
-                return None
-            if row["body_hash"] not in (body_hash, *legacy_hashes):
-                raise IdempotencyConflict(key, row["job_id"])
-            job = db.execute("SELECT * FROM jobs WHERE id = ?", (row["job_id"],)).fetchone()
-        return JobRecord.from_row(job)
+            row = db.execute(_KEYED_JOB, (key,)).fetchone()
+        if row is None or (keys_created_after is not None and row["key_created_at"] < keys_created_after):
+            return None
+        if row["key_body_hash"] not in (body_hash, *legacy_hashes):
+            raise IdempotencyConflict(key, row["id"])
+        return JobRecord.from_row(row)
 
     def get_job(self, job_id: str) -> JobRecord | None:
         """The job, or None."""

@@ -356,17 +356,21 @@ async function selectExits() {
 async function submitJob() {
   $("#submit-job").disabled = true;
   try {
-    state.job = await api("/v1/trajectory-jobs", { method: "POST", body: source() });
+    let job = await api("/v1/trajectory-jobs", { method: "POST", body: source() });
+    state.job = job;
     $("#job").hidden = false;
     $("#job-floors tbody").replaceChildren();
     $("#job-pictures").hidden = true;
     showJob();
-    while (["queued", "running"].includes(state.job.status)) {
+    while (["queued", "running"].includes(job.status)) {
       await new Promise((resolve) => setTimeout(resolve, POLL_MS));
-      state.job = await api(`/v1/trajectory-jobs/${state.job.id}`);
+      if (state.job?.id !== job.id) return; // another building or job was chosen meanwhile: stop following this one
+      job = await api(`/v1/trajectory-jobs/${job.id}`);
+      if (state.job?.id !== job.id) return;
+      state.job = job;
       showJob();
     }
-    if (state.job.error) throw new ProblemError(state.job.error);
+    if (job.error) throw new ProblemError(job.error);
   } finally {
     $("#submit-job").disabled = false;
   }

@@ -53,3 +53,16 @@ def allocate_task(task: dict[str, Any]) -> dict[str, Any]:
     """Ask for ``mb`` MiB at once: a runaway floor."""
     block = bytearray(int(task["mb"]) * 2**20)
     return {"allocated": len(block)}
+
+
+class KeywordError(Exception):
+    """An exception that pickles but does not unpickle (a required keyword argument), like the importers' MapImportError."""
+
+    def __init__(self, message: str, *, file: str) -> None:
+        super().__init__(message)
+        self.file = file
+
+
+def keyword_error_task(task: dict[str, Any]) -> dict[str, Any]:
+    """A floor that raises such an exception."""
+    raise KeywordError("cannot", file="f")

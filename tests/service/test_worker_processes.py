@@ -78,3 +78,10 @@ def test_a_cancel_frees_the_worker_of_a_running_floor(client, building_1):
     wait_for(lambda: busy[0] not in executor.worker_pids(), timeout_s=10)
     assert poll(client, job_id)["status"] == "cancelled"
     assert len(executor.worker_pids()) == client.app.state.settings.workers
+
+
+def test_an_error_that_does_not_unpickle_fails_its_task_and_the_executor_goes_on(executor):
+    broken = submit(executor, tasks.keyword_error_task, {})
+    with pytest.raises(RuntimeError, match="KeywordError: cannot"):
+        broken.result(timeout=30)
+    assert submit(executor, tasks.sleep_task, {"sleep_s": 0.0}).result(timeout=30)["index"] == 0

@@ -82,11 +82,13 @@ def delete_building(building_id: BuildingId, store: StoreDep) -> Response:
         **problems(404, 422, s404="Unknown building, or a level it does not have (problem+json)."),
     },
 )
-def get_building_floor_svg(
+async def get_building_floor_svg(
     building_id: BuildingId,
     level: Annotated[int, Path(description="The floor's level.", examples=[3])],
     store: StoreDep,
+    request: Request,
     if_none_match: IfNoneMatch = None,
 ) -> Response:
-    """The floor as the planner sees it, drawn as SVG (the GVD is the one computed when the building was stored)."""
-    return pictures.building_floor(store=store, building_id=building_id, level=level, if_none_match=if_none_match)
+    """The floor as the planner sees it, drawn as SVG (its GVD from the cache the building's PUT filled, or computed again
+    after a restart, a few at a time like every geometry request)."""
+    return await offload(request, pictures.building_floor, store=store, building_id=building_id, level=level, if_none_match=if_none_match)

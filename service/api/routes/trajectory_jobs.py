@@ -187,14 +187,15 @@ def get_trajectory_job_vda5050_order(
         **problems(404, 409, 422, s404="Unknown job, or a level it does not drive (problem+json).", s409=_NO_RESULT),
     },
 )
-def get_trajectory_job_floor_svg(
+async def get_trajectory_job_floor_svg(
     job_id: JobId,
     level: Annotated[int, Path(description="A level the job drives.", examples=[3])],
     store: StoreDep,
+    request: Request,
     if_none_match: IfNoneMatch = None,
 ) -> Response:
     """One driven floor of a job with a result (succeeded, or failed with floors that say why), drawn as SVG."""
-    return pictures.job_floor(store=store, job_id=job_id, level=level, if_none_match=if_none_match)
+    return await offload(request, pictures.job_floor, store=store, job_id=job_id, level=level, if_none_match=if_none_match)
 
 
 @router.head("/{job_id}/profiles.svg", include_in_schema=False)
@@ -207,6 +208,6 @@ def get_trajectory_job_floor_svg(
         **problems(404, 409, 422, s409=_NO_RESULT),
     },
 )
-def get_trajectory_job_profiles_svg(job_id: JobId, store: StoreDep, if_none_match: IfNoneMatch = None) -> Response:
+async def get_trajectory_job_profiles_svg(job_id: JobId, store: StoreDep, request: Request, if_none_match: IfNoneMatch = None) -> Response:
     """The states and controls a person checks against the vehicle's limits, drawn as SVG."""
-    return pictures.job_profiles(store=store, job_id=job_id, if_none_match=if_none_match)
+    return await offload(request, pictures.job_profiles, store=store, job_id=job_id, if_none_match=if_none_match)
