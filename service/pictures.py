@@ -11,7 +11,6 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from fastapi import Response
-from pydantic import ValidationError
 
 from planner_core import (
     PICTURE_VERSION,
@@ -26,7 +25,7 @@ from planner_core import (
     profiles_svg,
 )
 from service.buildings import stored_scenario
-from service.jobs.service import get_job
+from service.jobs.service import get_job, stored_plan_and_result
 from service.problems import ProblemError
 from service.store import JobRecord, Store
 
@@ -83,16 +82,8 @@ def _finished_job(store: Store, job_id: str) -> tuple[JobRecord, MissionPlan, Mi
             f"job '{job_id}' is {job.status} and has no result to draw: pictures need a finished job's floors",
             subject=job_id,
         )
-    try:
-        return job, MissionPlan.model_validate(job.plan), MissionResult.model_validate_json(job.result_text)
-    except ValidationError as error:
-        raise ProblemError(
-            409,
-            "stored-result-invalid",
-            "Stored result unreadable",
-            f"job '{job_id}': its stored plan or result no longer reads: {error.error_count()} problem(s); submit it again",
-            subject=job_id,
-        ) from error
+    plan, result = stored_plan_and_result(job)
+    return job, plan, result
 
 
 def _job_etag(job: JobRecord, picture: str) -> str:

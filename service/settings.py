@@ -9,6 +9,8 @@ from typing import Literal
 from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from service.store import is_postgres_url
+
 
 def default_worker_count() -> int:
     """One pool worker per CPU the process may use."""
@@ -100,7 +102,7 @@ class Settings(BaseSettings):
     @classmethod
     def _file_or_url(cls, value: object) -> object:
         """A PostgreSQL URL stays a string (a Path would fold its //); anything else is a file path."""
-        if isinstance(value, str) and not value.startswith(("postgresql://", "postgres://")):
+        if isinstance(value, str) and not is_postgres_url(value):
             return Path(value)
         return value
 

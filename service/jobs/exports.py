@@ -4,17 +4,15 @@ from __future__ import annotations
 
 from typing import Any
 
-from pydantic import ValidationError
-
-from planner_core import MissionResult, NoTimelineError, mission_timeline, vda5050_order
-from service.jobs.service import get_job
+from planner_core import MissionPlan, MissionResult, NoTimelineError, mission_timeline, vda5050_order
+from service.jobs.service import get_job, stored_plan_and_result
 from service.models import Timeline
 from service.problems import ProblemError
 from service.store import Store
 
 
-def _finished_result(store: Store, job_id: str) -> tuple[MissionResult, dict[str, Any]]:
-    """The job's result and its stored plan (plain data); 409 unless it succeeded (a failed job's floors are not all driveable)."""
+def _finished_result(store: Store, job_id: str) -> tuple[MissionResult, MissionPlan]:
+    """The job's result and its stored plan; 409 unless it succeeded (a failed job's floors are not all driveable)."""
     job = get_job(store=store, job_id=job_id)
     if job.status != "succeeded" or job.result_text is None:
         raise ProblemError(
@@ -24,16 +22,8 @@ def _finished_result(store: Store, job_id: str) -> tuple[MissionResult, dict[str
             f"job '{job_id}' is {job.status}: a timeline or an order needs every floor's trajectory",
             subject=job_id,
         )
-    try:
-        return MissionResult.model_validate_json(job.result_text), job.plan
-    except ValidationError as error:
-        raise ProblemError(
-            409,
-            "stored-result-invalid",
-            "Stored result unreadable",
-            f"job '{job_id}': its stored result no longer reads: {error.error_count()} problem(s); submit it again",
-            subject=job_id,
-        ) from error
+    plan, result = stored_plan_and_result(job)
+    return result, plan
 
 
 def job_timeline(*, store: Store, job_id: str) -> Timeline:
@@ -49,7 +39,7 @@ def job_timeline(*, store: Store, job_id: str) -> Timeline:
 def job_vda5050_order(*, store: Store, job_id: str, manufacturer: str, serial_number: str, header_id: int) -> dict[str, Any]:
     """A succeeded job as a VDA 5050 2.1.0 order, one map per floor (its name, else ``level-N``)."""
     result, plan = _finished_result(store, job_id)
-    names = plan.get("floor_names") or []
+    names = plan.floor_names
     map_ids = names if len(names) == len(result.floors) else None
     try:
         return vda5050_order(

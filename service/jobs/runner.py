@@ -183,15 +183,13 @@ class JobRunner:
             return
         if error is not None:
             self._store.cancel_floor(claim.job_id, claim.index)  # the floor fails its job: it does not stay running
-        if error is not None and self._executor.is_time_limit(error):
-            detail = f"{_floor_name(claim)}: {error}; its worker was ended (setting AGV_PLANNER_FLOOR_TIME_LIMIT_S)"
-            self._fail(claim.job_id, problem(500, "floor-time-limit", "Floor over its time limit", detail))
-            return
-        if error is not None:
-            logger.error("floor %s of job %s raised %r", claim.index, claim.job_id, error)
-            self._fail(
-                claim.job_id, problem(500, "solve-failed", "Floor solve failed", f"{_floor_name(claim)}: {type(error).__name__}: {error}")
-            )
+            if self._executor.is_time_limit(error):
+                detail = f"{_floor_name(claim)}: {error}; its worker was ended (setting AGV_PLANNER_FLOOR_TIME_LIMIT_S)"
+                self._fail(claim.job_id, problem(500, "floor-time-limit", "Floor over its time limit", detail))
+            else:
+                logger.error("floor %s of job %s raised %r", claim.index, claim.job_id, error)
+                detail = f"{_floor_name(claim)}: {type(error).__name__}: {error}"
+                self._fail(claim.job_id, problem(500, "solve-failed", "Floor solve failed", detail))
             return
         job = self._store.finish_floor(claim.job_id, claim.index, future.result(), attempt=claim.attempts)
         if job.floors_done >= job.floors_total:

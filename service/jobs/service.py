@@ -6,7 +6,9 @@ import hashlib
 import json
 import uuid
 
-from planner_core import SolverOptions, prepare_mission
+from pydantic import ValidationError
+
+from planner_core import MissionPlan, MissionResult, SolverOptions, prepare_mission
 from service.buildings import request_defaults
 from service.jobs.planning import stored_plan
 from service.jobs.runner import JobRunner
@@ -93,6 +95,20 @@ def submit_job(
     if created:
         runner.notify()
     return job, created
+
+
+def stored_plan_and_result(job: JobRecord) -> tuple[MissionPlan, MissionResult]:
+    """A job's stored plan and result, read again; 409 ``stored-result-invalid`` when they no longer validate."""
+    try:
+        return MissionPlan.model_validate(job.plan), MissionResult.model_validate_json(job.result_text or "")
+    except ValidationError as error:
+        raise ProblemError(
+            409,
+            "stored-result-invalid",
+            "Stored result unreadable",
+            f"job '{job.id}': its stored plan or result no longer reads: {error.error_count()} problem(s); submit it again",
+            subject=job.id,
+        ) from error
 
 
 def get_job(*, store: Store, job_id: str) -> JobRecord:

@@ -27,6 +27,16 @@ def wait_until_running(client: httpx.Client, job_id: str, timeout_s: float = 60.
         time.sleep(0.05)
 
 
+def server_solving_a_job(url: str, log_path) -> tuple[ServerProcess, str]:
+    """A server on ``url`` that has started Scenario 1's three-floor job, and the job's id."""
+    server = ServerProcess(db=url, workers=1, log_path=log_path, settings=LEASE).start()
+    with httpx.Client(base_url=server.url, timeout=60) as client:
+        assert client.put("/v1/buildings/scenario-1", json=load("scenario-1.json")).status_code == 201
+        job_id = client.post("/v1/trajectory-jobs", json={"building_id": "scenario-1"}).json()["id"]
+        wait_until_running(client, job_id)
+    return server, job_id
+
+
 def test_two_servers_share_buildings_and_jobs(postgres_url, tmp_path):
     with (
         ServerProcess(db=postgres_url, workers=1, log_path=tmp_path / "a.log", settings=LEASE) as a,
@@ -45,11 +55,7 @@ def test_two_servers_share_buildings_and_jobs(postgres_url, tmp_path):
 
 
 def test_a_crashed_servers_floors_are_taken_over_and_recorded_once(postgres_url, tmp_path):
-    crashed = ServerProcess(db=postgres_url, workers=1, log_path=tmp_path / "a.log", settings=LEASE).start()
-    with httpx.Client(base_url=crashed.url, timeout=60) as to_a:
-        assert to_a.put("/v1/buildings/scenario-1", json=load("scenario-1.json")).status_code == 201
-        job_id = to_a.post("/v1/trajectory-jobs", json={"building_id": "scenario-1"}).json()["id"]
-        wait_until_running(to_a, job_id)
+    crashed, job_id = server_solving_a_job(postgres_url, tmp_path / "a.log")
     crashed.kill()  # SIGKILL: its lease is neither renewed nor handed back
     assert ("running", 1, False) in floor_rows(postgres_url, job_id)
     with (
@@ -67,11 +73,7 @@ def test_a_crashed_servers_floors_are_taken_over_and_recorded_once(postgres_url,
 
 
 def test_a_stopped_server_hands_its_floors_back_uncharged(postgres_url, tmp_path):
-    stopping = ServerProcess(db=postgres_url, workers=1, log_path=tmp_path / "a.log", settings=LEASE).start()
-    with httpx.Client(base_url=stopping.url, timeout=60) as to_a:
-        assert to_a.put("/v1/buildings/scenario-1", json=load("scenario-1.json")).status_code == 201
-        job_id = to_a.post("/v1/trajectory-jobs", json={"building_id": "scenario-1"}).json()["id"]
-        wait_until_running(to_a, job_id)
+    stopping, job_id = server_solving_a_job(postgres_url, tmp_path / "a.log")
     stopping.stop()  # SIGTERM: a clean stop
     assert all(status != "running" for status, _, _ in floor_rows(postgres_url, job_id))
     with (
