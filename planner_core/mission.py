@@ -44,13 +44,14 @@ def prepare_mission(
     """Choose (or evaluate the given) exits and build one :class:`FloorTask` per driven leg."""
     if method not in METHODS:
         raise ValueError(f"method {method!r} is not one of {', '.join(METHODS)}")
-    vehicle = vehicle or VehicleProfile()
+    vehicle, solver = vehicle or VehicleProfile(), solver or SolverOptions()
+    model = solver.collision_model
     if exits is None:
-        selection = select_exits(building, mission, vehicle=vehicle, openness=openness, rule=rule, weights=weights)
+        selection = select_exits(building, mission, vehicle=vehicle, openness=openness, rule=rule, weights=weights, collision_model=model)
         option, chosen_case = selection.chosen_option(), selection.chosen
     else:
-        option, chosen_case = evaluate_plan(building, mission, exits, vehicle=vehicle, openness=openness), None
-    radius_m = inflation_radius_m(building, vehicle)
+        option, chosen_case = evaluate_plan(building, mission, exits, vehicle=vehicle, openness=openness, collision_model=model), None
+    radius_m = inflation_radius_m(building, vehicle, model)
     tasks = []
     for leg in option.legs:
         floor_map = prepare_floor(building.floor(leg.level), radius_m)
@@ -85,7 +86,7 @@ def prepare_mission(
                 aligned_path=aligned,
                 vehicle=vehicle,
                 method=method,
-                solver=solver or SolverOptions(),
+                solver=solver,
             )
         )
     return MissionPlan(

@@ -42,6 +42,10 @@ class StageCaps(_Plain):
     max_wall_time_s: float = Field(gt=0)
 
 
+CollisionModel = Literal["disc", "rectangle"]
+COLLISION_MODELS: tuple[str, ...] = get_args(CollisionModel)
+
+
 class SolverOptions(_Plain):
     """Solver options with documented defaults (chosen by the benchmark in docs/benchmarks.md)."""
 
@@ -54,6 +58,13 @@ class SolverOptions(_Plain):
         True, description="Size N from the path's length so that t_f <= N * dt_max_s leaves room (see mission.choose_intervals)."
     )
     m_points: int = Field(20, ge=2, le=500, description="Warm-start points sampled on the GVD path.")
+    collision_model: CollisionModel = Field(
+        "disc",
+        description=(
+            "`disc` (the paper's): the footprint centre kept out of obstacles grown by the half-diagonal; `rectangle`: the "
+            "vehicle's real rectangle kept in free boxes along the warm start (passes doors, docks and parking slots the disc cannot)."
+        ),
+    )
     obstacle_model: Literal["area", "lse"] = Field(
         "area",
         description="Triangle-area (paper) or log-sum-exp; `lse` is conservative by about 7 cm and closes some passages `area` drives.",

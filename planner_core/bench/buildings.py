@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from planner_core.errors import PlannerError
 from planner_core.importers.open_rmf import import_open_rmf_file
 from planner_core.importers.ros_maps import import_ros_maps_file
 from planner_core.map.building import Mission, Scenario, load_scenario
@@ -29,6 +30,7 @@ from planner_core.map.gvd import clear_gvd_cache, floor_gvd
 from planner_core.mission import plan_mission
 from planner_core.pictures import building_floor_picture, floor_svg
 from planner_core.selection.exits import select_exits
+from planner_core.tasks import COLLISION_MODELS, SolverOptions
 from planner_core.vehicle import VehicleProfile
 
 logger = logging.getLogger(__name__)
@@ -191,7 +193,8 @@ def _describe(pose: Any) -> str:
 
 
 def _mission_rows(building_name: str, number: int, building: Any, mission: Mission, *, solve: bool) -> list[dict[str, Any]]:
-    """The exit selection (cold, then warm) of one mission and, with ``solve``, each floor's hierarchical solve."""
+    """The exit selection (cold, then warm) of one mission and, with ``solve``, each floor's hierarchical solve with
+    either collision model (``collision_model`` of the solver options)."""
     clear_gvd_cache()
     start = time.perf_counter()
     selection = select_exits(building, mission)
@@ -213,16 +216,22 @@ def _mission_rows(building_name: str, number: int, building: Any, mission: Missi
     ]
     if not solve:
         return rows
-    result = plan_mission(building, mission)
-    for floor in result.floors:
-        rows.append(
-            {
-                "building": building_name,
-                "what": f"mission {number}: level {floor.level}",
-                "status": floor.status,
-                "j_star_s": None if floor.j_star is None else round(floor.j_star, 2),
-                "cpu_s": round(floor.cpu_time_s, 2),
-                "verified": floor.verification.passed if floor.verification is not None else None,
-            }
-        )
+    for model in COLLISION_MODELS:
+        try:
+            result = plan_mission(building, mission, solver=SolverOptions(collision_model=model))
+        except PlannerError as error:  # the rectangle model's guide map may open a route the disc's closes, and so on
+            rows.append({"building": building_name, "what": f"mission {number}", "model": model, "status": f"refused: {error}"})
+            continue
+        for floor in result.floors:
+            rows.append(
+                {
+                    "building": building_name,
+                    "what": f"mission {number}: level {floor.level}",
+                    "model": model,
+                    "status": floor.status,
+                    "j_star_s": None if floor.j_star is None else round(floor.j_star, 2),
+                    "cpu_s": round(floor.cpu_time_s, 2),
+                    "verified": floor.verification.passed if floor.verification is not None else None,
+                }
+            )
     return rows

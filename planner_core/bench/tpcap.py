@@ -21,7 +21,7 @@ from typing import Any
 from planner_core.errors import PlannerError
 from planner_core.map.building import load_scenario
 from planner_core.mission import plan_mission
-from planner_core.tasks import Trajectory
+from planner_core.tasks import COLLISION_MODELS, SolverOptions, Trajectory
 
 logger = logging.getLogger(__name__)
 
@@ -40,38 +40,53 @@ def write_tpcap_csv(path: Path, trajectory: Trajectory) -> Path:
     return path
 
 
-def run_tpcap_bench(out_dir: Path | None = None, *, cases_dir: Path = TPCAP_DIR, names: list[str] | None = None) -> list[dict[str, Any]]:
-    """One row per case; with ``out_dir``, a CSV per case that has a trajectory."""
+def run_tpcap_bench(
+    out_dir: Path | None = None,
+    *,
+    cases_dir: Path = TPCAP_DIR,
+    names: list[str] | None = None,
+    collision_models: tuple[str, ...] = COLLISION_MODELS,
+) -> list[dict[str, Any]]:
+    """One row per case and collision model; with ``out_dir``, a CSV per case and model that has a trajectory
+    (``caseNN.csv`` for the rectangle model, ``caseNN-disc.csv`` for the disc)."""
     rows = []
     for path in sorted(cases_dir.glob("case*.json")):
         if names is not None and path.stem not in names:
             continue
         scenario = load_scenario(path)
-        cpu_started, wall_started = time.process_time(), time.perf_counter()
-        row: dict[str, Any] = {"case": path.stem}
-        try:
-            assert scenario.mission is not None, f"{path.name} has no mission"
-            result = plan_mission(scenario.building(), scenario.mission, vehicle=scenario.vehicle)
-        except PlannerError as error:
-            row.update(status="refused", reason=f"{type(error).__name__}: {error}")
-        else:
-            floor = result.floors[0]
-            verification = floor.verification
-            row.update(
-                status=floor.status,
-                j_star_s=None if floor.j_star is None else round(floor.j_star, 2),
-                cpu_s=round(floor.cpu_time_s, 2),
-                verified=bool(verification and verification.passed),
-                min_clearance_m=None if verification is None else round(verification.min_clearance_m, 3),
-                reason=floor.message,
-            )
-            if out_dir is not None and floor.trajectory is not None:
-                row["csv"] = str(write_tpcap_csv(out_dir / f"{path.stem}.csv", floor.trajectory))
-        row["wall_s"] = round(time.perf_counter() - wall_started, 2)
-        row["process_cpu_s"] = round(time.process_time() - cpu_started, 2)
-        logger.info("%s: %s", path.stem, row["status"])
-        rows.append(row)
+        for model in collision_models:
+            rows.append(_case_row(path, scenario, model, out_dir))
     return rows
+
+
+def _case_row(path: Path, scenario: Any, model: str, out_dir: Path | None) -> dict[str, Any]:
+    """One case planned with one collision model: how far it got, and its CSV."""
+    cpu_started, wall_started = time.process_time(), time.perf_counter()
+    row: dict[str, Any] = {"case": path.stem, "model": model}
+    try:
+        assert scenario.mission is not None, f"{path.name} has no mission"
+        solver = SolverOptions(collision_model=model)
+        result = plan_mission(scenario.building(), scenario.mission, vehicle=scenario.vehicle, solver=solver)
+    except PlannerError as error:
+        row.update(status="refused", reason=f"{type(error).__name__}: {error}")
+    else:
+        floor = result.floors[0]
+        verification = floor.verification
+        row.update(
+            status=floor.status,
+            j_star_s=None if floor.j_star is None else round(floor.j_star, 2),
+            cpu_s=round(floor.cpu_time_s, 2),
+            verified=bool(verification and verification.passed),
+            min_clearance_m=None if verification is None else round(verification.min_clearance_m, 3),
+            reason=floor.message,
+        )
+        if out_dir is not None and floor.trajectory is not None:
+            name = path.stem if model == "rectangle" else f"{path.stem}-{model}"
+            row["csv"] = str(write_tpcap_csv(out_dir / f"{name}.csv", floor.trajectory))
+    row["wall_s"] = round(time.perf_counter() - wall_started, 2)
+    row["process_cpu_s"] = round(time.process_time() - cpu_started, 2)
+    logger.info("%s (%s): %s", path.stem, model, row["status"])
+    return row
 
 
 def tpcap_table_rows(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:

@@ -113,9 +113,22 @@ class FloorMap:
         return self.inflated_parts[int(parts.min())].obstacle_id if parts.size else None
 
 
-def inflation_radius_m(building: Building, vehicle: VehicleProfile) -> float:
-    """The radius obstacles are grown by: the half-diagonal, or 0 for pre-inflated buildings."""
-    return 0.0 if building.obstacles_inflated else vehicle.half_diagonal_m
+# The rectangle model's guide map is grown this much less than the radius that keeps every free body's rear axle free.
+_GUIDE_SLACK_M = 1e-3
+
+
+def inflation_radius_m(building: Building, vehicle: VehicleProfile, collision_model: str = "disc") -> float:
+    """The radius obstacles are grown by for the GVD, the search and the exits: 0 for pre-inflated buildings;
+    for the disc model the half-diagonal (the point is then the disc's centre); for the rectangle
+    model, whose trajectory keeps the real body in free boxes, the map is only a guide, grown by
+    the least distance from the rear axle to the body's edge (half the width, or the rear overhang),
+    so that every pose whose body is free has a free rear axle and every passage the body fits
+    through stays open."""
+    if building.obstacles_inflated:
+        return 0.0
+    if collision_model == "rectangle":
+        return max(0.0, min(0.5 * vehicle.width_m, vehicle.rear_overhang_m) - _GUIDE_SLACK_M)
+    return vehicle.half_diagonal_m
 
 
 def prepare_floor(floor: Floor, radius_m: float) -> FloorMap:
@@ -231,11 +244,32 @@ def _body_note(floor_map: FloorMap, vehicle: VehicleProfile, x_m: float, y_m: fl
     )
 
 
-def check_pose_free(floor_map: FloorMap, x_m: float, y_m: float, heading_rad: float | None, vehicle: VehicleProfile, *, what: str) -> None:
+def check_pose_free(
+    floor_map: FloorMap,
+    x_m: float,
+    y_m: float,
+    heading_rad: float | None,
+    vehicle: VehicleProfile,
+    *,
+    what: str,
+    collision_model: str = "disc",
+) -> None:
     """:func:`check_point_free` for a pose's rear axle and, given a heading, for its footprint
     centre (:meth:`VehicleProfile.footprint_centre`): the point the planner drives through the
     inflated map, so a pose whose centre is not free cannot be planned from, however free its axle.
-    A refusal with a heading also says whether the real rectangle fits there (the model's limit, or the body's)."""
+    A refusal with a heading also says whether the real rectangle fits there (the model's limit, or the body's).
+    For the rectangle model a pose with a heading is refused only when its rectangle overlaps an
+    obstacle or leaves the floor (naming which), however near it is."""
+    if collision_model == "rectangle" and heading_rad is not None:
+        overlap = rectangle_overlap(floor_map, vehicle, x_m, y_m, heading_rad)
+        if overlap is not None:
+            raise InvalidMissionError(
+                f"{what} ({x_m}, {y_m}) on level {floor_map.level} with heading {heading_rad:.4g} rad: the vehicle's rectangle "
+                f"({vehicle.length_m:g} m x {vehicle.width_m:g} m) there overlaps {overlap}",
+                subject=what,
+            )
+        check_point_free(floor_map, x_m, y_m, what=what)
+        return
     try:
         check_point_free(floor_map, x_m, y_m, what=what)
     except InvalidMissionError as error:

@@ -93,14 +93,16 @@ def select_exits(
     weights: RuleWeights | None = None,
     enumeration_limit: int = ENUMERATION_LIMIT,
     comparison_limit: int | None = None,
+    collision_model: str = "disc",
 ) -> ExitSelection:
     """Every exit plan with length and openness, the Pareto front and the rule's choice.
 
     Up to ``enumeration_limit`` plans are enumerated; beyond, the label-setting search finds the
     front, within ``comparison_limit`` dominance comparisons (default
     :data:`~planner_core.selection.label_setting.COMPARISON_LIMIT`; beyond, :class:`SearchTooLargeError`).
+    The floors are grown for ``collision_model`` (:func:`~planner_core.map.floor_map.inflation_radius_m`).
     """
-    table = build_leg_table(building, mission, vehicle, openness)
+    table = build_leg_table(building, mission, vehicle, openness, collision_model)
     total = plans_total(table)
     if total <= enumeration_limit:
         values = [evaluate(table, exits) for exits in itertools.product(*table.candidates)]
@@ -155,9 +157,10 @@ def evaluate_plan(
     *,
     vehicle: VehicleProfile | None = None,
     openness: OpennessParameters | None = None,
+    collision_model: str = "disc",
 ) -> ExitOption:
     """An explicit plan as an option (case 1); :class:`NoFeasiblePlanError` when it cannot be driven."""
-    table = build_leg_table(building, mission, vehicle, openness)
+    table = build_leg_table(building, mission, vehicle, openness, collision_model)
     if len(exits) != len(table.candidates):
         raise NoFeasiblePlanError(
             f"a plan from level {table.chain[0]} to level {table.chain[-1]} names {len(table.candidates)} connector(s), got {len(exits)}",
@@ -195,9 +198,9 @@ def estimated_time_s(building: Building, legs: list[Leg], exits: list[str], vehi
     return drive_s + sum(ride.duration_s for ride in rides_of(building, [leg.level for leg in legs], exits))
 
 
-def prepare_building_gvds(building: Building, vehicle: VehicleProfile | None = None) -> dict[int, Gvd]:
+def prepare_building_gvds(building: Building, vehicle: VehicleProfile | None = None, collision_model: str = "disc") -> dict[int, Gvd]:
     """Compute (and cache) every floor's GVD, checking that each connector stop is usable."""
-    radius_m = inflation_radius_m(building, vehicle or VehicleProfile())
+    radius_m = inflation_radius_m(building, vehicle or VehicleProfile(), collision_model)
     floor_maps = {floor.level: prepare_floor(floor, radius_m) for floor in building.floors}
     for connector in building.connectors:
         for stop in connector.stops:

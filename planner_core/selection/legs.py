@@ -148,6 +148,7 @@ def build_leg_table(
     mission: Mission,
     vehicle: VehicleProfile | None = None,
     openness: OpennessParameters | None = None,
+    collision_model: str = "disc",
 ) -> LegTable:
     """Validate the mission against the building and the vehicle, and prepare every floor of its level chain.
 
@@ -156,11 +157,11 @@ def build_leg_table(
     mission = mission.resolved(building)
     vehicle = vehicle or VehicleProfile()
     check_start_steering(mission, vehicle)
-    radius_m = inflation_radius_m(building, vehicle)
+    radius_m = inflation_radius_m(building, vehicle, collision_model)
     chain = level_chain(building, mission)
     floor_maps = {level: prepare_floor(building.floor(level), radius_m) for level in chain}
     for what, pose in (("start", mission.start), ("goal", mission.goal)):
-        check_pose_free(floor_maps[pose.level], pose.x, pose.y, pose.heading, vehicle, what=what)
+        check_pose_free(floor_maps[pose.level], pose.x, pose.y, pose.heading, vehicle, what=what, collision_model=collision_model)
     candidates: list[list[str]] = []
     for here, there in itertools.pairwise(chain):
         serving = [c for c in building.connectors if c.stop_on(here) and c.stop_on(there)]

@@ -19,6 +19,7 @@ import time
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+import shapely
 
 from planner_core.map.building import Pose, StartPose
 from planner_core.selection.legs import start_steering_refusal
@@ -28,6 +29,7 @@ from planner_core.trajectory.corridor import corridor_box, path_clearance_m, rel
 from planner_core.trajectory.guides import turning_guide
 from planner_core.trajectory.hierarchical import MethodOutcome, solve_method
 from planner_core.trajectory.ocp import IpoptCaps, OcpInstance, OcpSolution
+from planner_core.trajectory.ocp.boxes import Box, body_corners
 from planner_core.trajectory.verify import BOUND_TOLERANCE, DEFECT_TOLERANCE, HEADING_TOLERANCE_RAD, POSE_TOLERANCE_M, verify_trajectory
 from planner_core.vehicle import VehicleProfile
 
@@ -47,6 +49,18 @@ FreeBox = tuple[float, float, float, float]
 def solve_floor(task: FloorTask) -> FloorResult:
     """Solve one floor; never raises for a bad solve (the result's status and message say what happened)."""
     return _FloorSolve(task).run()
+
+
+def _body_is_free(pose: Pose, bounds: FreeBox, raw: list[np.ndarray], vehicle: VehicleProfile) -> bool:
+    """Whether a pose's real rectangle lies on the floor clear of every raw part (unknown heading: assumed so)."""
+    if pose.heading is None:
+        return True
+    corners = body_corners(vehicle, np.array([[pose.x, pose.y, pose.heading]]))[0]
+    box = Box((0.0, 0.0), 0.0, *bounds[0::2], *bounds[1::2])
+    if not box.holds(corners):
+        return False
+    body = shapely.Polygon(corners)
+    return not any(shapely.intersection(body, shapely.Polygon(part)).area > 1e-9 for part in raw)
 
 
 def _centre_is_free(pose: Pose, free_box: FreeBox, inflated: list[np.ndarray], vehicle: VehicleProfile) -> bool:
@@ -164,7 +178,15 @@ class _FloorSolve:
         # Hierarchical's retry along the path held to the poses' headings. The corridor stays the GVD
         # path's: an obstacle the retry's answer meets outside it is caught like any other (all obstacles).
         self.aligned_xy = np.asarray(task.aligned_path, dtype=float) if task.aligned_path else None
-        self.used = [self.inflated[i] for i in relevant_parts(self.inflated, box)]
+        self.rectangle = task.solver.collision_model == "rectangle"
+        if self.rectangle:
+            # The real body in free boxes (planner_core.trajectory.ocp.boxes): the raw parts, all of
+            # them (each box's growth looks only at those within its reach), on the floor's bounds.
+            self.solve_box: FreeBox = task.bounds
+            self.inflated = self.used = [np.asarray(part, dtype=float) for part in task.raw_parts]
+        else:
+            self.solve_box = self.free_box
+            self.used = [self.inflated[i] for i in relevant_parts(self.inflated, box)]
         self.obstacles = ObstacleCount(total=len(self.inflated), used=len(self.used))
 
     def run(self) -> FloorResult:
@@ -174,7 +196,11 @@ class _FloorSolve:
         if steering_refusal is not None:
             return self._without_solve("infeasible", steering_refusal)
         for label, pose in (("start", start), ("goal", goal)):
-            if not _centre_is_free(pose, self.free_box, self.inflated, task.vehicle):
+            if self.rectangle and not _body_is_free(pose, task.bounds, self.used, task.vehicle):
+                return self._without_solve(
+                    "infeasible", f"the vehicle's rectangle at the {label} pose overlaps an obstacle or the floor's edge"
+                )
+            if not self.rectangle and not _centre_is_free(pose, self.free_box, self.inflated, task.vehicle):
                 return self._without_solve(
                     "infeasible", f"the {label} pose puts the footprint centre inside an inflated obstacle or too close to a wall"
                 )
@@ -232,10 +258,11 @@ class _FloorSolve:
         """Run the task's method with these (inflated) obstacles, then verify against the raw ones."""
         options, start, goal = grid_task.solver, grid_task.start, grid_task.goal
         # Sized from the task's GVD path for every method, so that all three share stage 2's NLP.
-        n, n_stage1, t_f_min_s, t_f_max_s = time_grid.time_grid(grid_task, obstacles)
+        # The boxes hold both ends of every interval: no step can jump an obstacle, so no tunnelling bound.
+        n, n_stage1, t_f_min_s, t_f_max_s = time_grid.time_grid(grid_task, [] if self.rectangle else obstacles)
         instance = OcpInstance(
             bounds=grid_task.bounds,
-            free_box=self.free_box,
+            free_box=self.solve_box,
             vehicle=grid_task.vehicle,
             start_xy=(start.x, start.y),
             start_heading_rad=start.heading,
@@ -260,6 +287,7 @@ class _FloorSolve:
             stage1_caps=IpoptCaps(**options.stage1.model_dump()),
             stage2_caps=IpoptCaps(**options.stage2.model_dump()),
             aligned_xy=self.aligned_xy,
+            collision_model=options.collision_model,
         )
         trajectory = _trajectory(outcome.solution)
         answer = _Answer(outcome, trajectory, _verify(grid_task, trajectory))
@@ -283,7 +311,7 @@ class _FloorSolve:
         """
         self.attempt_first_stage = len(self.stages)
         obstacles = self.used
-        tags = (["all obstacles"] if self.used is self.inflated else []) + ([grid_tag] if grid_tag else [])
+        tags = (["all obstacles"] if self.used is self.inflated and not self.rectangle else []) + ([grid_tag] if grid_tag else [])
         while True:
             answer = self._solve_and_verify(grid_task, obstacles)
             suffix = f" ({', '.join(tags)})" if tags else ""

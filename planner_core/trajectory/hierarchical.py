@@ -321,15 +321,18 @@ def solve_method(
     stage1_caps: IpoptCaps,
     stage2_caps: IpoptCaps,
     aligned_xy: np.ndarray | None = None,
+    collision_model: str = "disc",
 ) -> MethodOutcome:
     """Run ``method`` on one floor; ``path_xy`` is the GVD path and ``aligned_xy`` the one held to
     the poses' headings (:func:`planner_core.selection.search.aligned_path`), both used by ``hierarchical`` only."""
     if method not in METHODS:
         raise ValueError(f"unknown method '{method}'; expected one of {METHODS}")
-    n_slots = n_slots_for(len(instance.obstacles), obstacle_slots)
-    n_vertices = n_vertices_bucket(instance.obstacles)
-    stage1 = OcpStructure("simplified", n_intervals_stage1, n_slots, n_vertices, obstacle_model)
-    stage2 = OcpStructure("full", n_intervals, n_slots, n_vertices, obstacle_model)
+    if collision_model == "rectangle":  # boxes instead of obstacle slots: the slot fields are unused
+        n_slots, n_vertices, obstacle_model = 0, 3, "area"
+    else:
+        n_slots, n_vertices = n_slots_for(len(instance.obstacles), obstacle_slots), n_vertices_bucket(instance.obstacles)
+    stage1 = OcpStructure("simplified", n_intervals_stage1, n_slots, n_vertices, obstacle_model, collision_model)
+    stage2 = OcpStructure("full", n_intervals, n_slots, n_vertices, obstacle_model, collision_model)
     hierarchical = method == "hierarchical"
     straight_xy = np.array([instance.start_xy, instance.goal_xy], dtype=float)
     guide_xy = np.asarray(path_xy, dtype=float) if hierarchical else straight_xy

@@ -109,6 +109,11 @@ def coarse_grid(task: FloorTask, solution: OcpSolution, verification: Verificati
     the longer grids, which :func:`refinement_refusal` bounds.
     """
     options, n = task.solver, solution.controls.shape[1]
+    # The rectangle model keeps the body in its boxes at the nodes; between them it bulges beyond the
+    # chord, by about a quarter as much on twice the intervals.
+    hit = any(problem.startswith("footprint meets an obstacle") for problem in verification.problems)
+    if options.collision_model == "rectangle" and solution.status == "optimal" and hit:
+        return f"the body met an obstacle between the nodes at N = {n}"
     # A stage-2 tol looser than the verifier's defect tolerance leaves defects that no grid removes.
     if solution.status == "optimal" and has_defect_problem(verification) and not tol_too_loose(options):
         return f"RK4 defect over the verifier's tolerance at N = {n}"

@@ -165,19 +165,22 @@ def test_with_few_slots_per_point_the_answer_still_clears_every_part(slots):
         OcpStructure("simplified", 8, 2, 4, "area"),
         OcpStructure("full", 10, 3, 5, "lse"),
         OcpStructure("simplified", 6, 0, 3, "area"),
+        OcpStructure("full", 8, 0, 3, "area", "rectangle"),
+        OcpStructure("simplified", 6, 0, 3, "area", "rectangle"),
     ],
     ids=str,
 )
 @pytest.mark.parametrize("assembly", ["SX", "MX"])
 def test_the_block_assembled_derivatives_equal_casadis_own(structure, assembly, monkeypatch):
-    """Gradient and Jacobian exactly; the Hessian is that of the Lagrangian without the obstacle rows (both assemblies)."""
+    """Gradient and Jacobian exactly; the Hessian is that of the Lagrangian without the disc model's obstacle rows, with
+    the rectangle model's box rows (both assemblies)."""
     monkeypatch.setattr(ocp_nlp, "SX_ASSEMBLY_MAX_INTERVALS", 10**6 if assembly == "SX" else 0)
     compiled = _build_nlp(structure)
     nlp, derivatives = compiled.nlp, compiled.derivatives
     assert isinstance(nlp["x"], getattr(ca, assembly))
     symbolic = getattr(ca, assembly)
     lam_f, lam_g = symbolic.sym("lam_f"), symbolic.sym("lam_g", nlp["g"].numel())
-    without_obstacles = nlp["g"].numel() - compiled.g_obstacles
+    without_obstacles = nlp["g"].numel() - (0 if structure.rectangle else compiled.g_obstacles)
     lagrangian = lam_f * nlp["f"] + ca.dot(lam_g[:without_obstacles], nlp["g"][:without_obstacles])
     reference = {
         "grad_f": ca.Function("grad_f", [nlp["x"], nlp["p"]], [nlp["f"], ca.gradient(nlp["f"], nlp["x"])]),

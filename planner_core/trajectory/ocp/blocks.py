@@ -25,10 +25,26 @@ import casadi as ca
 import numpy as np
 
 from planner_core.trajectory.dynamics import full_rhs_casadi, rk4_step_casadi, simple_rhs_casadi
+from planner_core.trajectory.ocp.boxes import BOX_WIDTH
 from planner_core.trajectory.ocp.obstacles import _SX_OPTIONS, _obstacle_function, _obstacle_width
 from planner_core.trajectory.ocp.problem import OcpInstance, OcpStructure
 
-_GLOBAL_PARAMETERS = ("wheelbase_m", "center_offset_m", "w_reg", "w_time", "eps_v", "eps_area", "kappa", "u1_max", "u2_max")
+_GLOBAL_PARAMETERS = (
+    "wheelbase_m",
+    "center_offset_m",
+    "w_reg",
+    "w_time",
+    "eps_v",
+    "eps_area",
+    "kappa",
+    "u1_max",
+    "u2_max",
+    "rear_m",
+    "front_m",
+    "half_width_m",
+)
+# The rectangle model's rows per node and box: four corners against four sides.
+BOX_ROWS_PER_NODE = 16
 
 
 @dataclass(frozen=True)
@@ -40,6 +56,7 @@ class _Pieces:
     cost: ca.Function  # (x_k, u_k, x_k+1, t_f, p_global) -> the objective's share of interval k
     obstacle: ca.Function  # (point, part data, eps_area, kappa) -> clear when >= 0
     speed: ca.Function  # (x, dt) -> the speed control point(s) of the interval from x (none in stage 1)
+    box_rows: ca.Function  # (x, box data, p_global) -> the body's corners inside the box when all >= 0
 
 
 def _global_symbols() -> tuple[ca.SX, dict[str, ca.SX]]:
@@ -67,12 +84,21 @@ def _pieces(structure: OcpStructure) -> _Pieces:
         v_index = structure.state_names.index("v")
         speeds = [ca.sqrt(x[v_index] ** 2 + global_p["eps_v"] ** 2) for x in (x0, x1)]
         cost += t_f / n * 0.5 * (speeds[0] + speeds[1]) + global_p["w_time"] * t_f / n
+    box = ca.SX.sym("box", BOX_WIDTH)
+    corners = []
+    cos_h, sin_h = ca.cos(theta), ca.sin(theta)
+    for u_local, w_sign in (("rear_m", -1), ("front_m", -1), ("front_m", 1), ("rear_m", 1)):
+        u_m, w_m = global_p[u_local], w_sign * global_p["half_width_m"]
+        corners.append((x0[0] + cos_h * u_m - sin_h * w_m, x0[1] + sin_h * u_m + cos_h * w_m))
+    # Side j holds n_j . p <= b_j: the rows are b_j - n_j . corner, corner by corner.
+    rows = [box[3 * j + 2] - box[3 * j] * cx - box[3 * j + 1] * cy for cx, cy in corners for j in range(4)]
     return _Pieces(
         step=step,
         centre=centre,
         cost=ca.Function("cost", [x0, u, x1, t_f, global_sym], [cost], _SX_OPTIONS),
         obstacle=_obstacle_function(structure),
         speed=ca.Function("speed", [x0, dt], [_speed_control_point(structure, x0, dt)], _SX_OPTIONS),
+        box_rows=ca.Function("box_rows", [x0, box, global_sym], [ca.vertcat(*rows)], _SX_OPTIONS),
     )
 
 
@@ -100,9 +126,10 @@ class _Blocks:
     """Symbolic derivatives of one interval's terms, and where their entries go in the whole NLP's.
 
     Interval ``k`` owns the variables ``z = (x_k, u_k, x_k+1, t_f)`` and the constraints
-    ``(defect k, centre of node k, speed control point k (full model), obstacles of node k,
-    obstacles of midpoint k)``; node N's
-    centre and obstacles form a last, smaller block in ``x_N``. Each block function returns the
+    ``(defect k, centre of node k, speed control point k (full model), collision rows)``, the
+    collision rows being the obstacles of node k and of midpoint k (disc model) or the corners of
+    nodes k and k+1 in box k (rectangle model); node N's centre (and obstacles) form a last,
+    smaller block in ``x_N``. Each block function returns the
     structural nonzeros of its derivative, the gradient and Jacobian blocks after the values they
     differentiate (cost, constraints); ``local[name]`` holds the nonzeros' (rows, columns) in the block.
     """
@@ -115,6 +142,11 @@ class _Blocks:
     local: dict
 
 
+def collision_rows_per_interval(structure: OcpStructure) -> int:
+    """The collision rows interval k owns: its node's and chord midpoint's slots (disc), or the corners of both its nodes in its box (rectangle)."""
+    return 2 * BOX_ROWS_PER_NODE if structure.rectangle else 2 * structure.n_slots
+
+
 def _blocks(structure: OcpStructure, pieces: _Pieces) -> _Blocks:
     """The interval's (and node N's) values and derivatives as SX functions of their own variables; see :class:`_Blocks`."""
     n, k_slots = structure.n_intervals, structure.n_slots
@@ -122,7 +154,6 @@ def _blocks(structure: OcpStructure, pieces: _Pieces) -> _Blocks:
     x0, u, x1, t_f = ca.SX.sym("x0", nx), ca.SX.sym("u", nu), ca.SX.sym("x1", nx), ca.SX.sym("tf")
     n_speed = _speed_rows_per_interval(structure)
     sigma, lam_defect, mu, lam_speed = ca.SX.sym("sigma"), ca.SX.sym("lam_defect", nx), ca.SX.sym("mu", 2), ca.SX.sym("lam_speed", n_speed)
-    data_node, data_mid = ca.SX.sym("data_node", width * k_slots), ca.SX.sym("data_mid", width * k_slots)
     global_sym, global_p = _global_symbols()
 
     def obstacles(point: ca.SX, data: ca.SX) -> ca.SX:
@@ -133,18 +164,28 @@ def _blocks(structure: OcpStructure, pieces: _Pieces) -> _Blocks:
         return ca.vertcat(*values) if values else ca.SX(0, 1)
 
     c0, c1 = pieces.centre(x0, global_p["center_offset_m"]), pieces.centre(x1, global_p["center_offset_m"])
+    if structure.rectangle:
+        data_box = ca.SX.sym("data_box", BOX_WIDTH)
+        collision_data, final_data = [data_box], []
+        collision = ca.vertcat(pieces.box_rows(x0, data_box, global_sym), pieces.box_rows(x1, data_box, global_sym))
+        final_collision = ca.SX(0, 1)
+    else:
+        data_node, data_mid = ca.SX.sym("data_node", width * k_slots), ca.SX.sym("data_mid", width * k_slots)
+        collision_data, final_data = [data_node, data_mid], [data_node]
+        collision = ca.vertcat(obstacles(c0, data_node), obstacles(0.5 * (c0 + c1), data_mid))
+        final_collision = obstacles(c0, data_node)
     z = ca.vertcat(x0, u, x1, t_f)
     cost = pieces.cost(x0, u, x1, t_f, global_sym)
-    constraints = ca.vertcat(
-        x1 - pieces.step(x0, u, t_f / n, global_p["wheelbase_m"]),
-        c0,
-        pieces.speed(x0, t_f / n),
-        obstacles(c0, data_node),
-        obstacles(0.5 * (c0 + c1), data_mid),
-    )
-    final_constraints = ca.vertcat(c0, obstacles(c0, data_node))
-    # The obstacle rows are left out of the Lagrangian's Hessian (see the module docstring).
+    constraints = ca.vertcat(x1 - pieces.step(x0, u, t_f / n, global_p["wheelbase_m"]), c0, pieces.speed(x0, t_f / n), collision)
+    final_constraints = ca.vertcat(c0, final_collision)
+    # The disc model's obstacle rows are left out of the Lagrangian's Hessian (see the module
+    # docstring); the rectangle model's box rows are in it.
     lagrangian = sigma * cost + ca.dot(ca.vertcat(lam_defect, mu, lam_speed), constraints[: nx + 2 + n_speed])
+    hessian_inputs = []
+    if structure.rectangle:
+        lam_box = ca.SX.sym("lam_box", 2 * BOX_ROWS_PER_NODE)
+        lagrangian += ca.dot(lam_box, collision)
+        hessian_inputs = [lam_box, data_box]
     final_lagrangian = ca.dot(mu, c0)
     derivatives = {
         "cost_gradient": ca.gradient(cost, z),
@@ -155,9 +196,9 @@ def _blocks(structure: OcpStructure, pieces: _Pieces) -> _Blocks:
     }
     inputs = {
         "cost_gradient": [x0, u, x1, t_f, global_sym],
-        "constraint_jacobian": [x0, u, x1, t_f, data_node, data_mid, global_sym],
-        "final_jacobian": [x0, data_node, global_sym],
-        "lagrangian_hessian": [x0, u, x1, t_f, sigma, lam_defect, mu, lam_speed, global_sym],
+        "constraint_jacobian": [x0, u, x1, t_f, *collision_data, global_sym],
+        "final_jacobian": [x0, *final_data, global_sym],
+        "lagrangian_hessian": [x0, u, x1, t_f, sigma, lam_defect, mu, lam_speed, *hessian_inputs, global_sym],
         "final_hessian": [x0, mu, global_sym],
     }
     # The gradient and Jacobian blocks return the values they differentiate first: IPOPT asks
@@ -188,5 +229,8 @@ def _global_parameters(structure: OcpStructure, instance: OcpInstance) -> np.nda
         "kappa": instance.kappa_per_m,
         "u1_max": u_max[0],
         "u2_max": u_max[1],
+        "rear_m": -vehicle.rear_overhang_m,
+        "front_m": vehicle.wheelbase_m + vehicle.front_overhang_m,
+        "half_width_m": 0.5 * vehicle.width_m,
     }
     return np.array([values[name] for name in _GLOBAL_PARAMETERS], dtype=float)

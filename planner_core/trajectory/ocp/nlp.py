@@ -23,7 +23,8 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from planner_core.trajectory.ocp.blocks import _GLOBAL_PARAMETERS, _blocks, _pieces, _speed_rows_per_interval
+from planner_core.trajectory.ocp.blocks import _GLOBAL_PARAMETERS, _blocks, _pieces, _speed_rows_per_interval, collision_rows_per_interval
+from planner_core.trajectory.ocp.boxes import BOX_WIDTH
 from planner_core.trajectory.ocp.obstacles import _obstacle_width
 from planner_core.trajectory.ocp.problem import IpoptCaps, OcpStructure
 
@@ -91,24 +92,30 @@ def _build_nlp(structure: OcpStructure) -> _CompiledNlp:
     intervals) beyond.
     """
     started = time.perf_counter()
-    n, k_slots = structure.n_intervals, structure.n_slots
+    n, k_slots, rectangle = structure.n_intervals, structure.n_slots, structure.rectangle
     nx, nu = len(structure.state_names), len(structure.control_names)
     n_global, width, n_points = len(_GLOBAL_PARAMETERS), _obstacle_width(structure), 2 * n + 1
     n_w = nx * (n + 1) + nu * n + 1
     speed_rows = _speed_rows_per_interval(structure)
     n_speed = speed_rows * n
-    n_g = nx * n + 2 * (n + 1) + n_speed + k_slots * n_points
+    n_collision = collision_rows_per_interval(structure) * n + (0 if rectangle else k_slots)
+    n_g = nx * n + 2 * (n + 1) + n_speed + n_collision
     pieces = _pieces(structure)
     blocks = _blocks(structure, pieces)
 
-    symbolic = ca.SX if n <= SX_ASSEMBLY_MAX_INTERVALS and k_slots <= SX_ASSEMBLY_MAX_SLOTS else ca.MX
-    w, p = symbolic.sym("x", n_w), symbolic.sym("p", n_global + width * n_points * k_slots)
+    small = n <= SX_ASSEMBLY_MAX_INTERVALS and (rectangle or k_slots <= SX_ASSEMBLY_MAX_SLOTS)
+    symbolic = ca.SX if small else ca.MX
+    n_p = n_global + (BOX_WIDTH * n if rectangle else width * n_points * k_slots)
+    w, p = symbolic.sym("x", n_w), symbolic.sym("p", n_p)
     lam_f, lam_g = symbolic.sym("lam_f"), symbolic.sym("lam_g", n_g)
     states = ca.reshape(w[: nx * (n + 1)], nx, n + 1)
     controls = ca.reshape(w[nx * (n + 1) : -1], nu, n)
     t_f, global_p = w[-1], p[:n_global]
     block = width * n_points
-    slot_data = [ca.reshape(p[n_global + s * block : n_global + (s + 1) * block], width, n_points) for s in range(k_slots)]
+    slot_data = (
+        [] if rectangle else [ca.reshape(p[n_global + s * block : n_global + (s + 1) * block], width, n_points) for s in range(k_slots)]
+    )
+    box_data = ca.reshape(p[n_global:], BOX_WIDTH, n) if rectangle else None
     wheelbase, offset, eps_area, kappa = (
         global_p[_GLOBAL_PARAMETERS.index(name)] for name in ("wheelbase_m", "center_offset_m", "eps_area", "kappa")
     )
@@ -118,14 +125,19 @@ def _build_nlp(structure: OcpStructure) -> _CompiledNlp:
         return ca.vertcat(*[data[:, first:last] for data in slot_data]) if k_slots else symbolic(0, last - first)
 
     # The NLP: layout of g = (defects by interval, centres by node, speed control points by
-    # interval (full model), obstacle values by slot then point).
+    # interval (full model), then the collision rows: obstacle values by slot then point (disc
+    # model), or the corners of both nodes in each interval's box, interval by interval (rectangle).
     defects = ca.vec(states[:, 1:] - pieces.step.map(n)(states[:, :-1], controls, t_f / n, wheelbase))
     speeds = ca.vec(pieces.speed.map(n)(states[:, :-1], t_f / n))
     centres = pieces.centre.map(n + 1)(states, offset)
-    check_points = ca.horzcat(centres, 0.5 * (centres[:, :-1] + centres[:, 1:]))
-    obstacle_values = [ca.vec(pieces.obstacle.map(n_points)(check_points, data, eps_area, kappa)) for data in slot_data]
+    if rectangle:
+        box_rows = pieces.box_rows.map(n)
+        collision_values = [ca.vec(ca.vertcat(box_rows(states[:, :-1], box_data, global_p), box_rows(states[:, 1:], box_data, global_p)))]
+    else:
+        check_points = ca.horzcat(centres, 0.5 * (centres[:, :-1] + centres[:, 1:]))
+        collision_values = [ca.vec(pieces.obstacle.map(n_points)(check_points, data, eps_area, kappa)) for data in slot_data]
     objective = ca.sum2(pieces.cost.map(n)(states[:, :-1], controls, states[:, 1:], t_f, global_p))
-    g = ca.vertcat(defects, ca.vec(centres), speeds, *obstacle_values)
+    g = ca.vertcat(defects, ca.vec(centres), speeds, *collision_values)
 
     # Global positions of every interval's variables and constraints.
     speed_offset = nx * n + 2 * (n + 1)
@@ -134,20 +146,30 @@ def _build_nlp(structure: OcpStructure) -> _CompiledNlp:
         np.concatenate([k * nx + np.arange(nx), nx * (n + 1) + k * nu + np.arange(nu), (k + 1) * nx + np.arange(nx), [n_w - 1]])
         for k in range(n)
     ]
+    per_interval = collision_rows_per_interval(structure)
+
+    def collision_index(k: int) -> np.ndarray:
+        """Where interval k's collision rows are in g."""
+        if rectangle:
+            return obstacle_offset + k * per_interval + np.arange(per_interval)
+        return np.concatenate(
+            [obstacle_offset + np.arange(k_slots) * n_points + k, obstacle_offset + np.arange(k_slots) * n_points + n + 1 + k]
+        )
+
     constraint_index = [
         np.concatenate(
             [
                 k * nx + np.arange(nx),
                 nx * n + 2 * k + np.arange(2),
                 speed_offset + k * speed_rows + np.arange(speed_rows),
-                obstacle_offset + np.arange(k_slots) * n_points + k,
-                obstacle_offset + np.arange(k_slots) * n_points + n + 1 + k,
+                collision_index(k),
             ]
         )
         for k in range(n)
     ]
     final_variables = n * nx + np.arange(nx)
-    final_constraints = np.concatenate([nx * n + 2 * n + np.arange(2), obstacle_offset + np.arange(k_slots) * n_points + n])
+    final_collision = np.zeros(0, dtype=int) if rectangle else obstacle_offset + np.arange(k_slots) * n_points + n
+    final_constraints = np.concatenate([nx * n + 2 * n + np.arange(2), final_collision])
 
     def placed(
         values: Symbolic, name: str, row_index: list[np.ndarray], col_index: list[np.ndarray]
@@ -161,11 +183,12 @@ def _build_nlp(structure: OcpStructure) -> _CompiledNlp:
         )
 
     interval_z = [states[:, :-1], controls, states[:, 1:], t_f]
-    data_node, data_mid = data_columns(0, n), data_columns(n + 1, n_points)
+    interval_data = [box_data] if rectangle else [data_columns(0, n), data_columns(n + 1, n_points)]
+    final_data = [] if rectangle else [data_columns(n, n + 1)]
     costs, cost_gradients = blocks.cost_gradient.map(n)(*interval_z, global_p)
     gradient = _scatter([placed(cost_gradients, "cost_gradient", variable_index, [np.zeros(1, dtype=int)] * n)], (n_w, 1))
-    interval_values, interval_jacobians = blocks.constraint_jacobian.map(n)(*interval_z, data_node, data_mid, global_p)
-    final_values, final_jacobian = blocks.final_jacobian(states[:, n], data_columns(n, n + 1), global_p)
+    interval_values, interval_jacobians = blocks.constraint_jacobian.map(n)(*interval_z, *interval_data, global_p)
+    final_values, final_jacobian = blocks.final_jacobian(states[:, n], *final_data, global_p)
     jacobian = _scatter(
         [
             placed(interval_jacobians, "constraint_jacobian", constraint_index, variable_index),
@@ -179,10 +202,11 @@ def _build_nlp(structure: OcpStructure) -> _CompiledNlp:
     lam_defects = ca.reshape(lam_g[: nx * n], nx, n)
     mus = ca.reshape(lam_g[nx * n : speed_offset], 2, n + 1)
     lam_speeds = ca.reshape(lam_g[speed_offset:obstacle_offset], speed_rows, n)
+    hessian_data = [ca.reshape(lam_g[obstacle_offset:], per_interval, n), box_data] if rectangle else []
     hessian = _scatter(
         [
             placed(
-                blocks.lagrangian_hessian.map(n)(*interval_z, lam_f, lam_defects, mus[:, :n], lam_speeds, global_p),
+                blocks.lagrangian_hessian.map(n)(*interval_z, lam_f, lam_defects, mus[:, :n], lam_speeds, *hessian_data, global_p),
                 "lagrangian_hessian",
                 variable_index,
                 variable_index,
@@ -203,7 +227,7 @@ def _build_nlp(structure: OcpStructure) -> _CompiledNlp:
         n_w=n_w,
         g_defects=nx * n,
         g_speeds=n_speed,
-        g_obstacles=k_slots * n_points,
+        g_obstacles=n_collision,
         build_time_s=time.perf_counter() - started,
         derivatives=derivatives,
     )

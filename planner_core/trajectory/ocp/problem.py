@@ -23,13 +23,24 @@ STAGES = ("simplified", "full")
 
 @dataclass(frozen=True)
 class OcpStructure:
-    """Everything that changes the NLP's symbols; one compiled NLP per value (``n_slots``: obstacles per check point)."""
+    """Everything that changes the NLP's symbols; one compiled NLP per value.
+
+    ``collision_model`` ``"disc"`` (the paper's): the footprint centre against inflated parts, ``n_slots``
+    of them per check point with ``n_vertices`` each, by ``obstacle_model``; ``"rectangle"``: the body's
+    corners in one free box per interval (:mod:`.boxes`), where the other three are unused (0, 3, "area").
+    """
 
     stage: str
     n_intervals: int
     n_slots: int
     n_vertices: int
     obstacle_model: str
+    collision_model: str = "disc"
+
+    @property
+    def rectangle(self) -> bool:
+        """Whether the body's real rectangle is kept in boxes (else the disc model's centre out of inflated parts)."""
+        return self.collision_model == "rectangle"
 
     @property
     def state_names(self) -> tuple[str, ...]:
@@ -68,7 +79,10 @@ class IpoptCaps:
 
 @dataclass(frozen=True)
 class OcpInstance:
-    """The numbers of one solve: poses, limits, obstacles (inflated convex parts) and weights.
+    """The numbers of one solve: poses, limits, obstacles and weights.
+
+    ``obstacles`` are the inflated convex parts for the disc model, the raw ones for the rectangle
+    model (whose ``free_box`` is the floor's bounds).
 
     Frozen: a caller that needs other numbers (another goal heading, say) makes a copy with
     :func:`dataclasses.replace`.

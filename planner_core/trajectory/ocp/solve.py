@@ -16,7 +16,8 @@ from dataclasses import replace
 import numpy as np
 
 from planner_core.trajectory.ocp.blocks import _global_parameters
-from planner_core.trajectory.ocp.bounds import _constraint_bounds, _variable_bounds, end_allowance
+from planner_core.trajectory.ocp.bounds import _constraint_bounds, _variable_bounds, end_allowance, end_windows
+from planner_core.trajectory.ocp.boxes import Box, FreeSpace, body_corners, interval_boxes
 from planner_core.trajectory.ocp.nlp import _solver_for, compiled_nlp
 from planner_core.trajectory.ocp.obstacles import (
     _obstacle_rows,
@@ -63,6 +64,8 @@ def solve_ocp(
     at every point, so it cannot miss one. The iterations and times reported are those of all
     rounds together (builds apart).
     """
+    if structure.rectangle:
+        return _solve_in_boxes(structure, instance, guess, caps, cache_solver=cache_solver)
     if structure.n_slots > len(instance.obstacles):
         raise ValueError(f"{structure.n_slots} obstacle slots per point but only {len(instance.obstacles)} obstacles; see n_slots_for")
     n, nx = structure.n_intervals, len(structure.state_names)
@@ -138,6 +141,59 @@ def solve_ocp(
         iterations=iterations,
         cpu_time_s=time.process_time() - cpu_started - build_cpu_s,
         wall_time_s=time.perf_counter() - wall_started - build_time_s,
+        build_time_s=build_time_s,
+        t_f_max_s=instance.t_f_max_s,
+    )
+
+
+def corridor_of(structure: OcpStructure, instance: OcpInstance, states: np.ndarray, t_f_s: float) -> list[Box]:
+    """The rectangle model's boxes for a trajectory's states (the warm start's): one per interval (:mod:`.boxes`)."""
+    n, names = structure.n_intervals, structure.state_names
+    poses = np.column_stack([states[names.index("x")], states[names.index("y")], states[names.index("theta")]])
+    vehicle = instance.vehicle
+    fixed = tuple(
+        None if heading_rad is None else body_corners(vehicle, np.array([[x, y, heading_rad]]))[0]
+        for (x, y), heading_rad in ((instance.start_xy, instance.start_heading_rad), (instance.goal_xy, instance.goal_heading_rad))
+    )
+    node_windows = [window[: n + 1] for window in end_windows(n, t_f_s, instance)]
+    interval_windows = tuple(window[:-1] | window[1:] for window in node_windows)
+    return interval_boxes(poses, vehicle, FreeSpace(instance.obstacles, instance.bounds), instance.margin_m, fixed, interval_windows)
+
+
+def _solve_in_boxes(structure: OcpStructure, instance: OcpInstance, guess: OcpGuess, caps: IpoptCaps, *, cache_solver: bool) -> OcpSolution:
+    """:func:`solve_ocp` for the rectangle model: the boxes grown along the guess, then one solve."""
+    n, nx = structure.n_intervals, len(structure.state_names)
+    lbx, ubx = _variable_bounds(structure, instance)
+    w = np.clip(np.concatenate([guess.states.ravel(order="F"), guess.controls.ravel(order="F"), [guess.t_f_s]]), lbx, ubx)
+    n_state_values = nx * (n + 1)
+    # As in the slot rounds: the NLP's build, and the IPOPT instance's when it is kept, are timed apart.
+    cpu_started, wall_started = time.process_time(), time.perf_counter()
+    compiled, build_time_s = compiled_nlp(structure)
+    build_cpu_s = time.process_time() - cpu_started
+    solver_cpu_started = time.process_time()
+    solver, solver_build_s = _solver_for(compiled, caps, cache=cache_solver)
+    if cache_solver:
+        build_cpu_s += time.process_time() - solver_cpu_started
+        build_time_s += solver_build_s
+    t_f_guess_s = float(w[-1])
+    boxes = corridor_of(structure, instance, w[:n_state_values].reshape((nx, n + 1), order="F"), t_f_guess_s)
+    lbg, ubg = _constraint_bounds(compiled, instance, np.zeros(compiled.g_obstacles), t_f_guess_s)
+    parameters = np.concatenate([_global_parameters(structure, instance), np.concatenate([box.half_planes() for box in boxes])])
+    result = solver(x0=w, p=parameters, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+    stats = solver.stats()
+    ipopt_status = str(stats.get("return_status", "unknown"))
+    w = np.asarray(result["x"]).ravel()
+    cpu_s = time.process_time() - cpu_started - build_cpu_s
+    wall_s = time.perf_counter() - wall_started - build_time_s
+    return OcpSolution(
+        states=w[:n_state_values].reshape((nx, n + 1), order="F"),
+        controls=w[n_state_values:-1].reshape((len(structure.control_names), n), order="F"),
+        t_f_s=float(w[-1]),
+        status=ipopt_status_to_status(ipopt_status),
+        ipopt_status=ipopt_status,
+        iterations=int(stats.get("iter_count", 0)),
+        cpu_time_s=cpu_s,
+        wall_time_s=wall_s,
         build_time_s=build_time_s,
         t_f_max_s=instance.t_f_max_s,
     )

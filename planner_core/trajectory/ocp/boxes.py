@@ -1,0 +1,262 @@
+"""The rectangle model's safe travel corridor: per interval one box, free of every raw obstacle, that holds the body.
+
+DESIGN.md step 10 (not in the paper, whose point model keeps the footprint centre out of parts
+inflated by the half-diagonal). Each interval ``k`` gets a rectangle of free space (a "box"),
+oriented along the warm start's heading at node ``k``, grown from the vehicle's real rectangles at
+nodes ``k`` and ``k + 1`` of the warm start until it meets a raw obstacle or the floor's edge
+(:func:`interval_boxes`). The NLP keeps the four corners of the body at both nodes inside the box
+(:mod:`.blocks`): a box is convex, so the body moved along the chord between the two poses stays
+inside too, and so clear of every obstacle. Why boxes rather than obstacle rows: the rows per node
+are 32 linear-in-corner ones whatever the floor holds (long legs past many obstacles cost no
+more), and the real rectangle passes doors and docks that a disc round the body cannot.
+
+The body's true path bulges beyond the chord between nodes; the box is shrunk by ``margin_m`` for
+that, except where that would cut into a fixed end pose's rectangle (a dock 3 cm from a wall, with
+which the vehicle cannot gain the margin in one step). The verifier still checks the real
+rectangle against every raw obstacle.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+
+from planner_core.vehicle import VehicleProfile
+
+# How far a side moves per growth round [m]: the sides take turns, so that one does not claim the
+# free space another needs.
+BOX_STEP_M = 0.3
+# How far a side may move beyond the body it was grown from [m]: room for the optimiser, while
+# the boxes stay local (the warm start's route is kept).
+BOX_REACH_M = 5.0
+# Parameters per box: four half-planes (unit normal, offset).
+BOX_WIDTH = 12
+# A box side this close to an obstacle counts as touching it [m].
+_TOUCH_M = 1e-9
+# Thickness of the walls put round the floor's bounds for the growth [m].
+_WALL_M = 1.0
+
+
+def body_extent(vehicle: VehicleProfile) -> tuple[float, float, float]:
+    """The body in its own frame at the rear axle: (rear, front, half width), rear negative [m]."""
+    return -vehicle.rear_overhang_m, vehicle.wheelbase_m + vehicle.front_overhang_m, 0.5 * vehicle.width_m
+
+
+def body_corners(vehicle: VehicleProfile, poses: np.ndarray) -> np.ndarray:
+    """The body's corners at rear-axle poses ``(M, 3)`` of ``x, y, theta``: shape (M, 4, 2)."""
+    rear, front, half = body_extent(vehicle)
+    local = np.array([(rear, -half), (front, -half), (front, half), (rear, half)])
+    cos_h, sin_h = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
+    xs = poses[:, 0, None] + cos_h * local[:, 0] - sin_h * local[:, 1]
+    ys = poses[:, 1, None] + sin_h * local[:, 0] + cos_h * local[:, 1]
+    return np.stack([xs, ys], axis=2)
+
+
+@dataclass(frozen=True)
+class Box:
+    """A rectangle of free space in the frame at ``origin`` turned by ``heading_rad``: ``u`` along it, ``w`` across."""
+
+    origin: tuple[float, float]
+    heading_rad: float
+    u_min: float
+    u_max: float
+    w_min: float
+    w_max: float
+
+    def axes(self) -> tuple[np.ndarray, np.ndarray]:
+        """The frame's unit vectors along (u) and across (w)."""
+        c, s = math.cos(self.heading_rad), math.sin(self.heading_rad)
+        return np.array([c, s]), np.array([-s, c])
+
+    def local(self, points: np.ndarray) -> np.ndarray:
+        """World points (..., 2) in this frame (..., 2) as (u, w)."""
+        e, f = self.axes()
+        d = np.asarray(points, dtype=float) - np.asarray(self.origin)
+        return np.stack([d @ e, d @ f], axis=-1)
+
+    def corners(self) -> np.ndarray:
+        """The box's corners in the world, counter-clockwise, shape (4, 2)."""
+        e, f = self.axes()
+        o = np.asarray(self.origin)
+        local = [(self.u_min, self.w_min), (self.u_max, self.w_min), (self.u_max, self.w_max), (self.u_min, self.w_max)]
+        return np.array([o + u * e + w * f for u, w in local])
+
+    def half_planes(self) -> np.ndarray:
+        """``(n_x, n_y, b)`` of its four sides, ``n . p <= b`` inside, flattened (``BOX_WIDTH`` numbers)."""
+        e, f = self.axes()
+        o = np.asarray(self.origin)
+        rows = [(e, self.u_max + e @ o), (-e, -self.u_min - e @ o), (f, self.w_max + f @ o), (-f, -self.w_min - f @ o)]
+        return np.array([[n[0], n[1], b] for n, b in rows]).ravel()
+
+    def holds(self, points: np.ndarray, tolerance_m: float = 1e-9) -> bool:
+        """Whether every world point lies in the box."""
+        uw = self.local(points).reshape(-1, 2)
+        return bool(
+            np.all(uw[:, 0] >= self.u_min - tolerance_m)
+            and np.all(uw[:, 0] <= self.u_max + tolerance_m)
+            and np.all(uw[:, 1] >= self.w_min - tolerance_m)
+            and np.all(uw[:, 1] <= self.w_max + tolerance_m)
+        )
+
+
+class FreeSpace:
+    """The raw obstacles and the floor's edge, as edges for the boxes' growth and polygons for their checks."""
+
+    def __init__(self, obstacles: list[np.ndarray], bounds: tuple[float, float, float, float]) -> None:
+        x_min, y_min, x_max, y_max = bounds
+        walls = [
+            np.array(
+                [(x_min - _WALL_M, y_min - _WALL_M), (x_max + _WALL_M, y_min - _WALL_M), (x_max + _WALL_M, y_min), (x_min - _WALL_M, y_min)]
+            ),
+            np.array(
+                [(x_min - _WALL_M, y_max), (x_max + _WALL_M, y_max), (x_max + _WALL_M, y_max + _WALL_M), (x_min - _WALL_M, y_max + _WALL_M)]
+            ),
+            np.array([(x_min - _WALL_M, y_min), (x_min, y_min), (x_min, y_max), (x_min - _WALL_M, y_max)]),
+            np.array([(x_max, y_min), (x_max + _WALL_M, y_min), (x_max + _WALL_M, y_max), (x_max, y_max)]),
+        ]
+        self.parts = [np.asarray(part, dtype=float) for part in obstacles] + walls
+        self.polygons = np.array([shapely.Polygon(part) for part in self.parts], dtype=object)
+        self.tree = shapely.STRtree(self.polygons)
+        self.edge_starts = np.concatenate(self.parts)
+        self.edge_ends = np.concatenate([np.roll(part, -1, axis=0) for part in self.parts])
+        self.edge_part = np.concatenate([np.full(len(part), i) for i, part in enumerate(self.parts)])
+
+    def near(self, box: Box, reach_m: float) -> np.ndarray:
+        """Indices of the parts whose bounding boxes meet the box grown by ``reach_m``."""
+        return self.tree.query(shapely.Polygon(box.corners()).buffer(reach_m, join_style="mitre"))
+
+    def box_is_free(self, box: Box, parts: np.ndarray) -> bool:
+        """Whether the box overlaps none of these parts (touching is free)."""
+        if len(parts) == 0:
+            return True
+        overlap = shapely.area(shapely.intersection(shapely.Polygon(box.corners()), self.polygons[parts]))
+        return bool(np.all(overlap <= 1e-12))
+
+
+def _side_room(low: float, high: float, a: np.ndarray, b: np.ndarray, edge: float, outward: float) -> float:
+    """How far the side at ``edge`` may move ``outward`` (+1 or -1) along axis 0 before it meets an
+    edge, for a box spanning ``[low, high]`` on axis 1; the edges ``a -> b`` in the box frame.
+
+    The part of each edge inside the strip ``low <= axis 1 <= high`` is found by clipping; a part of a
+    convex obstacle within the strip lies wholly on one side of a free box, so the nearest clipped
+    end ahead of the side is where the side stops.
+    """
+    if len(a) == 0:
+        return math.inf
+    d = b - a
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_low = np.where(d[:, 1] != 0, (low - a[:, 1]) / d[:, 1], -np.inf)
+        t_high = np.where(d[:, 1] != 0, (high - a[:, 1]) / d[:, 1], np.inf)
+    flat = d[:, 1] == 0
+    t_in = np.where(flat, 0.0, np.maximum(0.0, np.minimum(t_low, t_high)))
+    t_out = np.where(flat, 1.0, np.minimum(1.0, np.maximum(t_low, t_high)))
+    inside = t_in <= t_out
+    inside &= ~flat | ((a[:, 1] >= low) & (a[:, 1] <= high))
+    if not inside.any():
+        return math.inf
+    ends = np.concatenate([a[inside, 0] + t_in[inside] * d[inside, 0], a[inside, 0] + t_out[inside] * d[inside, 0]])
+    ahead = outward * (ends - edge)
+    ahead = ahead[ahead >= -_TOUCH_M]
+    return float(max(0.0, ahead.min())) if len(ahead) else math.inf
+
+
+def grow_box(space: FreeSpace, seed: Box, reach_m: float = BOX_REACH_M, step_m: float = BOX_STEP_M) -> Box:
+    """The seed box (free) grown side by side, ``step_m`` a turn, until each side meets an obstacle or ``reach_m``."""
+    parts = space.near(seed, reach_m)
+    mask = np.isin(space.edge_part, parts)
+    a, b = seed.local(space.edge_starts[mask]), seed.local(space.edge_ends[mask])
+    limits = {"u_max": seed.u_max + reach_m, "u_min": seed.u_min - reach_m, "w_max": seed.w_max + reach_m, "w_min": seed.w_min - reach_m}
+    sides = dict(u_min=seed.u_min, u_max=seed.u_max, w_min=seed.w_min, w_max=seed.w_max)
+    swapped_a, swapped_b = a[:, ::-1], b[:, ::-1]
+    growing = set(sides)
+    while growing:
+        for side in ("u_max", "w_max", "u_min", "w_min"):
+            if side not in growing:
+                continue
+            outward = 1.0 if side.endswith("max") else -1.0
+            if side.startswith("u"):
+                room = _side_room(sides["w_min"], sides["w_max"], a, b, sides[side], outward)
+            else:
+                room = _side_room(sides["u_min"], sides["u_max"], swapped_a, swapped_b, sides[side], outward)
+            left = abs(limits[side] - sides[side])
+            move = min(room, step_m, left)
+            sides[side] += outward * move
+            if move < step_m or move >= left:
+                growing.discard(side)
+    return Box(seed.origin, seed.heading_rad, **sides)
+
+
+def _seed(space: FreeSpace, origin: np.ndarray, heading_rad: float, bodies: list[np.ndarray]) -> Box | None:
+    """The smallest box in this frame holding the bodies, or that of the first body alone, or either shrunk
+    towards the origin, whichever is free first; None when not even the origin is free."""
+    frame = Box((float(origin[0]), float(origin[1])), heading_rad, 0.0, 0.0, 0.0, 0.0)
+    candidates = [np.concatenate(bodies), bodies[0]]
+    for corners in candidates:
+        uw = frame.local(corners)
+        for scale in (1.0, 0.5, 0.25, 0.0):
+            lo, hi = scale * uw.min(axis=0), scale * uw.max(axis=0)
+            box = Box(frame.origin, heading_rad, float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1]))
+            if space.box_is_free(box, space.near(box, 0.0)):
+                return box
+    return None
+
+
+def _shrunk(box: Box, margin_m: float, keep: np.ndarray | None) -> Box:
+    """The box with each side moved ``margin_m`` inwards, but never past the points ``keep`` (world) nor past its centre."""
+    sides = {"u_min": box.u_min + margin_m, "u_max": box.u_max - margin_m, "w_min": box.w_min + margin_m, "w_max": box.w_max - margin_m}
+    if keep is not None and len(keep):
+        uw = box.local(keep)
+        sides["u_min"], sides["w_min"] = (min(sides[k], float(v)) for k, v in zip(("u_min", "w_min"), uw.min(axis=0)))
+        sides["u_max"], sides["w_max"] = (max(sides[k], float(v)) for k, v in zip(("u_max", "w_max"), uw.max(axis=0)))
+    for low, high in (("u_min", "u_max"), ("w_min", "w_max")):
+        if sides[low] > sides[high]:
+            middle = 0.5 * (getattr(box, low) + getattr(box, high))
+            sides[low] = sides[high] = middle
+    return Box(box.origin, box.heading_rad, **sides)
+
+
+def interval_boxes(
+    poses: np.ndarray,
+    vehicle: VehicleProfile,
+    space: FreeSpace,
+    margin_m: float,
+    fixed_ends: tuple[np.ndarray | None, np.ndarray | None],
+    end_intervals: tuple[np.ndarray, np.ndarray],
+) -> list[Box]:
+    """One free box per interval of the warm start's rear-axle ``poses`` (N + 1, 3), each holding the body at both its nodes.
+
+    A box is reused for the next interval while it holds that interval's bodies (straight runs need
+    few growths). Where the warm start's bodies overlap an obstacle, the box is grown from as much
+    of them as is free, and the NLP must move the body into it; where not even the footprint's
+    origin is free, the previous box serves (or the next one found). ``fixed_ends`` are the corners
+    of the start and goal poses the boxes of the intervals in ``end_intervals`` (masks) may not cut
+    into when shrunk by ``margin_m``.
+    """
+    bodies = body_corners(vehicle, poses)
+    n = len(poses) - 1
+    raw: list[Box | None] = []
+    current: Box | None = None
+    for k in range(n):
+        pair = np.concatenate([bodies[k], bodies[k + 1]])
+        if current is not None and current.holds(pair, -margin_m) and abs(poses[k, 2] - current.heading_rad) < math.pi / 8:
+            raw.append(current)
+            continue
+        centre = bodies[k].mean(axis=0)
+        seed = _seed(space, centre, float(poses[k, 2]), [bodies[k], bodies[k + 1]])
+        current = None if seed is None else grow_box(space, seed)
+        raw.append(current)
+    known = [i for i, box in enumerate(raw) if box is not None]
+    boxes: list[Box] = []
+    for k, box in enumerate(raw):
+        if box is None:
+            if not known:
+                centre = bodies[k].mean(axis=0)
+                box = Box((float(centre[0]), float(centre[1])), float(poses[k, 2]), 0.0, 0.0, 0.0, 0.0)
+            else:
+                box = raw[min(known, key=lambda i: abs(i - k))]
+        keep = [corners for corners, mask in zip(fixed_ends, end_intervals) if corners is not None and mask[k]]
+        boxes.append(_shrunk(box, margin_m, np.concatenate(keep) if keep else None))
+    return boxes

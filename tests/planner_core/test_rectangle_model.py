@@ -1,0 +1,177 @@
+"""The rectangle collision model: free boxes along the warm start, poses judged by the real body, doors and docks."""
+
+import math
+
+import numpy as np
+import pytest
+import shapely
+
+from planner_core.errors import InvalidMissionError, NoFeasiblePlanError
+from planner_core.map.building import Scenario
+from planner_core.mission import plan_mission
+from planner_core.tasks import SolverOptions
+from planner_core.trajectory.ocp.boxes import BOX_REACH_M, Box, FreeSpace, body_corners, grow_box, interval_boxes
+from planner_core.trajectory.verify import verify_trajectory
+from planner_core.vehicle import VehicleProfile
+
+VEHICLE = VehicleProfile()
+RECTANGLE = SolverOptions(collision_model="rectangle")
+DOOR_SLACK_M = 0.25  # the door is this much wider than the body
+DOCK_GAP_M = 0.03  # the docked body's rear is this far from the bay's back wall
+
+
+def _scenario(obstacles: list[dict], start: dict, goal: dict) -> Scenario:
+    return Scenario.model_validate(
+        {
+            "format": "agv-building/1",
+            "name": "tight",
+            "floors": [{"level": 1, "bounds": {"x_min": 0, "y_min": 0, "x_max": 8, "y_max": 4}, "obstacles": obstacles}],
+            "connectors": [],
+            "mission": {"start": {"level": 1, **start}, "goal": {"level": 1, **goal}},
+        }
+    )
+
+
+def door_scenario() -> Scenario:
+    """A wall across the floor at x = 4 with a door DOOR_SLACK_M wider than the body."""
+    half = 0.5 * (VEHICLE.width_m + DOOR_SLACK_M)
+    walls = [{"id": "wall-south", "rect": [3.95, 0.0, 4.05, 2.0 - half]}, {"id": "wall-north", "rect": [3.95, 2.0 + half, 4.05, 4.0]}]
+    return _scenario(walls, {"x": 1.0, "y": 2.0, "heading": 0.0}, {"x": 7.0, "y": 2.0, "heading": 0.0})
+
+
+def dock_scenario(gap_m: float = DOCK_GAP_M) -> Scenario:
+    """A bay 10 cm wider than the body each side at the floor's east edge; the goal backs in, its rear ``gap_m`` from the edge."""
+    half = 0.5 * VEHICLE.width_m + 0.1
+    bay = [{"id": "bay-south", "rect": [7.0, 0.0, 8.0, 2.0 - half]}, {"id": "bay-north", "rect": [7.0, 2.0 + half, 8.0, 4.0]}]
+    goal_x = 8.0 - gap_m - VEHICLE.rear_overhang_m
+    return _scenario(bay, {"x": 3.0, "y": 2.0, "heading": math.pi}, {"x": goal_x, "y": 2.0, "heading": math.pi})
+
+
+def _plan(scenario: Scenario, solver: SolverOptions):
+    return plan_mission(scenario.building(), scenario.mission, vehicle=VEHICLE, solver=solver)
+
+
+def _verified_densely(scenario: Scenario, floor) -> None:
+    """The verifier again, at 1 cm between the body's checks, against the raw obstacles of the building as given."""
+    building = scenario.building()
+    floor_def = building.floor(1)
+    raw = [np.asarray(obstacle.vertices(), dtype=float) for obstacle in floor_def.obstacles]
+    b = floor_def.bounds
+    report = verify_trajectory(
+        floor.trajectory,
+        vehicle=VEHICLE,
+        raw_parts=raw,
+        bounds=(b.x_min, b.y_min, b.x_max, b.y_max),
+        spacing_m=0.01,
+        heading_step_rad=0.005,
+    )
+    assert report.passed, report.problems
+
+
+def test_a_door_a_quarter_metre_wider_than_the_body_is_closed_to_the_disc_and_driven_with_the_rectangle():
+    scenario = door_scenario()
+    with pytest.raises(NoFeasiblePlanError):
+        _plan(scenario, SolverOptions(collision_model="disc"))
+    floor = _plan(scenario, RECTANGLE).floors[0]
+    assert floor.status == "optimal", floor.message
+    assert floor.verification.passed
+    _verified_densely(scenario, floor)
+    through = [y for x, y in zip(floor.trajectory.x, floor.trajectory.y) if 3.9 < x < 4.1]
+    assert through and all(abs(y - 2.0) < 0.5 * DOOR_SLACK_M for y in through)
+
+
+def test_a_reverse_dock_three_centimetres_from_the_wall_is_refused_by_the_disc_and_driven_with_the_rectangle():
+    scenario = dock_scenario()
+    with pytest.raises(InvalidMissionError, match="disc model"):
+        _plan(scenario, SolverOptions(collision_model="disc"))
+    floor = _plan(scenario, RECTANGLE).floors[0]
+    assert floor.status == "optimal", floor.message
+    _verified_densely(scenario, floor)
+    trajectory = floor.trajectory
+    rear_bumper_x = max(corner[0] for corner in VEHICLE.footprint_corners(trajectory.x[-1], trajectory.y[-1], trajectory.theta[-1]))
+    assert rear_bumper_x == pytest.approx(8.0 - DOCK_GAP_M, abs=1e-3)
+    assert min(trajectory.v) < -0.05  # it backs in
+
+
+def test_with_the_rectangle_a_pose_whose_body_overlaps_an_obstacle_is_refused_naming_it():
+    scenario = dock_scenario(gap_m=-0.05)  # the rear 5 cm into the floor's edge
+    with pytest.raises(InvalidMissionError, match="the floor's edge"):
+        _plan(scenario, RECTANGLE)
+    docked = dock_scenario()
+    overlapping = docked.model_copy(
+        update={"mission": docked.mission.model_copy(update={"goal": docked.mission.goal.model_copy(update={"y": 1.85})})}
+    )
+    with pytest.raises(InvalidMissionError, match="rectangle .* overlaps obstacle 'bay-south'"):
+        _plan(overlapping, RECTANGLE)
+
+
+def _random_obstacles(rng: np.random.Generator, count: int) -> list[np.ndarray]:
+    parts = []
+    for _ in range(count):
+        centre = rng.uniform([0.5, 0.5], [9.5, 5.5])
+        angles = np.sort(rng.uniform(0, 2 * math.pi, size=rng.integers(3, 7)))
+        radius = rng.uniform(0.1, 0.6)
+        ring = centre + radius * np.column_stack([np.cos(angles), np.sin(angles)])
+        hull = shapely.Polygon(ring).convex_hull
+        parts.append(np.asarray(hull.exterior.coords)[:-1][::-1] if not hull.exterior.is_ccw else np.asarray(hull.exterior.coords)[:-1])
+    return parts
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_a_grown_box_holds_its_seed_is_clear_of_every_obstacle_and_each_side_stops_at_one_or_at_its_reach(seed):
+    rng = np.random.default_rng(seed)
+    bounds = (0.0, 0.0, 10.0, 6.0)
+    obstacles = _random_obstacles(rng, 12)
+    space = FreeSpace(obstacles, bounds)
+    polygons = [shapely.Polygon(part) for part in obstacles]
+    grown = 0
+    for _ in range(40):
+        pose = np.array([*rng.uniform([1, 1], [9, 5]), rng.uniform(-math.pi, math.pi)])
+        corners = body_corners(VEHICLE, pose[None])[0]
+        if any(shapely.Polygon(corners).intersection(polygon).area > 0 for polygon in polygons):
+            continue
+        seed_box = Box((float(pose[0]), float(pose[1])), float(pose[2]), *_extent(corners, pose))
+        box = grow_box(space, seed_box)
+        grown += 1
+        assert box.holds(corners, 1e-9)
+        body = shapely.Polygon(box.corners())
+        assert all(body.intersection(polygon).area < 1e-9 for polygon in polygons)
+        assert shapely.box(*bounds).buffer(1e-9).contains(body)
+        for side, outward in (("u_max", 1), ("u_min", -1), ("w_max", 1), ("w_min", -1)):
+            reached = abs(getattr(box, side) - getattr(seed_box, side)) >= BOX_REACH_M - 1e-9
+            pushed = Box(box.origin, box.heading_rad, **{**_sides(box), side: getattr(box, side) + outward * 0.01})
+            blocked = any(shapely.Polygon(pushed.corners()).intersection(p).area > 1e-12 for p in polygons) or not shapely.box(
+                *bounds
+            ).buffer(1e-9).contains(shapely.Polygon(pushed.corners()))
+            assert reached or blocked, side
+    assert grown >= 10
+
+
+def _extent(corners: np.ndarray, pose: np.ndarray) -> tuple[float, float, float, float]:
+    frame = Box((float(pose[0]), float(pose[1])), float(pose[2]), 0, 0, 0, 0)
+    uw = frame.local(corners)
+    return float(uw[:, 0].min()), float(uw[:, 0].max()), float(uw[:, 1].min()), float(uw[:, 1].max())
+
+
+def _sides(box: Box) -> dict:
+    return {"u_min": box.u_min, "u_max": box.u_max, "w_min": box.w_min, "w_max": box.w_max}
+
+
+def test_interval_boxes_hold_both_bodies_of_a_free_warm_start_with_the_margin_but_never_cut_a_fixed_end():
+    bounds = (0.0, 0.0, 8.0, 4.0)
+    wall = np.array([(0.0, 2.0 - 0.15 - 0.01), (8.0, 2.0 - 0.15 - 0.01), (8.0, 0.0), (0.0, 0.0)])[::-1]
+    space = FreeSpace([wall], bounds)
+    xs = np.linspace(1.0, 6.0, 21)
+    poses = np.column_stack([xs, np.full_like(xs, 2.0), np.zeros_like(xs)])  # 1 cm from the wall, closer than the margin
+    bodies = body_corners(VEHICLE, poses)
+    n = len(poses) - 1
+    ends = (np.zeros(n, dtype=bool), np.zeros(n, dtype=bool))
+    ends[0][0] = ends[1][-1] = True
+    boxes = interval_boxes(poses, VEHICLE, space, 0.02, (bodies[0], bodies[-1]), ends)
+    assert len(boxes) == n
+    for k, box in enumerate(boxes):
+        clear = shapely.Polygon(box.corners()).intersection(shapely.Polygon(wall)).area
+        assert clear < 1e-9
+        assert box.w_min >= box.local(bodies[k])[:, 1].min() - 1e-9 or k in (0, n - 1)
+    assert boxes[0].holds(bodies[0]) and boxes[-1].holds(bodies[-1])  # the fixed ends, though within the margin
+    assert not boxes[n // 2].holds(bodies[n // 2])  # an interior body must keep the margin: the NLP moves it off the wall
