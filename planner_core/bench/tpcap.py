@@ -13,13 +13,14 @@ with their sources; this harness computes ours only.
 from __future__ import annotations
 
 import csv
+import json
 import logging
 import time
 from pathlib import Path
 from typing import Any
 
 from planner_core.errors import PlannerError
-from planner_core.map.building import load_scenario
+from planner_core.map.building import Scenario
 from planner_core.mission import plan_mission
 from planner_core.tasks import COLLISION_MODELS, SolverOptions, Trajectory
 
@@ -30,13 +31,16 @@ TPCAP_DIR = Path(__file__).resolve().parents[2] / "scenarios" / "tpcap"
 REASON_CHARS = 120
 
 
-def write_tpcap_csv(path: Path, trajectory: Trajectory) -> Path:
-    """The trajectory as TPCAP's evaluator reads it: ``time,x,y,heading`` per node."""
+def write_tpcap_csv(path: Path, trajectory: Trajectory, offset: tuple[float, float] = (0.0, 0.0)) -> Path:
+    """The trajectory as TPCAP's evaluator reads it: ``time,x,y,heading`` per node, shifted by ``offset`` back to the case's frame."""
     path.parent.mkdir(parents=True, exist_ok=True)
+    dx, dy = offset
     with path.open("w", newline="") as handle:
         writer = csv.writer(handle)
         writer.writerow(["time", "x", "y", "heading"])
-        writer.writerows(zip(trajectory.t, trajectory.x, trajectory.y, trajectory.theta))
+        writer.writerows(
+            (t, x + dx, y + dy, heading) for t, x, y, heading in zip(trajectory.t, trajectory.x, trajectory.y, trajectory.theta)
+        )
     return path
 
 
@@ -53,13 +57,41 @@ def run_tpcap_bench(
     for path in sorted(cases_dir.glob("case*.json")):
         if names is not None and path.stem not in names:
             continue
-        scenario = load_scenario(path)
+        scenario, offset = _in_local_frame(json.loads(path.read_text()))
         for model in collision_models:
-            rows.append(_case_row(path, scenario, model, out_dir))
+            rows.append(_case_row(path, scenario, offset, model, out_dir))
     return rows
 
 
-def _case_row(path: Path, scenario: Any, model: str, out_dir: Path | None) -> dict[str, Any]:
+def _in_local_frame(case: dict[str, Any]) -> tuple[Scenario, tuple[float, float]]:
+    """The case moved so that its floor's lower-left corner is the origin, and the shift to undo.
+
+    TPCAP's cases 13-15 sit about 1e9 m from the origin, where the planner's 1e-9 m tolerances and
+    the GVD's Voronoi diagram lose their meaning (every plan was refused: the poses "cannot reach
+    the GVD"); a move of the frame changes nothing else.
+    """
+    bounds = case["floors"][0]["bounds"]
+    dx, dy = bounds["x_min"], bounds["y_min"]
+
+    def moved(point: list[float]) -> list[float]:
+        return [point[0] - dx, point[1] - dy]
+
+    for floor in case["floors"]:
+        b = floor["bounds"]
+        floor["bounds"] = {"x_min": b["x_min"] - dx, "y_min": b["y_min"] - dy, "x_max": b["x_max"] - dx, "y_max": b["y_max"] - dy}
+        for obstacle in floor["obstacles"]:
+            if "rect" in obstacle:
+                x0, y0, x1, y1 = obstacle["rect"]
+                obstacle["rect"] = [*moved([x0, y0]), *moved([x1, y1])]
+            else:
+                obstacle["polygon"] = [moved(point) for point in obstacle["polygon"]]
+    for key in ("start", "goal"):
+        pose = case["mission"][key]
+        pose["x"], pose["y"] = moved([pose["x"], pose["y"]])
+    return Scenario.model_validate(case), (dx, dy)
+
+
+def _case_row(path: Path, scenario: Scenario, offset: tuple[float, float], model: str, out_dir: Path | None) -> dict[str, Any]:
     """One case planned with one collision model: how far it got, and its CSV."""
     cpu_started, wall_started = time.process_time(), time.perf_counter()
     row: dict[str, Any] = {"case": path.stem, "model": model}
@@ -82,7 +114,7 @@ def _case_row(path: Path, scenario: Any, model: str, out_dir: Path | None) -> di
         )
         if out_dir is not None and floor.trajectory is not None:
             name = path.stem if model == "rectangle" else f"{path.stem}-{model}"
-            row["csv"] = str(write_tpcap_csv(out_dir / f"{name}.csv", floor.trajectory))
+            row["csv"] = str(write_tpcap_csv(out_dir / f"{name}.csv", floor.trajectory, offset))
     row["wall_s"] = round(time.perf_counter() - wall_started, 2)
     row["process_cpu_s"] = round(time.process_time() - cpu_started, 2)
     logger.info("%s (%s): %s", path.stem, model, row["status"])

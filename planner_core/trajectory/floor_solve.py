@@ -30,6 +30,7 @@ from planner_core.trajectory.guides import turning_guide
 from planner_core.trajectory.hierarchical import MethodOutcome, solve_method
 from planner_core.trajectory.ocp import IpoptCaps, OcpInstance, OcpSolution
 from planner_core.trajectory.ocp.boxes import Box, body_corners
+from planner_core.trajectory.parking import Route, parking_routes
 from planner_core.trajectory.verify import BOUND_TOLERANCE, DEFECT_TOLERANCE, HEADING_TOLERANCE_RAD, POSE_TOLERANCE_M, verify_trajectory
 from planner_core.vehicle import VehicleProfile
 
@@ -184,10 +185,25 @@ class _FloorSolve:
             # them (each box's growth looks only at those within its reach), on the floor's bounds.
             self.solve_box: FreeBox = task.bounds
             self.inflated = self.used = [np.asarray(part, dtype=float) for part in task.raw_parts]
+            # Routes with cusps for hierarchical's warm starts and the grid's size (parking, docking).
+            self.routes = self._parking_routes() if task.method == "hierarchical" else ()
         else:
             self.solve_box = self.free_box
             self.used = [self.inflated[i] for i in relevant_parts(self.inflated, box)]
+            self.routes = ()
         self.obstacles = ObstacleCount(total=len(self.inflated), used=len(self.used))
+
+    def _parking_routes(self) -> tuple[Route, ...]:
+        """The real body's routes from start to goal (:func:`~planner_core.trajectory.parking.parking_routes`); none without
+        both headings, when either pose's body is not clear (refused in :meth:`run`) or none is found."""
+        start, goal = self.task.start, self.task.goal
+        if start.heading is None or goal.heading is None:
+            return ()
+        return tuple(
+            parking_routes(
+                (start.x, start.y, start.heading), (goal.x, goal.y, goal.heading), self.task.vehicle, self.used, self.task.bounds
+            )
+        )
 
     def run(self) -> FloorResult:
         """Refuse what cannot be solved, stay where nothing is to be driven, else solve and refine."""
@@ -259,7 +275,7 @@ class _FloorSolve:
         options, start, goal = grid_task.solver, grid_task.start, grid_task.goal
         # Sized from the task's GVD path for every method, so that all three share stage 2's NLP.
         # The boxes hold both ends of every interval: no step can jump an obstacle, so no tunnelling bound.
-        n, n_stage1, t_f_min_s, t_f_max_s = time_grid.time_grid(grid_task, [] if self.rectangle else obstacles)
+        n, n_stage1, t_f_min_s, t_f_max_s = time_grid.time_grid(grid_task, [] if self.rectangle else obstacles, self.routes)
         instance = OcpInstance(
             bounds=grid_task.bounds,
             free_box=self.solve_box,
@@ -288,6 +304,7 @@ class _FloorSolve:
             stage2_caps=IpoptCaps(**options.stage2.model_dump()),
             aligned_xy=self.aligned_xy,
             collision_model=options.collision_model,
+            routes=self.routes,
         )
         trajectory = _trajectory(outcome.solution)
         answer = _Answer(outcome, trajectory, _verify(grid_task, trajectory))

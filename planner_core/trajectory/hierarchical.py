@@ -48,6 +48,7 @@ from planner_core.trajectory.ocp import (
     n_vertices_bucket,
     solve_ocp,
 )
+from planner_core.trajectory.parking import Route, route_guess
 from planner_core.trajectory.warm_start import (
     GUESS_STEERING_RATE_FACTOR,
     full_guess_from_simple,
@@ -75,6 +76,7 @@ GEAR_RETRY_MISFIT_RAD = math.pi / 2
 # The name tags of stage 1's last resorts, which have caps of their own (the grid refinement's bound counts them).
 ALIGNED_PATH_TAG = "(aligned path)"
 STRAIGHT_GUESS_TAG = "(straight guess)"
+ROUTE_TAG = "(parking route)"
 FRESH_CAPS_TAGS = (ALIGNED_PATH_TAG, STRAIGHT_GUESS_TAG)
 # A warm start, or None where none could be made (the gear-change guess).
 _Guess = TypeVar("_Guess", bound=OcpGuess | None)
@@ -134,8 +136,17 @@ class _MethodRun:
     with :func:`dataclasses.replace`, never changed, so the caller's stays as given.
     """
 
-    def __init__(self, instance: OcpInstance, guide_xy: np.ndarray, m_guide: int, stage1: OcpStructure, stage1_caps: IpoptCaps) -> None:
+    def __init__(
+        self,
+        instance: OcpInstance,
+        guide_xy: np.ndarray,
+        m_guide: int,
+        stage1: OcpStructure,
+        stage1_caps: IpoptCaps,
+        routes: tuple[Route, ...] = (),
+    ) -> None:
         self.instance = instance
+        self.routes = routes
         self.guide_xy = guide_xy
         self.m_guide = m_guide
         self.stage1 = stage1
@@ -219,6 +230,13 @@ class _MethodRun:
 
     def stage1_starts(self, *, retries: bool, straight_xy: np.ndarray, aligned_xy: np.ndarray | None) -> list[_Stage2Start]:
         """Stage 1's attempts (with ``retries``, hierarchical's ladder), and where stage 2 starts from."""
+        # The rectangle model's parking route: first when it changes gear (no guess along the GVD path
+        # does), else once the guesses along the path have failed.
+        routes = self.routes if retries and self.stage1.rectangle else []
+        for route in (route for route in routes if route.cusps):
+            self.try_route(route)
+            if not self.go_on():
+                return self.stage2_starts(None)
         doubtful = retries and min(self.forward_misfit_rad, self.reverse_misfit_rad) > GEAR_RETRY_MISFIT_RAD
         first = self.attempt("stage-1", self.guess, GEAR_RETRY_ITERATIONS if doubtful else None)
         if doubtful and self.go_on():
@@ -228,12 +246,30 @@ class _MethodRun:
             self.try_relaxed_guess()
         if retries and not doubtful and self.go_on():
             self.attempt(self.other_gear_name, self.guess_along_guide(1.0, not self.first_reverse), GEAR_RETRY_ITERATIONS)
+        for route in (route for route in routes if not route.cusps):
+            if self.go_on():
+                self.try_route(route)
         if retries and not self.has_optimum():
             self.try_straight_guess(straight_xy)
         aligned_answer = None
         if retries and aligned_xy is not None and _aligned_could_be_quicker(aligned_xy, self.instance, self.answers()):
             aligned_answer = self.try_aligned_path(aligned_xy)
         return self.stage2_starts(aligned_answer)
+
+    def try_route(self, route: Route) -> None:
+        """Stage 1 from the parking route's drive, with what is left of its caps."""
+        self._set_goal_heading(self.first_gear_goal_rad)
+        guess = self.timed_guess(
+            lambda: route_guess(
+                route,
+                start_phi_rad=self.instance.start_phi_rad,
+                goal_heading_rad=self.instance.goal_heading_rad,
+                vehicle=self.instance.vehicle,
+                n_intervals=self.stage1.n_intervals,
+                t_f_max_s=self.instance.t_f_max_s,
+            )
+        )
+        self.attempt(f"stage-1 {ROUTE_TAG}", guess)
 
     def try_other_gears(self, first: OcpSolution) -> None:
         """The gear was doubtful and gave no quick optimum: the other gear, then (for poses that want
@@ -322,9 +358,11 @@ def solve_method(
     stage2_caps: IpoptCaps,
     aligned_xy: np.ndarray | None = None,
     collision_model: str = "disc",
+    routes: tuple[Route, ...] = (),
 ) -> MethodOutcome:
-    """Run ``method`` on one floor; ``path_xy`` is the GVD path and ``aligned_xy`` the one held to
-    the poses' headings (:func:`planner_core.selection.search.aligned_path`), both used by ``hierarchical`` only."""
+    """Run ``method`` on one floor; ``path_xy`` is the GVD path, ``aligned_xy`` the one held to
+    the poses' headings (:func:`planner_core.selection.search.aligned_path`) and ``routes`` the
+    rectangle model's parking routes (:func:`planner_core.trajectory.parking.parking_routes`), all used by ``hierarchical`` only."""
     if method not in METHODS:
         raise ValueError(f"unknown method '{method}'; expected one of {METHODS}")
     if collision_model == "rectangle":  # boxes instead of obstacle slots: the slot fields are unused
@@ -336,7 +374,7 @@ def solve_method(
     hierarchical = method == "hierarchical"
     straight_xy = np.array([instance.start_xy, instance.goal_xy], dtype=float)
     guide_xy = np.asarray(path_xy, dtype=float) if hierarchical else straight_xy
-    run = _MethodRun(instance, guide_xy, m_points if hierarchical else 2, stage1, stage1_caps)
+    run = _MethodRun(instance, guide_xy, m_points if hierarchical else 2, stage1, stage1_caps, routes)
     if method == "direct":
         starts = [_Stage2Start("stage-2", run.guess, run.instance.goal_heading_rad)]
     else:

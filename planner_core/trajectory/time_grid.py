@@ -16,6 +16,7 @@ from planner_core.map.geometry import polyline_length_m
 from planner_core.tasks import FloorTask, SolverOptions, StageResult, Verification
 from planner_core.trajectory.hierarchical import FRESH_CAPS_TAGS
 from planner_core.trajectory.ocp import OcpSolution
+from planner_core.trajectory.parking import Route
 from planner_core.trajectory.verify import DEFECT_TOLERANCE
 from planner_core.trajectory.warm_start import time_guess_s
 from planner_core.vehicle import VehicleProfile
@@ -34,19 +35,23 @@ class GridRefusal(Exception):
     """A floor whose time caps cannot hold its least time; the message says why (it is ``infeasible``)."""
 
 
-def choose_intervals(path_xy: np.ndarray, vehicle: VehicleProfile, options: SolverOptions) -> tuple[int, int]:
+def choose_intervals(
+    path_xy: np.ndarray, vehicle: VehicleProfile, options: SolverOptions, route_time_guess_s: float = 0.0
+) -> tuple[int, int]:
     """Stage-2 and stage-1 interval counts for this floor.
 
     With ``dt <= dt_max_s`` the final time is capped at ``N * dt_max_s``, so N must cover
     ``T_F_HEADROOM`` times the time guess from the path length and the vehicle's limits: the
     smallest multiple of 10 that does, at least ``n_intervals`` and at most 400. No larger: every
     IPOPT iteration costs about in proportion to N. Stage 1 scales in proportion
-    (``n_intervals_stage1 / n_intervals``).
+    (``n_intervals_stage1 / n_intervals``). A parking route's time guess (its pieces driven rest to
+    rest, :func:`route_time_guess_s`, the longest route's) counts when it is longer: backing and filling takes longer than the GVD path.
     """
     n_base, n_stage1 = options.n_intervals, options.n_intervals_stage1
     if not options.auto_intervals:
         return n_base, n_stage1
-    needed = math.ceil(T_F_HEADROOM * time_guess_s(polyline_length_m(path_xy), vehicle) / options.dt_max_s / INTERVAL_STEP) * INTERVAL_STEP
+    guess_s = max(time_guess_s(polyline_length_m(path_xy), vehicle), route_time_guess_s)
+    needed = math.ceil(T_F_HEADROOM * guess_s / options.dt_max_s / INTERVAL_STEP) * INTERVAL_STEP
     n = min(max(n_base, needed), MAX_INTERVALS)
     return n, stage1_intervals(n, options)
 
@@ -56,7 +61,18 @@ def stage1_intervals(n: int, options: SolverOptions) -> int:
     return min(MAX_INTERVALS, max(5, round(n * options.n_intervals_stage1 / options.n_intervals)))
 
 
-def time_grid(task: FloorTask, obstacles: list[np.ndarray]) -> tuple[int, int, float, float]:
+def route_time_guess_s(routes: tuple[Route, ...], vehicle: VehicleProfile) -> float:
+    """The longest time guess of the parking routes: each cusp-free piece's, summed (0 without a route)."""
+    guesses = [0.0]
+    for route in routes:
+        change = np.flatnonzero(np.diff(route.gears) != 0) + 1
+        bounds = [0, *change.tolist(), len(route.gears)]
+        pieces = zip(bounds[:-1], bounds[1:])
+        guesses.append(sum(time_guess_s(polyline_length_m(route.poses[first : last + 1, :2]), vehicle) for first, last in pieces))
+    return max(guesses)
+
+
+def time_grid(task: FloorTask, obstacles: list[np.ndarray], routes: tuple[Route, ...] = ()) -> tuple[int, int, float, float]:
     """N, stage-1 N, and the bounds of t_f for this floor.
 
     ``t_f`` is at least the straight-line time at full speed and at most the smallest of the
@@ -66,7 +82,7 @@ def time_grid(task: FloorTask, obstacles: list[np.ndarray]) -> tuple[int, int, f
     up to 400; a floor whose caps still cannot hold the least time is refused.
     """
     options, start, goal, vehicle = task.solver, task.start, task.goal, task.vehicle
-    n, n_stage1 = choose_intervals(np.asarray(task.path, dtype=float), vehicle, options)
+    n, n_stage1 = choose_intervals(np.asarray(task.path, dtype=float), vehicle, options, route_time_guess_s(routes, vehicle))
     top_speed = max(vehicle.v_max_m_s, -vehicle.v_min_m_s)
     t_f_min_s = max(0.1, math.hypot(goal.x - start.x, goal.y - start.y) / top_speed)
     thinnest_m = _min_width_m(obstacles)

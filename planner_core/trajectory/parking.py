@@ -1,0 +1,296 @@
+"""A route with cusps for the rectangle model's warm start: hybrid A* on the real body, with Reeds-Shepp shots.
+
+Not in the paper, whose warm starts follow the GVD path in one gear. A parking bay, a dock or a
+slot between parked cars is reached only by backing and filling, which no single-gear guess along
+a GVD path holds (TPCAP: stage 1 ended infeasible from every one of them). :func:`parking_route`
+searches, deterministically, for a route of arcs of the turning radius driven forward or in
+reverse (Dolgov et al., "Path planning for autonomous vehicles in unknown semi-structured
+environments", 2010): cells of position and heading, each expansion checked with the vehicle's
+real rectangle against the raw obstacles, the Reeds-Shepp length to the goal as the heuristic, and
+from each expanded state a Reeds-Shepp curve to the goal tried, which ends the search when it is
+clear. The Reeds-Shepp curves are OMPL's (``ReedsSheppStateSpace``); the search is ours since OMPL's
+planners are sampling-based (a floor would not get the same warm start twice).
+:func:`route_guess` drives the route piece by piece as :func:`~planner_core.trajectory.warm_start.path_guess`
+drives a path, at rest at every cusp.
+"""
+
+from __future__ import annotations
+
+import heapq
+import importlib.util
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+
+from planner_core.trajectory.headings import unwrap_from
+from planner_core.trajectory.ocp import OcpGuess
+from planner_core.trajectory.ocp.boxes import FreeSpace, body_corners
+from planner_core.trajectory.warm_start import GUESS_CAP_FRACTION, _drive, _rate_limited, _steering_change_per_m
+from planner_core.vehicle import VehicleProfile
+
+OMPL_AVAILABLE = importlib.util.find_spec("ompl") is not None
+# The arcs are driven at these multiples of the least turning radius, each a search and a route of its
+# own, tried by stage 1 in this order: the steering-rate limit leaves no room for full lock from a straight, and stage 1 followed
+# routes of twice the radius where it ended infeasible from those of 1.2 and 1.5 times (TPCAP case 8).
+RADIUS_FACTORS = (2.0, 1.4, 1.0)
+# One expansion drives this fraction of the turning radius (about 17 degrees of an arc).
+STEP_FRACTION = 0.3
+HEADING_BINS = 72
+# Costs in metres of driving: reversing costs this much more per metre, a gear change this many turning radii.
+REVERSE_FACTOR = 1.5
+GEAR_CHANGE_RADII = 1.0
+# The body is checked at most this far apart [m] along every piece of the route (a fraction of its width).
+CHECK_FRACTION = 0.25
+# The searches give up after this many expansions or this much CPU time [s], shared among the radii.
+MAX_EXPANSIONS = 6000
+MAX_CPU_S = 1.5
+
+
+@dataclass(frozen=True)
+class Route:
+    """Rear-axle poses ``(M, 3)`` along the route, spaced at most a few centimetres, and each step's gear (+1, -1), ``(M - 1,)``."""
+
+    poses: np.ndarray
+    gears: np.ndarray
+
+    @property
+    def cusps(self) -> int:
+        """How often the route changes gear."""
+        return int(np.count_nonzero(np.diff(self.gears) != 0))
+
+
+class _BodyCheck:
+    """Whether the real rectangle at rear-axle poses is on the floor and clear of every raw part (touching is clear)."""
+
+    def __init__(self, vehicle: VehicleProfile, obstacles: list[np.ndarray], bounds: tuple[float, float, float, float]) -> None:
+        self.vehicle = vehicle
+        self.bounds = bounds
+        self.space = FreeSpace(obstacles, bounds)
+
+    def clear(self, poses: np.ndarray) -> bool:
+        corners = body_corners(self.vehicle, np.atleast_2d(poses))
+        x_min, y_min, x_max, y_max = self.bounds
+        tolerance = 1e-9
+        if (corners[..., 0].min() < x_min - tolerance or corners[..., 0].max() > x_max + tolerance) or (
+            corners[..., 1].min() < y_min - tolerance or corners[..., 1].max() > y_max + tolerance
+        ):
+            return False
+        bodies = shapely.polygons(corners)
+        body_index, part_index = self.space.tree.query(bodies, predicate="intersects")
+        if len(body_index) == 0:
+            return True
+        overlap = shapely.area(shapely.intersection(bodies[body_index], self.space.polygons[part_index]))
+        return bool(np.all(overlap <= 1e-9))
+
+
+def _arc(pose: np.ndarray, gear: float, curvature_per_m: float, length_m: float, samples: int) -> np.ndarray:
+    """Poses along an arc of this signed curvature driven ``length_m`` in ``gear`` from ``pose``, ``samples`` of them after it."""
+    s = gear * length_m * np.arange(1, samples + 1) / samples
+    x, y, theta = pose
+    if abs(curvature_per_m) < 1e-12:
+        return np.column_stack([x + s * math.cos(theta), y + s * math.sin(theta), np.full_like(s, theta)])
+    headings = theta + curvature_per_m * s
+    return np.column_stack(
+        [
+            x + (np.sin(headings) - math.sin(theta)) / curvature_per_m,
+            y - (np.cos(headings) - math.cos(theta)) / curvature_per_m,
+            headings,
+        ]
+    )
+
+
+def _gears(poses: np.ndarray) -> np.ndarray:
+    """Each step's gear: +1 where the rear axle moves along the heading, -1 against it (a step that stays keeps the previous gear)."""
+    steps = np.diff(poses[:, :2], axis=0)
+    along = steps[:, 0] * np.cos(poses[:-1, 2]) + steps[:, 1] * np.sin(poses[:-1, 2])
+    gears = np.sign(along)
+    for i in range(len(gears)):
+        if gears[i] == 0:
+            gears[i] = gears[i - 1] if i else 1.0
+    return gears
+
+
+class _ReedsShepp:
+    """OMPL's Reeds-Shepp curves of one turning radius: their length and poses along them."""
+
+    def __init__(self, radius_m: float) -> None:
+        from ompl import base as ompl_base
+
+        self.space = ompl_base.ReedsSheppStateSpace(radius_m)
+        self.a, self.b, self.out = self.space.allocState(), self.space.allocState(), self.space.allocState()
+
+    def _set(self, start: np.ndarray, goal: np.ndarray) -> None:
+        for state, pose in ((self.a, start), (self.b, goal)):
+            state.setX(float(pose[0]))
+            state.setY(float(pose[1]))
+            state.setYaw(float(pose[2]))
+
+    def length(self, start: np.ndarray, goal: np.ndarray) -> float:
+        self._set(start, goal)
+        return float(self.space.distance(self.a, self.b))
+
+    def poses(self, start: np.ndarray, goal: np.ndarray, spacing_m: float) -> np.ndarray:
+        """Poses along the shortest curve, at most ``spacing_m`` apart, both ends included."""
+        length = self.length(start, goal)
+        count = max(2, math.ceil(length / spacing_m) + 1)
+        points = []
+        for t in np.linspace(0.0, 1.0, count):
+            self.space.interpolate(self.a, self.b, float(t), self.out)
+            points.append((self.out.getX(), self.out.getY(), self.out.getYaw()))
+        return np.array(points)
+
+
+def parking_routes(
+    start: tuple[float, float, float],
+    goal: tuple[float, float, float],
+    vehicle: VehicleProfile,
+    obstacles: list[np.ndarray],
+    bounds: tuple[float, float, float, float],
+    *,
+    max_expansions: int = MAX_EXPANSIONS,
+    max_cpu_s: float = MAX_CPU_S,
+) -> list[Route]:
+    """Routes of the real body from ``start`` to ``goal`` (rear-axle poses) clear of the raw obstacles, one per
+    radius of ``RADIUS_FACTORS`` that has one within its share of the search's limits, in that order;
+    none without OMPL or when an end pose's body is not clear."""
+    if not OMPL_AVAILABLE:
+        return []
+    check = _BodyCheck(vehicle, obstacles, bounds)
+    start_pose, goal_pose = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
+    if not (check.clear(start_pose) and check.clear(goal_pose)):
+        return []
+    routes = []
+    for factor in RADIUS_FACTORS:
+        share = len(RADIUS_FACTORS)
+        route = _search(
+            start_pose, goal_pose, factor * vehicle.min_turning_radius_m, vehicle, check, max_expansions // share, max_cpu_s / share
+        )
+        if route is not None:
+            routes.append(route)
+    return routes
+
+
+def _search(
+    start_pose: np.ndarray,
+    goal_pose: np.ndarray,
+    radius_m: float,
+    vehicle: VehicleProfile,
+    check: _BodyCheck,
+    max_expansions: int,
+    max_cpu_s: float,
+) -> Route | None:
+    """The hybrid A* search with arcs of ``radius_m``, within ``max_expansions`` and ``max_cpu_s``."""
+    started = time.process_time()
+    step_m = STEP_FRACTION * radius_m
+    check_m = CHECK_FRACTION * vehicle.width_m
+    samples = max(2, math.ceil(step_m / check_m))
+    cell_m = 0.5 * step_m
+    curves = _ReedsShepp(radius_m)
+
+    def cell(pose: np.ndarray) -> tuple[int, int, int]:
+        """The search's cell of a pose, on a grid through the start (so that a move of the frame changes nothing)."""
+        heading_bin = round((pose[2] - start_pose[2]) % (2 * math.pi) / (2 * math.pi / HEADING_BINS)) % HEADING_BINS
+        return round((pose[0] - start_pose[0]) / cell_m), round((pose[1] - start_pose[1]) / cell_m), heading_bin
+
+    # Nodes: pose, cost so far, parent index, gear of the move into it, the move's poses.
+    poses: list[np.ndarray] = [start_pose]
+    parents, gears, moves = [-1], [0.0], [np.zeros((0, 3))]
+    costs = [0.0]
+    frontier = [(curves.length(start_pose, goal_pose), 0)]
+    closed: set[tuple[int, int, int]] = set()
+    expansions = 0
+    while frontier and expansions < max_expansions and time.process_time() - started < max_cpu_s:
+        _, index = heapq.heappop(frontier)
+        pose = poses[index]
+        key = cell(pose)
+        if key in closed:
+            continue
+        closed.add(key)
+        expansions += 1
+        shot = curves.poses(pose, goal_pose, check_m)
+        if check.clear(shot):
+            return _assemble(index, shot, poses, parents, moves)
+        # Full steps; where none is clear (a body boxed in by its neighbours), halves, then quarters.
+        for length_m in (step_m, 0.5 * step_m, 0.25 * step_m):
+            clear_moves = [
+                (gear, move)
+                for gear in (1.0, -1.0)
+                for steer in (-1.0, 0.0, 1.0)
+                if check.clear(move := _arc(pose, gear, steer / radius_m, length_m, samples))
+            ]
+            if clear_moves:
+                break
+        for gear, move in clear_moves:
+            end = move[-1]
+            if cell(end) in closed:
+                continue
+            cost = costs[index] + length_m * (REVERSE_FACTOR if gear < 0 else 1.0)
+            if gears[index] and gears[index] != gear:
+                cost += GEAR_CHANGE_RADII * radius_m
+            poses.append(end)
+            parents.append(index)
+            gears.append(gear)
+            moves.append(move)
+            costs.append(cost)
+            heapq.heappush(frontier, (cost + curves.length(end, goal_pose), len(poses) - 1))
+    return None
+
+
+def _assemble(index: int, shot: np.ndarray, poses: list[np.ndarray], parents: list[int], moves: list[np.ndarray]) -> Route:
+    """The route from the start to node ``index``, then the clear Reeds-Shepp shot from it to the goal."""
+    pieces = [shot[1:]]
+    while index > 0:
+        pieces.append(moves[index])
+        index = parents[index]
+    route = np.vstack([poses[0][None], *reversed(pieces)])
+    keep = np.concatenate([[True], np.linalg.norm(np.diff(route[:, :2], axis=0), axis=1) > 1e-9])
+    route = route[keep]
+    route[:, 2] = unwrap_from(route[:, 2], float(route[0, 2]))
+    return Route(route, _gears(route))
+
+
+def route_guess(
+    route: Route, *, start_phi_rad: float, goal_heading_rad: float | None, vehicle: VehicleProfile, n_intervals: int, t_f_max_s: float
+) -> OcpGuess:
+    """The stage-1 warm start (simplified model) driving the route: each cusp-free piece as fast as the
+    limits allow along it (:func:`~planner_core.trajectory.warm_start.speed_profile`), at rest at
+    every cusp, sped up uniformly to fit ``GUESS_CAP_FRACTION`` of ``t_f_max_s``, then sampled on
+    ``n_intervals`` equal intervals. Its last heading is the goal's equivalent the route arrives at."""
+    change = np.flatnonzero(np.diff(route.gears) != 0) + 1
+    bounds = [0, *change.tolist(), len(route.gears)]
+    times, rows = [], []
+    clock = 0.0
+    for first, last in zip(bounds[:-1], bounds[1:]):
+        piece = route.poses[first : last + 1]
+        gear = float(route.gears[first])
+        arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(piece[:, :2], axis=0), axis=1))])
+        curvature = np.gradient(piece[:, 2], arc) if len(arc) > 2 else np.zeros(len(arc))
+        steering = np.clip(np.arctan(gear * vehicle.wheelbase_m * curvature), -vehicle.phi_max_rad, vehicle.phi_max_rad)
+        speed_max = vehicle.v_max_m_s if gear > 0 else -vehicle.v_min_m_s
+        speeds, piece_times = _drive(arc, _steering_change_per_m(arc, steering), speed_max, vehicle, 1.0)
+        start_index = 0 if not rows else 1  # the cusp's pose ends one piece and starts the next
+        times.append(clock + piece_times[start_index:])
+        rows.append(np.column_stack([piece[start_index:], gear * speeds[start_index:], steering[start_index:]]))
+        clock += float(piece_times[-1])
+    times_s, table = np.concatenate(times), np.vstack(rows)
+    drive_s = max(clock, 1e-3)
+    speed_up = max(1.0, drive_s / (GUESS_CAP_FRACTION * t_f_max_s))
+    t_f_s = drive_s / speed_up
+    node_times = np.linspace(0.0, drive_s, n_intervals + 1)
+    x, y, theta, v, phi = (np.interp(node_times, times_s, table[:, column]) for column in range(5))
+    v = np.clip(v * speed_up, vehicle.v_min_m_s, vehicle.v_max_m_s)
+    v[0] = v[-1] = 0.0
+    if goal_heading_rad is not None:
+        theta[-1] = float(theta[-1]) + ((goal_heading_rad - float(theta[-1]) + math.pi) % (2 * math.pi) - math.pi)
+    dt_s = t_f_s / n_intervals
+    phi = _rate_limited(phi, start_phi_rad, 0.0, vehicle.omega_max_rad_s * dt_s)
+    controls = np.vstack(
+        [
+            np.clip(np.diff(v) / dt_s, -vehicle.a_max_m_s2, vehicle.a_max_m_s2),
+            np.clip(np.diff(phi) / dt_s, -vehicle.omega_max_rad_s, vehicle.omega_max_rad_s),
+        ]
+    )
+    return OcpGuess(np.vstack([x, y, theta, v, phi]), controls, t_f_s)
