@@ -74,8 +74,10 @@ from planner_core.selection.legs import check_mission_poses  # noqa: E402
 from planner_core.selection.openness import OpennessParameters  # noqa: E402
 from planner_core.selection.pareto import Rule, RuleWeights  # noqa: E402
 from planner_core.tasks import (  # noqa: E402
+    COLLISION_MODELS,
     METHODS,
     Backend,
+    CollisionModel,
     FloorResult,
     FloorTask,
     Method,
@@ -109,6 +111,8 @@ __all__ = [
     "FloorDone",
     "FloorResult",
     "FloorTask",
+    "COLLISION_MODELS",
+    "CollisionModel",
     "import_open_rmf",
     "import_open_rmf_file",
     "import_ros_maps",

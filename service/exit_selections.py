@@ -19,5 +19,6 @@ def select_exits(*, store: Store, request: ExitSelectionRequest) -> ExitSelectio
         openness=inputs["openness"],
         rule=request.rule,
         weights=request.weights,
+        collision_model=request.collision_model or "disc",
     )
     return selection

@@ -7,6 +7,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from planner_core import (
+    CollisionModel,
     Method,
     Mission,
     MissionResult,
@@ -61,6 +62,14 @@ class ExitSelectionRequest(BuildingSource):
 
     rule: SelectionRule = Field("utopia", description="How the chosen plan is picked from the Pareto front.")
     weights: RuleWeights | None = Field(None, description="For rule 'weighted': weights of the normalised length and openness.")
+    collision_model: CollisionModel | None = Field(
+        None,
+        description=(
+            "The map the exits are chosen on: `disc` (obstacles grown by the half-diagonal, the paper's; the default) or "
+            "`rectangle` (the guide map of the real-body model, which opens doors and docks the disc closes). For a "
+            "trajectory job it is also the trajectory's, as `solver.collision_model`."
+        ),
+    )
 
 
 class TrajectoryJobRequest(ExitSelectionRequest):
@@ -71,6 +80,19 @@ class TrajectoryJobRequest(ExitSelectionRequest):
     solver: SolverOptions | None = Field(
         None, description="Solver options (intervals N, warm-start points m, IPOPT caps); default: documented defaults."
     )
+
+    @model_validator(mode="after")
+    def _one_collision_model(self) -> TrajectoryJobRequest:
+        """``collision_model`` is the solver's too; giving both, different, is refused (which one was meant?)."""
+        if self.collision_model is None:
+            return self
+        solver = self.solver or SolverOptions()
+        if self.solver is not None and "collision_model" in self.solver.model_fields_set and solver.collision_model != self.collision_model:
+            raise ValueError(
+                f"collision_model '{self.collision_model}' and solver.collision_model '{solver.collision_model}' differ: give one"
+            )
+        self.solver = solver.model_copy(update={"collision_model": self.collision_model})
+        return self
 
 
 class Progress(BaseModel):
