@@ -6,10 +6,11 @@
 
 * ``table2``: every exit option of both scenarios (paper, Table II);
 * ``per_floor``: every driven floor of the chosen plans, solved by ``hierarchical`` (M0),
-  ``direct`` (M1) and ``two-stage`` (M2), with the certified :mod:`planner_core.trajectory.lower_bound`
+  ``direct`` (M1) and ``two-stage`` (M2), and by hierarchical with the rectangle collision model
+  (``hierarchical (rectangle)``, its own chosen plan), with the certified :mod:`planner_core.trajectory.lower_bound`
   (the paper's Table "J*/CPU time" and its method comparison on Scenario 2 level 3);
 * ``monte_carlo`` (paper, Table III): perturbed starts of Scenario 2's first leg
-  (:mod:`planner_core.bench.monte_carlo`);
+  (:mod:`planner_core.bench.monte_carlo`), also with the rectangle model;
 * ``peers``: OMPL (:mod:`planner_core.peers.ompl_peer`) on the same floors.
 
 Departures from the paper: its maps are blank in the source, so ours are rebuilt from its text
@@ -47,7 +48,7 @@ from planner_core.map.gvd import floor_gvd
 from planner_core.mission import prepare_mission
 from planner_core.peers import ompl_peer
 from planner_core.selection.exits import select_exits
-from planner_core.tasks import METHODS, FloorTask
+from planner_core.tasks import METHODS, FloorTask, SolverOptions
 from planner_core.trajectory.lower_bound import floor_lower_bound
 
 logger = logging.getLogger(__name__)
@@ -55,6 +56,9 @@ logger = logging.getLogger(__name__)
 SCENARIOS_DIR = Path(__file__).resolve().parents[2] / "scenarios"
 PAPER_SCENARIOS = ("scenario-1", "scenario-2")
 DEFAULT_PEER_BUDGET_S, QUICK_PEER_BUDGET_S = 5.0, 1.0
+# The rectangle collision model's rows (hierarchical) are labelled so in the method column.
+RECTANGLE_LABEL = "hierarchical (rectangle)"
+RECTANGLE_SOLVER = SolverOptions(collision_model="rectangle")
 
 
 def _floor_figure_data(building: Any, task: FloorTask, result: dict | None) -> dict:
@@ -107,20 +111,30 @@ def run_paper_bench(
             plans[name, method] = prepare_mission(
                 scenario.building(), scenario.mission, vehicle=scenario.vehicle, method=method, openness=scenario.openness
             )
+        # The real-body model beside the paper's disc (issue 20), hierarchical only.
+        plans[name, RECTANGLE_LABEL] = prepare_mission(
+            scenario.building(), scenario.mission, vehicle=scenario.vehicle, openness=scenario.openness, solver=RECTANGLE_SOLVER
+        )
 
     mc_scenario = loaded[MONTE_CARLO_SCENARIO]
     mc_plan = prepare_mission(mc_scenario.building(), mc_scenario.mission, vehicle=mc_scenario.vehicle, openness=mc_scenario.openness)
     mc_task = next(task for task in mc_plan.floor_tasks if task.level == mc_scenario.mission.resolved(mc_scenario).start_pose.level)
     mc_floor_map = prepare_floor(mc_scenario.building().floor(mc_task.level), mc_task.inflation_radius_m)
     mc_starts, redraws = draw_monte_carlo_starts(mc_task, mc_floor_map, samples, seed)
+    # The same starts with the rectangle model (a start whose disc is clear has a clear body), on its own plan's leg.
+    mc_rectangle_plan = prepare_mission(
+        mc_scenario.building(), mc_scenario.mission, vehicle=mc_scenario.vehicle, openness=mc_scenario.openness, solver=RECTANGLE_SOLVER
+    )
+    mc_rectangle_task = next(task for task in mc_rectangle_plan.floor_tasks if task.level == mc_task.level)
+    mc_tasks = {method: mc_task.model_copy(update={"method": method}) for method in methods} | {RECTANGLE_LABEL: mc_rectangle_task}
 
     jobs: list[tuple[str, dict, dict, str]] = []
     for (name, method), plan in plans.items():
         jobs += [("solve", task.model_dump(mode="json"), {}, f"{name} L{task.level} {method}") for task in plan.floor_tasks]
-    for method in methods:
+    for label, base_task in mc_tasks.items():
         for number, start in enumerate(mc_starts):
-            task = mc_task.model_copy(update={"method": method, "start": mc_task.start.model_copy(update=start)})
-            jobs.append(("solve", task.model_dump(), {}, f"Monte Carlo {method} #{number + 1}"))
+            task = base_task.model_copy(update={"start": base_task.start.model_copy(update=start)})
+            jobs.append(("solve", task.model_dump(), {}, f"Monte Carlo {label} #{number + 1}"))
     peer_tasks = [(name, task) for name in scenarios for task in plans[name, methods[0]].floor_tasks]
     if ompl_peer.OMPL_AVAILABLE:
         jobs += [
@@ -141,8 +155,8 @@ def run_paper_bench(
             per_floor.append(floor_row(name, task, method, results[cursor], bounds_s[name, task.level]))
             cursor += 1
     mc_results = {}
-    for method in methods:
-        mc_results[method] = results[cursor : cursor + samples]
+    for label in mc_tasks:
+        mc_results[label] = results[cursor : cursor + samples]
         cursor += samples
     peer_rows = []
     if ompl_peer.OMPL_AVAILABLE:
@@ -219,7 +233,7 @@ def run_paper_bench(
             "redraws": redraws,
             "nominal_start": mc_task.start.model_dump(),
             "starts": mc_starts,
-            "methods": {method: monte_carlo_summary(mc_results[method]) for method in methods},
+            "methods": {label: monte_carlo_summary(mc_results[label]) for label in mc_tasks},
         },
         "peers": {
             "ompl": {

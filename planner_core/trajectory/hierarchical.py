@@ -77,6 +77,9 @@ GEAR_RETRY_MISFIT_RAD = math.pi / 2
 ALIGNED_PATH_TAG = "(aligned path)"
 STRAIGHT_GUESS_TAG = "(straight guess)"
 ROUTE_TAG = "(parking route)"
+# Stage 1 from a parking route converged within 30-70 iterations on TPCAP, and spent 120-300 where it
+# ended infeasible: each route gets this many, so that the others and the GVD guesses keep some of the caps.
+ROUTE_ITERATIONS = 150
 FRESH_CAPS_TAGS = (ALIGNED_PATH_TAG, STRAIGHT_GUESS_TAG)
 # A warm start, or None where none could be made (the gear-change guess).
 _Guess = TypeVar("_Guess", bound=OcpGuess | None)
@@ -269,7 +272,7 @@ class _MethodRun:
                 t_f_max_s=self.instance.t_f_max_s,
             )
         )
-        self.attempt(f"stage-1 {ROUTE_TAG}", guess)
+        self.attempt(f"stage-1 {ROUTE_TAG}", guess, ROUTE_ITERATIONS)
 
     def try_other_gears(self, first: OcpSolution) -> None:
         """The gear was doubtful and gave no quick optimum: the other gear, then (for poses that want

@@ -23,6 +23,8 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse
+import scipy.sparse.csgraph
 import shapely
 
 from planner_core.trajectory.headings import unwrap_from
@@ -39,6 +41,10 @@ RADIUS_FACTORS = (2.0, 1.4, 1.0)
 # One expansion drives this fraction of the turning radius (about 17 degrees of an arc).
 STEP_FRACTION = 0.3
 HEADING_BINS = 72
+# A move drives a full step, or where no full step is clear (a car between two parked ones) the longest of these fractions of one that is.
+SHORTER_STEPS = np.array([1.0, 0.5, 0.25, 0.125, 0.0625])
+# Curvatures of the moves, in units of the arcs' largest: full lock either way, half lock, straight.
+STEERS = (-1.0, -0.5, 0.0, 0.5, 1.0)
 # Costs in metres of driving: reversing costs this much more per metre, a gear change this many turning radii.
 REVERSE_FACTOR = 1.5
 GEAR_CHANGE_RADII = 1.0
@@ -55,6 +61,10 @@ class Route:
 
     poses: np.ndarray
     gears: np.ndarray
+
+    def reversed(self) -> Route:
+        """The same route driven the other way: poses in reverse order, each step in the other gear."""
+        return Route(self.poses[::-1].copy(), -self.gears[::-1])
 
     @property
     def cusps(self) -> int:
@@ -163,14 +173,60 @@ def parking_routes(
     if not (check.clear(start_pose) and check.clear(goal_pose)):
         return []
     routes = []
+    shares = 2 * len(RADIUS_FACTORS)
     for factor in RADIUS_FACTORS:
-        share = len(RADIUS_FACTORS)
-        route = _search(
-            start_pose, goal_pose, factor * vehicle.min_turning_radius_m, vehicle, check, max_expansions // share, max_cpu_s / share
-        )
+        radius_m = factor * vehicle.min_turning_radius_m
+        route = _search(start_pose, goal_pose, radius_m, vehicle, check, max_expansions // shares, max_cpu_s / shares)
+        if route is None:
+            # From the goal back: a car leaves a tight slot more easily than the search finds its way in
+            # (TPCAP cases 3 and 15); second, since stage 1 followed the forward search's routes more often.
+            backward = _search(goal_pose, start_pose, radius_m, vehicle, check, max_expansions // shares, max_cpu_s / shares)
+            route = None if backward is None else backward.reversed()
         if route is not None:
             routes.append(route)
     return routes
+
+
+class _DistanceToGoal:
+    """The shortest distance [m] from a cell to the goal round the obstacles, 8-connected on a grid (Dijkstra, scipy).
+
+    The obstacles are grown by the least distance from the rear axle to the body's edge, which a
+    clear body's rear axle keeps from every obstacle, so the distance never exceeds the rear axle's
+    true drive (an admissible heuristic); cells it cannot reach are infinitely far.
+    """
+
+    def __init__(self, goal_xy: np.ndarray, vehicle: VehicleProfile, check: _BodyCheck, cell_m: float) -> None:
+        x_min, y_min, x_max, y_max = check.bounds
+        self.origin, self.cell_m = np.array([x_min, y_min]), cell_m
+        nx, ny = max(1, math.ceil((x_max - x_min) / cell_m)), max(1, math.ceil((y_max - y_min) / cell_m))
+        centres_x = x_min + (np.arange(nx) + 0.5) * cell_m
+        centres_y = y_min + (np.arange(ny) + 0.5) * cell_m
+        grid_x, grid_y = np.meshgrid(centres_x, centres_y, indexing="ij")
+        grown = shapely.union_all(check.space.polygons).buffer(max(0.0, min(0.5 * vehicle.width_m, vehicle.rear_overhang_m) - cell_m))
+        free = ~shapely.contains_xy(grown, grid_x, grid_y)
+        self.shape = free.shape
+        goal_cell = self._cell(goal_xy)
+        free[goal_cell] = True
+        index = np.arange(free.size).reshape(free.shape)
+        rows, cols, weights = [], [], []
+        for di, dj in ((1, 0), (0, 1), (1, 1), (1, -1)):
+            a = index[: nx - di, max(0, -dj) : ny - max(0, dj)].ravel()
+            b = index[di:, max(0, dj) : ny - max(0, -dj)].ravel()
+            both = free.ravel()[a] & free.ravel()[b]
+            rows.append(a[both])
+            cols.append(b[both])
+            weights.append(np.full(int(both.sum()), math.hypot(di, dj) * cell_m))
+        graph = scipy.sparse.coo_matrix(
+            (np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))), shape=(free.size, free.size)
+        ).tocsr()
+        self.distance = scipy.sparse.csgraph.dijkstra(graph, directed=False, indices=int(index[goal_cell])).reshape(free.shape)
+
+    def _cell(self, xy: np.ndarray) -> tuple[int, int]:
+        i, j = np.floor((np.asarray(xy[:2]) - self.origin) / self.cell_m).astype(int)
+        return int(np.clip(i, 0, self.shape[0] - 1)), int(np.clip(j, 0, self.shape[1] - 1))
+
+    def __call__(self, pose: np.ndarray) -> float:
+        return float(self.distance[self._cell(pose)])
 
 
 def _search(
@@ -199,7 +255,13 @@ def _search(
     poses: list[np.ndarray] = [start_pose]
     parents, gears, moves = [-1], [0.0], [np.zeros((0, 3))]
     costs = [0.0]
-    frontier = [(curves.length(start_pose, goal_pose), 0)]
+    to_goal = _DistanceToGoal(goal_pose, vehicle, check, cell_m)
+
+    def heuristic(pose: np.ndarray) -> float:
+        """The longer of the Reeds-Shepp length (no obstacles) and the distance round the obstacles (no turning radius)."""
+        return max(curves.length(pose, goal_pose), to_goal(pose))
+
+    frontier = [(heuristic(start_pose), 0)]
     closed: set[tuple[int, int, int]] = set()
     expansions = 0
     while frontier and expansions < max_expansions and time.process_time() - started < max_cpu_s:
@@ -213,12 +275,12 @@ def _search(
         shot = curves.poses(pose, goal_pose, check_m)
         if check.clear(shot):
             return _assemble(index, shot, poses, parents, moves)
-        # Full steps; where none is clear (a body boxed in by its neighbours), halves, then quarters.
-        for length_m in (step_m, 0.5 * step_m, 0.25 * step_m):
+        # Full steps; where none is clear (a body boxed in by its neighbours), shorter ones.
+        for length_m in step_m * SHORTER_STEPS:
             clear_moves = [
                 (gear, move)
                 for gear in (1.0, -1.0)
-                for steer in (-1.0, 0.0, 1.0)
+                for steer in STEERS
                 if check.clear(move := _arc(pose, gear, steer / radius_m, length_m, samples))
             ]
             if clear_moves:
@@ -235,7 +297,9 @@ def _search(
             gears.append(gear)
             moves.append(move)
             costs.append(cost)
-            heapq.heappush(frontier, (cost + curves.length(end, goal_pose), len(poses) - 1))
+            estimate = heuristic(end)
+            if math.isfinite(estimate):
+                heapq.heappush(frontier, (cost + estimate, len(poses) - 1))
     return None
 
 

@@ -53,7 +53,10 @@ def test_json_has_every_key_the_issue_names(bench: tuple[dict, Path, str]) -> No
     assert sum(row["chosen"] for row in report["table2"]) == 1
     for row in report["per_floor"]:
         assert {"scenario", "level", "method", "status", "j_star", "cpu_time_s", "iterations", "lower_bound_s"} <= set(row)
+    # The rectangle collision model beside the disc, per floor and in the Monte Carlo.
+    assert {row["method"] for row in report["per_floor"]} == {"hierarchical", "hierarchical (rectangle)"}
     monte_carlo = report["monte_carlo"]
+    assert set(monte_carlo["methods"]) == {"hierarchical", "hierarchical (rectangle)"}
     assert {"scenario", "level", "samples", "seed", "redraws", "methods"} <= set(monte_carlo)
     assert monte_carlo["samples"] == SAMPLES and monte_carlo["seed"] == SEED
     for summary in monte_carlo["methods"].values():

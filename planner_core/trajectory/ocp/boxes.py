@@ -193,14 +193,15 @@ def _seed(space: FreeSpace, origin: np.ndarray, heading_rad: float, bodies: list
     """The smallest box in this frame holding the bodies, or that of the first body alone, or either shrunk
     towards the origin, whichever is free first; None when not even the origin is free."""
     frame = Box((float(origin[0]), float(origin[1])), heading_rad, 0.0, 0.0, 0.0, 0.0)
-    candidates = [np.concatenate(bodies), bodies[0]]
-    for corners in candidates:
+    # Whole bodies before shrunk ones: a box grown from less than a body may be too small to hold one
+    # (it ended stage 1 infeasible in a tight turn where the two bodies' hull met an obstacle).
+    candidates = [(corners, scale) for scale in (1.0, 0.5, 0.25, 0.0) for corners in (np.concatenate(bodies), bodies[0])]
+    for corners, scale in candidates:
         uw = frame.local(corners)
-        for scale in (1.0, 0.5, 0.25, 0.0):
-            lo, hi = scale * uw.min(axis=0), scale * uw.max(axis=0)
-            box = Box(frame.origin, heading_rad, float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1]))
-            if space.box_is_free(box, space.near(box, 0.0)):
-                return box
+        lo, hi = scale * uw.min(axis=0), scale * uw.max(axis=0)
+        box = Box(frame.origin, heading_rad, float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1]))
+        if space.box_is_free(box, space.near(box, 0.0)):
+            return box
     return None
 
 
