@@ -8,7 +8,7 @@ with every obstacle ("(all obstacles)"). An answer the grid rather than the floo
 :func:`~planner_core.trajectory.time_grid.coarse_grid`) is solved again on twice the intervals
 ("(N = 120)"), within :func:`~planner_core.trajectory.time_grid.refinement_refusal`. A leg whose
 start already is its goal is not solved: the vehicle stays, J* 0. ``cpu_time_s`` is the process
-CPU time of preparation, warm starts and stages; NLP builds and the verifier are reported apart.
+CPU time of preparation, warm starts (parking routes' searches included) and stages; NLP builds and the verifier are reported apart.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ from planner_core.trajectory.guides import turning_guide
 from planner_core.trajectory.hierarchical import MethodOutcome, solve_method
 from planner_core.trajectory.ocp import IpoptCaps, OcpInstance, OcpSolution
 from planner_core.trajectory.ocp.boxes import Box, body_corners
-from planner_core.trajectory.parking import Route, parking_routes
+from planner_core.trajectory.parking import ParkingRoutes
 from planner_core.trajectory.verify import BOUND_TOLERANCE, DEFECT_TOLERANCE, HEADING_TOLERANCE_RAD, POSE_TOLERANCE_M, verify_trajectory
 from planner_core.vehicle import VehicleProfile
 
@@ -186,24 +186,26 @@ class _FloorSolve:
             self.solve_box: FreeBox = task.bounds
             self.inflated = self.used = [np.asarray(part, dtype=float) for part in task.raw_parts]
             # Routes with cusps for hierarchical's warm starts and the grid's size (parking, docking).
-            self.routes = self._parking_routes() if task.method == "hierarchical" else ()
+            self.routes = self._parking_routes() if task.method == "hierarchical" else None
         else:
             self.solve_box = self.free_box
             self.used = [self.inflated[i] for i in relevant_parts(self.inflated, box)]
-            self.routes = ()
+            self.routes = None
         self.obstacles = ObstacleCount(total=len(self.inflated), used=len(self.used))
 
-    def _parking_routes(self) -> tuple[Route, ...]:
-        """The real body's routes from start to goal (:func:`~planner_core.trajectory.parking.parking_routes`); none without
-        both headings, when either pose's body is not clear (refused in :meth:`run`) or none is found."""
+    def _parking_routes(self) -> ParkingRoutes | None:
+        """The real body's routes from start to goal (:class:`~planner_core.trajectory.parking.ParkingRoutes`, searched
+        when asked for); None without both headings."""
         start, goal = self.task.start, self.task.goal
         if start.heading is None or goal.heading is None:
-            return ()
-        return tuple(
-            parking_routes(
-                (start.x, start.y, start.heading), (goal.x, goal.y, goal.heading), self.task.vehicle, self.used, self.task.bounds
-            )
+            return None
+        return ParkingRoutes(
+            (start.x, start.y, start.heading), (goal.x, goal.y, goal.heading), self.task.vehicle, self.used, self.task.bounds
         )
+
+    def _route_cpu_s(self) -> float:
+        """The CPU time the parking routes' searches took (they run when a grid or stage 1 first asks for a route)."""
+        return 0.0 if self.routes is None else self.routes.cpu_time_s
 
     def run(self) -> FloorResult:
         """Refuse what cannot be solved, stay where nothing is to be driven, else solve and refine."""
@@ -410,7 +412,7 @@ class _FloorSolve:
             status=status,
             message=message,
             j_star=solution.t_f_s if status == "optimal" else None,
-            cpu_time_s=prep_cpu_s + self.guess_cpu_s + sum(stage.cpu_time_s for stage in self.stages),
+            cpu_time_s=prep_cpu_s + self.guess_cpu_s + self._route_cpu_s() + sum(stage.cpu_time_s for stage in self.stages),
             build_time_s=sum(stage.build_time_s for stage in self.stages),
             stages=self.stages,
             trajectory=answer.trajectory.model_dump(),

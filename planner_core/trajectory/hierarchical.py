@@ -48,7 +48,7 @@ from planner_core.trajectory.ocp import (
     n_vertices_bucket,
     solve_ocp,
 )
-from planner_core.trajectory.parking import Route, route_guess
+from planner_core.trajectory.parking import ParkingRoutes, Route, route_guess
 from planner_core.trajectory.warm_start import (
     GUESS_STEERING_RATE_FACTOR,
     full_guess_from_simple,
@@ -146,7 +146,7 @@ class _MethodRun:
         m_guide: int,
         stage1: OcpStructure,
         stage1_caps: IpoptCaps,
-        routes: tuple[Route, ...] = (),
+        routes: ParkingRoutes | None = None,
     ) -> None:
         self.instance = instance
         self.routes = routes
@@ -235,7 +235,7 @@ class _MethodRun:
         """Stage 1's attempts (with ``retries``, hierarchical's ladder), and where stage 2 starts from."""
         # The rectangle model's parking route: first when it changes gear (no guess along the GVD path
         # does), else once the guesses along the path have failed.
-        routes = self.routes if retries and self.stage1.rectangle else []
+        routes = self.routes if retries and self.stage1.rectangle and self.routes is not None else ()
         for route in (route for route in routes if route.cusps):
             self.try_route(route)
             if not self.go_on():
@@ -361,11 +361,11 @@ def solve_method(
     stage2_caps: IpoptCaps,
     aligned_xy: np.ndarray | None = None,
     collision_model: str = "disc",
-    routes: tuple[Route, ...] = (),
+    routes: ParkingRoutes | None = None,
 ) -> MethodOutcome:
     """Run ``method`` on one floor; ``path_xy`` is the GVD path, ``aligned_xy`` the one held to
     the poses' headings (:func:`planner_core.selection.search.aligned_path`) and ``routes`` the
-    rectangle model's parking routes (:func:`planner_core.trajectory.parking.parking_routes`), all used by ``hierarchical`` only."""
+    rectangle model's parking routes (:class:`planner_core.trajectory.parking.ParkingRoutes`), all used by ``hierarchical`` only."""
     if method not in METHODS:
         raise ValueError(f"unknown method '{method}'; expected one of {METHODS}")
     if collision_model == "rectangle":  # boxes instead of obstacle slots: the slot fields are unused

@@ -18,8 +18,10 @@ from __future__ import annotations
 
 import heapq
 import importlib.util
+import logging
 import math
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,6 +35,8 @@ from planner_core.trajectory.ocp.boxes import FreeSpace, body_corners
 from planner_core.trajectory.warm_start import GUESS_CAP_FRACTION, _drive, _rate_limited, _steering_change_per_m
 from planner_core.vehicle import VehicleProfile
 
+logger = logging.getLogger(__name__)
+
 OMPL_AVAILABLE = importlib.util.find_spec("ompl") is not None
 # The arcs are driven at these multiples of the least turning radius, each a search and a route of its
 # own, tried by stage 1 in this order: the steering-rate limit leaves no room for full lock from a straight, and stage 1 followed
@@ -43,6 +47,8 @@ STEP_FRACTION = 0.3
 HEADING_BINS = 72
 # A move drives a full step, or where no full step is clear (a car between two parked ones) the longest of these fractions of one that is.
 SHORTER_STEPS = np.array([1.0, 0.5, 0.25, 0.125, 0.0625])
+# A body this much smaller all round is checked, so that touching an obstacle counts as clear [m].
+_TOUCH_M = 1e-3
 # Curvatures of the moves, in units of the arcs' largest: full lock either way, half lock, straight.
 STEERS = (-1.0, -0.5, 0.0, 0.5, 1.0)
 # Costs in metres of driving: reversing costs this much more per metre, a gear change this many turning radii.
@@ -50,9 +56,13 @@ REVERSE_FACTOR = 1.5
 GEAR_CHANGE_RADII = 1.0
 # The body is checked at most this far apart [m] along every piece of the route (a fraction of its width).
 CHECK_FRACTION = 0.25
-# The searches give up after this many expansions or this much CPU time [s], shared among the radii.
-MAX_EXPANSIONS = 6000
-MAX_CPU_S = 1.5
+# Each search gives up after this many expansions (a count, so that a floor gets the same routes on
+# any machine; TPCAP's routes took 1-6,150), and all of them after this much CPU time [s], a safety
+# net against a huge floor (an expansion costs about 1-4 ms).
+MAX_EXPANSIONS = 2500
+MAX_CPU_S = 20.0
+# The Reeds-Shepp shot to the goal is tried from every this-many-th expanded state (it costs as much as the moves).
+SHOT_EVERY = 3
 
 
 @dataclass(frozen=True)
@@ -77,23 +87,41 @@ class _BodyCheck:
 
     def __init__(self, vehicle: VehicleProfile, obstacles: list[np.ndarray], bounds: tuple[float, float, float, float]) -> None:
         self.vehicle = vehicle
+        # The body less _TOUCH_M all round: a pose where it meets an obstacle overlaps it by more than
+        # touching, so the tree's intersection test decides alone (computing the overlaps' areas took
+        # a third of the search).
+        self.inner = vehicle.model_copy(
+            update={
+                "width_m": vehicle.width_m - 2 * _TOUCH_M,
+                "front_overhang_m": vehicle.front_overhang_m - _TOUCH_M,
+                "rear_overhang_m": vehicle.rear_overhang_m - _TOUCH_M,
+            }
+        )
         self.bounds = bounds
         self.space = FreeSpace(obstacles, bounds)
 
     def clear(self, poses: np.ndarray) -> bool:
-        corners = body_corners(self.vehicle, np.atleast_2d(poses))
+        """Whether the body is clear at every one of these poses."""
+        return bool(self.clear_each([np.atleast_2d(poses)])[0])
+
+    def clear_each(self, runs: list[np.ndarray]) -> np.ndarray:
+        """For each run of poses (M_i, 3), whether the body is clear at all of them: one query for every run."""
+        sizes = [len(run) for run in runs]
+        owner = np.repeat(np.arange(len(runs)), sizes)
+        corners = body_corners(self.inner, np.concatenate(runs))
         x_min, y_min, x_max, y_max = self.bounds
         tolerance = 1e-9
-        if (corners[..., 0].min() < x_min - tolerance or corners[..., 0].max() > x_max + tolerance) or (
-            corners[..., 1].min() < y_min - tolerance or corners[..., 1].max() > y_max + tolerance
-        ):
-            return False
-        bodies = shapely.polygons(corners)
-        body_index, part_index = self.space.tree.query(bodies, predicate="intersects")
-        if len(body_index) == 0:
-            return True
-        overlap = shapely.area(shapely.intersection(bodies[body_index], self.space.polygons[part_index]))
-        return bool(np.all(overlap <= 1e-9))
+        off_floor = (
+            (corners[..., 0].min(axis=1) < x_min - tolerance)
+            | (corners[..., 0].max(axis=1) > x_max + tolerance)
+            | (corners[..., 1].min(axis=1) < y_min - tolerance)
+            | (corners[..., 1].max(axis=1) > y_max + tolerance)
+        )
+        blocked = np.zeros(len(runs), dtype=bool)
+        np.logical_or.at(blocked, owner, off_floor)
+        body_index, _ = self.space.tree.query(shapely.polygons(corners), predicate="intersects")
+        blocked[owner[body_index]] = True
+        return ~blocked
 
 
 def _arc(pose: np.ndarray, gear: float, curvature_per_m: float, length_m: float, samples: int) -> np.ndarray:
@@ -153,38 +181,63 @@ class _ReedsShepp:
         return np.array(points)
 
 
-def parking_routes(
-    start: tuple[float, float, float],
-    goal: tuple[float, float, float],
-    vehicle: VehicleProfile,
-    obstacles: list[np.ndarray],
-    bounds: tuple[float, float, float, float],
-    *,
-    max_expansions: int = MAX_EXPANSIONS,
-    max_cpu_s: float = MAX_CPU_S,
-) -> list[Route]:
+class ParkingRoutes:
     """Routes of the real body from ``start`` to ``goal`` (rear-axle poses) clear of the raw obstacles, one per
-    radius of ``RADIUS_FACTORS`` that has one within its share of the search's limits, in that order;
-    none without OMPL or when an end pose's body is not clear."""
-    if not OMPL_AVAILABLE:
-        return []
-    check = _BodyCheck(vehicle, obstacles, bounds)
-    start_pose, goal_pose = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
-    if not (check.clear(start_pose) and check.clear(goal_pose)):
-        return []
-    routes = []
-    shares = 2 * len(RADIUS_FACTORS)
-    for factor in RADIUS_FACTORS:
-        radius_m = factor * vehicle.min_turning_radius_m
-        route = _search(start_pose, goal_pose, radius_m, vehicle, check, max_expansions // shares, max_cpu_s / shares)
-        if route is None:
-            # From the goal back: a car leaves a tight slot more easily than the search finds its way in
-            # (TPCAP cases 3 and 15); second, since stage 1 followed the forward search's routes more often.
-            backward = _search(goal_pose, start_pose, radius_m, vehicle, check, max_expansions // shares, max_cpu_s / shares)
-            route = None if backward is None else backward.reversed()
-        if route is not None:
-            routes.append(route)
-    return routes
+    radius of ``RADIUS_FACTORS`` that has one within ``max_expansions`` (searched forward, then back
+    from the goal), in that order; none without OMPL or when an end pose's body is not clear.
+
+    Iterating searches lazily, each radius once, and keeps what it found: a search costs up to a few
+    seconds, and stage 1 usually needs only the first route.
+    """
+
+    def __init__(
+        self,
+        start: tuple[float, float, float],
+        goal: tuple[float, float, float],
+        vehicle: VehicleProfile,
+        obstacles: list[np.ndarray],
+        bounds: tuple[float, float, float, float],
+        *,
+        max_expansions: int = MAX_EXPANSIONS,
+        max_cpu_s: float = MAX_CPU_S,
+    ) -> None:
+        self.start, self.goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
+        self.vehicle, self.max_expansions, self.cpu_left_s = vehicle, max_expansions, max_cpu_s
+        self.found: list[Route] = []
+        self.check = _BodyCheck(vehicle, obstacles, bounds) if OMPL_AVAILABLE else None
+        ends_clear = self.check is not None and self.check.clear(self.start) and self.check.clear(self.goal)
+        self.factors_left = list(RADIUS_FACTORS) if ends_clear else []
+        self.cpu_time_s = 0.0  # spent searching so far
+
+    def __iter__(self) -> Iterator[Route]:
+        index = 0
+        while index < len(self.found) or self._search_next():
+            yield self.found[index]
+            index += 1
+
+    def first(self) -> Route | None:
+        """The first route, searched for if need be; None when there is none."""
+        return next(iter(self), None)
+
+    def _search_next(self) -> bool:
+        """Search the next radii until one has a route; whether one was found."""
+        while self.factors_left and self.cpu_left_s > 0:
+            radius_m = self.factors_left.pop(0) * self.vehicle.min_turning_radius_m
+            started = time.process_time()
+            route = _search(self.start, self.goal, radius_m, self.vehicle, self.check, self.max_expansions, self.cpu_left_s)
+            if route is None:
+                # From the goal back: a car leaves a tight slot more easily than the search finds its way in
+                # (TPCAP cases 3 and 15); second, since stage 1 followed the forward search's routes more often.
+                left_s = self.cpu_left_s - (time.process_time() - started)
+                backward = _search(self.goal, self.start, radius_m, self.vehicle, self.check, self.max_expansions, left_s)
+                route = None if backward is None else backward.reversed()
+            spent_s = time.process_time() - started
+            self.cpu_left_s -= spent_s
+            self.cpu_time_s += spent_s
+            if route is not None:
+                self.found.append(route)
+                return True
+        return False
 
 
 class _DistanceToGoal:
@@ -272,17 +325,15 @@ def _search(
             continue
         closed.add(key)
         expansions += 1
-        shot = curves.poses(pose, goal_pose, check_m)
-        if check.clear(shot):
+        shot = curves.poses(pose, goal_pose, check_m) if expansions % SHOT_EVERY == 1 else None
+        if shot is not None and check.clear(shot):
+            logger.debug("parking route with arcs of %.3g m after %d expansions", radius_m, expansions)
             return _assemble(index, shot, poses, parents, moves)
         # Full steps; where none is clear (a body boxed in by its neighbours), shorter ones.
         for length_m in step_m * SHORTER_STEPS:
-            clear_moves = [
-                (gear, move)
-                for gear in (1.0, -1.0)
-                for steer in STEERS
-                if check.clear(move := _arc(pose, gear, steer / radius_m, length_m, samples))
-            ]
+            moves_here = [(gear, _arc(pose, gear, steer / radius_m, length_m, samples)) for gear in (1.0, -1.0) for steer in STEERS]
+            clear = check.clear_each([move for _, move in moves_here])
+            clear_moves = [pair for pair, is_clear in zip(moves_here, clear) if is_clear]
             if clear_moves:
                 break
         for gear, move in clear_moves:
@@ -300,6 +351,7 @@ def _search(
             estimate = heuristic(end)
             if math.isfinite(estimate):
                 heapq.heappush(frontier, (cost + estimate, len(poses) - 1))
+    logger.debug("no parking route with arcs of %.3g m in %d expansions", radius_m, expansions)
     return None
 
 

@@ -16,7 +16,7 @@ from planner_core.map.geometry import polyline_length_m
 from planner_core.tasks import FloorTask, SolverOptions, StageResult, Verification
 from planner_core.trajectory.hierarchical import FRESH_CAPS_TAGS
 from planner_core.trajectory.ocp import OcpSolution
-from planner_core.trajectory.parking import Route
+from planner_core.trajectory.parking import ParkingRoutes
 from planner_core.trajectory.verify import DEFECT_TOLERANCE
 from planner_core.trajectory.warm_start import time_guess_s
 from planner_core.vehicle import VehicleProfile
@@ -45,7 +45,7 @@ def choose_intervals(
     smallest multiple of 10 that does, at least ``n_intervals`` and at most 400. No larger: every
     IPOPT iteration costs about in proportion to N. Stage 1 scales in proportion
     (``n_intervals_stage1 / n_intervals``). A parking route's time guess (its pieces driven rest to
-    rest, :func:`route_time_guess_s`, the longest route's) counts when it is longer: backing and filling takes longer than the GVD path.
+    rest, :func:`route_time_guess_s`, the first route's) counts when it is longer: backing and filling takes longer than the GVD path.
     """
     n_base, n_stage1 = options.n_intervals, options.n_intervals_stage1
     if not options.auto_intervals:
@@ -61,18 +61,17 @@ def stage1_intervals(n: int, options: SolverOptions) -> int:
     return min(MAX_INTERVALS, max(5, round(n * options.n_intervals_stage1 / options.n_intervals)))
 
 
-def route_time_guess_s(routes: tuple[Route, ...], vehicle: VehicleProfile) -> float:
-    """The longest time guess of the parking routes: each cusp-free piece's, summed (0 without a route)."""
-    guesses = [0.0]
-    for route in routes:
-        change = np.flatnonzero(np.diff(route.gears) != 0) + 1
-        bounds = [0, *change.tolist(), len(route.gears)]
-        pieces = zip(bounds[:-1], bounds[1:])
-        guesses.append(sum(time_guess_s(polyline_length_m(route.poses[first : last + 1, :2]), vehicle) for first, last in pieces))
-    return max(guesses)
+def route_time_guess_s(routes: ParkingRoutes | None, vehicle: VehicleProfile) -> float:
+    """The time guess of the first parking route: each cusp-free piece's, summed (0 without one)."""
+    route = None if routes is None else routes.first()
+    if route is None:
+        return 0.0
+    change = np.flatnonzero(np.diff(route.gears) != 0) + 1
+    bounds = [0, *change.tolist(), len(route.gears)]
+    return sum(time_guess_s(polyline_length_m(route.poses[first : last + 1, :2]), vehicle) for first, last in zip(bounds[:-1], bounds[1:]))
 
 
-def time_grid(task: FloorTask, obstacles: list[np.ndarray], routes: tuple[Route, ...] = ()) -> tuple[int, int, float, float]:
+def time_grid(task: FloorTask, obstacles: list[np.ndarray], routes: ParkingRoutes | None = None) -> tuple[int, int, float, float]:
     """N, stage-1 N, and the bounds of t_f for this floor.
 
     ``t_f`` is at least the straight-line time at full speed and at most the smallest of the

@@ -175,3 +175,62 @@ def test_interval_boxes_hold_both_bodies_of_a_free_warm_start_with_the_margin_bu
         assert box.w_min >= box.local(bodies[k])[:, 1].min() - 1e-9 or k in (0, n - 1)
     assert boxes[0].holds(bodies[0]) and boxes[-1].holds(bodies[-1])  # the fixed ends, though within the margin
     assert not boxes[n // 2].holds(bodies[n // 2])  # an interior body must keep the margin: the NLP moves it off the wall
+
+
+def _tpcap_case(number: int):
+    """A TPCAP case in its floor's own frame (the bench's), and the floor map of its raw parts."""
+    import json
+    from pathlib import Path
+
+    from planner_core.bench.tpcap import TPCAP_DIR, _in_local_frame
+    from planner_core.map.floor_map import prepare_floor
+
+    scenario, _ = _in_local_frame(json.loads((Path(TPCAP_DIR) / f"case{number:02d}.json").read_text()))
+    return scenario, prepare_floor(scenario.building().floors[0], 0.0)
+
+
+def test_a_parking_route_keeps_the_real_body_clear_at_every_pose_and_joins_the_poses_with_cusps():
+    from planner_core.trajectory.parking import ParkingRoutes, route_guess
+
+    scenario, floor_map = _tpcap_case(5)
+    mission, vehicle = scenario.mission, scenario.vehicle
+    raw = [part.vertices for part in floor_map.raw_parts]
+    routes = ParkingRoutes(
+        (mission.start.x, mission.start.y, mission.start.heading),
+        (mission.goal.x, mission.goal.y, mission.goal.heading),
+        vehicle,
+        raw,
+        floor_map.bounds,
+    )
+    route = routes.first()
+    assert route is not None and route.cusps >= 1
+    assert np.allclose(route.poses[0], [mission.start.x, mission.start.y, mission.start.heading])
+    assert np.allclose(route.poses[-1, :2], [mission.goal.x, mission.goal.y], atol=1e-6)
+    assert math.cos(route.poses[-1, 2] - mission.goal.heading) > 1 - 1e-9
+    steps = np.linalg.norm(np.diff(route.poses[:, :2], axis=0), axis=1)
+    assert steps.max() <= 0.25 * vehicle.width_m + 1e-9  # checked at most a quarter of the width apart
+    polygons = [shapely.Polygon(part) for part in raw]
+    for corners in body_corners(vehicle, route.poses):
+        body = shapely.Polygon(corners)
+        assert all(body.intersection(polygon).area < 1e-6 for polygon in polygons)
+    # Each step's gear is the sign of its motion along the heading.
+    along = np.einsum(
+        "ij,ij->i", np.diff(route.poses[:, :2], axis=0), np.column_stack([np.cos(route.poses[:-1, 2]), np.sin(route.poses[:-1, 2])])
+    )
+    assert np.all(np.sign(along[np.abs(along) > 1e-9]) == route.gears[np.abs(along) > 1e-9])
+    guess = route_guess(route, start_phi_rad=0.0, goal_heading_rad=mission.goal.heading, vehicle=vehicle, n_intervals=40, t_f_max_s=200.0)
+    speeds = guess.states[3]
+    assert speeds[0] == speeds[-1] == 0.0 and speeds.min() < 0 < speeds.max()
+    assert list(routes) == routes.found  # searched once, kept
+
+
+def test_a_tpcap_parking_case_is_planned_with_the_rectangle_optimal_verified_and_backing_and_filling():
+    scenario, _ = _tpcap_case(5)
+    with pytest.raises(InvalidMissionError, match="disc model"):
+        plan_mission(scenario.building(), scenario.mission, vehicle=scenario.vehicle)
+    floor = plan_mission(scenario.building(), scenario.mission, vehicle=scenario.vehicle, solver=RECTANGLE).floors[0]
+    assert floor.status == "optimal", floor.message
+    assert floor.verification.passed
+    speeds = np.asarray(floor.trajectory.v)
+    assert speeds.min() < -0.1 and speeds.max() > 0.1  # a gear change
+    assert any("(parking route)" in stage.name for stage in floor.stages)
