@@ -233,12 +233,16 @@ class _MethodRun:
 
     def stage1_starts(self, *, retries: bool, straight_xy: np.ndarray, aligned_xy: np.ndarray | None) -> list[_Stage2Start]:
         """Stage 1's attempts (with ``retries``, hierarchical's ladder), and where stage 2 starts from."""
-        # The rectangle model's parking route: first when it changes gear (no guess along the GVD path
-        # does), else once the guesses along the path have failed.
+        # The rectangle model's parking routes: first when they change gear (no guess along the GVD path
+        # does), else once the guesses along the path have failed. One that converges is raced against
+        # the GVD path's first guess, briefly: in the open a route with cusps was twice as slow as the drive
+        # along the path (Scenario 2 level 3).
         routes = self.routes if retries and self.stage1.rectangle and self.routes is not None else ()
         for route in (route for route in routes if route.cusps):
             self.try_route(route)
             if not self.go_on():
+                if self.room_left():
+                    self.attempt("stage-1", self.guess, GEAR_RETRY_ITERATIONS)
                 return self.stage2_starts(None)
         doubtful = retries and min(self.forward_misfit_rad, self.reverse_misfit_rad) > GEAR_RETRY_MISFIT_RAD
         first = self.attempt("stage-1", self.guess, GEAR_RETRY_ITERATIONS if doubtful else None)

@@ -7,6 +7,8 @@ def test_public_names_are_pinned():
     assert sorted(planner_core.__all__) == [
         "Backend",
         "Building",
+        "COLLISION_MODELS",
+        "CollisionModel",
         "ConnectorTiming",
         "ExitSelection",
         "FloorDone",

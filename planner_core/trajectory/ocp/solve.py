@@ -34,6 +34,10 @@ logger = logging.getLogger(__name__)
 
 # A solve whose points meet a part outside their slots is repeated with slots from its answer, at most this often.
 SLOT_ROUNDS = 3
+# The rectangle model's stage 2 is solved again in boxes grown along its answer, at most this often in all,
+# while each round shortens t_f by more than this fraction.
+BOX_ROUNDS = 3
+BOX_ROUND_GAIN = 0.005
 
 
 def ipopt_status_to_status(ipopt_status: str) -> str:
@@ -161,7 +165,10 @@ def corridor_of(structure: OcpStructure, instance: OcpInstance, states: np.ndarr
 
 
 def _solve_in_boxes(structure: OcpStructure, instance: OcpInstance, guess: OcpGuess, caps: IpoptCaps, *, cache_solver: bool) -> OcpSolution:
-    """:func:`solve_ocp` for the rectangle model: the boxes grown along the guess, then one solve."""
+    """:func:`solve_ocp` for the rectangle model: the boxes grown along the guess, then a solve; in stage 2, again
+    with boxes grown along the answer while that shortens ``t_f`` by more than ``BOX_ROUND_GAIN`` (at most
+    ``BOX_ROUNDS`` solves within the stage's caps): the boxes hold the answer near the warm start, which
+    stage 1's shorter grid and looser objective placed."""
     n, nx = structure.n_intervals, len(structure.state_names)
     lbx, ubx = _variable_bounds(structure, instance)
     w = np.clip(np.concatenate([guess.states.ravel(order="F"), guess.controls.ravel(order="F"), [guess.t_f_s]]), lbx, ubx)
@@ -176,13 +183,28 @@ def _solve_in_boxes(structure: OcpStructure, instance: OcpInstance, guess: OcpGu
         build_cpu_s += time.process_time() - solver_cpu_started
         build_time_s += solver_build_s
     t_f_guess_s = float(w[-1])
-    boxes = corridor_of(structure, instance, w[:n_state_values].reshape((nx, n + 1), order="F"), t_f_guess_s)
     lbg, ubg = _constraint_bounds(compiled, instance, np.zeros(compiled.g_obstacles), t_f_guess_s)
-    parameters = np.concatenate([_global_parameters(structure, instance), np.concatenate([box.half_planes() for box in boxes])])
-    result = solver(x0=w, p=parameters, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
-    stats = solver.stats()
-    ipopt_status = str(stats.get("return_status", "unknown"))
-    w = np.asarray(result["x"]).ravel()
+    iterations, round_caps = 0, caps
+    rounds = BOX_ROUNDS if structure.stage == "full" else 1
+    for round_index in range(rounds):
+        boxes = corridor_of(structure, instance, w[:n_state_values].reshape((nx, n + 1), order="F"), t_f_guess_s)
+        parameters = np.concatenate([_global_parameters(structure, instance), np.concatenate([box.half_planes() for box in boxes])])
+        if round_index:
+            solver, _ = _solver_for(compiled, round_caps, cache=False)
+        result = solver(x0=w, p=parameters, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        stats = solver.stats()
+        iterations += int(stats.get("iter_count", 0))
+        status = str(stats.get("return_status", "unknown"))
+        answer = np.asarray(result["x"]).ravel()
+        if round_index and (ipopt_status_to_status(status) != "optimal" or answer[-1] >= w[-1]):
+            break  # the earlier round's optimum stands
+        small_gain = round_index and answer[-1] > (1.0 - BOX_ROUND_GAIN) * w[-1]
+        w, ipopt_status = answer, status
+        if ipopt_status_to_status(status) != "optimal" or small_gain:
+            break
+        round_caps = caps.left_after(iterations, time.process_time() - cpu_started - build_cpu_s, time.perf_counter() - wall_started - build_time_s)
+        if round_caps.exhausted_status() is not None:
+            break
     cpu_s = time.process_time() - cpu_started - build_cpu_s
     wall_s = time.perf_counter() - wall_started - build_time_s
     return OcpSolution(
@@ -191,7 +213,7 @@ def _solve_in_boxes(structure: OcpStructure, instance: OcpInstance, guess: OcpGu
         t_f_s=float(w[-1]),
         status=ipopt_status_to_status(ipopt_status),
         ipopt_status=ipopt_status,
-        iterations=int(stats.get("iter_count", 0)),
+        iterations=iterations,
         cpu_time_s=cpu_s,
         wall_time_s=wall_s,
         build_time_s=build_time_s,
