@@ -202,7 +202,9 @@ def _solve_in_boxes(structure: OcpStructure, instance: OcpInstance, guess: OcpGu
         w, ipopt_status = answer, status
         if ipopt_status_to_status(status) != "optimal" or small_gain:
             break
-        round_caps = caps.left_after(iterations, time.process_time() - cpu_started - build_cpu_s, time.perf_counter() - wall_started - build_time_s)
+        round_caps = caps.left_after(
+            iterations, time.process_time() - cpu_started - build_cpu_s, time.perf_counter() - wall_started - build_time_s
+        )
         if round_caps.exhausted_status() is not None:
             break
     cpu_s = time.process_time() - cpu_started - build_cpu_s
