@@ -45,6 +45,10 @@ LOCAL_INFEASIBILITY_NOTE = "a local verdict: IPOPT found no feasible point from 
 DEFECT_SHRINK_EXPONENT = 3.0
 
 FreeBox = tuple[float, float, float, float]
+# Parking routes are searched only between poses at most this many least turning radii apart: a
+# manoeuvre, not a journey (TPCAP's are 1.1-11.6 apart; the real buildings' legs 40-220, where a
+# search of 2,500 expansions per radius found nothing and cost up to 3 s).
+PARKING_REACH_RADII = 12.0
 
 
 def solve_floor(task: FloorTask) -> FloorResult:
@@ -195,9 +199,11 @@ class _FloorSolve:
 
     def _parking_routes(self) -> ParkingRoutes | None:
         """The real body's routes from start to goal (:class:`~planner_core.trajectory.parking.ParkingRoutes`, searched
-        when asked for); None without both headings."""
-        start, goal = self.task.start, self.task.goal
+        when asked for); None without both headings or for poses farther apart than ``PARKING_REACH_RADII``."""
+        start, goal, vehicle = self.task.start, self.task.goal, self.task.vehicle
         if start.heading is None or goal.heading is None:
+            return None
+        if math.hypot(goal.x - start.x, goal.y - start.y) > PARKING_REACH_RADII * vehicle.min_turning_radius_m:
             return None
         return ParkingRoutes(
             (start.x, start.y, start.heading), (goal.x, goal.y, goal.heading), self.task.vehicle, self.used, self.task.bounds

@@ -16,6 +16,7 @@ drives a path, at rest at every cusp.
 
 from __future__ import annotations
 
+import functools
 import heapq
 import importlib.util
 import logging
@@ -181,6 +182,12 @@ class _ReedsShepp:
         return np.array(points)
 
 
+@functools.cache
+def _warn_without_ompl() -> None:
+    """Say once per process that the rectangle model has no parking routes here."""
+    logger.warning("ompl is not installed (pip install 'agv-planner[peer]'): the rectangle model warm-starts without parking routes")
+
+
 class ParkingRoutes:
     """Routes of the real body from ``start`` to ``goal`` (rear-axle poses) clear of the raw obstacles, one per
     radius of ``RADIUS_FACTORS`` that has one within ``max_expansions`` (searched forward, then back
@@ -204,6 +211,8 @@ class ParkingRoutes:
         self.start, self.goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
         self.vehicle, self.max_expansions, self.cpu_left_s = vehicle, max_expansions, max_cpu_s
         self.found: list[Route] = []
+        if not OMPL_AVAILABLE:
+            _warn_without_ompl()
         self.check = _BodyCheck(vehicle, obstacles, bounds) if OMPL_AVAILABLE else None
         ends_clear = self.check is not None and self.check.clear(self.start) and self.check.clear(self.goal)
         self.factors_left = list(RADIUS_FACTORS) if ends_clear else []
