@@ -3,7 +3,8 @@
 Modules, by job:
 
 * :mod:`.problem`: the problem's types (structure, instance, caps, warm start, solution);
-* :mod:`.obstacles`: the obstacle model of Eqs. 6/20 at the check points, and the slots;
+* :mod:`.obstacles`: the disc model's obstacles (Eqs. 6/20) at the check points, and the slots;
+* :mod:`.boxes`: the rectangle model's free boxes along the warm start (DESIGN.md step 10);
 * :mod:`.bounds`: boundary conditions (Eq. 2), state and control bounds (Eqs. 3-4), the floor;
 * :mod:`.blocks`: one interval's dynamics (Eq. 1, RK4), objective and symbolic derivatives;
 * :mod:`.nlp`: the whole NLP, its cache and IPOPT instances;
