@@ -62,8 +62,8 @@ def stage1_intervals(n: int, options: SolverOptions) -> int:
 
 
 def route_time_guess_s(routes: ParkingRoutes | None, vehicle: VehicleProfile) -> float:
-    """The time guess of the first parking route: each cusp-free piece's, summed, and the time the wheel needs to swing
-    between its arcs at the steering-rate limit (0 without a route)."""
+    """The time guess of the first parking route: each cusp-free piece's, summed, and the time the wheel needs at each
+    cusp to swing between the arcs there at the steering-rate limit (0 without a route)."""
     route = None if routes is None else routes.first()
     if route is None:
         return 0.0
@@ -72,11 +72,12 @@ def route_time_guess_s(routes: ParkingRoutes | None, vehicle: VehicleProfile) ->
     drive_s = sum(
         time_guess_s(polyline_length_m(route.poses[first : last + 1, :2]), vehicle) for first, last in zip(bounds[:-1], bounds[1:])
     )
-    # The wheel swings between the arcs at the steering-rate limit, much of it at rest at the cusps.
+    # At each cusp the vehicle stands while the wheel swings from the arc it arrived on to the one it
+    # leaves on, at the steering-rate limit.
     steps_m = np.maximum(np.linalg.norm(np.diff(route.poses[:, :2], axis=0), axis=1), 1e-9)
-    curvature = np.diff(route.poses[:, 2]) / steps_m * route.gears
-    steering = np.arctan(vehicle.wheelbase_m * curvature)
-    return drive_s + float(np.abs(np.diff(steering)).sum()) / vehicle.omega_max_rad_s
+    steering = np.arctan(vehicle.wheelbase_m * np.diff(route.poses[:, 2]) / steps_m * route.gears)
+    swings_rad = np.abs(steering[change] - steering[change - 1]).sum() if len(change) else 0.0
+    return drive_s + float(swings_rad) / vehicle.omega_max_rad_s
 
 
 def time_grid(task: FloorTask, obstacles: list[np.ndarray], routes: ParkingRoutes | None = None) -> tuple[int, int, float, float]:
