@@ -19,7 +19,6 @@ import time
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-import shapely
 
 from planner_core.map.building import Pose, StartPose
 from planner_core.selection.legs import start_steering_refusal
@@ -29,7 +28,7 @@ from planner_core.trajectory.corridor import corridor_box, path_clearance_m, rel
 from planner_core.trajectory.guides import turning_guide
 from planner_core.trajectory.hierarchical import MethodOutcome, solve_method
 from planner_core.trajectory.ocp import IpoptCaps, OcpInstance, OcpSolution
-from planner_core.trajectory.ocp.boxes import Box, body_corners
+from planner_core.trajectory.ocp.boxes import FreeSpace
 from planner_core.trajectory.parking import ParkingRoutes
 from planner_core.trajectory.verify import BOUND_TOLERANCE, DEFECT_TOLERANCE, HEADING_TOLERANCE_RAD, POSE_TOLERANCE_M, verify_trajectory
 from planner_core.vehicle import VehicleProfile
@@ -54,18 +53,6 @@ PARKING_REACH_RADII = 12.0
 def solve_floor(task: FloorTask) -> FloorResult:
     """Solve one floor; never raises for a bad solve (the result's status and message say what happened)."""
     return _FloorSolve(task).run()
-
-
-def _body_is_free(pose: Pose, bounds: FreeBox, raw: list[np.ndarray], vehicle: VehicleProfile) -> bool:
-    """Whether a pose's real rectangle lies on the floor clear of every raw part (unknown heading: assumed so)."""
-    if pose.heading is None:
-        return True
-    corners = body_corners(vehicle, np.array([[pose.x, pose.y, pose.heading]]))[0]
-    box = Box((0.0, 0.0), 0.0, *bounds[0::2], *bounds[1::2])
-    if not box.holds(corners):
-        return False
-    body = shapely.Polygon(corners)
-    return not any(shapely.intersection(body, shapely.Polygon(part)).area > 1e-9 for part in raw)
 
 
 def _centre_is_free(pose: Pose, free_box: FreeBox, inflated: list[np.ndarray], vehicle: VehicleProfile) -> bool:
@@ -184,20 +171,25 @@ class _FloorSolve:
         # path's: an obstacle the retry's answer meets outside it is caught like any other (all obstacles).
         self.aligned_xy = np.asarray(task.aligned_path, dtype=float) if task.aligned_path else None
         self.rectangle = task.solver.collision_model == "rectangle"
+        self.space: FreeSpace | None = None
+        self.routes: ParkingRoutes | None = None
         if self.rectangle:
             # The real body in free boxes (planner_core.trajectory.ocp.boxes): the raw parts, all of
-            # them (each box's growth looks only at those within its reach), on the floor's bounds.
+            # them (each box's growth looks only at those within its reach), on the floor's bounds,
+            # prepared once for every solve's boxes and the parking routes.
             self.solve_box: FreeBox = task.bounds
-            self.inflated = self.used = [np.asarray(part, dtype=float) for part in task.raw_parts]
+            self.used = [np.asarray(part, dtype=float) for part in task.raw_parts]
+            self.space = FreeSpace(self.used, task.bounds)
             # Routes with cusps for hierarchical's warm starts and the grid's size (parking, docking).
-            self.routes = self._parking_routes() if task.method == "hierarchical" else None
+            if task.method == "hierarchical":
+                self.routes = self._parking_routes(self.space)
         else:
             self.solve_box = self.free_box
             self.used = [self.inflated[i] for i in relevant_parts(self.inflated, box)]
-            self.routes = None
-        self.obstacles = ObstacleCount(total=len(self.inflated), used=len(self.used))
+        # The rectangle model constrains the raw parts: the counts are theirs.
+        self.obstacles = ObstacleCount(total=len(self.used) if self.rectangle else len(self.inflated), used=len(self.used))
 
-    def _parking_routes(self) -> ParkingRoutes | None:
+    def _parking_routes(self, space: FreeSpace) -> ParkingRoutes | None:
         """The real body's routes from start to goal (:class:`~planner_core.trajectory.parking.ParkingRoutes`, searched
         when asked for); None without both headings or for poses farther apart than ``PARKING_REACH_RADII``."""
         start, goal, vehicle = self.task.start, self.task.goal, self.task.vehicle
@@ -205,9 +197,7 @@ class _FloorSolve:
             return None
         if math.hypot(goal.x - start.x, goal.y - start.y) > PARKING_REACH_RADII * vehicle.min_turning_radius_m:
             return None
-        return ParkingRoutes(
-            (start.x, start.y, start.heading), (goal.x, goal.y, goal.heading), self.task.vehicle, self.used, self.task.bounds
-        )
+        return ParkingRoutes((start.x, start.y, start.heading), (goal.x, goal.y, goal.heading), vehicle, space)
 
     def _route_cpu_s(self) -> float:
         """The CPU time the parking routes' searches took (they run when a grid or stage 1 first asks for a route)."""
@@ -220,7 +210,11 @@ class _FloorSolve:
         if steering_refusal is not None:
             return self._without_solve("infeasible", steering_refusal)
         for label, pose in (("start", start), ("goal", goal)):
-            if self.rectangle and not _body_is_free(pose, task.bounds, self.used, task.vehicle):
+            if (
+                self.space is not None
+                and pose.heading is not None
+                and not self.space.body_is_free(task.vehicle, pose.x, pose.y, pose.heading)
+            ):
                 return self._without_solve(
                     "infeasible", f"the vehicle's rectangle at the {label} pose overlaps an obstacle or the floor's edge"
                 )
@@ -297,6 +291,7 @@ class _FloorSolve:
             t_f_min_s=t_f_min_s,
             t_f_max_s=t_f_max_s,
             margin_m=options.margin_m,
+            free_space=self.space,
             w_time=options.stage1_time_weight,
         )
         outcome = solve_method(
@@ -336,7 +331,7 @@ class _FloorSolve:
         """
         self.attempt_first_stage = len(self.stages)
         obstacles = self.used
-        tags = (["all obstacles"] if self.used is self.inflated and not self.rectangle else []) + ([grid_tag] if grid_tag else [])
+        tags = (["all obstacles"] if self.used is self.inflated else []) + ([grid_tag] if grid_tag else [])
         while True:
             answer = self._solve_and_verify(grid_task, obstacles)
             suffix = f" ({', '.join(tags)})" if tags else ""
@@ -347,6 +342,7 @@ class _FloorSolve:
                 answer.outcome.solution.status != "optimal"
                 or not hit_obstacle
                 or obstacles is self.inflated
+                or self.rectangle  # every raw part already, in boxes
                 or len(self.used) == len(self.inflated)
             ):
                 return answer

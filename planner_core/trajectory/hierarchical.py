@@ -237,7 +237,7 @@ class _MethodRun:
         # does), else once the guesses along the path have failed. One that converges is raced against
         # the GVD path's first guess, briefly: in the open a route with cusps was twice as slow as the drive
         # along the path (Scenario 2 level 3).
-        routes = self.routes if retries and self.stage1.rectangle and self.routes is not None else ()
+        routes = self.routes if retries and self.routes is not None else ()
         for route in (route for route in routes if route.cusps):
             self.try_route(route)
             if not self.go_on():

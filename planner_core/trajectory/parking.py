@@ -77,16 +77,25 @@ class Route:
         """The same route driven the other way: poses in reverse order, each step in the other gear."""
         return Route(self.poses[::-1].copy(), -self.gears[::-1])
 
+    def cusp_steps(self) -> np.ndarray:
+        """The indices of the steps that leave a cusp (each in the other gear than the step before)."""
+        return np.flatnonzero(np.diff(self.gears) != 0) + 1
+
+    def pieces(self) -> list[tuple[int, int]]:
+        """The cusp-free pieces as (first, last) pose indices, consecutive pieces sharing their cusp's pose."""
+        bounds = [0, *self.cusp_steps().tolist(), len(self.gears)]
+        return list(zip(bounds[:-1], bounds[1:]))
+
     @property
     def cusps(self) -> int:
         """How often the route changes gear."""
-        return int(np.count_nonzero(np.diff(self.gears) != 0))
+        return len(self.cusp_steps())
 
 
 class _BodyCheck:
     """Whether the real rectangle at rear-axle poses is on the floor and clear of every raw part (touching is clear)."""
 
-    def __init__(self, vehicle: VehicleProfile, obstacles: list[np.ndarray], bounds: tuple[float, float, float, float]) -> None:
+    def __init__(self, vehicle: VehicleProfile, space: FreeSpace) -> None:
         self.vehicle = vehicle
         # The body less _TOUCH_M all round: a pose where it meets an obstacle overlaps it by more than
         # touching, so the tree's intersection test decides alone (computing the overlaps' areas took
@@ -98,8 +107,8 @@ class _BodyCheck:
                 "rear_overhang_m": vehicle.rear_overhang_m - _TOUCH_M,
             }
         )
-        self.bounds = bounds
-        self.space = FreeSpace(obstacles, bounds)
+        self.bounds = space.bounds
+        self.space = space
 
     def clear(self, poses: np.ndarray) -> bool:
         """Whether the body is clear at every one of these poses."""
@@ -202,8 +211,7 @@ class ParkingRoutes:
         start: tuple[float, float, float],
         goal: tuple[float, float, float],
         vehicle: VehicleProfile,
-        obstacles: list[np.ndarray],
-        bounds: tuple[float, float, float, float],
+        space: FreeSpace,
         *,
         max_expansions: int = MAX_EXPANSIONS,
         max_cpu_s: float = MAX_CPU_S,
@@ -213,7 +221,7 @@ class ParkingRoutes:
         self.found: list[Route] = []
         if not OMPL_AVAILABLE:
             _warn_without_ompl()
-        self.check = _BodyCheck(vehicle, obstacles, bounds) if OMPL_AVAILABLE else None
+        self.check = _BodyCheck(vehicle, space) if OMPL_AVAILABLE else None
         ends_clear = self.check is not None and self.check.clear(self.start) and self.check.clear(self.goal)
         self.factors_left = list(RADIUS_FACTORS) if ends_clear else []
         self.cpu_time_s = 0.0  # spent searching so far
@@ -384,11 +392,9 @@ def route_guess(
     limits allow along it (:func:`~planner_core.trajectory.warm_start.speed_profile`), at rest at
     every cusp, sped up uniformly to fit ``GUESS_CAP_FRACTION`` of ``t_f_max_s``, then sampled on
     ``n_intervals`` equal intervals. Its last heading is the goal's equivalent the route arrives at."""
-    change = np.flatnonzero(np.diff(route.gears) != 0) + 1
-    bounds = [0, *change.tolist(), len(route.gears)]
     times, rows = [], []
     clock = 0.0
-    for first, last in zip(bounds[:-1], bounds[1:]):
+    for first, last in route.pieces():
         piece = route.poses[first : last + 1]
         gear = float(route.gears[first])
         arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(piece[:, :2], axis=0), axis=1))])

@@ -67,16 +67,13 @@ def route_time_guess_s(routes: ParkingRoutes | None, vehicle: VehicleProfile) ->
     route = None if routes is None else routes.first()
     if route is None:
         return 0.0
-    change = np.flatnonzero(np.diff(route.gears) != 0) + 1
-    bounds = [0, *change.tolist(), len(route.gears)]
-    drive_s = sum(
-        time_guess_s(polyline_length_m(route.poses[first : last + 1, :2]), vehicle) for first, last in zip(bounds[:-1], bounds[1:])
-    )
+    drive_s = sum(time_guess_s(polyline_length_m(route.poses[first : last + 1, :2]), vehicle) for first, last in route.pieces())
     # At each cusp the vehicle stands while the wheel swings from the arc it arrived on to the one it
     # leaves on, at the steering-rate limit.
     steps_m = np.maximum(np.linalg.norm(np.diff(route.poses[:, :2], axis=0), axis=1), 1e-9)
     steering = np.arctan(vehicle.wheelbase_m * np.diff(route.poses[:, 2]) / steps_m * route.gears)
-    swings_rad = np.abs(steering[change] - steering[change - 1]).sum() if len(change) else 0.0
+    cusps = route.cusp_steps()
+    swings_rad = np.abs(steering[cusps] - steering[cusps - 1]).sum() if len(cusps) else 0.0
     return drive_s + float(swings_rad) / vehicle.omega_max_rad_s
 
 

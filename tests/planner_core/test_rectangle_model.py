@@ -199,8 +199,7 @@ def test_a_parking_route_keeps_the_real_body_clear_at_every_pose_and_joins_the_p
         (mission.start.x, mission.start.y, mission.start.heading),
         (mission.goal.x, mission.goal.y, mission.goal.heading),
         vehicle,
-        raw,
-        floor_map.bounds,
+        FreeSpace(raw, floor_map.bounds),
     )
     route = routes.first()
     assert route is not None and route.cusps >= 1

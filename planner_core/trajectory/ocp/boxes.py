@@ -106,6 +106,7 @@ class FreeSpace:
     """The raw obstacles and the floor's edge, as edges for the boxes' growth and polygons for their checks."""
 
     def __init__(self, obstacles: list[np.ndarray], bounds: tuple[float, float, float, float]) -> None:
+        self.bounds = bounds
         x_min, y_min, x_max, y_max = bounds
         walls = [
             np.array(
@@ -127,6 +128,11 @@ class FreeSpace:
     def near(self, box: Box, reach_m: float) -> np.ndarray:
         """Indices of the parts whose bounding boxes meet the box grown by ``reach_m``."""
         return self.tree.query(shapely.Polygon(box.corners()).buffer(reach_m, join_style="mitre"))
+
+    def body_is_free(self, vehicle: VehicleProfile, x_m: float, y_m: float, heading_rad: float) -> bool:
+        """Whether the vehicle's rectangle at this rear-axle pose is on the floor and overlaps no part (touching is free)."""
+        body = Box((x_m, y_m), heading_rad, *body_extent(vehicle)[:2], -0.5 * vehicle.width_m, 0.5 * vehicle.width_m)
+        return self.box_is_free(body, self.near(body, 0.0))
 
     def box_is_free(self, box: Box, parts: np.ndarray) -> bool:
         """Whether the box overlaps none of these parts (touching is free)."""

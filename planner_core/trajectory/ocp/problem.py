@@ -10,11 +10,12 @@ counts slots per point rather than the floor's obstacles, and floors of one size
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from planner_core.trajectory.dynamics import FULL_CONTROLS, FULL_STATES, SIMPLE_CONTROLS, SIMPLE_STATES
+from planner_core.trajectory.ocp.boxes import FreeSpace
 from planner_core.vehicle import VehicleProfile
 
 OBSTACLE_MODELS = ("area", "lse")
@@ -105,6 +106,9 @@ class OcpInstance:
     w_reg: float = 1e-2
     w_time: float = 0.5
     eps_v_m_s: float = 0.02
+    # The rectangle model's obstacles and bounds prepared for the boxes' growth, built once per floor
+    # (None: built from them at each solve).
+    free_space: FreeSpace | None = field(default=None, compare=False, repr=False)
 
 
 @dataclass

@@ -161,7 +161,8 @@ def corridor_of(structure: OcpStructure, instance: OcpInstance, states: np.ndarr
     )
     node_windows = [window[: n + 1] for window in end_windows(n, t_f_s, instance)]
     interval_windows = tuple(window[:-1] | window[1:] for window in node_windows)
-    return interval_boxes(poses, vehicle, FreeSpace(instance.obstacles, instance.bounds), instance.margin_m, fixed, interval_windows)
+    space = instance.free_space or FreeSpace(instance.obstacles, instance.bounds)
+    return interval_boxes(poses, vehicle, space, instance.margin_m, fixed, interval_windows)
 
 
 def _solve_in_boxes(structure: OcpStructure, instance: OcpInstance, guess: OcpGuess, caps: IpoptCaps, *, cache_solver: bool) -> OcpSolution:
