@@ -20,7 +20,7 @@ from typing import Any, get_args
 
 from pydantic import ValidationError
 
-from planner_core import METHODS, InvalidMissionError, PlannerError, Rule
+from planner_core import COLLISION_MODELS, METHODS, InvalidMissionError, PlannerError, Rule, SolverOptions
 
 EXIT_BAD_INPUT = 2
 DEFAULT_OPENAPI_PATH = Path("openapi/openapi.json")
@@ -66,6 +66,9 @@ def build_parser() -> argparse.ArgumentParser:
     select.add_argument("--mission", type=Path, metavar="FILE", help="mission JSON file (default: the scenario's mission)")
     select.add_argument("--rule", choices=RULES, default="utopia", help="selection rule (default utopia)")
     select.add_argument("--json", action="store_true", help="print the POST /v1/exit-selections response body")
+    select.add_argument(
+        "--collision-model", choices=COLLISION_MODELS, default="disc", help="the map the exits are chosen on (default disc, the paper's)"
+    )
     select.set_defaults(handler=_select_exits)
 
     plan = commands.add_parser(
@@ -74,6 +77,12 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("building", type=Path, metavar="BUILDING", help="building or scenario JSON file")
     plan.add_argument("--mission", type=Path, metavar="FILE", help="mission JSON file (default: the scenario's mission)")
     plan.add_argument("--method", choices=METHODS, default="hierarchical", help="solve method (default hierarchical)")
+    plan.add_argument(
+        "--collision-model",
+        choices=COLLISION_MODELS,
+        default="disc",
+        help="disc (the paper's, default) or rectangle (the real body: doors, docks, parking)",
+    )
     plan.add_argument("--out", type=Path, metavar="FILE", help="write the full result JSON here")
     plan.set_defaults(handler=_plan)
 
@@ -299,7 +308,14 @@ def _select_exits(args: argparse.Namespace) -> int:
 
     scenario, mission = _load_inputs(args.building, args.mission)
     with _planner_errors(args.building, args.mission):
-        selection = select_exits(scenario.building(), mission, vehicle=scenario.vehicle, openness=scenario.openness, rule=args.rule)
+        selection = select_exits(
+            scenario.building(),
+            mission,
+            vehicle=scenario.vehicle,
+            openness=scenario.openness,
+            rule=args.rule,
+            collision_model=args.collision_model,
+        )
     body = selection.model_dump(mode="json", by_alias=True)
     if args.json:
         print(json.dumps(body, indent=2))
@@ -334,7 +350,14 @@ def _plan(args: argparse.Namespace) -> int:
 
     scenario, mission = _load_inputs(args.building, args.mission)
     with _planner_errors(args.building, args.mission):
-        plan = prepare_mission(scenario.building(), mission, vehicle=scenario.vehicle, method=args.method, openness=scenario.openness)
+        plan = prepare_mission(
+            scenario.building(),
+            mission,
+            vehicle=scenario.vehicle,
+            method=args.method,
+            openness=scenario.openness,
+            solver=SolverOptions(collision_model=args.collision_model),
+        )
     print(f"exits {list(plan.exits)}, method {args.method}, {len(plan.floor_tasks)} floors to solve", file=sys.stderr)
 
     def report(floor: FloorResult, done: int, total: int) -> None:

@@ -201,3 +201,22 @@ def test_bench_rows_print_as_an_aligned_table():
     table = format_table([{"case": "a", "p50_ms": 1.234567}, {"case": "bb", "extra": 3}])
     assert table.splitlines()[0].split() == ["case", "p50_ms", "extra"]
     assert "1.235" in table
+
+
+def test_select_and_plan_take_the_collision_model_a_door_only_the_real_body_passes(tmp_path):
+    from tests.planner_core.test_rectangle_model import door_scenario
+
+    building = tmp_path / "door.json"
+    building.write_text(door_scenario().model_dump_json(exclude_none=True))
+    refused = run_cli("select-exits", str(building))
+    assert refused.returncode == 2 and "none of the 1 exit plans" in refused.stderr, refused.stderr
+    selected = run_cli("select-exits", str(building), "--collision-model", "rectangle", "--json")
+    assert selected.returncode == 0, selected.stderr
+    assert [option["exits"] for option in json.loads(selected.stdout)["options"]] == [[]]
+    out = tmp_path / "result.json"
+    done = run_cli("plan", str(building), "--collision-model", "rectangle", "--out", str(out), timeout_s=300)
+    assert done.returncode == 0, done.stderr
+    floor = json.loads(out.read_text())["floors"][0]
+    assert floor["status"] == "optimal" and floor["verification"]["passed"]
+    bad = run_cli("plan", str(building), "--collision-model", "circle")
+    assert bad.returncode == 2 and "--collision-model" in bad.stderr
