@@ -18,7 +18,8 @@ from planner_core.map.building import Building, Connector, Mission, Pose
 from planner_core.map.floor_map import FloorMap, check_point_free, check_pose_free, inflation_radius_m, prepare_floor
 from planner_core.map.gvd import Gvd, floor_gvd
 from planner_core.selection.openness import OpennessParameters, node_openness
-from planner_core.selection.search import GvdPath, connect_point, shortest_paths
+from planner_core.selection.passages import narrowest_passage
+from planner_core.selection.search import SEPARATE_REGIONS, GvdPath, connect_point, shortest_paths
 from planner_core.trajectory.verify import BOUND_TOLERANCE
 from planner_core.vehicle import VehicleProfile
 
@@ -46,6 +47,9 @@ class LegTable:
     floor_maps: dict[int, FloorMap]
     gvds: dict[int, Gvd]
     openness: OpennessParameters
+    vehicle: VehicleProfile = field(default_factory=VehicleProfile)
+    collision_model: str = "disc"
+    radius_m: float = 0.0  # what the floors were grown by (floor_map.inflation_radius_m)
     _legs: dict[tuple[int, str, str], LegCost | str] = field(default_factory=dict)
     _searches: dict[tuple, list[LegCost | str]] = field(default_factory=dict)
     _link_cache: dict[tuple, list[tuple[int, float]]] = field(default_factory=dict)
@@ -82,15 +86,30 @@ class LegTable:
             links = [self._links(level, point) for point in [(source.x, source.y), *targets]]
             paths = shortest_paths(self.gvds[level], (source.x, source.y), links[0], targets, links[1:])
             costs: list[LegCost | str] = []
-            for path in paths:
+            for target, path in zip(targets, paths):
                 if isinstance(path, str):
-                    costs.append(path)
+                    costs.append(self._why_apart(level, (source.x, source.y), target, path))
                 else:
                     values = node_openness(path.node_clearance_m, self.openness)
                     costs.append(LegCost(path, float(values.sum()), int(values.size)))
             self._searches[memo_key] = costs
         for departure, cost in zip(departures, self._searches[memo_key]):
             self._legs[(index, arrival, departure)] = f"level {level}: {cost}" if isinstance(cost, str) else cost
+
+    def _why_apart(self, level: int, source: tuple[float, float], target: tuple[float, float], reason: str) -> str:
+        """The reason a leg has no path, with the passage too narrow for the grown body where there is one."""
+        if SEPARATE_REGIONS not in reason:
+            return reason
+        passage = narrowest_passage(self.building.floor(level), source, target)
+        if passage is None:
+            return reason
+        text = (
+            f"{reason}; the widest way between them narrows to {passage.width_m:.2f} m at ({passage.x_m:.2f}, {passage.y_m:.2f}), "
+            f"where the {self.collision_model} model, its map grown by {self.radius_m:.3f} m, needs {2 * self.radius_m:.2f} m"
+        )
+        if self.collision_model == "disc" and passage.width_m > self.vehicle.width_m:
+            text += f" (the vehicle's rectangle is {self.vehicle.width_m:g} m wide: collision_model 'rectangle' may pass it)"
+        return text
 
     def _links(self, level: int, point: tuple[float, float]) -> list[tuple[int, float]]:
         """A terminal's links onto the GVD, computed once per floor layout and point."""
@@ -172,7 +191,9 @@ def build_leg_table(
                 check_stop(floor_maps[level], connector, level)
         candidates.append([c.id for c in serving])
     gvds = {level: floor_gvd(floor_maps[level]) for level in chain}
-    return LegTable(building, mission, chain, candidates, floor_maps, gvds, openness or OpennessParameters())
+    return LegTable(
+        building, mission, chain, candidates, floor_maps, gvds, openness or OpennessParameters(), vehicle, collision_model, radius_m
+    )
 
 
 def check_stop(floor_map: FloorMap, connector: Connector, level: int) -> None:

@@ -46,6 +46,10 @@ class GvdPath:
     length_m: float
 
 
+# Why a leg between two poses linked to the GVD has no path (selection.legs adds the passage too narrow).
+SEPARATE_REGIONS = "they lie in separate free regions"
+
+
 def connect_point(
     gvd: Gvd,
     floor_map: FloorMap,
@@ -113,7 +117,7 @@ def shortest_paths(
         elif not links:
             results.append(f"({target[0]}, {target[1]}) cannot reach the GVD")
         elif not np.isfinite(distances[terminal]):
-            results.append(f"no path from ({source[0]}, {source[1]}) to ({target[0]}, {target[1]}): they lie in separate free regions")
+            results.append(f"no path from ({source[0]}, {source[1]}) to ({target[0]}, {target[1]}): {SEPARATE_REGIONS}")
         else:
             nodes = []
             node = predecessors[terminal]

@@ -25,11 +25,13 @@ from planner_core.selection.legs import start_steering_refusal
 from planner_core.tasks import FloorResult, FloorTask, ObstacleCount, StageResult, Status, Trajectory, Verification
 from planner_core.trajectory import time_grid
 from planner_core.trajectory.corridor import corridor_box, path_clearance_m, relevant_parts
+from planner_core.trajectory.end_manoeuvres import EndManoeuvres
 from planner_core.trajectory.guides import turning_guide
 from planner_core.trajectory.hierarchical import MethodOutcome, solve_method
 from planner_core.trajectory.ocp import IpoptCaps, OcpInstance, OcpSolution
 from planner_core.trajectory.ocp.boxes import FreeSpace
-from planner_core.trajectory.parking import ParkingRoutes
+from planner_core.trajectory.ocp.solve import BOX_ROUNDS
+from planner_core.trajectory.parking import ParkingRoutes, RouteSource
 from planner_core.trajectory.verify import BOUND_TOLERANCE, DEFECT_TOLERANCE, HEADING_TOLERANCE_RAD, POSE_TOLERANCE_M, verify_trajectory
 from planner_core.vehicle import VehicleProfile
 
@@ -48,6 +50,9 @@ FreeBox = tuple[float, float, float, float]
 # manoeuvre, not a journey (TPCAP's are 1.1-11.6 apart; the real buildings' legs 40-220, where a
 # search of 2,500 expansions per radius found nothing and cost up to 3 s).
 PARKING_REACH_RADII = 12.0
+# The rectangle's guide path is refused where it is narrower than the body by more than this [m]
+# (the GVD's nodes sample the medial axis, so the narrowest point may fall between two of them).
+NARROW_TOLERANCE_M = 0.01
 
 
 def solve_floor(task: FloorTask) -> FloorResult:
@@ -172,7 +177,9 @@ class _FloorSolve:
         self.aligned_xy = np.asarray(task.aligned_path, dtype=float) if task.aligned_path else None
         self.rectangle = task.solver.collision_model == "rectangle"
         self.space: FreeSpace | None = None
-        self.routes: ParkingRoutes | None = None
+        self.routes: RouteSource | None = None
+        # Poses at most PARKING_REACH_RADII apart: a manoeuvre, not a journey.
+        self.manoeuvre = math.hypot(goal.x - start.x, goal.y - start.y) <= PARKING_REACH_RADII * task.vehicle.min_turning_radius_m
         if self.rectangle:
             # The real body in free boxes (planner_core.trajectory.ocp.boxes): the raw parts, all of
             # them (each box's growth looks only at those within its reach), on the floor's bounds,
@@ -189,15 +196,35 @@ class _FloorSolve:
         # The rectangle model constrains the raw parts: the counts are theirs.
         self.obstacles = ObstacleCount(total=len(self.used) if self.rectangle else len(self.inflated), used=len(self.used))
 
-    def _parking_routes(self, space: FreeSpace) -> ParkingRoutes | None:
-        """The real body's routes from start to goal (:class:`~planner_core.trajectory.parking.ParkingRoutes`, searched
-        when asked for); None without both headings or for poses farther apart than ``PARKING_REACH_RADII``."""
+    def _parking_routes(self, space: FreeSpace) -> RouteSource | None:
+        """The real body's routes from start to goal, searched when asked for: for poses at most ``PARKING_REACH_RADII``
+        apart, with both headings, a parking manoeuvre's (:class:`~planner_core.trajectory.parking.ParkingRoutes`);
+        farther apart, the path with a manoeuvre at each end that faces away from it
+        (:class:`~planner_core.trajectory.end_manoeuvres.EndManoeuvres`)."""
         start, goal, vehicle = self.task.start, self.task.goal, self.task.vehicle
+        if not self.manoeuvre:
+            ends = ((start.x, start.y, start.heading), (goal.x, goal.y, goal.heading))
+            return EndManoeuvres(self.path_xy, *ends, vehicle, space, self.task.solver.m_points)
         if start.heading is None or goal.heading is None:
             return None
-        if math.hypot(goal.x - start.x, goal.y - start.y) > PARKING_REACH_RADII * vehicle.min_turning_radius_m:
-            return None
         return ParkingRoutes((start.x, start.y, start.heading), (goal.x, goal.y, goal.heading), vehicle, space)
+
+    def _too_narrow(self) -> str | None:
+        """Why the rectangle cannot follow its guide, if it cannot: the GVD path's narrowest point (twice its clearance from
+        the raw obstacles, its ends' links to the poses left out) is narrower than the body."""
+        interior = self.path_xy[1:-1]
+        if len(interior) == 0:
+            return None
+        widths_m = 2.0 * path_clearance_m(interior, self.used, self.task.bounds)
+        tightest = int(np.argmin(widths_m))
+        width_m, vehicle = float(widths_m[tightest]), self.task.vehicle
+        if width_m >= vehicle.width_m - NARROW_TOLERANCE_M:
+            return None
+        x_m, y_m = interior[tightest]
+        return (
+            f"the path narrows to {width_m:.2f} m at ({x_m:.2f}, {y_m:.2f}): too narrow for the vehicle's rectangle, "
+            f"{vehicle.width_m:g} m wide (no wider way was found on the guide map)"
+        )
 
     def _route_cpu_s(self) -> float:
         """The CPU time the parking routes' searches took (they run when a grid or stage 1 first asks for a route)."""
@@ -222,6 +249,9 @@ class _FloorSolve:
                 return self._without_solve(
                     "infeasible", f"the {label} pose puts the footprint centre inside an inflated obstacle or too close to a wall"
                 )
+        narrow = self._too_narrow() if self.rectangle else None
+        if narrow is not None:
+            return self._without_solve("infeasible", narrow)
         standing = _standing(task) if _nothing_to_drive(start, goal) else None
         if standing is not None:
             trajectory, verification = standing
@@ -293,6 +323,7 @@ class _FloorSolve:
             margin_m=options.margin_m,
             free_space=self.space,
             w_time=options.stage1_time_weight,
+            box_rounds=BOX_ROUNDS if self.manoeuvre else 1,
         )
         outcome = solve_method(
             grid_task.method,
@@ -308,6 +339,7 @@ class _FloorSolve:
             aligned_xy=self.aligned_xy,
             collision_model=options.collision_model,
             routes=self.routes,
+            stage2_grid=time_grid.Stage2Grid(options.dt_max_s, options.n_intervals) if self.rectangle and options.auto_intervals else None,
         )
         trajectory = _trajectory(outcome.solution)
         answer = _Answer(outcome, trajectory, _verify(grid_task, trajectory))

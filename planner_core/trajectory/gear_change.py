@@ -16,7 +16,7 @@ import numpy as np
 from planner_core.trajectory.guides import sharpest_turn
 from planner_core.trajectory.headings import _end_gaps_rad
 from planner_core.trajectory.ocp import OcpGuess
-from planner_core.trajectory.warm_start import GUESS_CAP_FRACTION, _guide_curve, _rate_limited, path_guess, sample_path
+from planner_core.trajectory.warm_start import GUESS_CAP_FRACTION, _rate_limited, guide_curve, path_guess, sample_path
 from planner_core.vehicle import VehicleProfile
 
 # Each of the guess's two parts is driven on this many intervals before the whole is resampled.
@@ -31,7 +31,7 @@ def gear_change_start_reverse(
 ) -> bool | None:
     """When the start's heading fits one gear along the path and the goal's the other (a goal to be
     backed into, say), whether the start's is reverse; None when one gear fits both or a heading is free."""
-    gaps = _end_gaps_rad(_guide_curve(path_xy, m_points)[2], start_heading_rad, goal_heading_rad)
+    gaps = _end_gaps_rad(guide_curve(path_xy, m_points)[2], start_heading_rad, goal_heading_rad)
     if len(gaps) < 2 or (gaps[0][1] < gaps[0][0]) == (gaps[1][1] < gaps[1][0]):
         return None
     return bool(gaps[0][1] < gaps[0][0])

@@ -30,7 +30,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
-from typing import Any, NamedTuple, TypeVar
+from typing import TYPE_CHECKING, Any, NamedTuple, TypeVar
 
 import numpy as np
 
@@ -48,13 +48,16 @@ from planner_core.trajectory.ocp import (
     n_vertices_bucket,
     solve_ocp,
 )
-from planner_core.trajectory.parking import ParkingRoutes, Route, route_guess
+from planner_core.trajectory.parking import Route, RouteSource, route_guess
 from planner_core.trajectory.warm_start import (
     GUESS_STEERING_RATE_FACTOR,
     full_guess_from_simple,
     path_gear_misfits_rad,
     path_guess,
 )
+
+if TYPE_CHECKING:
+    from planner_core.trajectory.time_grid import Stage2Grid
 
 __all__ = [
     "ALIGNED_PATH_TAG",
@@ -123,11 +126,13 @@ def _report(name: str, solution: OcpSolution) -> StageResult:
 
 
 class _Stage2Start(NamedTuple):
-    """Where stage 2 starts from: its stage name, a simplified-model trajectory and the goal heading that ends on."""
+    """Where stage 2 starts from: its stage name, a simplified-model trajectory, the goal heading that ends on, and
+    whether it is a stage-1 optimum (else a warm start, whose t_f foretells little)."""
 
     name: str
     trajectory: OcpGuess
     goal_heading_rad: float | None
+    converged: bool = False
 
 
 class _MethodRun:
@@ -146,7 +151,7 @@ class _MethodRun:
         m_guide: int,
         stage1: OcpStructure,
         stage1_caps: IpoptCaps,
-        routes: ParkingRoutes | None = None,
+        routes: RouteSource | None = None,
     ) -> None:
         self.instance = instance
         self.routes = routes
@@ -164,8 +169,12 @@ class _MethodRun:
         )
         self.first_reverse = self.reverse_misfit_rad < self.forward_misfit_rad
         self.guess_cpu_s = time.process_time() - started
-        # The first gear's latest guess (the relaxed one replaces it) and the goal heading it ends on.
-        self.guess = self.guess_along_guide(1.0, self.first_reverse)
+        # The first gear's latest guess (the retry at the other steering rate replaces it) and the goal heading it ends on.
+        # The rectangle model's first guess is driven at the relaxed rate: its boxes hold each node near
+        # the guess's, so the crawl through the GVD path's corners at the true rate held the answer to
+        # it (the office's first mission: J* 56.8 s from the true rate's guess, 33.8 s from the relaxed one).
+        self.first_rate_factor = GUESS_STEERING_RATE_FACTOR if stage1.rectangle else 1.0
+        self.guess = self.guess_along_guide(self.first_rate_factor, self.first_reverse)
         self.first_gear_goal_rad = self.instance.goal_heading_rad
         self.other_gear_name = f"stage-1 ({'forward' if self.first_reverse else 'reverse'} guess)"
 
@@ -241,7 +250,7 @@ class _MethodRun:
         for route in (route for route in routes if route.cusps):
             self.try_route(route)
             if not self.go_on():
-                if self.room_left():
+                if self.room_left() and self.routes is not None and self.routes.race_with_path:
                     self.attempt("stage-1", self.guess, GEAR_RETRY_ITERATIONS)
                 return self.stage2_starts(None)
         doubtful = retries and min(self.forward_misfit_rad, self.reverse_misfit_rad) > GEAR_RETRY_MISFIT_RAD
@@ -296,11 +305,13 @@ class _MethodRun:
             self.attempt("stage-1 (resumed)", resumed, GEAR_RETRY_ITERATIONS if self.has_optimum() else None)
 
     def try_relaxed_guess(self) -> None:
-        """The first gear again from the guess driven at a relaxed steering rate, which becomes the first gear's guess."""
+        """The first gear again from the guess driven at the other steering rate (relaxed, or the true one after a relaxed
+        first guess), which becomes the first gear's guess."""
         self._set_goal_heading(self.first_gear_goal_rad)
-        self.guess = self.guess_along_guide(GUESS_STEERING_RATE_FACTOR, self.first_reverse)
+        relaxed = self.first_rate_factor == 1.0
+        self.guess = self.guess_along_guide(GUESS_STEERING_RATE_FACTOR if relaxed else 1.0, self.first_reverse)
         self.first_gear_goal_rad = self.instance.goal_heading_rad
-        self.attempt("stage-1 (relaxed guess)", self.guess)
+        self.attempt("stage-1 (relaxed guess)" if relaxed else "stage-1 (true-rate guess)", self.guess)
 
     def try_straight_guess(self, straight_xy: np.ndarray) -> None:
         """Every guess along the GVD path failed: the straight segment's guess (two-stage's), which can
@@ -333,18 +344,22 @@ class _MethodRun:
             picks = [("stage-2", min(optimal, key=lambda item: item[0].t_f_s))]  # the earliest among equals
         else:
             picks = []
-        starts = [_Stage2Start(name, OcpGuess(best.states, best.controls, best.t_f_s), goal_rad) for name, (best, goal_rad) in picks]
+        starts = [_Stage2Start(name, OcpGuess(best.states, best.controls, best.t_f_s), goal_rad, True) for name, (best, goal_rad) in picks]
         return starts or [_Stage2Start("stage-2", self.guess, self.first_gear_goal_rad)]
 
-    def stage2(self, starts: list[_Stage2Start], structure: OcpStructure, caps: IpoptCaps) -> MethodOutcome:
-        """Stage 2 from each start; the shortest optimum is the answer, the other optima its alternatives."""
+    def stage2(self, starts: list[_Stage2Start], structure: OcpStructure, caps: IpoptCaps, grid: Stage2Grid | None = None) -> MethodOutcome:
+        """Stage 2 from each start (on a grid fitted to it, given ``grid``); the shortest optimum is the answer, the other
+        optima its alternatives."""
         finals: list[OcpSolution] = []
-        for name, trajectory, goal_heading_rad in starts:
+        for name, trajectory, goal_heading_rad, converged in starts:
             instance = replace(self.instance, goal_heading_rad=goal_heading_rad)
+            grid_structure = structure
+            if grid is not None and converged:
+                grid_structure, instance = grid.fitted(structure, instance, trajectory.t_f_s)
             started = time.process_time()
-            guess = full_guess_from_simple(trajectory, structure.n_intervals, instance.vehicle)
+            guess = full_guess_from_simple(trajectory, grid_structure.n_intervals, instance.vehicle)
             self.guess_cpu_s += time.process_time() - started
-            solution = solve_ocp(structure, instance, guess, caps)
+            solution = solve_ocp(grid_structure, instance, guess, caps)
             self.stages.append(_report(name, solution))
             finals.append(solution)
         solved = sorted((solution for solution in finals if solution.status == "optimal"), key=lambda solution: solution.t_f_s)
@@ -365,11 +380,13 @@ def solve_method(
     stage2_caps: IpoptCaps,
     aligned_xy: np.ndarray | None = None,
     collision_model: str = "disc",
-    routes: ParkingRoutes | None = None,
+    routes: RouteSource | None = None,
+    stage2_grid: Stage2Grid | None = None,
 ) -> MethodOutcome:
     """Run ``method`` on one floor; ``path_xy`` is the GVD path, ``aligned_xy`` the one held to
     the poses' headings (:func:`planner_core.selection.search.aligned_path`) and ``routes`` the
-    rectangle model's parking routes (:class:`planner_core.trajectory.parking.ParkingRoutes`), all used by ``hierarchical`` only."""
+    rectangle model's parking routes (:class:`planner_core.trajectory.parking.ParkingRoutes`), all used by ``hierarchical`` only;
+    ``stage2_grid`` fits stage 2's grid to its start (:class:`Stage2Grid`)."""
     if method not in METHODS:
         raise ValueError(f"unknown method '{method}'; expected one of {METHODS}")
     if collision_model == "rectangle":  # boxes instead of obstacle slots: the slot fields are unused
@@ -386,4 +403,4 @@ def solve_method(
         starts = [_Stage2Start("stage-2", run.guess, run.instance.goal_heading_rad)]
     else:
         starts = run.stage1_starts(retries=hierarchical, straight_xy=straight_xy, aligned_xy=aligned_xy)
-    return run.stage2(starts, stage2, stage2_caps)
+    return run.stage2(starts, stage2, stage2_caps, stage2_grid)

@@ -68,14 +68,17 @@ SHOT_EVERY = 3
 
 @dataclass(frozen=True)
 class Route:
-    """Rear-axle poses ``(M, 3)`` along the route, spaced at most a few centimetres, and each step's gear (+1, -1), ``(M - 1,)``."""
+    """Rear-axle poses ``(M, 3)`` along the route, spaced at most a few centimetres, and each step's gear (+1, -1), ``(M - 1,)``;
+    its warm start is driven at the steering-rate limit times ``steering_rate_factors`` at each pose ``(M,)`` (None: 1)."""
 
     poses: np.ndarray
     gears: np.ndarray
+    steering_rate_factors: np.ndarray | None = None
 
     def reversed(self) -> Route:
         """The same route driven the other way: poses in reverse order, each step in the other gear."""
-        return Route(self.poses[::-1].copy(), -self.gears[::-1])
+        factors = None if self.steering_rate_factors is None else self.steering_rate_factors[::-1].copy()
+        return Route(self.poses[::-1].copy(), -self.gears[::-1], factors)
 
     def cusp_steps(self) -> np.ndarray:
         """The indices of the steps that leave a cusp (each in the other gear than the step before)."""
@@ -197,10 +200,38 @@ def _warn_without_ompl() -> None:
     logger.warning("ompl is not installed (pip install 'agv-planner[peer]'): the rectangle model warm-starts without parking routes")
 
 
-class ParkingRoutes:
+class RouteSource:
+    """Routes found lazily and kept (what hierarchical's stage 1 and the time grid iterate); ``cpu_time_s`` spent finding them.
+
+    ``race_with_path``: whether stage 1 from a route that converged is raced against the first guess along the GVD path.
+    """
+
+    race_with_path = True
+
+    def __init__(self) -> None:
+        self.found: list[Route] = []
+        self.cpu_time_s = 0.0
+
+    def __iter__(self) -> Iterator[Route]:
+        index = 0
+        while index < len(self.found) or self._search_next():
+            yield self.found[index]
+            index += 1
+
+    def first(self) -> Route | None:
+        """The first route, searched for if need be; None when there is none."""
+        return next(iter(self), None)
+
+    def _search_next(self) -> bool:
+        """Find one more route (appended to ``found``); whether one was found."""
+        raise NotImplementedError
+
+
+class ParkingRoutes(RouteSource):
     """Routes of the real body from ``start`` to ``goal`` (rear-axle poses) clear of the raw obstacles, one per
     radius of ``RADIUS_FACTORS`` that has one within ``max_expansions`` (searched forward, then back
     from the goal), in that order; none without OMPL or when an end pose's body is not clear.
+    ``window`` (x_min, y_min, x_max, y_max) keeps the search within part of the floor (default: all of it).
 
     Iterating searches lazily, each radius once, and keeps what it found: a search costs up to a few
     seconds, and stage 1 usually needs only the first route.
@@ -215,38 +246,32 @@ class ParkingRoutes:
         *,
         max_expansions: int = MAX_EXPANSIONS,
         max_cpu_s: float = MAX_CPU_S,
+        window: tuple[float, float, float, float] | None = None,
     ) -> None:
+        super().__init__()
         self.start, self.goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
         self.vehicle, self.max_expansions, self.cpu_left_s = vehicle, max_expansions, max_cpu_s
-        self.found: list[Route] = []
         if not OMPL_AVAILABLE:
             _warn_without_ompl()
         self.check = _BodyCheck(vehicle, space) if OMPL_AVAILABLE else None
+        self.window = space.bounds if window is None else _clipped(window, space.bounds)
         ends_clear = self.check is not None and self.check.clear(self.start) and self.check.clear(self.goal)
         self.factors_left = list(RADIUS_FACTORS) if ends_clear else []
-        self.cpu_time_s = 0.0  # spent searching so far
-
-    def __iter__(self) -> Iterator[Route]:
-        index = 0
-        while index < len(self.found) or self._search_next():
-            yield self.found[index]
-            index += 1
-
-    def first(self) -> Route | None:
-        """The first route, searched for if need be; None when there is none."""
-        return next(iter(self), None)
 
     def _search_next(self) -> bool:
         """Search the next radii until one has a route; whether one was found."""
+        assert self.check is not None or not self.factors_left
         while self.factors_left and self.cpu_left_s > 0:
             radius_m = self.factors_left.pop(0) * self.vehicle.min_turning_radius_m
             started = time.process_time()
-            route = _search(self.start, self.goal, radius_m, self.vehicle, self.check, self.max_expansions, self.cpu_left_s)
+            search = functools.partial(
+                _search, radius_m=radius_m, vehicle=self.vehicle, check=self.check, max_expansions=self.max_expansions, window=self.window
+            )
+            route = search(self.start, self.goal, max_cpu_s=self.cpu_left_s)
             if route is None:
                 # From the goal back: a car leaves a tight slot more easily than the search finds its way in
                 # (TPCAP cases 3 and 15); second, since stage 1 followed the forward search's routes more often.
-                left_s = self.cpu_left_s - (time.process_time() - started)
-                backward = _search(self.goal, self.start, radius_m, self.vehicle, self.check, self.max_expansions, left_s)
+                backward = search(self.goal, self.start, max_cpu_s=self.cpu_left_s - (time.process_time() - started))
                 route = None if backward is None else backward.reversed()
             spent_s = time.process_time() - started
             self.cpu_left_s -= spent_s
@@ -257,6 +282,11 @@ class ParkingRoutes:
         return False
 
 
+def _clipped(window: tuple[float, float, float, float], bounds: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
+    """The part of ``window`` on the floor (both as x_min, y_min, x_max, y_max)."""
+    return (max(window[0], bounds[0]), max(window[1], bounds[1]), min(window[2], bounds[2]), min(window[3], bounds[3]))
+
+
 class _DistanceToGoal:
     """The shortest distance [m] from a cell to the goal round the obstacles, 8-connected on a grid (Dijkstra, scipy).
 
@@ -265,14 +295,17 @@ class _DistanceToGoal:
     true drive (an admissible heuristic); cells it cannot reach are infinitely far.
     """
 
-    def __init__(self, goal_xy: np.ndarray, vehicle: VehicleProfile, check: _BodyCheck, cell_m: float) -> None:
-        x_min, y_min, x_max, y_max = check.bounds
+    def __init__(
+        self, goal_xy: np.ndarray, vehicle: VehicleProfile, check: _BodyCheck, cell_m: float, window: tuple[float, float, float, float]
+    ) -> None:
+        x_min, y_min, x_max, y_max = self.window = window
         self.origin, self.cell_m = np.array([x_min, y_min]), cell_m
         nx, ny = max(1, math.ceil((x_max - x_min) / cell_m)), max(1, math.ceil((y_max - y_min) / cell_m))
         centres_x = x_min + (np.arange(nx) + 0.5) * cell_m
         centres_y = y_min + (np.arange(ny) + 0.5) * cell_m
         grid_x, grid_y = np.meshgrid(centres_x, centres_y, indexing="ij")
-        grown = shapely.union_all(check.space.polygons).buffer(max(0.0, min(0.5 * vehicle.width_m, vehicle.rear_overhang_m) - cell_m))
+        near = check.space.tree.query(shapely.box(*window).buffer(cell_m))
+        grown = shapely.union_all(check.space.polygons[near]).buffer(max(0.0, min(0.5 * vehicle.width_m, vehicle.rear_overhang_m) - cell_m))
         free = ~shapely.contains_xy(grown, grid_x, grid_y)
         self.shape = free.shape
         goal_cell = self._cell(goal_xy)
@@ -296,6 +329,10 @@ class _DistanceToGoal:
         return int(np.clip(i, 0, self.shape[0] - 1)), int(np.clip(j, 0, self.shape[1] - 1))
 
     def __call__(self, pose: np.ndarray) -> float:
+        """The distance from the pose's cell; infinite off the window."""
+        x_min, y_min, x_max, y_max = self.window
+        if not (x_min <= pose[0] <= x_max and y_min <= pose[1] <= y_max):
+            return math.inf
         return float(self.distance[self._cell(pose)])
 
 
@@ -307,8 +344,9 @@ def _search(
     check: _BodyCheck,
     max_expansions: int,
     max_cpu_s: float,
+    window: tuple[float, float, float, float],
 ) -> Route | None:
-    """The hybrid A* search with arcs of ``radius_m``, within ``max_expansions`` and ``max_cpu_s``."""
+    """The hybrid A* search with arcs of ``radius_m``, within ``max_expansions``, ``max_cpu_s`` and the ``window``."""
     started = time.process_time()
     step_m = STEP_FRACTION * radius_m
     check_m = CHECK_FRACTION * vehicle.width_m
@@ -325,7 +363,7 @@ def _search(
     poses: list[np.ndarray] = [start_pose]
     parents, gears, moves = [-1], [0.0], [np.zeros((0, 3))]
     costs = [0.0]
-    to_goal = _DistanceToGoal(goal_pose, vehicle, check, cell_m)
+    to_goal = _DistanceToGoal(goal_pose, vehicle, check, cell_m, window)
 
     def heuristic(pose: np.ndarray) -> float:
         """The longer of the Reeds-Shepp length (no obstacles) and the distance round the obstacles (no turning radius)."""
@@ -389,7 +427,7 @@ def route_guess(
     route: Route, *, start_phi_rad: float, goal_heading_rad: float | None, vehicle: VehicleProfile, n_intervals: int, t_f_max_s: float
 ) -> OcpGuess:
     """The stage-1 warm start (simplified model) driving the route: each cusp-free piece as fast as the
-    limits allow along it (:func:`~planner_core.trajectory.warm_start.speed_profile`), at rest at
+    limits allow along it (the steering rate's times the route's ``steering_rate_factors``) (:func:`~planner_core.trajectory.warm_start.speed_profile`), at rest at
     every cusp, sped up uniformly to fit ``GUESS_CAP_FRACTION`` of ``t_f_max_s``, then sampled on
     ``n_intervals`` equal intervals. Its last heading is the goal's equivalent the route arrives at."""
     times, rows = [], []
@@ -401,7 +439,8 @@ def route_guess(
         curvature = np.gradient(piece[:, 2], arc) if len(arc) > 2 else np.zeros(len(arc))
         steering = np.clip(np.arctan(gear * vehicle.wheelbase_m * curvature), -vehicle.phi_max_rad, vehicle.phi_max_rad)
         speed_max = vehicle.v_max_m_s if gear > 0 else -vehicle.v_min_m_s
-        speeds, piece_times = _drive(arc, _steering_change_per_m(arc, steering), speed_max, vehicle, 1.0)
+        factors = 1.0 if route.steering_rate_factors is None else route.steering_rate_factors[first : last + 1]
+        speeds, piece_times = _drive(arc, _steering_change_per_m(arc, steering), speed_max, vehicle, factors)
         start_index = 0 if not rows else 1  # the cusp's pose ends one piece and starts the next
         times.append(clock + piece_times[start_index:])
         rows.append(np.column_stack([piece[start_index:], gear * speeds[start_index:], steering[start_index:]]))

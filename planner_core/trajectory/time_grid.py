@@ -9,14 +9,15 @@ iterations weighted by N, never CPU seconds, so the same floor is decided alike 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from planner_core.map.geometry import polyline_length_m
 from planner_core.tasks import FloorTask, SolverOptions, StageResult, Verification
 from planner_core.trajectory.hierarchical import FRESH_CAPS_TAGS
-from planner_core.trajectory.ocp import OcpSolution
-from planner_core.trajectory.parking import ParkingRoutes
+from planner_core.trajectory.ocp import OcpInstance, OcpSolution, OcpStructure
+from planner_core.trajectory.parking import RouteSource
 from planner_core.trajectory.verify import DEFECT_TOLERANCE
 from planner_core.trajectory.warm_start import time_guess_s
 from planner_core.vehicle import VehicleProfile
@@ -28,7 +29,29 @@ MAX_INTERVALS = 400
 # The t_f cap N * dt_max must exceed the path's time guess by this factor: the optimum was up to
 # 1.6x the guess on the benchmark floors (slow steering makes turns long).
 T_F_HEADROOM = 2.0
+# Stage 2's grid fitted to its start holds this many times the start's t_f (Stage2Grid): stage 2's
+# optimum was within 3 % of stage 1's on the real buildings' floors.
+STAGE2_T_F_HEADROOM = 1.5
 FIXED_GRID_NOTE = "the grid is fixed (auto_intervals is false): raise n_intervals or dt_max_s"
+
+
+@dataclass(frozen=True)
+class Stage2Grid:
+    """Stage 2's grid fitted to its start: ``STAGE2_T_F_HEADROOM`` times the start's t_f in steps of at most ``dt_max_s``,
+    at least ``min_intervals`` and at most the floor's grid. For the rectangle model, whose boxes need no
+    tunnelling bound: the floor's grid is sized before any solve, from a time guess and with twice the
+    room (``time_grid.T_F_HEADROOM``), while stage 1's t_f foretells stage 2's within a few per cent."""
+
+    dt_max_s: float
+    min_intervals: int
+
+    def fitted(self, structure: OcpStructure, instance: OcpInstance, t_f_start_s: float) -> tuple[OcpStructure, OcpInstance]:
+        """The stage-2 structure and instance (its t_f cap) for a start of this t_f."""
+        needed = math.ceil(STAGE2_T_F_HEADROOM * t_f_start_s / self.dt_max_s / INTERVAL_STEP) * INTERVAL_STEP
+        n = min(structure.n_intervals, max(self.min_intervals, needed))
+        if n == structure.n_intervals:
+            return structure, instance
+        return replace(structure, n_intervals=n), replace(instance, t_f_max_s=min(instance.t_f_max_s, n * self.dt_max_s))
 
 
 class GridRefusal(Exception):
@@ -61,7 +84,7 @@ def stage1_intervals(n: int, options: SolverOptions) -> int:
     return min(MAX_INTERVALS, max(5, round(n * options.n_intervals_stage1 / options.n_intervals)))
 
 
-def route_time_guess_s(routes: ParkingRoutes | None, vehicle: VehicleProfile) -> float:
+def route_time_guess_s(routes: RouteSource | None, vehicle: VehicleProfile) -> float:
     """The time guess of the first parking route: each cusp-free piece's, summed, and the time the wheel needs at each
     cusp to swing between the arcs there at the steering-rate limit (0 without a route)."""
     route = None if routes is None else routes.first()
@@ -77,7 +100,7 @@ def route_time_guess_s(routes: ParkingRoutes | None, vehicle: VehicleProfile) ->
     return drive_s + float(swings_rad) / vehicle.omega_max_rad_s
 
 
-def time_grid(task: FloorTask, obstacles: list[np.ndarray], routes: ParkingRoutes | None = None) -> tuple[int, int, float, float]:
+def time_grid(task: FloorTask, obstacles: list[np.ndarray], routes: RouteSource | None = None) -> tuple[int, int, float, float]:
     """N, stage-1 N, and the bounds of t_f for this floor.
 
     ``t_f`` is at least the straight-line time at full speed and at most the smallest of the

@@ -141,7 +141,7 @@ def _steering_change_per_m(arc_m: np.ndarray, steering_rad: np.ndarray) -> np.nd
 
 
 def _fastest_speeds(
-    arc_m: np.ndarray, steering_per_m: np.ndarray, speed_max_m_s: float, vehicle: VehicleProfile, steering_rate_factor: float
+    arc_m: np.ndarray, steering_per_m: np.ndarray, speed_max_m_s: float, vehicle: VehicleProfile, steering_rate_factor: float | np.ndarray
 ) -> np.ndarray:
     """:func:`speed_profile` from the path's ``|dphi/ds|``, which the relaxation search reuses."""
     ds_m = np.diff(arc_m)
@@ -156,7 +156,7 @@ def _fastest_speeds(
 
 
 def _drive(
-    arc_m: np.ndarray, steering_per_m: np.ndarray, speed_max_m_s: float, vehicle: VehicleProfile, steering_rate_factor: float
+    arc_m: np.ndarray, steering_per_m: np.ndarray, speed_max_m_s: float, vehicle: VehicleProfile, steering_rate_factor: float | np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """The speed profile along the path and the time at each of its points."""
     speeds = _fastest_speeds(arc_m, steering_per_m, speed_max_m_s, vehicle, steering_rate_factor)
@@ -164,7 +164,7 @@ def _drive(
     return speeds, np.concatenate([[0.0], np.cumsum(np.diff(arc_m) / np.maximum(mean_speeds, 1e-6))])
 
 
-def _guide_curve(path_xy: np.ndarray, m_points: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def guide_curve(path_xy: np.ndarray, m_points: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The smoothed polyline through ``m_points`` samples of the path: its points, arc length and tangent headings."""
     samples = sample_path(path_xy, max(2, m_points))
     curve = smooth_path(samples, GUESS_STEP_M, SMOOTHING_SIGMA_M)
@@ -182,7 +182,7 @@ def path_gear_misfits_rad(
     path_xy: np.ndarray, m_points: int, start_heading_rad: float | None, goal_heading_rad: float | None
 ) -> tuple[float, float]:
     """The poses' summed heading gaps to the guess's path driven forward and in reverse; :func:`path_guess` takes the smaller when not told."""
-    tangents = _guide_curve(path_xy, m_points)[2]
+    tangents = guide_curve(path_xy, m_points)[2]
     return _gear_misfits_rad(tangents[[0, -1]], start_heading_rad, goal_heading_rad)
 
 
@@ -215,7 +215,7 @@ def path_guess(
     The whole path is driven in reverse when ``reverse`` says so; ``None`` chooses the gear whose
     headings fit the poses' best (:func:`path_gear_misfits_rad`).
     """
-    curve, arc, tangents = _guide_curve(path_xy, m_points)
+    curve, arc, tangents = guide_curve(path_xy, m_points)
     is_reverse = _drives_in_reverse(tangents[[0, -1]], start_heading_rad, goal_heading_rad) if reverse is None else reverse
     gear = -1.0 if is_reverse else 1.0
     headings = tangents + (math.pi if is_reverse else 0.0)

@@ -233,3 +233,50 @@ def test_a_tpcap_parking_case_is_planned_with_the_rectangle_optimal_verified_and
     speeds = np.asarray(floor.trajectory.v)
     assert speeds.min() < -0.1 and speeds.max() > 0.1  # a gear change
     assert any("(parking route)" in stage.name for stage in floor.stages)
+
+
+def _door_walls(gap_m: float, centre_y: float = 2.0, x_m: float = 4.0, name: str = "wall") -> list[dict]:
+    """A wall across the floor at ``x_m`` with a door ``gap_m`` wide centred on ``centre_y``."""
+    half = 0.5 * gap_m
+    return [
+        {"id": f"{name}-south", "rect": [x_m - 0.05, 0.0, x_m + 0.05, centre_y - half]},
+        {"id": f"{name}-north", "rect": [x_m - 0.05, centre_y + half, x_m + 0.05, 4.0]},
+    ]
+
+
+def test_with_the_rectangle_a_door_narrower_than_the_body_is_refused_naming_the_passage_without_a_solve():
+    scenario = _scenario(_door_walls(VEHICLE.width_m - 0.05), {"x": 1.0, "y": 2.0, "heading": 0.0}, {"x": 7.0, "y": 2.0, "heading": 0.0})
+    floor = _plan(scenario, RECTANGLE).floors[0]
+    assert floor.status == "infeasible" and floor.stages == []
+    assert "narrows to 0.25 m at (4.00, 2.00)" in floor.message and "0.3 m wide" in floor.message
+
+
+def test_with_the_disc_an_unreachable_goal_names_the_narrowest_passage_of_the_widest_way_and_the_width_it_needs():
+    with pytest.raises(NoFeasiblePlanError) as refused:
+        _plan(door_scenario(), SolverOptions(collision_model="disc"))
+    (reason,) = refused.value.reasons
+    door_m = VEHICLE.width_m + DOOR_SLACK_M
+    assert f"narrows to {door_m:.2f} m at (4.0" in reason and f"needs {2 * VEHICLE.half_diagonal_m:.2f} m" in reason
+    assert "collision_model 'rectangle' may pass it" in reason
+
+
+TWO_DOORS = [  # one wall at x = 4 with doors at y 0.8-1.2 (0.4 m) and 2.5-3.0 (0.5 m)
+    {"id": "wall-a", "rect": [3.95, 0.0, 4.05, 0.8]},
+    {"id": "wall-b", "rect": [3.95, 1.2, 4.05, 2.5]},
+    {"id": "wall-c", "rect": [3.95, 3.0, 4.05, 4.0]},
+]
+
+
+@pytest.mark.parametrize(
+    ("walls", "expected_m"),
+    [
+        (TWO_DOORS, 0.5),  # side by side: the wider door is the way
+        (_door_walls(0.5, x_m=3.0, name="first") + _door_walls(0.4, x_m=5.0, name="second"), 0.4),  # one after the other
+    ],
+)
+def test_the_narrowest_passage_is_that_of_the_widest_way(walls, expected_m):
+    from planner_core.selection.passages import narrowest_passage
+
+    scenario = _scenario(walls, {"x": 1.0, "y": 2.0, "heading": 0.0}, {"x": 7.0, "y": 2.0, "heading": 0.0})
+    passage = narrowest_passage(scenario.building().floor(1), (1.0, 2.0), (7.0, 2.0))
+    assert passage is not None and passage.width_m == pytest.approx(expected_m, abs=0.03)

@@ -109,6 +109,8 @@ class OcpInstance:
     # The rectangle model's obstacles and bounds prepared for the boxes' growth, built once per floor
     # (None: built from them at each solve).
     free_space: FreeSpace | None = field(default=None, compare=False, repr=False)
+    # How many box rounds the rectangle model's stage 2 may solve (ocp.solve.BOX_ROUNDS for manoeuvres).
+    box_rounds: int = 1
 
 
 @dataclass

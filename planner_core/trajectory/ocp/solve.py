@@ -34,8 +34,9 @@ logger = logging.getLogger(__name__)
 
 # A solve whose points meet a part outside their slots is repeated with slots from its answer, at most this often.
 SLOT_ROUNDS = 3
-# The rectangle model's stage 2 is solved again in boxes grown along its answer, at most this often in all,
-# while each round shortens t_f by more than this fraction.
+# A manoeuvre's stage 2 (OcpInstance.box_rounds) is solved again in boxes grown along its answer, at most
+# this often in all, while each round shortens t_f by more than this fraction. On TPCAP the rounds
+# shortened J* by up to 10 %; on the real buildings' long legs by 0.3-1.5 % for a whole solve each.
 BOX_ROUNDS = 3
 BOX_ROUND_GAIN = 0.005
 
@@ -168,7 +169,7 @@ def corridor_of(structure: OcpStructure, instance: OcpInstance, states: np.ndarr
 def _solve_in_boxes(structure: OcpStructure, instance: OcpInstance, guess: OcpGuess, caps: IpoptCaps, *, cache_solver: bool) -> OcpSolution:
     """:func:`solve_ocp` for the rectangle model: the boxes grown along the guess, then a solve; in stage 2, again
     with boxes grown along the answer while that shortens ``t_f`` by more than ``BOX_ROUND_GAIN`` (at most
-    ``BOX_ROUNDS`` solves within the stage's caps): the boxes hold the answer near the warm start, which
+    ``instance.box_rounds`` solves within the stage's caps): the boxes hold the answer near the warm start, which
     stage 1's shorter grid and looser objective placed."""
     n, nx = structure.n_intervals, len(structure.state_names)
     lbx, ubx = _variable_bounds(structure, instance)
@@ -186,7 +187,7 @@ def _solve_in_boxes(structure: OcpStructure, instance: OcpInstance, guess: OcpGu
     t_f_guess_s = float(w[-1])
     lbg, ubg = _constraint_bounds(compiled, instance, np.zeros(compiled.g_obstacles), t_f_guess_s)
     iterations, round_caps = 0, caps
-    rounds = BOX_ROUNDS if structure.stage == "full" else 1
+    rounds = instance.box_rounds if structure.stage == "full" else 1
     for round_index in range(rounds):
         boxes = corridor_of(structure, instance, w[:n_state_values].reshape((nx, n + 1), order="F"), t_f_guess_s)
         parameters = np.concatenate([_global_parameters(structure, instance), np.concatenate([box.half_planes() for box in boxes])])
@@ -197,6 +198,14 @@ def _solve_in_boxes(structure: OcpStructure, instance: OcpInstance, guess: OcpGu
         iterations += int(stats.get("iter_count", 0))
         status = str(stats.get("return_status", "unknown"))
         answer = np.asarray(result["x"]).ravel()
+        logger.debug(
+            "%s: box round %d %s after %d iterations, t_f %.3f s",
+            structure,
+            round_index + 1,
+            status,
+            stats.get("iter_count", 0),
+            answer[-1],
+        )
         if round_index and (ipopt_status_to_status(status) != "optimal" or answer[-1] >= w[-1]):
             break  # the earlier round's optimum stands
         small_gain = round_index and answer[-1] > (1.0 - BOX_ROUND_GAIN) * w[-1]
