@@ -177,6 +177,21 @@ def test_interval_boxes_hold_both_bodies_of_a_free_warm_start_with_the_margin_bu
     assert not boxes[n // 2].holds(bodies[n // 2])  # an interior body must keep the margin: the NLP moves it off the wall
 
 
+def test_with_slack_each_box_is_free_and_holds_its_interval_s_bodies_and_the_neighbouring_nodes_too():
+    bounds = (0.0, 0.0, 8.0, 4.0)
+    posts = [np.array([(x, 2.3), (x + 0.1, 2.3), (x + 0.1, 2.4), (x, 2.4)]) for x in (2.0, 3.5, 5.0)]  # just clear of the run
+    space = FreeSpace(posts, bounds)
+    xs = np.linspace(1.0, 6.0, 21)
+    poses = np.column_stack([xs, np.full_like(xs, 2.0), np.zeros_like(xs)])
+    bodies = body_corners(VEHICLE, poses)
+    n = len(poses) - 1
+    ends = (np.zeros(n, dtype=bool), np.zeros(n, dtype=bool))
+    boxes = interval_boxes(poses, VEHICLE, space, 0.0, (None, None), ends, slack_nodes=1)
+    for k, box in enumerate(boxes):
+        assert all(shapely.Polygon(box.corners()).intersection(shapely.Polygon(post)).area < 1e-9 for post in posts)
+        assert box.holds(np.concatenate(bodies[max(0, k - 1) : k + 3]))
+
+
 def _tpcap_case(number: int):
     """A TPCAP case in its floor's own frame (the bench's), and the floor map of its raw parts."""
     import json

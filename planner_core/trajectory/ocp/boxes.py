@@ -195,13 +195,17 @@ def grow_box(space: FreeSpace, seed: Box, reach_m: float = BOX_REACH_M, step_m: 
     return Box(seed.origin, seed.heading_rad, **sides)
 
 
-def _seed(space: FreeSpace, origin: np.ndarray, heading_rad: float, bodies: list[np.ndarray]) -> Box | None:
-    """The smallest box in this frame holding the bodies, or that of the first body alone, or either shrunk
-    towards the origin, whichever is free first; None when not even the origin is free."""
+def _seed(
+    space: FreeSpace, origin: np.ndarray, heading_rad: float, bodies: list[np.ndarray], wider: list[np.ndarray] | None = None
+) -> Box | None:
+    """The smallest box in this frame holding the ``wider`` corners (if given), or the bodies, or the first body
+    alone, or either of the last two shrunk towards the origin, whichever is free first; None when not even the
+    origin is free."""
     frame = Box((float(origin[0]), float(origin[1])), heading_rad, 0.0, 0.0, 0.0, 0.0)
     # Whole bodies before shrunk ones: a box grown from less than a body may be too small to hold one
     # (it ended stage 1 infeasible in a tight turn where the two bodies' hull met an obstacle).
-    candidates = [(corners, scale) for scale in (1.0, 0.5, 0.25, 0.0) for corners in (np.concatenate(bodies), bodies[0])]
+    candidates = [(corners, 1.0) for corners in wider or []]
+    candidates += [(corners, scale) for scale in (1.0, 0.5, 0.25, 0.0) for corners in (np.concatenate(bodies), bodies[0])]
     for corners, scale in candidates:
         uw = frame.local(corners)
         lo, hi = scale * uw.min(axis=0), scale * uw.max(axis=0)
@@ -232,6 +236,7 @@ def interval_boxes(
     margin_m: float,
     fixed_ends: tuple[np.ndarray | None, np.ndarray | None],
     end_intervals: tuple[np.ndarray, np.ndarray],
+    slack_nodes: int = 0,
 ) -> list[Box]:
     """One free box per interval of the warm start's rear-axle ``poses`` (N + 1, 3), each holding the body at both its nodes.
 
@@ -240,19 +245,21 @@ def interval_boxes(
     of them as is free, and the NLP must move the body into it; where not even the footprint's
     origin is free, the previous box serves (or the next one found). ``fixed_ends`` are the corners
     of the start and goal poses the boxes of the intervals in ``end_intervals`` (masks) may not cut
-    into when shrunk by ``margin_m``.
+    into when shrunk by ``margin_m``. With ``slack_nodes``, a box is seeded by the bodies of that many nodes
+    before and after its interval too, where they fit in a free box together (room for the nodes to shift in time).
     """
     bodies = body_corners(vehicle, poses)
     n = len(poses) - 1
     raw: list[Box | None] = []
     current: Box | None = None
     for k in range(n):
-        pair = np.concatenate([bodies[k], bodies[k + 1]])
-        if current is not None and current.holds(pair, -margin_m) and abs(poses[k, 2] - current.heading_rad) < math.pi / 8:
+        # With slack, a box is reused only while it holds the neighbouring nodes' bodies too.
+        held = np.concatenate(bodies[max(0, k - slack_nodes) : k + 2 + slack_nodes])
+        if current is not None and current.holds(held, -margin_m) and abs(poses[k, 2] - current.heading_rad) < math.pi / 8:
             raw.append(current)
             continue
         centre = bodies[k].mean(axis=0)
-        seed = _seed(space, centre, float(poses[k, 2]), [bodies[k], bodies[k + 1]])
+        seed = _seed(space, centre, float(poses[k, 2]), [bodies[k], bodies[k + 1]], wider=[held] if slack_nodes else None)
         current = None if seed is None else grow_box(space, seed)
         raw.append(current)
     known = [i for i, box in enumerate(raw) if box is not None]

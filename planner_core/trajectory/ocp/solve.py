@@ -39,6 +39,11 @@ SLOT_ROUNDS = 3
 # shortened J* by up to 10 %; on the real buildings' long legs by 0.3-1.5 % for a whole solve each.
 BOX_ROUNDS = 3
 BOX_ROUND_GAIN = 0.005
+# Stage 2's boxes are seeded, where that is free, by the warm start's bodies this many nodes before and
+# after their interval too: the full model's jerk-limited stops at a cusp shift its nodes in time
+# against stage 1's, and boxes seeded by two nodes alone held them there (TPCAP cases 3 and 19 ended
+# infeasible in stage 2 after stage 1 had converged; both optimal with the wider seeds).
+STAGE2_SLACK_NODES = 1
 
 
 def ipopt_status_to_status(ipopt_status: str) -> str:
@@ -163,7 +168,8 @@ def corridor_of(structure: OcpStructure, instance: OcpInstance, states: np.ndarr
     node_windows = [window[: n + 1] for window in end_windows(n, t_f_s, instance)]
     interval_windows = tuple(window[:-1] | window[1:] for window in node_windows)
     space = instance.free_space or FreeSpace(instance.obstacles, instance.bounds)
-    return interval_boxes(poses, vehicle, space, instance.margin_m, fixed, interval_windows)
+    slack = STAGE2_SLACK_NODES if structure.stage == "full" else 0
+    return interval_boxes(poses, vehicle, space, instance.margin_m, fixed, interval_windows, slack_nodes=slack)
 
 
 def _solve_in_boxes(structure: OcpStructure, instance: OcpInstance, guess: OcpGuess, caps: IpoptCaps, *, cache_solver: bool) -> OcpSolution:
