@@ -28,7 +28,7 @@ logger = logging.getLogger(__name__)
 
 TPCAP_DIR = Path(__file__).resolve().parents[2] / "scenarios" / "tpcap"
 # A refusal's message, cut to this many characters in the table (the JSON rows keep it whole).
-REASON_CHARS = 120
+REASON_CHARS = 400
 
 
 def write_tpcap_csv(path: Path, trajectory: Trajectory, offset: tuple[float, float] = (0.0, 0.0)) -> Path:
@@ -100,7 +100,8 @@ def _case_row(path: Path, scenario: Scenario, offset: tuple[float, float], model
         solver = SolverOptions(collision_model=model)
         result = plan_mission(scenario.building(), scenario.mission, vehicle=scenario.vehicle, solver=solver)
     except PlannerError as error:
-        row.update(status="refused", reason=f"{type(error).__name__}: {error}")
+        reasons = getattr(error, "reasons", None) or []  # an exit plan's, e.g. the passage too narrow for the disc
+        row.update(status="refused", reason=f"{type(error).__name__}: {error}" + (f" ({reasons[0]})" if reasons else ""))
     else:
         floor = result.floors[0]
         verification = floor.verification

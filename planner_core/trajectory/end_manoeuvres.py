@@ -29,10 +29,15 @@ from planner_core.vehicle import VehicleProfile
 # path's direction there (a turn the drive along the path cannot make on the spot); the path is then
 # driven forward, with a manoeuvre at each end that misfits it so.
 MANOEUVRE_MISFIT_RAD = 0.4 * math.pi
-# The manoeuvre ends this many least turning radii along the path, or further on where the body
-# is not clear there (in steps of half a radius), but always within the path's first (or last)
-# MANOEUVRE_MAX_FRACTION.
+# The manoeuvre ends at least this many least turning radii along the path (in steps of half a
+# radius further on while the body is not clear, or has no room), but always within the path's
+# first (or last) MANOEUVRE_MAX_FRACTION ...
 MANOEUVRE_REACH_RADII = 4.0
+# ... and where no obstacle is nearer its footprint centre than this many turning radii plus the
+# half-diagonal: in the open, where stage 1 follows the path freely. The office's pantry: ending
+# where one radius of room was left, J* 78 s and 2.2 s of CPU; with three, 51 s and 0.6 s (two: as
+# one; four: 66 s). The alcove of the tests is the same with one to four.
+MANOEUVRE_END_ROOM_RADII = 3.0
 MANOEUVRE_MAX_FRACTION = 0.45
 # The search stays within the box round both poses of a manoeuvre grown by this many radii.
 WINDOW_RADII = 5.0
@@ -116,20 +121,20 @@ class EndManoeuvres(RouteSource):
             pieces.append(goal_manoeuvre)
         return _joined(pieces)
 
-    def _has_room_to_turn(self, pose: tuple[float, float, float | None]) -> bool:
-        """Whether every part is farther from the pose's footprint centre than the least turning radius plus the
+    def _has_room_to_turn(self, pose: tuple[float, float, float | None], radii: float = 1.0) -> bool:
+        """Whether every part is farther from the pose's footprint centre than ``radii`` least turning radii plus the
         half-diagonal: room for the body to turn while it drives (the paper's open floors), where an alcove has none."""
         vehicle = self.vehicle
         if pose[2] is None:
             return True
         centre = shapely.Point(*vehicle.footprint_centre(pose[0], pose[1], pose[2]))
         nearest_m = float(shapely.distance(centre, self.space.polygons).min())
-        return nearest_m > vehicle.min_turning_radius_m + vehicle.half_diagonal_m
+        return nearest_m > radii * vehicle.min_turning_radius_m + vehicle.half_diagonal_m
 
     def _clear_index(self, curve: np.ndarray, arc: np.ndarray, tangents: np.ndarray, radius_m: float, *, forward: bool) -> int | None:
         """The index of the curve's pose where the manoeuvre ends (``forward``: from the start; else from the goal): the
-        first from ``MANOEUVRE_REACH_RADII`` radii on, in steps of half a radius, with room to turn, else the first
-        whose body is clear, within ``MANOEUVRE_MAX_FRACTION`` of the path; None without either."""
+        first from ``MANOEUVRE_REACH_RADII`` radii on, in steps of half a radius, with ``MANOEUVRE_END_ROOM_RADII`` of
+        room, else the first whose body is clear, within ``MANOEUVRE_MAX_FRACTION`` of the path; None without either."""
         length_m = float(arc[-1])
         reach_m = MANOEUVRE_REACH_RADII * radius_m
         first_clear = None
@@ -138,7 +143,7 @@ class EndManoeuvres(RouteSource):
             index = int(np.clip(np.searchsorted(arc, at_m), 1, len(arc) - 2))
             pose = _pose(curve, tangents, index)
             if self.space.body_is_free(self.vehicle, *pose):
-                if self._has_room_to_turn(pose):
+                if self._has_room_to_turn(pose, MANOEUVRE_END_ROOM_RADII):
                     return index
                 first_clear = index if first_clear is None else first_clear
             reach_m += 0.5 * radius_m

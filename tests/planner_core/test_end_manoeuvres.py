@@ -112,8 +112,10 @@ def test_a_long_leg_out_of_an_alcove_is_planned_optimal_and_verified_at_one_cent
     assert report.passed, report.problems
     speeds = np.asarray(floor.trajectory.v)
     assert speeds[: len(speeds) // 4].min() < -0.05  # it backs out of the alcove
-    stage2 = floor.stages[-1]
-    assert stage2.name == "stage-2" and stage2.n_intervals <= math.ceil(STAGE2_T_F_HEADROOM * floor.j_star / 0.6 / 10) * 10 + 10
+    # Stage 2 on a grid fitted to stage 1's answer: fewer intervals than the floor's (twice stage 1's), its cap above J*.
+    stage1, stage2 = floor.stages[0], floor.stages[-1]
+    assert stage2.name == "stage-2" and stage2.n_intervals < 2 * stage1.n_intervals
+    assert stage2.n_intervals * SolverOptions().dt_max_s >= floor.j_star
 
 
 def _instance(t_f_max_s: float) -> OcpInstance:

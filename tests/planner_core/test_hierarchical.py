@@ -351,6 +351,8 @@ def _scripted_stage_1(monkeypatch, stage_1_answers):
                 "gear": "reverse" if np.sum(guess.states[speed_row]) < 0 else "forward",
                 "max_iter": caps.max_iter,
                 "t_f_s": guess.t_f_s,
+                "n_intervals": structure.n_intervals,
+                "t_f_max_s": instance.t_f_max_s,
             }
         )
         status, t_f_s, iterations = stage_1_answers.pop(0) if structure.stage == "simplified" else ("optimal", guess.t_f_s, 10)
@@ -586,3 +588,37 @@ def test_a_path_doubling_back_on_itself_gives_a_finite_guess():
     path = np.array([[1.0, 7.0], [0.98, 7.02], [1.0, 7.0]])
     guess = path_guess(path, start_heading_rad=0.0, start_phi_rad=0.0, goal_heading_rad=0.0, vehicle=VEHICLE, n_intervals=60, m_points=20)
     assert np.all(np.isfinite(guess.states)) and np.all(np.isfinite(guess.controls)) and math.isfinite(guess.t_f_s)
+
+
+def test_the_rectangle_starts_from_the_relaxed_guess_retries_at_the_true_rate_and_fits_stage_2_to_stage_1(monkeypatch):
+    from planner_core.trajectory.time_grid import Stage2Grid
+
+    path = np.array([[1.0, 2.0], [5.0, 2.0], [9.0, 2.0], [9.0, 6.0]])
+
+    def solve(collision_model, grid):
+        return hierarchical.solve_method(
+            "hierarchical",
+            _box_floor_instance((1.0, 2.0), 0.0, (9.0, 6.0), math.pi / 2),
+            path,
+            n_intervals=100,
+            n_intervals_stage1=50,
+            m_points=9,
+            obstacle_model="area",
+            obstacle_slots=1,
+            stage1_caps=IpoptCaps(1e-3, 500, 5.0, 10.0),
+            stage2_caps=IpoptCaps(1e-6, 1000, 10.0, 20.0),
+            collision_model=collision_model,
+            stage2_grid=grid,
+        )
+
+    disc_calls = _scripted_stage_1(monkeypatch, [FAILED, ("optimal", 20.0, 50)])
+    assert [stage.name for stage in solve("disc", None).stages] == ["stage-1", "stage-1 (relaxed guess)", "stage-2"]
+    calls = _scripted_stage_1(monkeypatch, [FAILED, ("optimal", 20.0, 50)])
+    outcome = solve("rectangle", Stage2Grid(dt_max_s=0.6, min_intervals=30))
+    assert [stage.name for stage in outcome.stages] == ["stage-1", "stage-1 (true-rate guess)", "stage-2"]
+    # The disc's first guess is the rectangle's retry and the other way round: the relaxed one is the quicker.
+    assert calls[0]["t_f_s"] == pytest.approx(disc_calls[1]["t_f_s"]) and calls[1]["t_f_s"] == pytest.approx(disc_calls[0]["t_f_s"])
+    assert calls[0]["t_f_s"] < calls[1]["t_f_s"]
+    # Stage 2 from stage 1's 20 s optimum: 1.5 x 20 s in steps of at most 0.6 s, and the t_f cap with it.
+    assert calls[-1]["stage"] == "full" and calls[-1]["n_intervals"] == 50 and calls[-1]["t_f_max_s"] == pytest.approx(30.0)
+    assert disc_calls[-1]["n_intervals"] == 100
