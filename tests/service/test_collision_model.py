@@ -14,7 +14,10 @@ def _door_body(**extra) -> dict:
 
 
 def test_exit_selection_on_the_default_disc_map_refuses_the_door_and_on_the_rectangle_map_drives_it(client):
-    assert_problem(client.post("/v1/exit-selections", json=_door_body()), 422, "no-feasible-plan")
+    problem = assert_problem(client.post("/v1/exit-selections", json=_door_body()), 422, "no-feasible-plan")
+    # The problem says where the way is too narrow, for which body, and that the real one may pass.
+    (reason,) = problem["reasons"]
+    assert "narrows to 0.55 m at (4.0" in reason and "disc model" in reason and "collision_model 'rectangle' may pass it" in reason
     response = client.post("/v1/exit-selections", json=_door_body(collision_model="rectangle"))
     assert response.status_code == 200, response.text
     assert [option["exits"] for option in response.json()["options"]] == [[]]
