@@ -295,3 +295,27 @@ def test_the_narrowest_passage_is_that_of_the_widest_way(walls, expected_m):
     scenario = _scenario(walls, {"x": 1.0, "y": 2.0, "heading": 0.0}, {"x": 7.0, "y": 2.0, "heading": 0.0})
     passage = narrowest_passage(scenario.building().floor(1), (1.0, 2.0), (7.0, 2.0))
     assert passage is not None and passage.width_m == pytest.approx(expected_m, abs=0.03)
+
+
+def test_imported_lift_stops_inside_the_cabins_are_reached_and_left_with_the_rectangle():
+    """The clinic (Open-RMF) imported with its lift stops inside the cabins: the disc's level 1 ended time-limit there."""
+    from pathlib import Path
+
+    from planner_core.importers.open_rmf import import_open_rmf_file
+    from planner_core.map.building import Mission
+
+    clinic = Path(__file__).resolve().parents[2] / "scenarios" / "open-rmf" / "clinic.building.yaml"
+    building = Scenario.model_validate(import_open_rmf_file(clinic, lift_stop="cabin").document).building()
+    mission = Mission.model_validate({"start": {"place": "L1_left_treatment_1"}, "goal": {"place": "L2_right_nurse_center"}})
+    result = plan_mission(building, mission, solver=RECTANGLE)
+    assert [floor.level for floor in result.floors] == [1, 2]
+    for floor in result.floors:
+        assert floor.status == "optimal", floor.message
+        assert floor.verification.passed
+    (lift_id,) = result.exits
+    stop, cabin = building.connector(lift_id).stop_on(1), result.floors[0].to
+    assert (cabin.x, cabin.y) == (stop.x, stop.y)
+    end = result.floors[0].trajectory
+    assert math.hypot(end.x[-1] - stop.x, end.y[-1] - stop.y) < 1e-3  # it drove into the cabin, and out of it on level 2
+    start = result.floors[1].trajectory
+    assert math.hypot(start.x[0] - building.connector(lift_id).stop_on(2).x, start.y[0] - building.connector(lift_id).stop_on(2).y) < 1e-3
