@@ -116,7 +116,7 @@ def select_exits(
         raise NoFeasiblePlanError(
             f"none of the {total} exit plans from level {table.chain[0]} to level {table.chain[-1]} can be driven",
             subject="mission",
-            reasons=[f"{list(p.exits)}: {p.reason}" for p in infeasible],
+            reasons=[f"{list(p.exits)}: {table.explained(p.reason)}" for p in infeasible],
         )
     params = table.openness
     lengths = np.array([v.length_m for v in feasible])
@@ -174,7 +174,8 @@ def evaluate_plan(
             )
     value = evaluate(table, tuple(exits))
     if value.reason is not None:
-        raise NoFeasiblePlanError(f"plan {exits} cannot be driven: {value.reason}", subject="exits", reasons=[value.reason])
+        reason = table.explained(value.reason)
+        raise NoFeasiblePlanError(f"plan {exits} cannot be driven: {reason}", subject="exits", reasons=[reason])
     legs = _legs(table, value)
     return ExitOption(
         case=1,

@@ -53,6 +53,8 @@ class LegTable:
     _legs: dict[tuple[int, str, str], LegCost | str] = field(default_factory=dict)
     _searches: dict[tuple, list[LegCost | str]] = field(default_factory=dict)
     _link_cache: dict[tuple, list[tuple[int, float]]] = field(default_factory=dict)
+    # The legs whose ends lie in separate free regions: their level and ends, for explained().
+    _apart: dict[str, tuple[int, tuple[float, float], tuple[float, float]]] = field(default_factory=dict)
 
     def pose(self, level: int, terminal: str) -> Pose:
         """The start, the goal or a connector's stop on ``level`` as a pose."""
@@ -86,26 +88,33 @@ class LegTable:
             links = [self._links(level, point) for point in [(source.x, source.y), *targets]]
             paths = shortest_paths(self.gvds[level], (source.x, source.y), links[0], targets, links[1:])
             costs: list[LegCost | str] = []
-            for target, path in zip(targets, paths):
+            for path in paths:
                 if isinstance(path, str):
-                    costs.append(self._why_apart(level, (source.x, source.y), target, path))
+                    costs.append(path)
                 else:
                     values = node_openness(path.node_clearance_m, self.openness)
                     costs.append(LegCost(path, float(values.sum()), int(values.size)))
             self._searches[memo_key] = costs
-        for departure, cost in zip(departures, self._searches[memo_key]):
+        for departure, target, cost in zip(departures, targets, self._searches[memo_key]):
+            if isinstance(cost, str) and SEPARATE_REGIONS in cost:
+                self._apart[f"level {level}: {cost}"] = (level, (source.x, source.y), target)
             self._legs[(index, arrival, departure)] = f"level {level}: {cost}" if isinstance(cost, str) else cost
 
-    def _why_apart(self, level: int, source: tuple[float, float], target: tuple[float, float], reason: str) -> str:
-        """The reason a leg has no path, with the passage too narrow for the grown body where there is one."""
-        if SEPARATE_REGIONS not in reason:
+    def explained(self, reason: str) -> str:
+        """A leg's reason, with the passage too narrow for the grown body where its ends lie in separate free regions.
+
+        Computed only for a refusal (on the raw floor's GVD, :mod:`planner_core.selection.passages`), not for every
+        candidate leg an exit selection meets on its way to a plan that can be driven."""
+        if reason not in self._apart:
             return reason
+        level, source, target = self._apart[reason]
         passage = narrowest_passage(self.building.floor(level), source, target)
-        if passage is None:
+        needed_m = 2 * self.radius_m
+        if passage is None or passage.width_m >= needed_m:
             return reason
+        grown = f"where the {self.collision_model} model's map, grown by {self.radius_m:.3f} m, needs {needed_m:.2f} m"
         text = (
-            f"{reason}; the widest way between them narrows to {passage.width_m:.2f} m at ({passage.x_m:.2f}, {passage.y_m:.2f}), "
-            f"where the {self.collision_model} model, its map grown by {self.radius_m:.3f} m, needs {2 * self.radius_m:.2f} m"
+            f"{reason}; the widest way between them narrows to {passage.width_m:.2f} m at ({passage.x_m:.2f}, {passage.y_m:.2f}), {grown}"
         )
         if self.collision_model == "disc" and passage.width_m > self.vehicle.width_m:
             text += f" (the vehicle's rectangle is {self.vehicle.width_m:g} m wide: collision_model 'rectangle' may pass it)"

@@ -47,7 +47,9 @@ MANOEUVRE_EXPANSIONS = 1500
 
 class EndManoeuvres(RouteSource):
     """The leg's route with a manoeuvre at each end pose that faces away from the path (``path_xy``, smoothed as the
-    warm start smooths it from ``m_points`` samples); none when neither does, or when a manoeuvre has no route.
+    warm start smooths it from ``m_points`` samples) and has no room to turn; none when neither does, or when a
+    manoeuvre has no route. An end that faces away but has room gets none: the route starts (or ends) there on
+    the path's heading, and stage 1 turns the body while it drives.
 
     Searched when first asked for (the grid's size or stage 1), at most once. Not raced against the guess along the path:
     such a leg is made only when that guess misfits an end in either gear.

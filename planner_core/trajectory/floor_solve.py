@@ -154,6 +154,7 @@ class _FloorSolve:
     cpu_started: float = field(default_factory=time.process_time)
     stages: list[StageResult] = field(default_factory=list)
     guess_cpu_s: float = 0.0
+    grid_intervals: int = 0  # N of the latest grid solved on
     attempt_first_stage: int = 0
 
     def __post_init__(self) -> None:
@@ -210,20 +211,26 @@ class _FloorSolve:
         return ParkingRoutes((start.x, start.y, start.heading), (goal.x, goal.y, goal.heading), vehicle, space)
 
     def _too_narrow(self) -> str | None:
-        """Why the rectangle cannot follow its guide, if it cannot: the GVD path's narrowest point (twice its clearance from
-        the raw obstacles, its ends' links to the poses left out) is narrower than the body."""
-        interior = self.path_xy[1:-1]
-        if len(interior) == 0:
+        """Why the rectangle cannot follow its guide, if it cannot: the GVD path's narrowest node (twice its clearance
+        from the raw obstacles) is narrower than the body. The task's GVD path (not a turning loop), its end links
+        and the nodes within a body length of either pose left out: near a pose backed against a wall a node's
+        clearance is the pose's, not a passage's."""
+        task, vehicle = self.task, self.task.vehicle
+        nodes = np.asarray(task.path, dtype=float)[1:-1]
+        body_m = vehicle.wheelbase_m + vehicle.front_overhang_m + vehicle.rear_overhang_m
+        ends = np.array([(task.start.x, task.start.y), (task.goal.x, task.goal.y)])
+        nodes = nodes[np.linalg.norm(nodes[:, None, :] - ends[None, :, :], axis=2).min(axis=1) > body_m] if len(nodes) else nodes
+        if len(nodes) == 0:
             return None
-        widths_m = 2.0 * path_clearance_m(interior, self.used, self.task.bounds)
+        widths_m = 2.0 * path_clearance_m(nodes, self.used, task.bounds)
         tightest = int(np.argmin(widths_m))
-        width_m, vehicle = float(widths_m[tightest]), self.task.vehicle
+        width_m = float(widths_m[tightest])
         if width_m >= vehicle.width_m - NARROW_TOLERANCE_M:
             return None
-        x_m, y_m = interior[tightest]
+        x_m, y_m = nodes[tightest]
         return (
-            f"the path narrows to {width_m:.2f} m at ({x_m:.2f}, {y_m:.2f}): too narrow for the vehicle's rectangle, "
-            f"{vehicle.width_m:g} m wide (no wider way was found on the guide map)"
+            f"the shortest guide path narrows to {width_m:.2f} m at ({x_m:.2f}, {y_m:.2f}): too narrow for the vehicle's "
+            f"rectangle, {vehicle.width_m:g} m wide"
         )
 
     def _route_cpu_s(self) -> float:
@@ -308,6 +315,7 @@ class _FloorSolve:
         # Sized from the task's GVD path for every method, so that all three share stage 2's NLP.
         # The boxes hold both ends of every interval: no step can jump an obstacle, so no tunnelling bound.
         n, n_stage1, t_f_min_s, t_f_max_s = time_grid.time_grid(grid_task, [] if self.rectangle else obstacles, self.routes)
+        self.grid_intervals = n
         instance = OcpInstance(
             bounds=grid_task.bounds,
             free_box=self.solve_box,
@@ -390,7 +398,8 @@ class _FloorSolve:
         answer = self._attempt(task, None)
         grid_task = task
         while True:
-            n_before = answer.outcome.solution.controls.shape[1]
+            # Twice the floor's grid (stage 2's may have been fitted to stage 1's answer, time_grid.Stage2Grid).
+            n_before = max(answer.outcome.solution.controls.shape[1], self.grid_intervals)
             refined_n = min(time_grid.MAX_INTERVALS, 2 * n_before)
             reason = time_grid.coarse_grid(grid_task, answer.outcome.solution, answer.verification)
             if reason is None:

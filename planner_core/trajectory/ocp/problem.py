@@ -109,7 +109,8 @@ class OcpInstance:
     # The rectangle model's obstacles and bounds prepared for the boxes' growth, built once per floor
     # (None: built from them at each solve).
     free_space: FreeSpace | None = field(default=None, compare=False, repr=False)
-    # How many box rounds the rectangle model's stage 2 may solve (ocp.solve.BOX_ROUNDS for manoeuvres).
+    # How many box rounds the rectangle model's stage 2 may solve: 1 unless told (the floor solve gives
+    # manoeuvres ocp.solve.BOX_ROUNDS; on journeys a round gained 0.3-1.5 % for a whole solve).
     box_rounds: int = 1
 
 
