@@ -80,6 +80,8 @@ GEAR_RETRY_MISFIT_RAD = math.pi / 2
 ALIGNED_PATH_TAG = "(aligned path)"
 STRAIGHT_GUESS_TAG = "(straight guess)"
 ROUTE_TAG = "(parking route)"
+# Stage 2 from the first guess along the path, raced against a parking route that converged.
+PATH_GUESS_TAG = "(path guess)"
 # Stage 1 from a parking route converged within 30-70 iterations on TPCAP, and spent 120-300 where it
 # ended infeasible: each route gets this many, so that the others and the GVD guesses keep some of the caps.
 ROUTE_ITERATIONS = 150
@@ -251,7 +253,8 @@ class _MethodRun:
             self.try_route(route)
             if not self.go_on():
                 if self.room_left() and self.routes is not None and self.routes.race_with_path:
-                    self.attempt("stage-1", self.guess, GEAR_RETRY_ITERATIONS)
+                    raced = self.attempt("stage-1", self.guess, GEAR_RETRY_ITERATIONS)
+                    return self.stage2_starts(raced, PATH_GUESS_TAG)
                 return self.stage2_starts(None)
         doubtful = retries and min(self.forward_misfit_rad, self.reverse_misfit_rad) > GEAR_RETRY_MISFIT_RAD
         first = self.attempt("stage-1", self.guess, GEAR_RETRY_ITERATIONS if doubtful else None)
@@ -331,15 +334,17 @@ class _MethodRun:
         aligned_guess = self.timed_guess(lambda: path_guess(aligned_xy, **self.along_guide()))
         return self.attempt(f"stage-1 {ALIGNED_PATH_TAG}", aligned_guess, afresh=True)
 
-    def stage2_starts(self, aligned_answer: OcpSolution | None) -> list[_Stage2Start]:
-        """The optimum of the shortest t_f (and the aligned path's, when both converged); with none,
-        the first gear's last warm start rather than an iterate of unknown quality."""
+    def stage2_starts(self, second: OcpSolution | None, second_tag: str = ALIGNED_PATH_TAG) -> list[_Stage2Start]:
+        """The optimum of the shortest t_f (and ``second``, the aligned path's or the path guess raced against a
+        parking route, when both converged, tagged ``second_tag``); with none, the first gear's last warm start
+        rather than an iterate of unknown quality."""
         optimal = [(answer, goal_rad) for answer, goal_rad in self.attempts if answer.status == "optimal"]
-        aligned = [item for item in optimal if item[0] is aligned_answer]
-        others = [item for item in optimal if item[0] is not aligned_answer]
-        if aligned and others:
-            # Both routes converged: stage 2 decides between them, since stage 1's t_f misjudged such a pair.
-            picks = [("stage-2", min(others, key=lambda item: item[0].t_f_s)), (f"stage-2 {ALIGNED_PATH_TAG}", aligned[0])]
+        seconds = [item for item in optimal if item[0] is second]
+        others = [item for item in optimal if item[0] is not second]
+        if seconds and others:
+            # Both routes converged: stage 2 decides between them, since stage 1's t_f misjudged such pairs
+            # (Scenario 1 level 1: the parking route's stage 1 the quicker, its stage 2 31.9 s against the path's 26.8 s).
+            picks = [("stage-2", min(others, key=lambda item: item[0].t_f_s)), (f"stage-2 {second_tag}", seconds[0])]
         elif optimal:
             picks = [("stage-2", min(optimal, key=lambda item: item[0].t_f_s))]  # the earliest among equals
         else:

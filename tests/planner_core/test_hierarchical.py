@@ -622,3 +622,38 @@ def test_the_rectangle_starts_from_the_relaxed_guess_retries_at_the_true_rate_an
     # Stage 2 from stage 1's 20 s optimum: 1.5 x 20 s in steps of at most 0.6 s, and the t_f cap with it.
     assert calls[-1]["stage"] == "full" and calls[-1]["n_intervals"] == 50 and calls[-1]["t_f_max_s"] == pytest.approx(30.0)
     assert disc_calls[-1]["n_intervals"] == 100
+
+
+def test_a_parking_route_and_the_path_guess_that_both_converge_each_get_a_stage_2(monkeypatch):
+    from planner_core.trajectory.parking import Route, RouteSource
+
+    class _Given(RouteSource):
+        def __init__(self, routes):
+            super().__init__()
+            self.found = list(routes)
+
+        def _search_next(self) -> bool:
+            return False
+
+    out = np.column_stack([np.linspace(1.0, 3.0, 41), np.full(41, 2.0), np.zeros(41)])
+    back = np.column_stack([np.linspace(3.0, 2.0, 21), np.full(21, 2.0), np.zeros(21)])[1:]
+    route = Route(np.vstack([out, back]), np.concatenate([np.ones(40), -np.ones(20)]))
+    calls = _scripted_stage_1(monkeypatch, [("optimal", 20.0, 30), ("optimal", 25.0, 40)])
+    outcome = hierarchical.solve_method(
+        "hierarchical",
+        _box_floor_instance((1.0, 2.0), 0.0, (2.0, 2.0), 0.0),
+        np.array([[1.0, 2.0], [2.0, 2.0]]),
+        n_intervals=40,
+        n_intervals_stage1=20,
+        m_points=9,
+        obstacle_model="area",
+        obstacle_slots=1,
+        stage1_caps=IpoptCaps(1e-3, 500, 5.0, 10.0),
+        stage2_caps=IpoptCaps(1e-6, 1000, 10.0, 20.0),
+        collision_model="rectangle",
+        routes=_Given([route]),
+    )
+    names = [stage.name for stage in outcome.stages]
+    assert names == ["stage-1 (parking route)", "stage-1", "stage-2", "stage-2 (path guess)"], names
+    # Each stage 2 starts from its own stage 1: the route's (the shorter t_f) first, then the path guess's.
+    assert [call["t_f_s"] for call in calls if call["stage"] == "full"] == [20.0, 25.0]
