@@ -367,6 +367,23 @@ def _scripted_stage_1(monkeypatch, stage_1_answers):
     return calls
 
 
+def _scripted_solve(instance, path, *, m_points=9, n_intervals=40, n_intervals_stage1=20, stage1_caps=None, **options):
+    """Hierarchical on ``instance`` along ``path`` with the scripted tests' grid and caps (``options``: the rest)."""
+    return hierarchical.solve_method(
+        "hierarchical",
+        instance,
+        path,
+        n_intervals=n_intervals,
+        n_intervals_stage1=n_intervals_stage1,
+        m_points=m_points,
+        obstacle_model="area",
+        obstacle_slots=1,
+        stage1_caps=stage1_caps or IpoptCaps(1e-3, 500, 5.0, 10.0),
+        stage2_caps=IpoptCaps(1e-6, 1000, 10.0, 20.0),
+        **options,
+    )
+
+
 FAILED, SLOW = ("infeasible", 20.0, 80), ("iteration-limit", 20.0, 80)
 
 
@@ -404,18 +421,7 @@ def test_stage_2_gets_the_goal_heading_its_warm_start_ends_on(monkeypatch, answe
     reverse. The gears end on goal headings 2 pi apart (-1.27 and 5.01 rad): stage 2 must get the one of its start."""
     instance = _box_floor_instance((1.0, 2.0), 0.2, (9.0, 6.0), -math.pi / 2 + 0.3)
     calls = _scripted_stage_1(monkeypatch, list(answers))
-    outcome = hierarchical.solve_method(
-        "hierarchical",
-        instance,
-        np.array([[1.0, 2.0], [5.0, 2.0], [9.0, 2.0], [9.0, 6.0]]),
-        n_intervals=40,
-        n_intervals_stage1=20,
-        m_points=9,
-        obstacle_model="area",
-        obstacle_slots=1,
-        stage1_caps=IpoptCaps(1e-3, 500, 5.0, 10.0),
-        stage2_caps=IpoptCaps(1e-6, 1000, 10.0, 20.0),
-    )
+    outcome = _scripted_solve(instance, np.array([[1.0, 2.0], [5.0, 2.0], [9.0, 2.0], [9.0, 6.0]]))
     stage_1_calls, stage_2 = calls[:-1], calls[-1]
     assert [stage.name for stage in outcome.stages] == [*names, "stage-2"]
     # Each alternative gets at most 80 iterations; the first gear resumed with no optimum to compare gets what is left.
@@ -438,18 +444,7 @@ STRAIGHT_STAGE1_CAPS = IpoptCaps(1e-3, 500, 5.0, 10.0)
 
 
 def _solve_straight(instance, stage1_caps=STRAIGHT_STAGE1_CAPS):
-    return hierarchical.solve_method(
-        "hierarchical",
-        instance,
-        np.array([[1.0, 4.0], [5.0, 4.0], [9.0, 4.0]]),
-        n_intervals=40,
-        n_intervals_stage1=20,
-        m_points=5,
-        obstacle_model="area",
-        obstacle_slots=1,
-        stage1_caps=stage1_caps,
-        stage2_caps=IpoptCaps(1e-6, 1000, 10.0, 20.0),
-    )
+    return _scripted_solve(instance, np.array([[1.0, 4.0], [5.0, 4.0], [9.0, 4.0]]), m_points=5, stage1_caps=stage1_caps)
 
 
 @pytest.mark.parametrize(
@@ -481,18 +476,7 @@ def test_when_every_guess_along_the_path_fails_stage_1_is_tried_from_the_straigh
     straight segment the attempt would repeat the first: see the next test.)"""
     answers = [("infeasible", 20.0, 300), ("infeasible", 20.0, 150), ("infeasible", 20.0, 50), ("optimal", 30.0, 250)]
     calls = _scripted_stage_1(monkeypatch, answers)
-    outcome = hierarchical.solve_method(
-        "hierarchical",
-        _straight_instance(0.0, 0.0),
-        np.array([[1.0, 4.0], [5.0, 6.0], [9.0, 4.0]]),
-        n_intervals=40,
-        n_intervals_stage1=20,
-        m_points=5,
-        obstacle_model="area",
-        obstacle_slots=1,
-        stage1_caps=IpoptCaps(1e-3, 500, 5.0, 10.0),
-        stage2_caps=IpoptCaps(1e-6, 1000, 10.0, 20.0),
-    )
+    outcome = _scripted_solve(_straight_instance(0.0, 0.0), np.array([[1.0, 4.0], [5.0, 6.0], [9.0, 4.0]]), m_points=5)
     names = [stage.name for stage in outcome.stages]
     assert names == ["stage-1", "stage-1 (relaxed guess)", "stage-1 (reverse guess)", "stage-1 (straight guess)", "stage-2"]
     assert [call["max_iter"] for call in calls[:4]] == [500, 200, 50, 500]
@@ -503,18 +487,7 @@ def test_with_no_optimum_stage_2_gets_the_first_gears_heading_not_the_straight_g
     """Facing 0.5 rad, the first gear (reverse) ends on 5.01 rad and the straight segment's guess on -1.27: 2 pi apart."""
     instance = _box_floor_instance((1.0, 2.0), 0.5, (9.0, 6.0), -math.pi / 2 + 0.3)
     calls = _scripted_stage_1(monkeypatch, [SLOW, FAILED, FAILED, ("infeasible", 20.0, 200), FAILED, FAILED])
-    outcome = hierarchical.solve_method(
-        "hierarchical",
-        instance,
-        np.array([[1.0, 2.0], [5.0, 2.0], [9.0, 2.0], [9.0, 6.0]]),
-        n_intervals=40,
-        n_intervals_stage1=20,
-        m_points=9,
-        obstacle_model="area",
-        obstacle_slots=1,
-        stage1_caps=IpoptCaps(1e-3, 500, 5.0, 10.0),
-        stage2_caps=IpoptCaps(1e-6, 1000, 10.0, 20.0),
-    )
+    outcome = _scripted_solve(instance, np.array([[1.0, 2.0], [5.0, 2.0], [9.0, 2.0], [9.0, 6.0]]))
     names = [stage.name for stage in outcome.stages]
     assert names[1] == "stage-1 (forward guess)" and names[-2:] == ["stage-1 (straight guess)", "stage-2"], names
     relaxed, straight, stage_2 = calls[4], calls[5], calls[6]
@@ -560,18 +533,7 @@ def test_only_a_gear_that_misses_the_poses_is_given_a_short_first_attempt(monkey
     assert (min(path_gear_misfits_rad(path, 5, start_heading_rad, 0.0)) > GEAR_RETRY_MISFIT_RAD) == retried
     answers = [("iteration-limit", 20.0, 80), ("optimal", 25.0, 60), ("optimal", 20.0, 30)] if retried else [("optimal", 20.0, 100)]
     calls = _scripted_stage_1(monkeypatch, answers)
-    outcome = hierarchical.solve_method(
-        "hierarchical",
-        instance,
-        path,
-        n_intervals=40,
-        n_intervals_stage1=20,
-        m_points=5,
-        obstacle_model="area",
-        obstacle_slots=1,
-        stage1_caps=IpoptCaps(1e-3, 500, 5.0, 10.0),
-        stage2_caps=IpoptCaps(1e-6, 1000, 10.0, 20.0),
-    )
+    outcome = _scripted_solve(instance, path, m_points=5)
     names = [stage.name for stage in outcome.stages]
     assert names == ["stage-1", *(["stage-1 (reverse guess)", "stage-1 (resumed)"] if retried else []), "stage-2"]
     assert calls[0]["max_iter"] == (GEAR_RETRY_ITERATIONS if retried else 500)
@@ -596,17 +558,11 @@ def test_the_rectangle_starts_from_the_relaxed_guess_retries_at_the_true_rate_an
     path = np.array([[1.0, 2.0], [5.0, 2.0], [9.0, 2.0], [9.0, 6.0]])
 
     def solve(collision_model, grid):
-        return hierarchical.solve_method(
-            "hierarchical",
+        return _scripted_solve(
             _box_floor_instance((1.0, 2.0), 0.0, (9.0, 6.0), math.pi / 2),
             path,
             n_intervals=100,
             n_intervals_stage1=50,
-            m_points=9,
-            obstacle_model="area",
-            obstacle_slots=1,
-            stage1_caps=IpoptCaps(1e-3, 500, 5.0, 10.0),
-            stage2_caps=IpoptCaps(1e-6, 1000, 10.0, 20.0),
             collision_model=collision_model,
             stage2_grid=grid,
         )
@@ -639,17 +595,9 @@ def test_a_parking_route_and_the_path_guess_that_both_converge_each_get_a_stage_
     back = np.column_stack([np.linspace(3.0, 2.0, 21), np.full(21, 2.0), np.zeros(21)])[1:]
     route = Route(np.vstack([out, back]), np.concatenate([np.ones(40), -np.ones(20)]))
     calls = _scripted_stage_1(monkeypatch, [("optimal", 20.0, 30), ("optimal", 25.0, 40)])
-    outcome = hierarchical.solve_method(
-        "hierarchical",
+    outcome = _scripted_solve(
         _box_floor_instance((1.0, 2.0), 0.0, (2.0, 2.0), 0.0),
         np.array([[1.0, 2.0], [2.0, 2.0]]),
-        n_intervals=40,
-        n_intervals_stage1=20,
-        m_points=9,
-        obstacle_model="area",
-        obstacle_slots=1,
-        stage1_caps=IpoptCaps(1e-3, 500, 5.0, 10.0),
-        stage2_caps=IpoptCaps(1e-6, 1000, 10.0, 20.0),
         collision_model="rectangle",
         routes=_Given([route]),
     )
