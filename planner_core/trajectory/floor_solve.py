@@ -21,13 +21,14 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from planner_core.map.building import Pose, StartPose
+from planner_core.map.geometry import inflate_convex
 from planner_core.selection.legs import start_steering_refusal
 from planner_core.tasks import FloorResult, FloorTask, ObstacleCount, StageResult, Status, Trajectory, Verification
 from planner_core.trajectory import time_grid
 from planner_core.trajectory.corridor import corridor_box, path_clearance_m, relevant_parts
 from planner_core.trajectory.end_manoeuvres import EndManoeuvres
 from planner_core.trajectory.guides import turning_guide
-from planner_core.trajectory.hierarchical import MethodOutcome, solve_method
+from planner_core.trajectory.hierarchical import DiscStage1, MethodOutcome, solve_method
 from planner_core.trajectory.ocp import IpoptCaps, OcpInstance, OcpSolution
 from planner_core.trajectory.ocp.boxes import FreeSpace
 from planner_core.trajectory.ocp.solve import BOX_ROUNDS
@@ -50,6 +51,11 @@ FreeBox = tuple[float, float, float, float]
 # manoeuvre, not a journey (TPCAP's are 1.1-11.6 apart; the real buildings' legs 40-220, where a
 # search of 2,500 expansions per radius found nothing and cost up to 3 s).
 PARKING_REACH_RADII = 12.0
+# The rectangle model's first stage 1 is the disc model's (hierarchical.DiscStage1) only with at most
+# this many grown parts in the corridor: each iteration's cost grows with them (the depot's floors,
+# 244-539 parts: 5.7-6.5 s and time-limit; the clinic's first leg, 117 parts: 0.66 s, J* 60.6 s
+# against 78.1 s from the boxes' own stage 1).
+DISC_STAGE1_MAX_PARTS = 150
 # The rectangle's guide path is refused where it is narrower than the body by more than this [m]
 # (the GVD's nodes sample the medial axis, so the narrowest point may fall between two of them).
 NARROW_TOLERANCE_M = 0.01
@@ -179,6 +185,7 @@ class _FloorSolve:
         self.rectangle = task.solver.collision_model == "rectangle"
         self.space: FreeSpace | None = None
         self.routes: RouteSource | None = None
+        self.disc_stage1: DiscStage1 | None = None
         # Poses at most PARKING_REACH_RADII apart: a manoeuvre, not a journey.
         self.manoeuvre = math.hypot(goal.x - start.x, goal.y - start.y) <= PARKING_REACH_RADII * task.vehicle.min_turning_radius_m
         if self.rectangle:
@@ -191,6 +198,7 @@ class _FloorSolve:
             # Routes with cusps for hierarchical's warm starts and the grid's size (parking, docking).
             if task.method == "hierarchical":
                 self.routes = self._parking_routes(self.space)
+                self.disc_stage1 = self._disc_stage1(box)
         else:
             self.solve_box = self.free_box
             self.used = [self.inflated[i] for i in relevant_parts(self.inflated, box)]
@@ -209,6 +217,24 @@ class _FloorSolve:
         if start.heading is None or goal.heading is None:
             return None
         return ParkingRoutes((start.x, start.y, start.heading), (goal.x, goal.y, goal.heading), vehicle, space)
+
+    def _disc_stage1(self, corridor: FreeBox) -> DiscStage1 | None:
+        """The disc model's obstacles in the corridor (raw parts grown by the half-diagonal) and free box, for a first
+        stage 1 with them: on a manoeuvre whose poses' discs are free, with at most ``DISC_STAGE1_MAX_PARTS`` in the
+        corridor. Not on journeys: there it shortened J* (the clinic's first leg 78.1 -> 60.6 s, the office's
+        first 31.3 -> 26.7 s) but failed on others after 80 iterations, and the real buildings' median CPU
+        rose from 0.40 to 0.52 s."""
+        task, vehicle = self.task, self.task.vehicle
+        if not self.manoeuvre or task.inflation_radius_m == 0.0:  # pre-inflated: no raw parts to grow
+            return None
+        r = vehicle.half_diagonal_m
+        x_min, y_min, x_max, y_max = task.bounds
+        free_box = (x_min + r, y_min + r, x_max - r, y_max - r)
+        grown = [inflate_convex(part, r) for part in self.used]
+        if not all(_centre_is_free(pose, free_box, grown, vehicle) for pose in (task.start, task.goal)):
+            return None
+        near = [grown[i] for i in relevant_parts(grown, corridor)]
+        return DiscStage1(near, free_box) if len(near) <= DISC_STAGE1_MAX_PARTS else None
 
     def _too_narrow(self) -> str | None:
         """Why the rectangle cannot follow its guide, if it cannot: the GVD path's narrowest node (twice its clearance
@@ -348,6 +374,7 @@ class _FloorSolve:
             collision_model=options.collision_model,
             routes=self.routes,
             stage2_grid=time_grid.Stage2Grid(options.dt_max_s, options.n_intervals) if self.rectangle and options.auto_intervals else None,
+            disc_stage1=self.disc_stage1,
         )
         trajectory = _trajectory(outcome.solution)
         answer = _Answer(outcome, trajectory, _verify(grid_task, trajectory))

@@ -80,6 +80,7 @@ GEAR_RETRY_MISFIT_RAD = math.pi / 2
 ALIGNED_PATH_TAG = "(aligned path)"
 STRAIGHT_GUESS_TAG = "(straight guess)"
 ROUTE_TAG = "(parking route)"
+DISC_TAG = "(disc)"
 # Stage 2 from the first guess along the path, raced against a parking route that converged.
 PATH_GUESS_TAG = "(path guess)"
 # Stage 1 from a parking route converged within 30-70 iterations on TPCAP, and spent 120-300 where it
@@ -127,6 +128,14 @@ def _report(name: str, solution: OcpSolution) -> StageResult:
     return StageResult(name=name, **{field: getattr(solution, field) for field in StageResult.model_fields if field != "name"})
 
 
+@dataclass(frozen=True)
+class DiscStage1:
+    """The disc model's obstacles (raw parts grown by the half-diagonal) and free box, for the rectangle's first stage 1."""
+
+    obstacles: list[np.ndarray]
+    free_box: tuple[float, float, float, float]
+
+
 class _Stage2Start(NamedTuple):
     """Where stage 2 starts from: its stage name, a simplified-model trajectory, the goal heading that ends on, and
     whether it is a stage-1 optimum (else a warm start, whose t_f foretells little)."""
@@ -157,6 +166,7 @@ class _MethodRun:
     ) -> None:
         self.instance = instance
         self.routes = routes
+        self.disc_stage1: tuple[DiscStage1, str, int] | None = None
         self.guide_xy = guide_xy
         self.m_guide = m_guide
         self.stage1 = stage1
@@ -248,6 +258,8 @@ class _MethodRun:
         # does), else once the guesses along the path have failed. One that converges is raced against
         # the GVD path's first guess, briefly: in the open a route with cusps was twice as slow as the drive
         # along the path (Scenario 2 level 3).
+        if retries and self.disc_stage1 is not None and (self.try_disc_stage1().status == "optimal" or not self.room_left()):
+            return self.stage2_starts(None)
         routes = self.routes if retries and self.routes is not None else ()
         for route in (route for route in routes if route.cusps):
             self.try_route(route)
@@ -274,6 +286,29 @@ class _MethodRun:
         if retries and aligned_xy is not None and _aligned_could_be_quicker(aligned_xy, self.instance, self.answers()):
             aligned_answer = self.try_aligned_path(aligned_xy)
         return self.stage2_starts(aligned_answer)
+
+    def try_disc_stage1(self) -> OcpSolution:
+        """Stage 1 with the disc model (the footprint centre out of parts grown by the half-diagonal), from the guess at
+        the true steering rate, briefly: its answer keeps the body clear, and stage 2 boxes the real body along it."""
+        disc, obstacle_model, obstacle_slots = self.disc_stage1
+        structure = OcpStructure(
+            "simplified",
+            self.stage1.n_intervals,
+            n_slots_for(len(disc.obstacles), obstacle_slots),
+            n_vertices_bucket(disc.obstacles),
+            obstacle_model,
+            "disc",
+        )
+        instance = replace(self.instance, obstacles=disc.obstacles, free_box=disc.free_box)
+        guess = self.timed_guess(
+            lambda: path_guess(self.guide_xy, **self.along_guide(), steering_rate_factor=1.0, reverse=self.first_reverse)
+        )
+        caps = replace(self.caps_left(), max_iter=min(self.caps_left().max_iter, GEAR_RETRY_ITERATIONS))
+        answer = solve_ocp(structure, instance, guess, caps)
+        self.stages.append(_report(f"stage-1 {DISC_TAG}", answer))
+        self.attempts.append((answer, self.instance.goal_heading_rad))
+        self._set_goal_heading(self.first_gear_goal_rad)
+        return answer
 
     def try_route(self, route: Route) -> None:
         """Stage 1 from the parking route's drive, with what is left of its caps."""
@@ -387,6 +422,7 @@ def solve_method(
     collision_model: str = "disc",
     routes: RouteSource | None = None,
     stage2_grid: Stage2Grid | None = None,
+    disc_stage1: DiscStage1 | None = None,
 ) -> MethodOutcome:
     """Run ``method`` on one floor; ``path_xy`` is the GVD path, ``aligned_xy`` the one held to
     the poses' headings (:func:`planner_core.selection.search.aligned_path`) and ``routes`` the
@@ -404,6 +440,8 @@ def solve_method(
     straight_xy = np.array([instance.start_xy, instance.goal_xy], dtype=float)
     guide_xy = np.asarray(path_xy, dtype=float) if hierarchical else straight_xy
     run = _MethodRun(instance, guide_xy, m_points if hierarchical else 2, stage1, stage1_caps, routes)
+    if hierarchical and disc_stage1 is not None:
+        run.disc_stage1 = (disc_stage1, obstacle_model, obstacle_slots)
     if method == "direct":
         starts = [_Stage2Start("stage-2", run.guess, run.instance.goal_heading_rad)]
     else:

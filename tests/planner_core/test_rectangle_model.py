@@ -248,6 +248,7 @@ def test_a_tpcap_parking_case_is_planned_with_the_rectangle_optimal_verified_and
     speeds = np.asarray(floor.trajectory.v)
     assert speeds.min() < -0.1 and speeds.max() > 0.1  # a gear change
     assert any("(parking route)" in stage.name for stage in floor.stages)
+    assert all("(disc)" not in stage.name for stage in floor.stages)  # the car's disc does not fit the slot
 
 
 def _door_walls(gap_m: float, centre_y: float = 2.0, x_m: float = 4.0, name: str = "wall") -> list[dict]:
@@ -319,3 +320,26 @@ def test_imported_lift_stops_inside_the_cabins_are_reached_and_left_with_the_rec
     assert math.hypot(end.x[-1] - stop.x, end.y[-1] - stop.y) < 1e-3  # it drove into the cabin, and out of it on level 2
     start = result.floors[1].trajectory
     assert math.hypot(start.x[0] - building.connector(lift_id).stop_on(2).x, start.y[0] - building.connector(lift_id).stop_on(2).y) < 1e-3
+
+
+def test_in_the_open_the_rectangle_starts_from_the_disc_model_s_stage_1_and_drives_no_longer_than_the_disc():
+    """Scenario 1 (the paper's): on its manoeuvres the rectangle's stage 1 is the disc model's, and its boxes then find a
+    J* no longer than the disc's own (within 1 %), verified with the real body."""
+    from pathlib import Path
+
+    from planner_core.map.building import load_scenario
+
+    scenario = load_scenario(Path(__file__).resolve().parents[2] / "scenarios" / "scenario-1.json")
+    by_model = {
+        model: plan_mission(scenario.building(), scenario.mission, solver=SolverOptions(collision_model=model))
+        for model in ("disc", "rectangle")
+    }
+    disc_floors = {(f.level, f.to.x, f.to.y): f for f in by_model["disc"].floors}
+    compared = 0
+    for floor in by_model["rectangle"].floors:
+        assert floor.status == "optimal" and floor.verification.passed
+        twin = disc_floors.get((floor.level, floor.to.x, floor.to.y))
+        if floor.stages[0].name == "stage-1 (disc)" and twin is not None:
+            assert floor.j_star <= 1.01 * twin.j_star
+            compared += 1
+    assert compared >= 2
