@@ -4,11 +4,12 @@ Not in the paper. Between poses farther apart than a parking manoeuvre
 (``floor_solve.PARKING_REACH_RADII``) the rectangle model warm-starts along the GVD path in one
 gear. A pose that faces away from the path, such as a robot parked facing the far wall of an
 alcove whose opening is at its side, is left or reached only by backing and filling, which no
-guess along the path holds (the office's pantry facing +x: every guess ended infeasible after 37 s
-of CPU). Such an end gets a route of the real body (:class:`~planner_core.trajectory.parking.ParkingRoutes`,
-searched in a window round the manoeuvre) between the pose and the pose ``MANOEUVRE_REACH_RADII``
-turning radii along the smoothed path, facing along it; the leg's route is the start's manoeuvre,
-the path driven forward, and the goal's manoeuvre.
+guess along the path holds (the office's pantry facing +x: every guess ended infeasible after 37-46
+s of CPU). Such an end, when it has no room to turn, gets a route of the real body
+(:class:`~planner_core.trajectory.parking.ParkingRoutes`, searched in a window round the manoeuvre)
+between the pose and the first pose along the smoothed path, from ``MANOEUVRE_REACH_RADII``
+turning radii on, with ``MANOEUVRE_END_ROOM_RADII`` of room, facing along it; the leg's route is
+the start's manoeuvre, the path driven forward, and the goal's manoeuvre.
 """
 
 from __future__ import annotations
