@@ -42,10 +42,14 @@ def narrowest_passage(floor: Floor, a: tuple[float, float], b: tuple[float, floa
     count = len(gvd.positions)
     clearance = gvd.clearance_m
 
+    def wide(threshold_m: float) -> tuple[np.ndarray, np.ndarray]:
+        """Which nodes have at least this clearance, and the GVD edges between two of them."""
+        keep = clearance >= threshold_m
+        return keep, gvd.edges[keep[gvd.edges[:, 0]] & keep[gvd.edges[:, 1]]]
+
     def joined(threshold_m: float) -> bool:
         """Whether the ends meet through GVD nodes of at least this clearance."""
-        keep = clearance >= threshold_m
-        edges = gvd.edges[keep[gvd.edges[:, 0]] & keep[gvd.edges[:, 1]]]
+        keep, edges = wide(threshold_m)
         graph = coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(count, count))
         labels = connected_components(graph, directed=False)[1]
         first = set(labels[ends[0][keep[ends[0]]]].tolist())
@@ -60,8 +64,7 @@ def narrowest_passage(floor: Floor, a: tuple[float, float], b: tuple[float, floa
         low, high = (middle, high) if joined(float(levels[middle])) else (low, middle - 1)
     threshold_m = float(levels[low])
     # Where it narrows: the tightest node on the shortest way through nodes of at least that clearance.
-    keep = clearance >= threshold_m
-    edges = gvd.edges[keep[gvd.edges[:, 0]] & keep[gvd.edges[:, 1]]]
+    keep, edges = wide(threshold_m)
     lengths = np.maximum(np.linalg.norm(gvd.positions[edges[:, 0]] - gvd.positions[edges[:, 1]], axis=1), 1e-12)
     graph = coo_matrix((lengths, (edges[:, 0], edges[:, 1])), shape=(count, count)).tocsr()
     sources = ends[0][keep[ends[0]]]

@@ -163,10 +163,12 @@ class _MethodRun:
         stage1: OcpStructure,
         stage1_caps: IpoptCaps,
         routes: RouteSource | None = None,
+        disc_stage1: DiscStage1 | None = None,
+        obstacle_slots: int = 1,
     ) -> None:
         self.instance = instance
         self.routes = routes
-        self.disc_stage1: tuple[DiscStage1, str, int] | None = None
+        self.disc_stage1, self.obstacle_slots = disc_stage1, obstacle_slots
         self.guide_xy = guide_xy
         self.m_guide = m_guide
         self.stage1 = stage1
@@ -254,7 +256,8 @@ class _MethodRun:
 
     def stage1_starts(self, *, retries: bool, straight_xy: np.ndarray, aligned_xy: np.ndarray | None) -> list[_Stage2Start]:
         """Stage 1's attempts (with ``retries``, hierarchical's ladder), and where stage 2 starts from."""
-        # The rectangle model's parking routes: first when they change gear (no guess along the GVD path
+        # On an open manoeuvre, the disc model's stage 1 first (DiscStage1); then the rectangle model's
+        # parking routes: first when they change gear (no guess along the GVD path
         # does), else once the guesses along the path have failed. One that converges is raced against
         # the GVD path's first guess, briefly: in the open a route with cusps was twice as slow as the drive
         # along the path (Scenario 2 level 3).
@@ -290,20 +293,17 @@ class _MethodRun:
     def try_disc_stage1(self) -> OcpSolution:
         """Stage 1 with the disc model (the footprint centre out of parts grown by the half-diagonal), from the guess at
         the true steering rate, briefly: its answer keeps the body clear, and stage 2 boxes the real body along it."""
-        disc, obstacle_model, obstacle_slots = self.disc_stage1
-        structure = OcpStructure(
-            "simplified",
-            self.stage1.n_intervals,
-            n_slots_for(len(disc.obstacles), obstacle_slots),
-            n_vertices_bucket(disc.obstacles),
-            obstacle_model,
-            "disc",
-        )
+        disc = self.disc_stage1
+        assert disc is not None, "only asked for with the disc model's obstacles"
+        # The "area" obstacle model: the rectangle's structures keep no obstacle-model choice (solve_method).
+        n_slots = n_slots_for(len(disc.obstacles), self.obstacle_slots)
+        structure = OcpStructure("simplified", self.stage1.n_intervals, n_slots, n_vertices_bucket(disc.obstacles), "area", "disc")
         instance = replace(self.instance, obstacles=disc.obstacles, free_box=disc.free_box)
         guess = self.timed_guess(
             lambda: path_guess(self.guide_xy, **self.along_guide(), steering_rate_factor=1.0, reverse=self.first_reverse)
         )
-        caps = replace(self.caps_left(), max_iter=min(self.caps_left().max_iter, GEAR_RETRY_ITERATIONS))
+        left = self.caps_left()
+        caps = replace(left, max_iter=min(left.max_iter, GEAR_RETRY_ITERATIONS))
         answer = solve_ocp(structure, instance, guess, caps)
         self.stages.append(_report(f"stage-1 {DISC_TAG}", answer))
         self.attempts.append((answer, self.instance.goal_heading_rad))
@@ -378,7 +378,8 @@ class _MethodRun:
         others = [item for item in optimal if item[0] is not second]
         if seconds and others:
             # Both routes converged: stage 2 decides between them, since stage 1's t_f misjudged such pairs
-            # (Scenario 1 level 1: the parking route's stage 1 the quicker, its stage 2 31.9 s against the path's 26.8 s).
+            # (Scenario 1 level 1, before the disc's stage 1 came first there: the parking route's stage 1 the
+            # quicker, its stage 2 31.9 s; 27.2 s from both).
             picks = [("stage-2", min(others, key=lambda item: item[0].t_f_s)), (f"stage-2 {second_tag}", seconds[0])]
         elif optimal:
             picks = [("stage-2", min(optimal, key=lambda item: item[0].t_f_s))]  # the earliest among equals
@@ -439,9 +440,8 @@ def solve_method(
     hierarchical = method == "hierarchical"
     straight_xy = np.array([instance.start_xy, instance.goal_xy], dtype=float)
     guide_xy = np.asarray(path_xy, dtype=float) if hierarchical else straight_xy
-    run = _MethodRun(instance, guide_xy, m_points if hierarchical else 2, stage1, stage1_caps, routes)
-    if hierarchical and disc_stage1 is not None:
-        run.disc_stage1 = (disc_stage1, obstacle_model, obstacle_slots)
+    disc = disc_stage1 if hierarchical else None
+    run = _MethodRun(instance, guide_xy, m_points if hierarchical else 2, stage1, stage1_caps, routes, disc, obstacle_slots)
     if method == "direct":
         starts = [_Stage2Start("stage-2", run.guess, run.instance.goal_heading_rad)]
     else:
