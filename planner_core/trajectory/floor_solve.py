@@ -236,6 +236,15 @@ class _FloorSolve:
         near = [grown[i] for i in relevant_parts(grown, corridor)]
         return DiscStage1(near, free_box) if len(near) <= DISC_STAGE1_MAX_PARTS else None
 
+    def _disc_grid(self, grid_task: FloorTask) -> DiscStage1 | None:
+        """The disc model's stage 1 on the grid and t_f cap the disc model would have on this floor (its tunnelling bound
+        included): the rectangle's floor grid is sized for the parking routes' drives."""
+        disc = self.disc_stage1
+        if disc is None:
+            return None
+        _, n_stage1, _, t_f_max_s = time_grid.time_grid(grid_task, disc.obstacles)
+        return replace(disc, n_intervals=n_stage1, t_f_max_s=t_f_max_s)
+
     def _too_narrow(self) -> str | None:
         """Why the rectangle cannot follow its guide, if it cannot: the GVD path's narrowest node (twice its clearance
         from the raw obstacles) is narrower than the body. The task's GVD path (not a turning loop), its end links
@@ -374,7 +383,7 @@ class _FloorSolve:
             collision_model=options.collision_model,
             routes=self.routes,
             stage2_grid=time_grid.Stage2Grid(options.dt_max_s, options.n_intervals) if self.rectangle and options.auto_intervals else None,
-            disc_stage1=self.disc_stage1,
+            disc_stage1=self._disc_grid(grid_task),
         )
         trajectory = _trajectory(outcome.solution)
         answer = _Answer(outcome, trajectory, _verify(grid_task, trajectory))

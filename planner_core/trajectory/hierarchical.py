@@ -36,7 +36,7 @@ import numpy as np
 
 from planner_core.map.geometry import polyline_length_m
 from planner_core.tasks import METHODS, StageResult
-from planner_core.trajectory.gear_change import gear_change_guess
+from planner_core.trajectory.gear_change import gear_change_guess, gear_change_start_reverse
 from planner_core.trajectory.lower_bound import s_curve_min_time_s
 from planner_core.trajectory.ocp import (
     IpoptCaps,
@@ -130,10 +130,14 @@ def _report(name: str, solution: OcpSolution) -> StageResult:
 
 @dataclass(frozen=True)
 class DiscStage1:
-    """The disc model's obstacles (raw parts grown by the half-diagonal) and free box, for the rectangle's first stage 1."""
+    """The disc model's obstacles (raw parts grown by the half-diagonal) and free box, for the rectangle's first stage 1,
+    with the disc model's own stage-1 grid and t_f cap for them (the rectangle's floor grid is sized for parking
+    routes and has no tunnelling bound)."""
 
     obstacles: list[np.ndarray]
     free_box: tuple[float, float, float, float]
+    n_intervals: int = 0
+    t_f_max_s: float = math.inf
 
 
 class _Stage2Start(NamedTuple):
@@ -272,9 +276,23 @@ class _MethodRun:
                     return self.stage2_starts(raced, PATH_GUESS_TAG)
                 return self.stage2_starts(None)
         doubtful = retries and min(self.forward_misfit_rad, self.reverse_misfit_rad) > GEAR_RETRY_MISFIT_RAD
-        first = self.attempt("stage-1", self.guess, GEAR_RETRY_ITERATIONS if doubtful else None)
-        if doubtful and self.go_on():
-            self.try_other_gears(first)
+        # With the rectangle model, poses that want different gears (a goal to be backed into) try the
+        # gear-change guess first: the boxes hold the body's heading near a single gear's guess, which turns
+        # on the spot at the far end (Scenario 2 level 3 to the lift at (1, 7): neither gear converged, 160
+        # iterations at N = 65 before the gear change did). The disc turns freely: there the first gear's
+        # optimum was the quicker (Scenario 1 levels 3 and 1: 26.9 and 27.5 s; 28.0 and 35.8 s changing gear).
+        change_first = (
+            doubtful
+            and self.stage1.rectangle
+            and gear_change_start_reverse(self.guide_xy, self.m_guide, self.instance.start_heading_rad, self.instance.goal_heading_rad)
+            is not None
+        )
+        if change_first:
+            self.try_gear_change()
+        if not self.has_optimum():
+            first = self.attempt("stage-1", self.guess, GEAR_RETRY_ITERATIONS if doubtful else None)
+            if doubtful and self.go_on():
+                self.try_other_gears(first, gear_change=not change_first)
         # Only the GVD path turns: a straight guide gives the same guess at any steering rate.
         if retries and self.go_on():
             self.try_relaxed_guess()
@@ -297,11 +315,11 @@ class _MethodRun:
         assert disc is not None, "only asked for with the disc model's obstacles"
         # The "area" obstacle model: the rectangle's structures keep no obstacle-model choice (solve_method).
         n_slots = n_slots_for(len(disc.obstacles), self.obstacle_slots)
-        structure = OcpStructure("simplified", self.stage1.n_intervals, n_slots, n_vertices_bucket(disc.obstacles), "area", "disc")
-        instance = replace(self.instance, obstacles=disc.obstacles, free_box=disc.free_box)
-        guess = self.timed_guess(
-            lambda: path_guess(self.guide_xy, **self.along_guide(), steering_rate_factor=1.0, reverse=self.first_reverse)
-        )
+        structure = OcpStructure("simplified", disc.n_intervals, n_slots, n_vertices_bucket(disc.obstacles), "area", "disc")
+        t_f_max_s = min(self.instance.t_f_max_s, disc.t_f_max_s)
+        instance = replace(self.instance, obstacles=disc.obstacles, free_box=disc.free_box, t_f_max_s=t_f_max_s)
+        along = {**self.along_guide(), "n_intervals": disc.n_intervals, "t_f_max_s": t_f_max_s}
+        guess = self.timed_guess(lambda: path_guess(self.guide_xy, **along, steering_rate_factor=1.0, reverse=self.first_reverse))
         left = self.caps_left()
         caps = replace(left, max_iter=min(left.max_iter, GEAR_RETRY_ITERATIONS))
         answer = solve_ocp(structure, instance, guess, caps)
@@ -325,15 +343,19 @@ class _MethodRun:
         )
         self.attempt(f"stage-1 {ROUTE_TAG}", guess, ROUTE_ITERATIONS)
 
-    def try_other_gears(self, first: OcpSolution) -> None:
+    def try_gear_change(self) -> None:
+        """Stage 1 from the gear-change guess (for poses that want different gears at the two ends), briefly."""
+        self._set_goal_heading(self.first_gear_goal_rad)
+        change = self.timed_guess(lambda: gear_change_guess(self.guide_xy, **self.along_guide()))
+        if change is not None:
+            self.attempt("stage-1 (gear-change guess)", change, GEAR_RETRY_ITERATIONS)
+
+    def try_other_gears(self, first: OcpSolution, *, gear_change: bool = True) -> None:
         """The gear was doubtful and gave no quick optimum: the other gear, then (for poses that want
-        different gears at the two ends) the gear-change guess, then the first gear resumed."""
+        different gears at the two ends, unless tried already) the gear-change guess, then the first gear resumed."""
         self.attempt(self.other_gear_name, self.guess_along_guide(1.0, not self.first_reverse), GEAR_RETRY_ITERATIONS)
-        if self.go_on():
-            self._set_goal_heading(self.first_gear_goal_rad)
-            change = self.timed_guess(lambda: gear_change_guess(self.guide_xy, **self.along_guide()))
-            if change is not None:
-                self.attempt("stage-1 (gear-change guess)", change, GEAR_RETRY_ITERATIONS)
+        if gear_change and self.go_on():
+            self.try_gear_change()
         # A first gear stopped by its iteration cap (not refused by IPOPT) goes on from its last
         # iterate (IPOPT restarts its barrier there): as briefly as the others when one of them has
         # an optimum to compare with (it may be slower but better), else with all that is left.

@@ -43,8 +43,14 @@ _GLOBAL_PARAMETERS = (
     "front_m",
     "half_width_m",
 )
-# The rectangle model's rows per node and box: four corners against four sides.
-BOX_ROWS_PER_NODE = 16
+# The rectangle model's rows per node and box: each side against the two corners that can reach it first
+# while the body's heading is within a quarter turn of the box's frame (ocp.boxes.heading_ranges), as
+# (corner, side): the front corners against u_max, the rear ones against u_min, the left ones against
+# w_max, the right ones against w_min. Corners 0-3: rear right, front right, front left, rear left; sides
+# 0-3: u_max, u_min, w_max, w_min (Box.half_planes). All sixteen pairs made IPOPT's iterations 1.7x as
+# slow on the paper's floors for the same answers (docs/benchmarks.md).
+BOX_CORNER_SIDES = ((1, 0), (2, 0), (0, 1), (3, 1), (2, 2), (3, 2), (0, 3), (1, 3))
+BOX_ROWS_PER_NODE = len(BOX_CORNER_SIDES)
 
 
 @dataclass(frozen=True)
@@ -90,8 +96,8 @@ def _pieces(structure: OcpStructure) -> _Pieces:
     for u_local, w_sign in (("rear_m", -1), ("front_m", -1), ("front_m", 1), ("rear_m", 1)):
         u_m, w_m = global_p[u_local], w_sign * global_p["half_width_m"]
         corners.append((x0[0] + cos_h * u_m - sin_h * w_m, x0[1] + sin_h * u_m + cos_h * w_m))
-    # Side j holds n_j . p <= b_j: the rows are b_j - n_j . corner, corner by corner.
-    rows = [box[3 * j + 2] - box[3 * j] * cx - box[3 * j + 1] * cy for cx, cy in corners for j in range(4)]
+    # Side j holds n_j . p <= b_j: the rows are b_j - n_j . corner for the corners that can reach it.
+    rows = [box[3 * j + 2] - box[3 * j] * corners[c][0] - box[3 * j + 1] * corners[c][1] for c, j in BOX_CORNER_SIDES]
     return _Pieces(
         step=step,
         centre=centre,

@@ -19,7 +19,7 @@ rectangle against every raw obstacle.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import shapely
@@ -90,6 +90,20 @@ class Box:
         o = np.asarray(self.origin)
         rows = [(e, self.u_max + e @ o), (-e, -self.u_min - e @ o), (f, self.w_max + f @ o), (-f, -self.w_min - f @ o)]
         return np.array([[n[0], n[1], b] for n, b in rows]).ravel()
+
+    def quarter_turned(self) -> Box:
+        """The same rectangle in its frame turned by a quarter turn (``u`` along the old ``w``, ``w`` along the old ``-u``)."""
+        return Box(self.origin, self.heading_rad + 0.5 * math.pi, self.w_min, self.w_max, -self.u_max, -self.u_min)
+
+    def facing(self, heading_rad: float) -> Box:
+        """The same rectangle in the one of its four frames whose heading is nearest ``heading_rad`` (within a quarter
+        turn's half): the NLP's rows hold only while a body's heading is within a quarter turn of its box's frame."""
+        turns = round((heading_rad - self.heading_rad) / (0.5 * math.pi)) % 4
+        box = self
+        for _ in range(turns):
+            box = box.quarter_turned()
+        # The frame's heading as the unwrapped equivalent nearest the body's, so that the heading ranges are too.
+        return replace(box, heading_rad=heading_rad + math.remainder(box.heading_rad - heading_rad, 2.0 * math.pi))
 
     def holds(self, points: np.ndarray, tolerance_m: float = 1e-9) -> bool:
         """Whether every world point lies in the box."""
@@ -272,5 +286,25 @@ def interval_boxes(
             else:
                 box = raw[min(known, key=lambda i: abs(i - k))]
         keep = [corners for corners, mask in zip(fixed_ends, end_intervals) if corners is not None and mask[k]]
-        boxes.append(_shrunk(box, margin_m, np.concatenate(keep) if keep else None))
+        boxes.append(_shrunk(box, margin_m, np.concatenate(keep) if keep else None).facing(0.5 * (poses[k, 2] + poses[k + 1, 2])))
     return boxes
+
+
+def heading_ranges(boxes: list[Box], headings_rad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per node (N + 1), the headings within a quarter turn of the frames of both boxes that hold it (intervals k - 1
+    and k): the NLP checks each side only against the corners that reach it first, which is exact there
+    (ocp.blocks.BOX_CORNER_SIDES). A node whose two frames leave no common range (a box borrowed from afar where
+    the warm start's body was not free) is left unbounded, and the verifier's check of the real rectangle stands."""
+    frames = np.array([box.heading_rad for box in boxes])
+    quarter = 0.5 * math.pi
+    n = len(boxes)
+    low = np.full(n + 1, -np.inf)
+    high = np.full(n + 1, np.inf)
+    for k in range(n + 1):
+        held_by = frames[max(0, k - 1) : k + 1]
+        # Each frame's range taken at the equivalent nearest the node's warm-start heading.
+        centres = headings_rad[k] + np.remainder(held_by - headings_rad[k] + math.pi, 2.0 * math.pi) - math.pi
+        lo, hi = float(np.max(centres - quarter)), float(np.min(centres + quarter))
+        if lo <= hi:
+            low[k], high[k] = lo, hi
+    return low, high

@@ -17,7 +17,7 @@ import numpy as np
 
 from planner_core.trajectory.ocp.blocks import _global_parameters
 from planner_core.trajectory.ocp.bounds import _constraint_bounds, _variable_bounds, end_allowance, end_windows
-from planner_core.trajectory.ocp.boxes import Box, FreeSpace, body_corners, interval_boxes
+from planner_core.trajectory.ocp.boxes import Box, FreeSpace, body_corners, heading_ranges, interval_boxes
 from planner_core.trajectory.ocp.nlp import _solver_for, compiled_nlp
 from planner_core.trajectory.ocp.obstacles import (
     _obstacle_rows,
@@ -194,12 +194,19 @@ def _solve_in_boxes(structure: OcpStructure, instance: OcpInstance, guess: OcpGu
     lbg, ubg = _constraint_bounds(compiled, instance, np.zeros(compiled.g_obstacles), t_f_guess_s)
     iterations, round_caps = 0, caps
     rounds = instance.box_rounds if structure.stage == "full" else 1
+    theta_rows = np.arange(n + 1) * nx + structure.state_names.index("theta")
     for round_index in range(rounds):
-        boxes = corridor_of(structure, instance, w[:n_state_values].reshape((nx, n + 1), order="F"), t_f_guess_s)
+        states = w[:n_state_values].reshape((nx, n + 1), order="F")
+        boxes = corridor_of(structure, instance, states, t_f_guess_s)
         parameters = np.concatenate([_global_parameters(structure, instance), np.concatenate([box.half_planes() for box in boxes])])
+        # Each node's heading within a quarter turn of its boxes' frames, where the box rows are exact.
+        low, high = heading_ranges(boxes, states[structure.state_names.index("theta")])
+        round_lbx, round_ubx = lbx.copy(), ubx.copy()
+        round_lbx[theta_rows] = np.maximum(lbx[theta_rows], np.minimum(low, ubx[theta_rows]))
+        round_ubx[theta_rows] = np.minimum(ubx[theta_rows], np.maximum(high, lbx[theta_rows]))
         if round_index:
             solver, _ = _solver_for(compiled, round_caps, cache=False)
-        result = solver(x0=w, p=parameters, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        result = solver(x0=np.clip(w, round_lbx, round_ubx), p=parameters, lbx=round_lbx, ubx=round_ubx, lbg=lbg, ubg=ubg)
         stats = solver.stats()
         iterations += int(stats.get("iter_count", 0))
         status = str(stats.get("return_status", "unknown"))
