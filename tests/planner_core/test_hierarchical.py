@@ -605,3 +605,25 @@ def test_a_parking_route_and_the_path_guess_that_both_converge_each_get_a_stage_
     assert names == ["stage-1 (parking route)", "stage-1", "stage-2", "stage-2 (path guess)"], names
     # Each stage 2 starts from its own stage 1: the route's (the shorter t_f) first, then the path guess's.
     assert [call["t_f_s"] for call in calls if call["stage"] == "full"] == [20.0, 25.0]
+
+
+@pytest.mark.parametrize(
+    ("answers", "names"),
+    [
+        # The gear-change guess converges: neither single gear is tried.
+        ([("optimal", 25.0, 40)], ["stage-1 (gear-change guess)"]),
+        # It fails: the single gears follow as with the disc, without the gear change a second time.
+        (
+            [FAILED, SLOW, ("optimal", 25.0, 60), ("optimal", 20.0, 50)],
+            ["stage-1 (gear-change guess)", "stage-1", "stage-1 (reverse guess)", "stage-1 (resumed)"],
+        ),
+    ],
+)
+def test_with_the_rectangle_poses_that_want_different_gears_try_the_gear_change_guess_first(monkeypatch, answers, names):
+    """The start fits forward, the goal reverse (as in test_stage_2_gets_the_goal_heading_its_warm_start_ends_on): the
+    rectangle's boxes hold the body near a single gear's guess, which turns on the spot at the goal."""
+    instance = _box_floor_instance((1.0, 2.0), 0.2, (9.0, 6.0), -math.pi / 2 + 0.3)
+    calls = _scripted_stage_1(monkeypatch, list(answers))
+    outcome = _scripted_solve(instance, np.array([[1.0, 2.0], [5.0, 2.0], [9.0, 2.0], [9.0, 6.0]]), collision_model="rectangle")
+    assert [stage.name for stage in outcome.stages] == [*names, "stage-2"]
+    assert calls[0]["max_iter"] == GEAR_RETRY_ITERATIONS

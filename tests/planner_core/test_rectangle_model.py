@@ -10,7 +10,9 @@ from planner_core.errors import InvalidMissionError, NoFeasiblePlanError
 from planner_core.map.building import Scenario
 from planner_core.mission import plan_mission
 from planner_core.tasks import SolverOptions
-from planner_core.trajectory.ocp.boxes import BOX_REACH_M, Box, FreeSpace, body_corners, grow_box, interval_boxes
+from planner_core.trajectory.ocp.blocks import _GLOBAL_PARAMETERS, _pieces
+from planner_core.trajectory.ocp.boxes import BOX_REACH_M, Box, FreeSpace, body_corners, grow_box, heading_ranges, interval_boxes
+from planner_core.trajectory.ocp.problem import OcpStructure
 from planner_core.trajectory.verify import verify_trajectory
 from planner_core.vehicle import VehicleProfile
 
@@ -190,6 +192,63 @@ def test_with_slack_each_box_is_free_and_holds_its_interval_s_bodies_and_the_nei
     for k, box in enumerate(boxes):
         assert all(shapely.Polygon(box.corners()).intersection(shapely.Polygon(post)).area < 1e-9 for post in posts)
         assert box.holds(np.concatenate(bodies[max(0, k - 1) : k + 3]))
+
+
+@pytest.mark.parametrize("heading_rad", [0.3, 2.0, -2.9, 7.5])
+def test_a_box_in_each_of_its_four_frames_is_the_same_rectangle_and_faces_the_heading_asked_for(heading_rad):
+    box = Box((1.0, 2.0), 0.4, -0.5, 1.5, -0.3, 0.8)
+    turned = box.facing(heading_rad)
+    assert abs(math.remainder(turned.heading_rad - heading_rad, 0.5 * math.pi)) <= 0.25 * math.pi + 1e-12
+    assert abs(turned.heading_rad - heading_rad) <= 0.25 * math.pi + 1e-12  # the unwrapped equivalent nearest it
+    assert shapely.Polygon(turned.corners()).symmetric_difference(shapely.Polygon(box.corners())).area < 1e-12
+
+
+def _box_rows(structure: OcpStructure, pose: np.ndarray, box: Box) -> np.ndarray:
+    """The NLP's box rows (>= 0 inside) of the body at a rear-axle pose, from the model's own CasADi piece."""
+    pieces = _pieces(structure)
+    x = np.zeros(len(structure.state_names))
+    names = structure.state_names
+    x[names.index("x")], x[names.index("y")], x[names.index("theta")] = pose
+    values = {
+        "rear_m": -VEHICLE.rear_overhang_m,
+        "front_m": VEHICLE.wheelbase_m + VEHICLE.front_overhang_m,
+        "half_width_m": 0.5 * VEHICLE.width_m,
+    }
+    global_p = np.array([values.get(name, 0.0) for name in _GLOBAL_PARAMETERS])
+    return np.asarray(pieces.box_rows(x, box.half_planes(), global_p)).ravel()
+
+
+def test_the_eight_box_rows_hold_exactly_when_the_body_is_in_the_box_while_its_heading_is_within_a_quarter_turn():
+    """Random bodies against a box: the rows say "inside" exactly when every corner is, for headings within a quarter
+    turn of the box's frame; beyond it they check the wrong corners (hence the NLP's heading bounds)."""
+    structure = OcpStructure("full", 10, 0, 3, "area", "rectangle")
+    box = Box((4.0, 2.0), 0.7, -0.8, 0.9, -0.5, 0.6)
+    rng = np.random.default_rng(7)
+    agreed = 0
+    for _ in range(400):
+        offset = rng.uniform(-math.pi / 2, math.pi / 2)
+        pose = np.array([*(np.array(box.origin) + rng.uniform(-0.6, 0.6, 2)), box.heading_rad + offset])
+        inside = box.holds(body_corners(VEHICLE, pose[None, :])[0], 0.0)
+        assert bool(np.all(_box_rows(structure, pose, box) >= 0.0)) == inside
+        agreed += inside
+    assert 40 < agreed < 360  # both kinds were drawn
+    # Half a turn round, the rows hold for a body whose rear overhangs the box's far side (u 0.95 > 0.9).
+    backwards = np.array([4.0 + 0.85 * math.cos(0.7), 2.0 + 0.85 * math.sin(0.7), 0.7 + math.pi])
+    assert not box.holds(body_corners(VEHICLE, backwards[None, :])[0]) and np.all(_box_rows(structure, backwards, box) >= 0.0)
+
+
+def test_each_node_s_heading_range_is_within_a_quarter_turn_of_both_its_boxes_and_holds_the_warm_start():
+    bounds = (0.0, 0.0, 8.0, 4.0)
+    space = FreeSpace([np.array([(3.0, 3.0), (4.0, 3.0), (4.0, 4.0), (3.0, 4.0)])], bounds)
+    t = np.linspace(0.0, 1.0, 31)
+    poses = np.column_stack([1.0 + 5.0 * t, 1.0 + 1.5 * t, 0.2 + 2.5 * t])  # turning through 2.5 rad
+    n = len(poses) - 1
+    boxes = interval_boxes(poses, VEHICLE, space, 0.02, (None, None), (np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)))
+    low, high = heading_ranges(boxes, poses[:, 2])
+    assert np.all(low <= poses[:, 2]) and np.all(poses[:, 2] <= high)
+    for k in range(n + 1):
+        for box in boxes[max(0, k - 1) : k + 1]:
+            assert box.heading_rad - 0.5 * math.pi - 1e-12 <= low[k] and high[k] <= box.heading_rad + 0.5 * math.pi + 1e-12
 
 
 def _tpcap_case(number: int):
