@@ -156,31 +156,42 @@ class FreeSpace:
         return bool(np.all(overlap <= 1e-12))
 
 
-def _side_room(low: float, high: float, a: np.ndarray, b: np.ndarray, edge: float, outward: float) -> float:
-    """How far the side at ``edge`` may move ``outward`` (+1 or -1) along axis 0 before it meets an
-    edge, for a box spanning ``[low, high]`` on axis 1; the edges ``a -> b`` in the box frame.
+class _StripEdges:
+    """The obstacle edges near a seed in its frame, for the sides that move along one axis (0) of a strip on the
+    other (1): their ends' coordinates and steps, prepared once per growth."""
 
-    The part of each edge inside the strip ``low <= axis 1 <= high`` is found by clipping; a part of a
-    convex obstacle within the strip lies wholly on one side of a free box, so the nearest clipped
-    end ahead of the side is where the side stops.
-    """
-    if len(a) == 0:
-        return math.inf
-    d = b - a
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t_low = np.where(d[:, 1] != 0, (low - a[:, 1]) / d[:, 1], -np.inf)
-        t_high = np.where(d[:, 1] != 0, (high - a[:, 1]) / d[:, 1], np.inf)
-    flat = d[:, 1] == 0
-    t_in = np.where(flat, 0.0, np.maximum(0.0, np.minimum(t_low, t_high)))
-    t_out = np.where(flat, 1.0, np.minimum(1.0, np.maximum(t_low, t_high)))
-    inside = t_in <= t_out
-    inside &= ~flat | ((a[:, 1] >= low) & (a[:, 1] <= high))
-    if not inside.any():
-        return math.inf
-    ends = np.concatenate([a[inside, 0] + t_in[inside] * d[inside, 0], a[inside, 0] + t_out[inside] * d[inside, 0]])
-    ahead = outward * (ends - edge)
-    ahead = ahead[ahead >= -_TOUCH_M]
-    return float(max(0.0, ahead.min())) if len(ahead) else math.inf
+    def __init__(self, a: np.ndarray, b: np.ndarray) -> None:
+        self.a0, self.a1 = a[:, 0], a[:, 1]
+        self.d0 = b[:, 0] - a[:, 0]
+        d1 = b[:, 1] - a[:, 1]
+        self.flat = d1 == 0
+        self.d1 = np.where(self.flat, 1.0, d1)  # flat edges' steps are never divided by
+
+    def room(self, low: float, high: float, edge: float, outward: float) -> float:
+        """How far the side at ``edge`` may move ``outward`` (+1 or -1) along axis 0 before it meets an edge, for a box
+        spanning ``[low, high]`` on axis 1.
+
+        The part of each edge inside the strip ``low <= axis 1 <= high`` is found by clipping; a part of a
+        convex obstacle within the strip lies wholly on one side of a free box, so the nearest clipped
+        end ahead of the side is where the side stops.
+        """
+        if len(self.a0) == 0:
+            return math.inf
+        t_low = (low - self.a1) / self.d1
+        t_high = (high - self.a1) / self.d1
+        t_in = np.maximum(0.0, np.minimum(t_low, t_high))
+        t_out = np.minimum(1.0, np.maximum(t_low, t_high))
+        # A flat edge lies in the strip whole or not at all.
+        flat_in = self.flat & (self.a1 >= low) & (self.a1 <= high)
+        t_in[self.flat] = 0.0
+        t_out[self.flat] = np.where(flat_in[self.flat], 1.0, -1.0)
+        inside = t_in <= t_out
+        if not inside.any():
+            return math.inf
+        a0, d0 = self.a0[inside], self.d0[inside]
+        ahead = outward * (np.concatenate([a0 + t_in[inside] * d0, a0 + t_out[inside] * d0]) - edge)
+        ahead = ahead[ahead >= -_TOUCH_M]
+        return float(max(0.0, ahead.min())) if len(ahead) else math.inf
 
 
 def grow_box(space: FreeSpace, seed: Box, reach_m: float = BOX_REACH_M, step_m: float = BOX_STEP_M) -> Box:
@@ -190,7 +201,7 @@ def grow_box(space: FreeSpace, seed: Box, reach_m: float = BOX_REACH_M, step_m: 
     a, b = seed.local(space.edge_starts[mask]), seed.local(space.edge_ends[mask])
     limits = {"u_max": seed.u_max + reach_m, "u_min": seed.u_min - reach_m, "w_max": seed.w_max + reach_m, "w_min": seed.w_min - reach_m}
     sides = dict(u_min=seed.u_min, u_max=seed.u_max, w_min=seed.w_min, w_max=seed.w_max)
-    swapped_a, swapped_b = a[:, ::-1], b[:, ::-1]
+    along_u, along_w = _StripEdges(a, b), _StripEdges(a[:, ::-1], b[:, ::-1])
     growing = set(sides)
     while growing:
         for side in ("u_max", "w_max", "u_min", "w_min"):
@@ -198,9 +209,9 @@ def grow_box(space: FreeSpace, seed: Box, reach_m: float = BOX_REACH_M, step_m: 
                 continue
             outward = 1.0 if side.endswith("max") else -1.0
             if side.startswith("u"):
-                room = _side_room(sides["w_min"], sides["w_max"], a, b, sides[side], outward)
+                room = along_u.room(sides["w_min"], sides["w_max"], sides[side], outward)
             else:
-                room = _side_room(sides["u_min"], sides["u_max"], swapped_a, swapped_b, sides[side], outward)
+                room = along_w.room(sides["u_min"], sides["u_max"], sides[side], outward)
             left = abs(limits[side] - sides[side])
             move = min(room, step_m, left)
             sides[side] += outward * move
