@@ -47,8 +47,8 @@ _GLOBAL_PARAMETERS = (
 # while the body's heading is within a quarter turn of the box's frame (ocp.boxes.heading_ranges), as
 # (corner, side): the front corners against u_max, the rear ones against u_min, the left ones against
 # w_max, the right ones against w_min. Corners 0-3: rear right, front right, front left, rear left; sides
-# 0-3: u_max, u_min, w_max, w_min (Box.half_planes). All sixteen pairs made IPOPT's iterations 1.7x as
-# slow on the paper's floors for the same answers (docs/benchmarks.md).
+# 0-3: u_max, u_min, w_max, w_min (Box.half_planes). All sixteen pairs bound the same set but made each IPOPT
+# iteration 1.35-1.45x as slow on the paper's and the hospital's floors (J* 0-1.6 % apart either way).
 BOX_CORNER_SIDES = ((1, 0), (2, 0), (0, 1), (3, 1), (2, 2), (3, 2), (0, 3), (1, 3))
 BOX_ROWS_PER_NODE = len(BOX_CORNER_SIDES)
 
