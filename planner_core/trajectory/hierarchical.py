@@ -141,15 +141,13 @@ class DiscStage1:
 
 
 class _Stage2Start(NamedTuple):
-    """Where stage 2 starts from: its stage name, a simplified-model trajectory, the goal heading that ends on,
-    whether it is a stage-1 optimum (else a warm start, whose t_f foretells little), and whether it is the disc
-    model's (then the rectangle's stage 2 solves once in its boxes, without regrowing them)."""
+    """Where stage 2 starts from: its stage name, a simplified-model trajectory, the goal heading that ends on, and
+    whether it is a stage-1 optimum (else a warm start, whose t_f foretells little)."""
 
     name: str
     trajectory: OcpGuess
     goal_heading_rad: float | None
     converged: bool = False
-    from_disc: bool = False
 
 
 class _MethodRun:
@@ -175,7 +173,6 @@ class _MethodRun:
         self.instance = instance
         self.routes = routes
         self.disc_stage1, self.obstacle_slots = disc_stage1, obstacle_slots
-        self.disc_answer: OcpSolution | None = None
         self.guide_xy = guide_xy
         self.m_guide = m_guide
         self.stage1 = stage1
@@ -325,7 +322,7 @@ class _MethodRun:
         guess = self.timed_guess(lambda: path_guess(self.guide_xy, **along, steering_rate_factor=1.0, reverse=self.first_reverse))
         left = self.caps_left()
         caps = replace(left, max_iter=min(left.max_iter, GEAR_RETRY_ITERATIONS))
-        answer = self.disc_answer = solve_ocp(structure, instance, guess, caps)
+        answer = solve_ocp(structure, instance, guess, caps)
         self.stages.append(_report(f"stage-1 {DISC_TAG}", answer))
         self.attempts.append((answer, self.instance.goal_heading_rad))
         self._set_goal_heading(self.first_gear_goal_rad)
@@ -410,23 +407,15 @@ class _MethodRun:
             picks = [("stage-2", min(optimal, key=lambda item: item[0].t_f_s))]  # the earliest among equals
         else:
             picks = []
-        starts = [
-            _Stage2Start(name, OcpGuess(best.states, best.controls, best.t_f_s), goal_rad, True, best is self.disc_answer)
-            for name, (best, goal_rad) in picks
-        ]
+        starts = [_Stage2Start(name, OcpGuess(best.states, best.controls, best.t_f_s), goal_rad, True) for name, (best, goal_rad) in picks]
         return starts or [_Stage2Start("stage-2", self.guess, self.first_gear_goal_rad)]
 
     def stage2(self, starts: list[_Stage2Start], structure: OcpStructure, caps: IpoptCaps, grid: Stage2Grid | None = None) -> MethodOutcome:
         """Stage 2 from each start (on a grid fitted to it, given ``grid``); the shortest optimum is the answer, the other
         optima its alternatives."""
         finals: list[OcpSolution] = []
-        for name, trajectory, goal_heading_rad, converged, from_disc in starts:
+        for name, trajectory, goal_heading_rad, converged in starts:
             instance = replace(self.instance, goal_heading_rad=goal_heading_rad)
-            if from_disc:
-                # The disc's answer keeps the body clear by its half-diagonal, so its boxes are roomy: regrowing them
-                # along stage 2's answer gained at most 0.15 % on four of the five such floors of the paper's and the
-                # hospital's buildings, and doubled their CPU time (docs/benchmarks.md, Decisions).
-                instance = replace(instance, box_rounds=1)
             grid_structure = structure
             if grid is not None and converged:
                 grid_structure, instance = grid.fitted(structure, instance, trajectory.t_f_s)
@@ -469,7 +458,9 @@ def solve_method(
     else:
         n_slots, n_vertices = n_slots_for(len(instance.obstacles), obstacle_slots), n_vertices_bucket(instance.obstacles)
     stage1 = OcpStructure("simplified", n_intervals_stage1, n_slots, n_vertices, obstacle_model, collision_model)
-    stage2 = OcpStructure("full", n_intervals, n_slots, n_vertices, obstacle_model, collision_model)
+    stage2 = OcpStructure(
+        "full", n_intervals, n_slots, n_vertices, obstacle_model, collision_model, reaching_rows=collision_model == "rectangle"
+    )
     hierarchical = method == "hierarchical"
     straight_xy = np.array([instance.start_xy, instance.goal_xy], dtype=float)
     guide_xy = np.asarray(path_xy, dtype=float) if hierarchical else straight_xy

@@ -1,5 +1,4 @@
 import math
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -628,32 +627,3 @@ def test_with_the_rectangle_poses_that_want_different_gears_try_the_gear_change_
     outcome = _scripted_solve(instance, np.array([[1.0, 2.0], [5.0, 2.0], [9.0, 2.0], [9.0, 6.0]]), collision_model="rectangle")
     assert [stage.name for stage in outcome.stages] == [*names, "stage-2"]
     assert calls[0]["max_iter"] == GEAR_RETRY_ITERATIONS
-
-
-@pytest.mark.parametrize(
-    ("answers", "names", "box_rounds"),
-    [
-        # The disc's stage 1 converges: stage 2 solves once in the boxes along it.
-        ([("optimal", 25.0, 40)], ["stage-1 (disc)"], 1),
-        # It does not: the rectangle's own stage 1 follows, and stage 2 regrows its boxes as the instance allows.
-        ([FAILED, ("optimal", 25.0, 40)], ["stage-1 (disc)", "stage-1"], 3),
-    ],
-)
-def test_after_the_disc_s_stage_1_the_rectangle_s_stage_2_does_not_regrow_its_boxes(monkeypatch, answers, names, box_rounds):
-    instance = replace(_box_floor_instance((1.0, 4.0), 0.0, (9.0, 4.0), 0.0), box_rounds=3)
-    calls = _scripted_stage_1(monkeypatch, list(answers))
-    box_rounds_given = []
-    fake_solve = hierarchical.solve_ocp
-
-    def recording(structure, instance, guess, caps, **options):
-        box_rounds_given.append(instance.box_rounds)
-        return fake_solve(structure, instance, guess, caps, **options)
-
-    monkeypatch.setattr(hierarchical, "solve_ocp", recording)
-    disc = hierarchical.DiscStage1(instance.obstacles, instance.free_box, n_intervals=20, t_f_max_s=60.0)
-    outcome = _scripted_solve(
-        instance, np.array([[1.0, 4.0], [5.0, 4.0], [9.0, 4.0]]), m_points=5, collision_model="rectangle", disc_stage1=disc
-    )
-    assert [stage.name for stage in outcome.stages] == [*names, "stage-2"]
-    assert calls[0]["n_intervals"] == 20  # the disc's own grid
-    assert box_rounds_given[-1] == box_rounds

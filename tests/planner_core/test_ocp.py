@@ -166,6 +166,7 @@ def test_with_few_slots_per_point_the_answer_still_clears_every_part(slots):
         OcpStructure("full", 10, 3, 5, "lse"),
         OcpStructure("simplified", 6, 0, 3, "area"),
         OcpStructure("full", 8, 0, 3, "area", "rectangle"),
+        OcpStructure("full", 8, 0, 3, "area", "rectangle", reaching_rows=True),
         OcpStructure("simplified", 6, 0, 3, "area", "rectangle"),
     ],
     ids=str,

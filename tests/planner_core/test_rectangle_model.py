@@ -221,7 +221,7 @@ def _box_rows(structure: OcpStructure, pose: np.ndarray, box: Box) -> np.ndarray
 def test_the_eight_box_rows_hold_exactly_when_the_body_is_in_the_box_while_its_heading_is_within_a_quarter_turn():
     """Random bodies against a box: the rows say "inside" exactly when every corner is, for headings within a quarter
     turn of the box's frame; beyond it they check the wrong corners (hence the NLP's heading bounds)."""
-    structure = OcpStructure("full", 10, 0, 3, "area", "rectangle")
+    structure = OcpStructure("full", 10, 0, 3, "area", "rectangle", reaching_rows=True)
     box = Box((4.0, 2.0), 0.7, -0.8, 0.9, -0.5, 0.6)
     rng = np.random.default_rng(7)
     agreed = 0
@@ -402,3 +402,25 @@ def test_in_the_open_the_rectangle_starts_from_the_disc_model_s_stage_1_and_driv
             assert floor.j_star <= 1.01 * twin.j_star
             compared += 1
     assert compared >= 2
+
+
+def test_a_stage_2_answer_held_at_its_heading_bounds_is_solved_again_with_every_corner_against_every_side(monkeypatch):
+    """The hospital's level 1 (rectangle): stage 2's answer turns 1.6 rad from its warm start, to the quarter-turn
+    bounds the eight rows per node need; the same boxes then hold every corner against every side, unbounded, and
+    that answer, quicker, is the floor's (40.2 s held, 34.0 s so)."""
+    from pathlib import Path
+
+    from planner_core.map.building import load_scenario
+    from planner_core.trajectory.ocp import solve as ocp_solve
+
+    used, held = [], []
+    compiled_nlp, meets = ocp_solve.compiled_nlp, ocp_solve._meets_heading_bounds
+    monkeypatch.setattr(ocp_solve, "compiled_nlp", lambda structure: used.append(structure) or compiled_nlp(structure))
+    monkeypatch.setattr(ocp_solve, "_meets_heading_bounds", lambda *args: held.append(meets(*args)) or held[-1])
+    scenario = load_scenario(Path(__file__).resolve().parents[2] / "scenarios" / "hospital-upward.json")
+    result = plan_mission(scenario.building(), scenario.mission, solver=RECTANGLE)
+    floor = next(f for f in result.floors if f.level == 1)
+    assert floor.status == "optimal" and floor.verification.passed
+    stage2 = [s for s in used if s.stage == "full"]
+    assert any(held) and any(s.reaching_rows for s in stage2) and any(not s.reaching_rows for s in stage2)
+    assert floor.j_star < 36.0

@@ -43,14 +43,24 @@ _GLOBAL_PARAMETERS = (
     "front_m",
     "half_width_m",
 )
-# The rectangle model's rows per node and box: each side against the two corners that can reach it first
-# while the body's heading is within a quarter turn of the box's frame (ocp.boxes.heading_ranges), as
-# (corner, side): the front corners against u_max, the rear ones against u_min, the left ones against
-# w_max, the right ones against w_min. Corners 0-3: rear right, front right, front left, rear left; sides
-# 0-3: u_max, u_min, w_max, w_min (Box.half_planes). All sixteen pairs bound the same set but made each IPOPT
-# iteration 1.35-1.45x as slow on the paper's and the hospital's floors (J* 0-1.6 % apart either way).
-BOX_CORNER_SIDES = ((1, 0), (2, 0), (0, 1), (3, 1), (2, 2), (3, 2), (0, 3), (1, 3))
-BOX_ROWS_PER_NODE = len(BOX_CORNER_SIDES)
+# The rectangle model's rows per node and box, as (corner, side); corners 0-3: rear right, front right, front
+# left, rear left; sides 0-3: u_max, u_min, w_max, w_min (Box.half_planes). By default every corner against
+# every side. With OcpStructure.reaching_rows (stage 2), each side against the two corners that reach it first
+# while the body's heading is within a quarter turn of the box's frame (ocp.boxes.heading_ranges): the front
+# corners against u_max, the rear ones against u_min, the left ones against w_max, the right ones against
+# w_min. All sixteen made each IPOPT iteration 1.35-1.45x as slow on the paper's and the hospital's floors.
+ALL_CORNER_SIDES = tuple((corner, side) for corner in range(4) for side in range(4))
+REACHING_CORNER_SIDES = ((1, 0), (2, 0), (0, 1), (3, 1), (2, 2), (3, 2), (0, 3), (1, 3))
+
+
+def box_corner_sides(structure: OcpStructure) -> tuple[tuple[int, int], ...]:
+    """The (corner, side) pairs of a node's box rows for this structure."""
+    return REACHING_CORNER_SIDES if structure.reaching_rows else ALL_CORNER_SIDES
+
+
+def box_rows_per_node(structure: OcpStructure) -> int:
+    """How many box rows constrain each node in each of its boxes."""
+    return len(box_corner_sides(structure))
 
 
 @dataclass(frozen=True)
@@ -97,7 +107,7 @@ def _pieces(structure: OcpStructure) -> _Pieces:
         u_m, w_m = global_p[u_local], w_sign * global_p["half_width_m"]
         corners.append((x0[0] + cos_h * u_m - sin_h * w_m, x0[1] + sin_h * u_m + cos_h * w_m))
     # Side j holds n_j . p <= b_j: the rows are b_j - n_j . corner for the corners that can reach it.
-    rows = [box[3 * j + 2] - box[3 * j] * corners[c][0] - box[3 * j + 1] * corners[c][1] for c, j in BOX_CORNER_SIDES]
+    rows = [box[3 * j + 2] - box[3 * j] * corners[c][0] - box[3 * j + 1] * corners[c][1] for c, j in box_corner_sides(structure)]
     return _Pieces(
         step=step,
         centre=centre,
@@ -150,7 +160,7 @@ class _Blocks:
 
 def collision_rows_per_interval(structure: OcpStructure) -> int:
     """The collision rows interval k owns: its node's and chord midpoint's slots (disc), or the corners of both its nodes in its box (rectangle)."""
-    return 2 * BOX_ROWS_PER_NODE if structure.rectangle else 2 * structure.n_slots
+    return 2 * box_rows_per_node(structure) if structure.rectangle else 2 * structure.n_slots
 
 
 def _blocks(structure: OcpStructure, pieces: _Pieces) -> _Blocks:
@@ -189,7 +199,7 @@ def _blocks(structure: OcpStructure, pieces: _Pieces) -> _Blocks:
     lagrangian = sigma * cost + ca.dot(ca.vertcat(lam_defect, mu, lam_speed), constraints[: nx + 2 + n_speed])
     hessian_inputs = []
     if structure.rectangle:
-        lam_box = ca.SX.sym("lam_box", 2 * BOX_ROWS_PER_NODE)
+        lam_box = ca.SX.sym("lam_box", 2 * box_rows_per_node(structure))
         lagrangian += ca.dot(lam_box, collision)
         hessian_inputs = [lam_box, data_box]
     final_lagrangian = ca.dot(mu, c0)

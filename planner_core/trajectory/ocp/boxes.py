@@ -304,7 +304,7 @@ def interval_boxes(
 def heading_ranges(boxes: list[Box], headings_rad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per node (N + 1), the headings within a quarter turn of the frames of both boxes that hold it (intervals k - 1
     and k): the NLP checks each side only against the corners that reach it first, which is exact there
-    (ocp.blocks.BOX_CORNER_SIDES). A node whose two frames leave no common range (a box borrowed from afar where
+    (stage 2's ocp.blocks.REACHING_CORNER_SIDES). A node whose two frames leave no common range (a box borrowed from afar where
     the warm start's body was not free) is left unbounded, and the verifier's check of the real rectangle stands."""
     frames = np.array([box.heading_rad for box in boxes])
     quarter = 0.5 * math.pi

@@ -37,6 +37,9 @@ class OcpStructure:
     n_vertices: int
     obstacle_model: str
     collision_model: str = "disc"
+    # The rectangle's box rows: each side against the two corners that reach it first, with the nodes' headings
+    # bounded to a quarter turn of their boxes' frames (stage 2); else every corner against every side.
+    reaching_rows: bool = False
 
     @property
     def rectangle(self) -> bool:

@@ -39,6 +39,8 @@ SLOT_ROUNDS = 3
 # shortened J* by up to 10 %; on the real buildings' long legs by 0.3-1.5 % for a whole solve each.
 BOX_ROUNDS = 3
 BOX_ROUND_GAIN = 0.005
+# A node's heading this close to a bound of its boxes' frames is held there (OcpStructure.reaching_rows).
+HEADING_BOUND_TOLERANCE_RAD = 1e-5
 # Stage 2's boxes are seeded, where that is free, by the warm start's bodies this many nodes before and
 # after their interval too: the full model's jerk-limited stops at a cusp shift its nodes in time
 # against stage 1's, and boxes seeded by two nodes alone held them there (TPCAP cases 3 and 19 ended
@@ -172,63 +174,99 @@ def corridor_of(structure: OcpStructure, instance: OcpInstance, states: np.ndarr
     return interval_boxes(poses, vehicle, space, instance.margin_m, fixed, interval_windows, slack_nodes=slack)
 
 
+def _meets_heading_bounds(theta: np.ndarray, low: np.ndarray, high: np.ndarray, pose_low: np.ndarray, pose_high: np.ndarray) -> bool:
+    """Whether some node's heading is at a bound of its boxes' frames (not at the bounds the poses set)."""
+    at_low = (theta - low < HEADING_BOUND_TOLERANCE_RAD) & (low > pose_low)
+    at_high = (high - theta < HEADING_BOUND_TOLERANCE_RAD) & (high < pose_high)
+    return bool(np.any(at_low | at_high))
+
+
 def _solve_in_boxes(structure: OcpStructure, instance: OcpInstance, guess: OcpGuess, caps: IpoptCaps, *, cache_solver: bool) -> OcpSolution:
     """:func:`solve_ocp` for the rectangle model: the boxes grown along the guess, then a solve; in stage 2, again
     with boxes grown along the answer while that shortens ``t_f`` by more than ``BOX_ROUND_GAIN`` (at most
     ``instance.box_rounds`` solves within the stage's caps): the boxes hold the answer near the warm start, which
-    stage 1's shorter grid and looser objective placed."""
+    stage 1's shorter grid and looser objective placed. With ``reaching_rows`` the nodes' headings are bounded to
+    a quarter turn of their boxes' frames; an answer held at those bounds is solved again in the same boxes with
+    every corner against every side, unbounded, and the rounds go on so."""
     n, nx = structure.n_intervals, len(structure.state_names)
     lbx, ubx = _variable_bounds(structure, instance)
     w = np.clip(np.concatenate([guess.states.ravel(order="F"), guess.controls.ravel(order="F"), [guess.t_f_s]]), lbx, ubx)
     n_state_values = nx * (n + 1)
+    theta_rows = np.arange(n + 1) * nx + structure.state_names.index("theta")
     # As in the slot rounds: the NLP's build, and the IPOPT instance's when it is kept, are timed apart.
     cpu_started, wall_started = time.process_time(), time.perf_counter()
-    compiled, build_time_s = compiled_nlp(structure)
-    build_cpu_s = time.process_time() - cpu_started
-    solver_cpu_started = time.process_time()
-    solver, solver_build_s = _solver_for(compiled, caps, cache=cache_solver)
-    if cache_solver:
-        build_cpu_s += time.process_time() - solver_cpu_started
-        build_time_s += solver_build_s
-    t_f_guess_s = float(w[-1])
-    lbg, ubg = _constraint_bounds(compiled, instance, np.zeros(compiled.g_obstacles), t_f_guess_s)
-    iterations, round_caps = 0, caps
-    rounds = instance.box_rounds if structure.stage == "full" else 1
-    theta_rows = np.arange(n + 1) * nx + structure.state_names.index("theta")
-    for round_index in range(rounds):
-        states = w[:n_state_values].reshape((nx, n + 1), order="F")
-        boxes = corridor_of(structure, instance, states, t_f_guess_s)
-        parameters = np.concatenate([_global_parameters(structure, instance), np.concatenate([box.half_planes() for box in boxes])])
-        # Each node's heading within a quarter turn of its boxes' frames, where the box rows are exact.
-        low, high = heading_ranges(boxes, states[structure.state_names.index("theta")])
-        round_lbx, round_ubx = lbx.copy(), ubx.copy()
-        round_lbx[theta_rows] = np.maximum(lbx[theta_rows], np.minimum(low, ubx[theta_rows]))
-        round_ubx[theta_rows] = np.minimum(ubx[theta_rows], np.maximum(high, lbx[theta_rows]))
-        if round_index:
-            solver, _ = _solver_for(compiled, round_caps, cache=False)
-        result = solver(x0=np.clip(w, round_lbx, round_ubx), p=parameters, lbx=round_lbx, ubx=round_ubx, lbg=lbg, ubg=ubg)
+    build_time_s = build_cpu_s = 0.0
+    iterations = 0
+
+    def solve_once(active: OcpStructure, boxes: list[Box], x0: np.ndarray, first: bool) -> tuple[np.ndarray, str, bool]:
+        """One IPOPT solve in these boxes: the answer, IPOPT's status and whether it is held at its heading bounds."""
+        nonlocal build_time_s, build_cpu_s, iterations
+        build_started = time.process_time()
+        compiled, build_s = compiled_nlp(active)
+        build_cpu_s += time.process_time() - build_started
+        build_time_s += build_s
+        keep = cache_solver and first
+        solver_started = time.process_time()
+        round_caps = (
+            caps
+            if first
+            else caps.left_after(
+                iterations, time.process_time() - cpu_started - build_cpu_s, time.perf_counter() - wall_started - build_time_s
+            )
+        )
+        solver, solver_build_s = _solver_for(compiled, round_caps, cache=keep)
+        if keep:  # made once for these caps and kept: a one-time build; a one-off instance is this solve's cost
+            build_cpu_s += time.process_time() - solver_started
+            build_time_s += solver_build_s
+        lbg, ubg = _constraint_bounds(compiled, instance, np.zeros(compiled.g_obstacles), t_f_guess_s)
+        parameters = np.concatenate([_global_parameters(active, instance), np.concatenate([box.half_planes() for box in boxes])])
+        solve_lbx, solve_ubx = lbx.copy(), ubx.copy()
+        if active.reaching_rows:
+            # Each node's heading within a quarter turn of its boxes' frames, where these rows are exact.
+            low, high = heading_ranges(boxes, x0[theta_rows])
+            solve_lbx[theta_rows] = np.maximum(lbx[theta_rows], np.minimum(low, ubx[theta_rows]))
+            solve_ubx[theta_rows] = np.minimum(ubx[theta_rows], np.maximum(high, lbx[theta_rows]))
+        result = solver(x0=np.clip(x0, solve_lbx, solve_ubx), p=parameters, lbx=solve_lbx, ubx=solve_ubx, lbg=lbg, ubg=ubg)
         stats = solver.stats()
         iterations += int(stats.get("iter_count", 0))
         status = str(stats.get("return_status", "unknown"))
         answer = np.asarray(result["x"]).ravel()
+        held = active.reaching_rows and _meets_heading_bounds(
+            answer[theta_rows], solve_lbx[theta_rows], solve_ubx[theta_rows], lbx[theta_rows], ubx[theta_rows]
+        )
         logger.debug(
-            "%s: box round %d %s after %d iterations, t_f %.3f s",
-            structure,
-            round_index + 1,
+            "%s: box solve %s after %d iterations, t_f %.3f s%s",
+            active,
             status,
             stats.get("iter_count", 0),
             answer[-1],
+            " (held at its heading bounds)" if held else "",
         )
+        return answer, status, held
+
+    t_f_guess_s = float(w[-1])
+    rounds = instance.box_rounds if structure.stage == "full" else 1
+    active = structure
+    for round_index in range(rounds):
+        boxes = corridor_of(structure, instance, w[:n_state_values].reshape((nx, n + 1), order="F"), t_f_guess_s)
+        answer, status, held = solve_once(active, boxes, w, round_index == 0)
+        if held and ipopt_status_to_status(status) == "optimal" and caps.left_after(iterations, 0.0, 0.0).exhausted_status() is None:
+            # The bounds, not the floor, held the answer (the hospital's level 1 turned 1.6 rad from its warm start):
+            # every corner against every side from here on.
+            active = replace(active, reaching_rows=False)
+            exact, exact_status, _ = solve_once(active, boxes, answer, False)
+            if ipopt_status_to_status(exact_status) == "optimal":
+                answer, status = exact, exact_status
         if round_index and (ipopt_status_to_status(status) != "optimal" or answer[-1] >= w[-1]):
             break  # the earlier round's optimum stands
         small_gain = round_index and answer[-1] > (1.0 - BOX_ROUND_GAIN) * w[-1]
         w, ipopt_status = answer, status
         if ipopt_status_to_status(status) != "optimal" or small_gain:
             break
-        round_caps = caps.left_after(
+        left = caps.left_after(
             iterations, time.process_time() - cpu_started - build_cpu_s, time.perf_counter() - wall_started - build_time_s
         )
-        if round_caps.exhausted_status() is not None:
+        if left.exhausted_status() is not None:
             break
     cpu_s = time.process_time() - cpu_started - build_cpu_s
     wall_s = time.perf_counter() - wall_started - build_time_s
