@@ -122,7 +122,9 @@ class StageResult(_Plain):
     name: str = Field(
         description=(
             "'stage-1' or 'stage-2'; 'stage-1 (disc)' is the rectangle model's first stage 1 with the disc model's grown "
-            "obstacles, on a manoeuvre whose poses' discs are free. A stage solved again says why: ' (relaxed guess)' after a failed stage 1 "
+            "obstacles, on a manoeuvre whose poses' discs are free; 'stage-1 (parking route)' the rectangle model's stage 1 "
+            "from a route of its real body with cusps (parking, docking, a manoeuvre at a long leg's end). "
+            "A stage solved again says why: ' (relaxed guess)' after a failed stage 1 "
             "(' (true-rate guess)' with the rectangle model, whose first guess is the relaxed one), "
             "' (reverse guess)' or ' (forward guess)' for stage 1 tried in the other gear, ' (gear-change guess)' "
             "from a guess that changes gear at the path's sharpest turn, ' (resumed)' for the first gear going on "

@@ -185,7 +185,7 @@ class _FloorSolve:
         self.rectangle = task.solver.collision_model == "rectangle"
         self.space: FreeSpace | None = None
         self.routes: RouteSource | None = None
-        self.disc_stage1: DiscStage1 | None = None
+        self.disc_parts: tuple[list[np.ndarray], FreeBox] | None = None
         # Poses at most PARKING_REACH_RADII apart: a manoeuvre, not a journey.
         self.manoeuvre = math.hypot(goal.x - start.x, goal.y - start.y) <= PARKING_REACH_RADII * task.vehicle.min_turning_radius_m
         if self.rectangle:
@@ -198,7 +198,7 @@ class _FloorSolve:
             # Routes with cusps for hierarchical's warm starts and the grid's size (parking, docking).
             if task.method == "hierarchical":
                 self.routes = self._parking_routes(self.space)
-                self.disc_stage1 = self._disc_stage1(box)
+                self.disc_parts = self._disc_parts(box)
         else:
             self.solve_box = self.free_box
             self.used = [self.inflated[i] for i in relevant_parts(self.inflated, box)]
@@ -218,9 +218,9 @@ class _FloorSolve:
             return None
         return ParkingRoutes((start.x, start.y, start.heading), (goal.x, goal.y, goal.heading), vehicle, space)
 
-    def _disc_stage1(self, corridor: FreeBox) -> DiscStage1 | None:
+    def _disc_parts(self, corridor: FreeBox) -> tuple[list[np.ndarray], FreeBox] | None:
         """The disc model's obstacles in the corridor (raw parts grown by the half-diagonal) and free box, for a first
-        stage 1 with them: on a manoeuvre whose poses' discs are free, with at most ``DISC_STAGE1_MAX_PARTS`` in the
+        stage 1 with them (:meth:`_disc_grid`): on a manoeuvre whose poses' discs are free, with at most ``DISC_STAGE1_MAX_PARTS`` in the
         corridor. Not on journeys: there it shortened J* (the clinic's first leg 78.1 -> 60.6 s, the office's
         first 31.3 -> 26.7 s) but failed on others after 80 iterations, and the real buildings' median CPU
         rose from 0.40 to 0.52 s."""
@@ -234,16 +234,20 @@ class _FloorSolve:
         if not all(_centre_is_free(pose, free_box, grown, vehicle) for pose in (task.start, task.goal)):
             return None
         near = [grown[i] for i in relevant_parts(grown, corridor)]
-        return DiscStage1(near, free_box) if len(near) <= DISC_STAGE1_MAX_PARTS else None
+        return (near, free_box) if len(near) <= DISC_STAGE1_MAX_PARTS else None
 
     def _disc_grid(self, grid_task: FloorTask) -> DiscStage1 | None:
         """The disc model's stage 1 on the grid and t_f cap the disc model would have on this floor (its tunnelling bound
-        included): the rectangle's floor grid is sized for the parking routes' drives."""
-        disc = self.disc_stage1
-        if disc is None:
+        included): the rectangle's floor grid is sized for the parking routes' drives. None where there is no disc
+        stage 1, or where the disc's caps cannot hold the least time (the rectangle's may)."""
+        if self.disc_parts is None:
             return None
-        _, n_stage1, _, t_f_max_s = time_grid.time_grid(grid_task, disc.obstacles)
-        return replace(disc, n_intervals=n_stage1, t_f_max_s=t_f_max_s)
+        obstacles, free_box = self.disc_parts
+        try:
+            _, n_stage1, _, t_f_max_s = time_grid.time_grid(grid_task, obstacles)
+        except time_grid.GridRefusal:
+            return None
+        return DiscStage1(obstacles, free_box, n_stage1, t_f_max_s)
 
     def _too_narrow(self) -> str | None:
         """Why the rectangle cannot follow its guide, if it cannot: the GVD path's narrowest node (twice its clearance

@@ -136,8 +136,8 @@ class DiscStage1:
 
     obstacles: list[np.ndarray]
     free_box: tuple[float, float, float, float]
-    n_intervals: int = 0
-    t_f_max_s: float = math.inf
+    n_intervals: int
+    t_f_max_s: float
 
 
 class _Stage2Start(NamedTuple):
@@ -272,7 +272,7 @@ class _MethodRun:
             self.try_route(route)
             if not self.go_on():
                 if self.room_left() and self.routes is not None and self.routes.race_with_path:
-                    raced = self.attempt("stage-1", self.guess, GEAR_RETRY_ITERATIONS)
+                    raced = self.attempt_first_guess(GEAR_RETRY_ITERATIONS)
                     return self.stage2_starts(raced, PATH_GUESS_TAG)
                 return self.stage2_starts(None)
         doubtful = retries and min(self.forward_misfit_rad, self.reverse_misfit_rad) > GEAR_RETRY_MISFIT_RAD
@@ -290,7 +290,7 @@ class _MethodRun:
         if change_first:
             self.try_gear_change()
         if not self.has_optimum():
-            first = self.attempt("stage-1", self.guess, GEAR_RETRY_ITERATIONS if doubtful else None)
+            first = self.attempt_first_guess(GEAR_RETRY_ITERATIONS if doubtful else None)
             if doubtful and self.go_on():
                 self.try_other_gears(first, gear_change=not change_first)
         # Only the GVD path turns: a straight guide gives the same guess at any steering rate.
@@ -308,6 +308,12 @@ class _MethodRun:
             aligned_answer = self.try_aligned_path(aligned_xy)
         return self.stage2_starts(aligned_answer)
 
+    def attempt_first_guess(self, max_iter: int | None) -> OcpSolution:
+        """Stage 1 from the first gear's guess along the guide, with the goal heading that guess ends on (an attempt
+        before it, a parking route's or the gear change's, may have left another equivalent)."""
+        self._set_goal_heading(self.first_gear_goal_rad)
+        return self.attempt("stage-1", self.guess, max_iter)
+
     def try_disc_stage1(self) -> OcpSolution:
         """Stage 1 with the disc model (the footprint centre out of parts grown by the half-diagonal), from the guess at
         the true steering rate, briefly: its answer keeps the body clear, and stage 2 boxes the real body along it."""
@@ -317,14 +323,15 @@ class _MethodRun:
         n_slots = n_slots_for(len(disc.obstacles), self.obstacle_slots)
         structure = OcpStructure("simplified", disc.n_intervals, n_slots, n_vertices_bucket(disc.obstacles), "area", "disc")
         t_f_max_s = min(self.instance.t_f_max_s, disc.t_f_max_s)
-        instance = replace(self.instance, obstacles=disc.obstacles, free_box=disc.free_box, t_f_max_s=t_f_max_s)
         along = {**self.along_guide(), "n_intervals": disc.n_intervals, "t_f_max_s": t_f_max_s}
         guess = self.timed_guess(lambda: path_guess(self.guide_xy, **along, steering_rate_factor=1.0, reverse=self.first_reverse))
+        # Solved with the goal heading the guess ends on (timed_guess set it).
+        instance = replace(self.instance, obstacles=disc.obstacles, free_box=disc.free_box, t_f_max_s=t_f_max_s)
         left = self.caps_left()
         caps = replace(left, max_iter=min(left.max_iter, GEAR_RETRY_ITERATIONS))
         answer = solve_ocp(structure, instance, guess, caps)
         self.stages.append(_report(f"stage-1 {DISC_TAG}", answer))
-        self.attempts.append((answer, self.instance.goal_heading_rad))
+        self.attempts.append((answer, instance.goal_heading_rad))
         self._set_goal_heading(self.first_gear_goal_rad)
         return answer
 

@@ -607,6 +607,7 @@ def test_a_parking_route_and_the_path_guess_that_both_converge_each_get_a_stage_
     assert [call["t_f_s"] for call in calls if call["stage"] == "full"] == [20.0, 25.0]
 
 
+@pytest.mark.parametrize("goal_heading_rad", [-math.pi / 2 + 0.3, -math.pi / 2 - 0.3])
 @pytest.mark.parametrize(
     ("answers", "names"),
     [
@@ -619,11 +620,14 @@ def test_a_parking_route_and_the_path_guess_that_both_converge_each_get_a_stage_
         ),
     ],
 )
-def test_with_the_rectangle_poses_that_want_different_gears_try_the_gear_change_guess_first(monkeypatch, answers, names):
+def test_with_the_rectangle_poses_that_want_different_gears_try_the_gear_change_guess_first(monkeypatch, answers, names, goal_heading_rad):
     """The start fits forward, the goal reverse (as in test_stage_2_gets_the_goal_heading_its_warm_start_ends_on): the
-    rectangle's boxes hold the body near a single gear's guess, which turns on the spot at the goal."""
-    instance = _box_floor_instance((1.0, 2.0), 0.2, (9.0, 6.0), -math.pi / 2 + 0.3)
+    rectangle's boxes hold the body near a single gear's guess, which turns on the spot at the goal. Every attempt is
+    solved with the goal heading its own guess ends on (the gear change's equivalent is not the first gear's)."""
+    instance = _box_floor_instance((1.0, 2.0), 0.2, (9.0, 6.0), goal_heading_rad)
     calls = _scripted_stage_1(monkeypatch, list(answers))
     outcome = _scripted_solve(instance, np.array([[1.0, 2.0], [5.0, 2.0], [9.0, 2.0], [9.0, 6.0]]), collision_model="rectangle")
     assert [stage.name for stage in outcome.stages] == [*names, "stage-2"]
     assert calls[0]["max_iter"] == GEAR_RETRY_ITERATIONS
+    for call in calls[:-1]:  # stage 1's, bar the resumed one (its iterate ends where its attempt did)
+        assert call["goal_heading_rad"] == pytest.approx(call["guess_end_heading_rad"], abs=1e-9)

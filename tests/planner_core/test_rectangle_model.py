@@ -1,6 +1,7 @@
 """The rectangle collision model: free boxes along the warm start, poses judged by the real body, doors and docks."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -198,7 +199,6 @@ def test_with_slack_each_box_is_free_and_holds_its_interval_s_bodies_and_the_nei
 def test_a_box_in_each_of_its_four_frames_is_the_same_rectangle_and_faces_the_heading_asked_for(heading_rad):
     box = Box((1.0, 2.0), 0.4, -0.5, 1.5, -0.3, 0.8)
     turned = box.facing(heading_rad)
-    assert abs(math.remainder(turned.heading_rad - heading_rad, 0.5 * math.pi)) <= 0.25 * math.pi + 1e-12
     assert abs(turned.heading_rad - heading_rad) <= 0.25 * math.pi + 1e-12  # the unwrapped equivalent nearest it
     assert shapely.Polygon(turned.corners()).symmetric_difference(shapely.Polygon(box.corners())).area < 1e-12
 
@@ -424,3 +424,15 @@ def test_a_stage_2_answer_held_at_its_heading_bounds_is_solved_again_with_every_
     stage2 = [s for s in used if s.stage == "full"]
     assert any(held) and any(s.reaching_rows for s in stage2) and any(not s.reaching_rows for s in stage2)
     assert floor.j_star < 36.0
+
+
+def test_heading_ranges_wrap_round_a_turn_and_are_unbounded_where_a_node_s_two_frames_share_none():
+    box = Box((0.0, 0.0), 0.0, -1.0, 1.0, -1.0, 1.0)
+    # Node 1 held by frames at 3.0 and -3.0 rad (0.28 rad apart across pi), its warm start at 3.1 rad.
+    low, high = heading_ranges([replace(box, heading_rad=3.0), replace(box, heading_rad=-3.0)], np.array([3.0, 3.1, 3.28]))
+    assert low[1] == pytest.approx(2 * math.pi - 3.0 - 0.5 * math.pi) and high[1] == pytest.approx(3.0 + 0.5 * math.pi)
+    assert low[1] <= 3.1 <= high[1]
+    # The same frames seen from a node facing the other way (0 rad): taken at their equivalents nearest it, 3.0 and
+    # -3.0 rad, their quarter turns share no heading, and the node is left unbounded.
+    low, high = heading_ranges([replace(box, heading_rad=3.0), replace(box, heading_rad=-3.0)], np.zeros(3))
+    assert np.isinf(low[1]) and np.isinf(high[1]) and np.isfinite(low[0]) and np.isfinite(high[2])

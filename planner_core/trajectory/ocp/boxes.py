@@ -2,13 +2,16 @@
 
 DESIGN.md step 10 (not in the paper, whose point model keeps the footprint centre out of parts
 inflated by the half-diagonal). Each interval ``k`` gets a rectangle of free space (a "box"),
-oriented along the warm start's heading at node ``k``, grown from the vehicle's real rectangles at
-nodes ``k`` and ``k + 1`` of the warm start until it meets a raw obstacle or the floor's edge
-(:func:`interval_boxes`). The NLP keeps the four corners of the body at both nodes inside the box
-(:mod:`.blocks`): a box is convex, so the body moved along the chord between the two poses stays
-inside too, and so clear of every obstacle. Why boxes rather than obstacle rows: the rows per node
-are 32 linear-in-corner ones whatever the floor holds (long legs past many obstacles cost no
-more), and the real rectangle passes doors and docks that a disc round the body cannot.
+grown along the warm start's heading at node ``k`` from the vehicle's real rectangles at nodes ``k``
+and ``k + 1`` of the warm start until it meets a raw obstacle or the floor's edge, then given the one
+of its four equal frames (quarter turns apart) nearest its nodes' headings (:func:`interval_boxes`).
+The NLP keeps the body at both nodes inside the box (:mod:`.blocks`: every corner against every side,
+or in stage 2 the two corners that reach each side first, with the nodes' headings bounded by
+:func:`heading_ranges`): a box is convex, so the body moved along the chord between the two poses
+stays inside too, and so clear of every obstacle. Why boxes rather than obstacle rows: the rows per
+interval are 32 (16 in stage 2) linear-in-corner ones whatever the floor holds (long legs past many
+obstacles cost no more), and the real rectangle passes doors and docks that a disc round the body
+cannot.
 
 The body's true path bulges beyond the chord between nodes; the box is shrunk by ``margin_m`` for
 that, except where that would cut into a fixed end pose's rectangle (a dock 3 cm from a wall, with
@@ -303,9 +306,10 @@ def interval_boxes(
 
 def heading_ranges(boxes: list[Box], headings_rad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per node (N + 1), the headings within a quarter turn of the frames of both boxes that hold it (intervals k - 1
-    and k): the NLP checks each side only against the corners that reach it first, which is exact there
-    (stage 2's ocp.blocks.REACHING_CORNER_SIDES). A node whose two frames leave no common range (a box borrowed from afar where
-    the warm start's body was not free) is left unbounded, and the verifier's check of the real rectangle stands."""
+    and k): stage 2 checks each side only against the corners that reach it first, which is exact there
+    (ocp.blocks.REACHING_CORNER_SIDES). A node whose two frames leave no common range (its warm start turning by more
+    than about a quarter turn across two intervals) gets infinite bounds; the solve then keeps every corner against
+    every side (ocp.solve)."""
     frames = np.array([box.heading_rad for box in boxes])
     quarter = 0.5 * math.pi
     n = len(boxes)

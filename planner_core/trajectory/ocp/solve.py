@@ -198,34 +198,39 @@ def _solve_in_boxes(structure: OcpStructure, instance: OcpInstance, guess: OcpGu
     build_time_s = build_cpu_s = 0.0
     iterations = 0
 
-    def solve_once(active: OcpStructure, boxes: list[Box], x0: np.ndarray, first: bool) -> tuple[np.ndarray, str, bool]:
-        """One IPOPT solve in these boxes: the answer, IPOPT's status and whether it is held at its heading bounds."""
+    def caps_left() -> IpoptCaps:
+        """What is left of the stage's caps after the solves so far (builds apart)."""
+        return caps.left_after(
+            iterations, time.process_time() - cpu_started - build_cpu_s, time.perf_counter() - wall_started - build_time_s
+        )
+
+    def solve_once(active: OcpStructure, boxes: list[Box], x0: np.ndarray, first: bool) -> tuple[np.ndarray, str, bool, OcpStructure]:
+        """One IPOPT solve in these boxes: the answer, IPOPT's status, whether it is held at its heading bounds, and the
+        structure solved (every corner against every side where the eight rows could not be exact at some node)."""
         nonlocal build_time_s, build_cpu_s, iterations
+        solve_lbx, solve_ubx = lbx.copy(), ubx.copy()
+        if active.reaching_rows:
+            # Each node's heading within a quarter turn of its boxes' frames, where these rows are exact; a node
+            # whose frames leave no common range, or whose fixed heading lies outside it, needs every row.
+            low, high = heading_ranges(boxes, x0[theta_rows])
+            fixed = lbx[theta_rows] == ubx[theta_rows]
+            if np.any(np.isinf(low)) or np.any(fixed & ((lbx[theta_rows] < low) | (ubx[theta_rows] > high))):
+                active = replace(active, reaching_rows=False)
+            else:
+                solve_lbx[theta_rows] = np.maximum(lbx[theta_rows], low)
+                solve_ubx[theta_rows] = np.minimum(ubx[theta_rows], high)
         build_started = time.process_time()
         compiled, build_s = compiled_nlp(active)
         build_cpu_s += time.process_time() - build_started
         build_time_s += build_s
         keep = cache_solver and first
         solver_started = time.process_time()
-        round_caps = (
-            caps
-            if first
-            else caps.left_after(
-                iterations, time.process_time() - cpu_started - build_cpu_s, time.perf_counter() - wall_started - build_time_s
-            )
-        )
-        solver, solver_build_s = _solver_for(compiled, round_caps, cache=keep)
+        solver, solver_build_s = _solver_for(compiled, caps if first else caps_left(), cache=keep)
         if keep:  # made once for these caps and kept: a one-time build; a one-off instance is this solve's cost
             build_cpu_s += time.process_time() - solver_started
             build_time_s += solver_build_s
         lbg, ubg = _constraint_bounds(compiled, instance, np.zeros(compiled.g_obstacles), t_f_guess_s)
         parameters = np.concatenate([_global_parameters(active, instance), np.concatenate([box.half_planes() for box in boxes])])
-        solve_lbx, solve_ubx = lbx.copy(), ubx.copy()
-        if active.reaching_rows:
-            # Each node's heading within a quarter turn of its boxes' frames, where these rows are exact.
-            low, high = heading_ranges(boxes, x0[theta_rows])
-            solve_lbx[theta_rows] = np.maximum(lbx[theta_rows], np.minimum(low, ubx[theta_rows]))
-            solve_ubx[theta_rows] = np.minimum(ubx[theta_rows], np.maximum(high, lbx[theta_rows]))
         result = solver(x0=np.clip(x0, solve_lbx, solve_ubx), p=parameters, lbx=solve_lbx, ubx=solve_ubx, lbg=lbg, ubg=ubg)
         stats = solver.stats()
         iterations += int(stats.get("iter_count", 0))
@@ -242,31 +247,28 @@ def _solve_in_boxes(structure: OcpStructure, instance: OcpInstance, guess: OcpGu
             answer[-1],
             " (held at its heading bounds)" if held else "",
         )
-        return answer, status, held
+        return answer, status, held, active
 
     t_f_guess_s = float(w[-1])
     rounds = instance.box_rounds if structure.stage == "full" else 1
     active = structure
     for round_index in range(rounds):
         boxes = corridor_of(structure, instance, w[:n_state_values].reshape((nx, n + 1), order="F"), t_f_guess_s)
-        answer, status, held = solve_once(active, boxes, w, round_index == 0)
-        if held and ipopt_status_to_status(status) == "optimal" and caps.left_after(iterations, 0.0, 0.0).exhausted_status() is None:
-            # The bounds, not the floor, held the answer (the hospital's level 1 turned 1.6 rad from its warm start):
-            # every corner against every side from here on.
+        answer, status, held, active = solve_once(active, boxes, w, round_index == 0)
+        converged = ipopt_status_to_status(status) == "optimal"
+        # The heading bounds, not the floor, held the answer (the hospital's level 1 turned 1.6 rad from its warm
+        # start), or the first solve found none: the same boxes with every corner against every side, unbounded,
+        # from here on; from the held answer, or afresh from the warm start.
+        if active.reaching_rows and (held or not (converged or round_index)) and caps_left().exhausted_status() is None:
             active = replace(active, reaching_rows=False)
-            exact, exact_status, _ = solve_once(active, boxes, answer, False)
-            if ipopt_status_to_status(exact_status) == "optimal":
+            exact, exact_status, _, _ = solve_once(active, boxes, answer if converged else w, False)
+            if ipopt_status_to_status(exact_status) == "optimal" and (not converged or exact[-1] <= answer[-1]):
                 answer, status = exact, exact_status
         if round_index and (ipopt_status_to_status(status) != "optimal" or answer[-1] >= w[-1]):
             break  # the earlier round's optimum stands
         small_gain = round_index and answer[-1] > (1.0 - BOX_ROUND_GAIN) * w[-1]
         w, ipopt_status = answer, status
-        if ipopt_status_to_status(status) != "optimal" or small_gain:
-            break
-        left = caps.left_after(
-            iterations, time.process_time() - cpu_started - build_cpu_s, time.perf_counter() - wall_started - build_time_s
-        )
-        if left.exhausted_status() is not None:
+        if ipopt_status_to_status(status) != "optimal" or small_gain or caps_left().exhausted_status() is not None:
             break
     cpu_s = time.process_time() - cpu_started - build_cpu_s
     wall_s = time.perf_counter() - wall_started - build_time_s
