@@ -257,9 +257,9 @@ def _solve_in_boxes(structure: OcpStructure, instance: OcpInstance, guess: OcpGu
         answer, status, held, active = solve_once(active, boxes, w, round_index == 0)
         converged = ipopt_status_to_status(status) == "optimal"
         # The heading bounds, not the floor, held the answer (the hospital's level 1 turned 1.6 rad from its warm
-        # start), or the first solve found none: the same boxes with every corner against every side, unbounded,
-        # from here on; from the held answer, or afresh from the warm start.
-        if active.reaching_rows and (held or not (converged or round_index)) and caps_left().exhausted_status() is None:
+        # start), or the last iterate of a first solve that found none: the same boxes with every corner against
+        # every side, unbounded, from here on; from the held answer, or afresh from the warm start.
+        if active.reaching_rows and held and (converged or not round_index) and caps_left().exhausted_status() is None:
             active = replace(active, reaching_rows=False)
             exact, exact_status, _, _ = solve_once(active, boxes, answer if converged else w, False)
             if ipopt_status_to_status(exact_status) == "optimal" and (not converged or exact[-1] <= answer[-1]):
