@@ -436,3 +436,38 @@ def test_heading_ranges_wrap_round_a_turn_and_are_unbounded_where_a_node_s_two_f
     # -3.0 rad, their quarter turns share no heading, and the node is left unbounded.
     low, high = heading_ranges([replace(box, heading_rad=3.0), replace(box, heading_rad=-3.0)], np.zeros(3))
     assert np.isinf(low[1]) and np.isinf(high[1]) and np.isfinite(low[0]) and np.isfinite(high[2])
+
+
+def test_stage_2_regrows_its_boxes_only_after_a_first_answer_that_left_its_stage_1_start(monkeypatch):
+    """Scenario 1 level 3 (rectangle): stage 2's first answer is within 1 % of its stage-1 start's t_f, so its boxes
+    are not regrown (one corridor); Scenario 2 level 1 from the lift at (1, 7): 24 % off, so they are, and the
+    rounds shorten J* (19.5 s after the first)."""
+    from pathlib import Path
+
+    from planner_core.map.building import Mission, load_scenario
+    from planner_core.trajectory.ocp import solve as ocp_solve
+
+    corridors = []
+    corridor_of = ocp_solve.corridor_of
+    monkeypatch.setattr(
+        ocp_solve, "corridor_of", lambda structure, *args: corridors.append(structure.stage) or corridor_of(structure, *args)
+    )
+    scenarios = Path(__file__).resolve().parents[2] / "scenarios"
+    one = load_scenario(scenarios / "scenario-1.json")
+    level_3 = Mission.model_validate(
+        {
+            "start": one.mission.start.model_dump(),
+            "goal": {"level": 3, **one.building().connector("exit-1").stop_on(3).model_dump(exclude={"level"})},
+        }
+    )
+    floor = plan_mission(one.building(), level_3, solver=RECTANGLE).floors[0]
+    assert floor.status == "optimal" and floor.verification.passed and floor.stages[0].name == "stage-1 (disc)"
+    assert corridors.count("full") == 1
+    corridors.clear()
+    two = load_scenario(scenarios / "scenario-2.json")
+    from_lift = Mission.model_validate(
+        {"start": {"level": 1, "x": 1.0, "y": 7.0, "heading": 0.0}, "goal": {"level": 1, "x": 5.0, "y": 4.0, "heading": 0.0}}
+    )
+    floor = plan_mission(two.building(), from_lift, solver=RECTANGLE).floors[0]
+    assert floor.status == "optimal" and floor.verification.passed
+    assert corridors.count("full") >= 2 and floor.j_star < 19.0

@@ -39,6 +39,10 @@ SLOT_ROUNDS = 3
 # shortened J* by up to 10 %; on the real buildings' long legs by 0.3-1.5 % for a whole solve each.
 BOX_ROUNDS = 3
 BOX_ROUND_GAIN = 0.005
+# No round after a first one whose t_f is within this fraction of its start's (stage 1's optimum): on the paper's
+# floors and the hospital's such a first round (0.3-2.3 % off) was followed by rounds gaining 0-0.15 %; the rounds
+# that gained 4-15 % on TPCAP and Scenario 2 followed first rounds 3-52 % off.
+SETTLED_T_F_FRACTION = 0.01
 # A node's heading this close to a bound of its boxes' frames is held there (OcpStructure.reaching_rows).
 HEADING_BOUND_TOLERANCE_RAD = 1e-5
 # Stage 2's boxes are seeded, where that is free, by the warm start's bodies this many nodes before and
@@ -184,7 +188,8 @@ def _meets_heading_bounds(theta: np.ndarray, low: np.ndarray, high: np.ndarray, 
 def _solve_in_boxes(structure: OcpStructure, instance: OcpInstance, guess: OcpGuess, caps: IpoptCaps, *, cache_solver: bool) -> OcpSolution:
     """:func:`solve_ocp` for the rectangle model: the boxes grown along the guess, then a solve; in stage 2, again
     with boxes grown along the answer while that shortens ``t_f`` by more than ``BOX_ROUND_GAIN`` (at most
-    ``instance.box_rounds`` solves within the stage's caps): the boxes hold the answer near the warm start, which
+    ``instance.box_rounds`` solves within the stage's caps, and none after a first answer within
+    ``SETTLED_T_F_FRACTION`` of the start's ``t_f``): the boxes hold the answer near the warm start, which
     stage 1's shorter grid and looser objective placed. With ``reaching_rows`` the nodes' headings are bounded to
     a quarter turn of their boxes' frames; an answer held at those bounds is solved again in the same boxes with
     every corner against every side, unbounded, and the rounds go on so."""
@@ -267,8 +272,11 @@ def _solve_in_boxes(structure: OcpStructure, instance: OcpInstance, guess: OcpGu
         if round_index and (ipopt_status_to_status(status) != "optimal" or answer[-1] >= w[-1]):
             break  # the earlier round's optimum stands
         small_gain = round_index and answer[-1] > (1.0 - BOX_ROUND_GAIN) * w[-1]
+        # A first answer this close to its start's t_f stayed near the warm start the boxes were grown along:
+        # boxes regrown along it would be about the same.
+        settled = not round_index and abs(answer[-1] / t_f_guess_s - 1.0) <= SETTLED_T_F_FRACTION
         w, ipopt_status = answer, status
-        if ipopt_status_to_status(status) != "optimal" or small_gain or caps_left().exhausted_status() is not None:
+        if ipopt_status_to_status(status) != "optimal" or small_gain or settled or caps_left().exhausted_status() is not None:
             break
     cpu_s = time.process_time() - cpu_started - build_cpu_s
     wall_s = time.perf_counter() - wall_started - build_time_s
