@@ -160,6 +160,22 @@ def _sides(box: Box) -> dict:
     return {"u_min": box.u_min, "u_max": box.u_max, "w_min": box.w_min, "w_max": box.w_max}
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_the_parts_near_a_box_are_those_whose_bounding_boxes_meet_the_box_grown_by_the_reach(seed):
+    rng = np.random.default_rng(seed)
+    obstacles = _random_obstacles(rng, 12)
+    space = FreeSpace(obstacles, (0.0, 0.0, 10.0, 6.0))
+    for _ in range(30):
+        u_min, w_min = rng.uniform(-1.0, 0.0, 2)
+        box = Box(tuple(rng.uniform([1, 1], [9, 5])), float(rng.uniform(-math.pi, math.pi)), u_min, u_min + 1.0, w_min, w_min + 0.5)
+        for reach_m in (0.0, 0.7, BOX_REACH_M):
+            grown = shapely.Polygon(box.corners()).buffer(reach_m, join_style="mitre")
+            expected = [
+                i for i, polygon in enumerate(space.polygons) if shapely.box(*polygon.bounds).intersects(shapely.box(*grown.bounds))
+            ]
+            assert sorted(space.near(box, reach_m).tolist()) == expected
+
+
 def test_interval_boxes_hold_both_bodies_of_a_free_warm_start_with_the_margin_but_never_cut_a_fixed_end():
     bounds = (0.0, 0.0, 8.0, 4.0)
     wall = np.array([(0.0, 2.0 - 0.15 - 0.01), (8.0, 2.0 - 0.15 - 0.01), (8.0, 0.0), (0.0, 0.0)])[::-1]

@@ -111,11 +111,12 @@ class Box:
     def holds(self, points: np.ndarray, tolerance_m: float = 1e-9) -> bool:
         """Whether every world point lies in the box."""
         uw = self.local(points).reshape(-1, 2)
+        (u_low, w_low), (u_high, w_high) = uw.min(axis=0), uw.max(axis=0)
         return bool(
-            np.all(uw[:, 0] >= self.u_min - tolerance_m)
-            and np.all(uw[:, 0] <= self.u_max + tolerance_m)
-            and np.all(uw[:, 1] >= self.w_min - tolerance_m)
-            and np.all(uw[:, 1] <= self.w_max + tolerance_m)
+            u_low >= self.u_min - tolerance_m
+            and u_high <= self.u_max + tolerance_m
+            and w_low >= self.w_min - tolerance_m
+            and w_high <= self.w_max + tolerance_m
         )
 
 
@@ -143,8 +144,14 @@ class FreeSpace:
         self.edge_part = np.concatenate([np.full(len(part), i) for i, part in enumerate(self.parts)])
 
     def near(self, box: Box, reach_m: float) -> np.ndarray:
-        """Indices of the parts whose bounding boxes meet the box grown by ``reach_m``."""
-        return self.tree.query(shapely.Polygon(box.corners()).buffer(reach_m, join_style="mitre"))
+        """Indices of the parts whose bounding boxes meet the bounding box of the box grown by ``reach_m``.
+
+        The tree compares bounding boxes only, so the grown box's own is the query: its corners'
+        extent, without building the polygon and its buffer (a tenth of the boxes' time)."""
+        grown = Box(box.origin, box.heading_rad, box.u_min - reach_m, box.u_max + reach_m, box.w_min - reach_m, box.w_max + reach_m)
+        corners = grown.corners()
+        (x_min, y_min), (x_max, y_max) = corners.min(axis=0), corners.max(axis=0)
+        return self.tree.query(shapely.box(x_min, y_min, x_max, y_max))
 
     def body_is_free(self, vehicle: VehicleProfile, x_m: float, y_m: float, heading_rad: float) -> bool:
         """Whether the vehicle's rectangle at this rear-axle pose is on the floor and overlaps no part (touching is free)."""
@@ -169,17 +176,16 @@ class _StripEdges:
         d1 = b[:, 1] - a[:, 1]
         self.flat = d1 == 0
         self.d1 = np.where(self.flat, 1.0, d1)  # flat edges' steps are never divided by
+        self.count = len(a)
+        # The latest strip's clipped ends: the two sides moving along axis 0 share a strip, and keep it once
+        # the sides across have stopped (a fifth of the clips).
+        self._strip: tuple[float, float] | None = None
+        self._ends = np.zeros(0)
 
-    def room(self, low: float, high: float, edge: float, outward: float) -> float:
-        """How far the side at ``edge`` may move ``outward`` (+1 or -1) along axis 0 before it meets an edge, for a box
-        spanning ``[low, high]`` on axis 1.
-
-        The part of each edge inside the strip ``low <= axis 1 <= high`` is found by clipping; a part of a
-        convex obstacle within the strip lies wholly on one side of a free box, so the nearest clipped
-        end ahead of the side is where the side stops.
-        """
-        if len(self.a0) == 0:
-            return math.inf
+    def clipped_ends(self, low: float, high: float) -> np.ndarray:
+        """The axis-0 coordinates of the ends of each edge's part inside the strip ``low <= axis 1 <= high``."""
+        if self._strip == (low, high):
+            return self._ends
         t_low = (low - self.a1) / self.d1
         t_high = (high - self.a1) / self.d1
         t_in = np.maximum(0.0, np.minimum(t_low, t_high))
@@ -189,10 +195,24 @@ class _StripEdges:
         t_in[self.flat] = 0.0
         t_out[self.flat] = np.where(flat_in[self.flat], 1.0, -1.0)
         inside = t_in <= t_out
-        if not inside.any():
-            return math.inf
         a0, d0 = self.a0[inside], self.d0[inside]
-        ahead = outward * (np.concatenate([a0 + t_in[inside] * d0, a0 + t_out[inside] * d0]) - edge)
+        self._strip, self._ends = (low, high), np.concatenate([a0 + t_in[inside] * d0, a0 + t_out[inside] * d0])
+        return self._ends
+
+    def room(self, low: float, high: float, edge: float, outward: float) -> float:
+        """How far the side at ``edge`` may move ``outward`` (+1 or -1) along axis 0 before it meets an edge, for a box
+        spanning ``[low, high]`` on axis 1.
+
+        The part of each edge inside the strip is found by clipping; a part of a convex obstacle within
+        the strip lies wholly on one side of a free box, so the nearest clipped end ahead of the side is
+        where the side stops.
+        """
+        if self.count == 0:
+            return math.inf
+        ends = self.clipped_ends(low, high)
+        if len(ends) == 0:
+            return math.inf
+        ahead = outward * (ends - edge)
         ahead = ahead[ahead >= -_TOUCH_M]
         return float(max(0.0, ahead.min())) if len(ahead) else math.inf
 
@@ -312,14 +332,14 @@ def heading_ranges(boxes: list[Box], headings_rad: np.ndarray) -> tuple[np.ndarr
     every side (ocp.solve)."""
     frames = np.array([box.heading_rad for box in boxes])
     quarter = 0.5 * math.pi
-    n = len(boxes)
-    low = np.full(n + 1, -np.inf)
-    high = np.full(n + 1, np.inf)
-    for k in range(n + 1):
-        held_by = frames[max(0, k - 1) : k + 1]
-        # Each frame's range taken at the equivalent nearest the node's warm-start heading.
-        centres = headings_rad[k] + np.remainder(held_by - headings_rad[k] + math.pi, 2.0 * math.pi) - math.pi
-        lo, hi = float(np.max(centres - quarter)), float(np.min(centres + quarter))
-        if lo <= hi:
-            low[k], high[k] = lo, hi
-    return low, high
+    nodes = np.arange(len(boxes) + 1)
+    headings_rad = np.asarray(headings_rad, dtype=float)
+    # The frames of intervals k - 1 and k (the first node's and the last's one frame twice), each range taken at
+    # the equivalent nearest the node's warm-start heading.
+    before, after = (
+        headings_rad + np.remainder(frames[index] - headings_rad + math.pi, 2.0 * math.pi) - math.pi
+        for index in (np.maximum(nodes - 1, 0), np.minimum(nodes, len(boxes) - 1))
+    )
+    low, high = np.maximum(before - quarter, after - quarter), np.minimum(before + quarter, after + quarter)
+    common = low <= high
+    return np.where(common, low, -np.inf), np.where(common, high, np.inf)
