@@ -9,7 +9,10 @@ s of CPU). Such an end, when it has no room to turn, gets a route of the real bo
 (:class:`~planner_core.trajectory.parking.ParkingRoutes`, searched in a window round the manoeuvre)
 between the pose and the first pose along the smoothed path, from ``MANOEUVRE_REACH_RADII``
 turning radii on, with ``MANOEUVRE_END_ROOM_RADII`` of room, facing along it; the leg's route is
-the start's manoeuvre, the path driven forward, and the goal's manoeuvre.
+the start's manoeuvre, the path driven in the gear that fits more of its ends (forward on a tie),
+and the goal's manoeuvre. A start that faces against the path but a goal that fits neither gear
+(Scenario 2's level 2 from exit 3 to the lift at (1, 7)) is so backed along the path: driven
+forward, with a turn at the start, stage 1 converged to a 158.5 s trip; backed, 62.8 s.
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ from planner_core.vehicle import VehicleProfile
 
 # A leg gets manoeuvres when, in either gear, an end's heading is more than this far from the
 # path's direction there (a turn the drive along the path cannot make on the spot); the path is then
-# driven forward, with a manoeuvre at each end that misfits it so.
+# driven in the gear that fits more ends, with a manoeuvre at each end that misfits it so.
 MANOEUVRE_MISFIT_RAD = 0.4 * math.pi
 # The manoeuvre ends at least this many least turning radii along the path (in steps of half a
 # radius further on while the body is not clear, or has no room), but always within the path's
@@ -85,7 +88,7 @@ class EndManoeuvres(RouteSource):
         return True
 
     def _route(self) -> Route | None:
-        """The start's manoeuvre (if any), the path driven forward, the goal's manoeuvre (if any)."""
+        """The start's manoeuvre (if any), the path driven in the gear that fits more ends, the goal's manoeuvre (if any)."""
         curve, arc, tangents = guide_curve(self.path_xy, self.m_points)
         radius_m = self.vehicle.min_turning_radius_m
         start_heading, goal_heading = self.start[2], self.goal[2]
@@ -94,8 +97,13 @@ class EndManoeuvres(RouteSource):
         if min(max(forward), max(backward)) <= MANOEUVRE_MISFIT_RAD:
             return None  # the path driven in one gear or the other fits both ends: hierarchical's guesses along it serve
         ends = (self.start, self.goal)
+        # The path is driven in the gear that fits more of its ends (forward on a tie).
+        gear = -1.0 if sum(m <= MANOEUVRE_MISFIT_RAD for m in backward) > sum(m <= MANOEUVRE_MISFIT_RAD for m in forward) else 1.0
+        misfits = forward if gear > 0 else backward
+        if gear < 0:
+            tangents = tangents + math.pi
         turn_at_start, turn_at_goal = (
-            misfit > MANOEUVRE_MISFIT_RAD and not self._has_room_to_turn(end) for misfit, end in zip(forward, ends)
+            misfit > MANOEUVRE_MISFIT_RAD and not self._has_room_to_turn(end) for misfit, end in zip(misfits, ends)
         )
         if not (turn_at_start or turn_at_goal):
             return None  # in the open: stage 1 turns while it drives
@@ -119,7 +127,7 @@ class EndManoeuvres(RouteSource):
                 return None
         middle = np.column_stack([curve[first : last + 1], tangents[first : last + 1]])
         if len(middle) >= 2:
-            pieces.append(Route(middle, np.ones(len(middle) - 1), np.full(len(middle), GUESS_STEERING_RATE_FACTOR)))
+            pieces.append(Route(middle, np.full(len(middle) - 1, gear), np.full(len(middle), GUESS_STEERING_RATE_FACTOR)))
         if goal_manoeuvre is not None:
             pieces.append(goal_manoeuvre)
         return _joined(pieces)

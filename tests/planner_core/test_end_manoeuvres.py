@@ -99,6 +99,23 @@ def test_no_manoeuvre_where_a_gear_fits_the_path_or_where_the_end_has_room_to_tu
 
 
 @needs_ompl
+def test_a_start_facing_against_the_path_backs_along_it_to_the_manoeuvre_into_an_alcove():
+    # From the east, facing east, the path leaving west: backed, the path fits the start; the goal in the
+    # alcove faces its east wall, across the way in, in either gear.
+    start = (*GOAL[:2], 0.0)
+    route = EndManoeuvres(PATH[::-1], start, (*START, 0.0), VEHICLE, FreeSpace(_parts(), BOUNDS), m_points=20).first()
+    assert route is not None and route.cusps >= 1
+    assert np.allclose(route.poses[0, :2], start[:2]) and np.allclose(route.poses[-1, :2], START)
+    assert math.isclose(math.remainder(route.poses[-1, 2], 2.0 * math.pi), 0.0, abs_tol=1e-9)
+    first_cusp = int(route.cusp_steps()[0])
+    assert np.all(route.gears[:first_cusp] == -1)  # backed along the path, no turn at the start
+    assert shapely.LineString(PATH).distance(shapely.Point(route.poses[first_cusp, :2])) < 0.3  # on the path, at the alcove
+    polygons = [shapely.Polygon(part) for part in _parts()]
+    for corners in body_corners(VEHICLE, route.poses):
+        assert all(shapely.Polygon(corners).intersection(polygon).area < 1e-6 for polygon in polygons)
+
+
+@needs_ompl
 def test_a_long_leg_out_of_an_alcove_is_planned_optimal_and_verified_at_one_centimetre():
     scenario = alcove_scenario(0.0)
     floor = plan_mission(scenario.building(), scenario.mission, vehicle=VEHICLE, solver=SolverOptions(collision_model="rectangle")).floors[
