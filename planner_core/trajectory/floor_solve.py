@@ -31,7 +31,7 @@ from planner_core.trajectory.guides import turning_guide
 from planner_core.trajectory.hierarchical import DiscStage1, MethodOutcome, solve_method
 from planner_core.trajectory.ocp import IpoptCaps, OcpInstance, OcpSolution
 from planner_core.trajectory.ocp.boxes import FreeSpace
-from planner_core.trajectory.ocp.solve import BOX_ROUNDS
+from planner_core.trajectory.ocp.solve import BOX_ROUNDS, JOURNEY_BOX_ROUNDS
 from planner_core.trajectory.parking import ParkingRoutes, RouteSource
 from planner_core.trajectory.verify import BOUND_TOLERANCE, DEFECT_TOLERANCE, HEADING_TOLERANCE_RAD, POSE_TOLERANCE_M, verify_trajectory
 from planner_core.vehicle import VehicleProfile
@@ -370,7 +370,7 @@ class _FloorSolve:
             margin_m=options.margin_m,
             free_space=self.space,
             w_time=options.stage1_time_weight,
-            box_rounds=BOX_ROUNDS if self.manoeuvre else 1,
+            box_rounds=BOX_ROUNDS if self.manoeuvre else JOURNEY_BOX_ROUNDS,
         )
         outcome = solve_method(
             grid_task.method,

@@ -14,6 +14,7 @@ from planner_core.tasks import SolverOptions
 from planner_core.trajectory.ocp.blocks import _GLOBAL_PARAMETERS, _pieces
 from planner_core.trajectory.ocp.boxes import BOX_REACH_M, Box, FreeSpace, body_corners, grow_box, heading_ranges, interval_boxes
 from planner_core.trajectory.ocp.problem import OcpStructure
+from planner_core.trajectory.ocp.solve import JOURNEY_BOX_ROUNDS
 from planner_core.trajectory.verify import verify_trajectory
 from planner_core.vehicle import VehicleProfile
 
@@ -455,9 +456,10 @@ def test_heading_ranges_wrap_round_a_turn_and_are_unbounded_where_a_node_s_two_f
 
 
 def test_stage_2_regrows_its_boxes_only_after_a_first_answer_that_left_its_stage_1_start(monkeypatch):
-    """Scenario 1 level 3 (rectangle): stage 2's first answer is within 1 % of its stage-1 start's t_f, so its boxes
-    are not regrown (one corridor); Scenario 2 level 1 from the lift at (1, 7): 24 % off, so they are, and the
-    rounds shorten J* (19.5 s after the first)."""
+    """Scenario 1 level 3 (rectangle): stage 2's first answer is within 2.5 % of its stage-1 start's t_f (0.4 %), so
+    its boxes are not regrown (one corridor); Scenario 2 level 1 from the lift at (1, 7): 24 % off, so they are, and
+    the rounds shorten J* (19.5 s after the first). Scenario 2 level 3 to the lift, a journey (5.2 % off): one round
+    more, not two (54.7 s after the first, 52.7 s after the second)."""
     from pathlib import Path
 
     from planner_core.map.building import Mission, load_scenario
@@ -487,3 +489,13 @@ def test_stage_2_regrows_its_boxes_only_after_a_first_answer_that_left_its_stage
     floor = plan_mission(two.building(), from_lift, solver=RECTANGLE).floors[0]
     assert floor.status == "optimal" and floor.verification.passed
     assert corridors.count("full") >= 2 and floor.j_star < 19.0
+    corridors.clear()
+    to_lift = Mission.model_validate(
+        {
+            "start": two.mission.start.model_dump(),
+            "goal": {"level": 3, **two.building().connector("exit-1").stop_on(3).model_dump(exclude={"level"})},
+        }
+    )
+    floor = plan_mission(two.building(), to_lift, solver=RECTANGLE).floors[0]
+    assert floor.status == "optimal" and floor.verification.passed
+    assert corridors.count("full") == JOURNEY_BOX_ROUNDS and floor.j_star < 54.0

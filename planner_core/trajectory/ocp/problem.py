@@ -113,7 +113,7 @@ class OcpInstance:
     # (None: built from them at each solve).
     free_space: FreeSpace | None = field(default=None, compare=False, repr=False)
     # How many box rounds the rectangle model's stage 2 may solve: 1 unless told (the floor solve gives
-    # manoeuvres ocp.solve.BOX_ROUNDS; on journeys a round gained 0.3-1.5 % for a whole solve).
+    # manoeuvres ocp.solve.BOX_ROUNDS and journeys ocp.solve.JOURNEY_BOX_ROUNDS).
     box_rounds: int = 1
 
 
