@@ -457,12 +457,14 @@ def test_heading_ranges_wrap_round_a_turn_and_are_unbounded_where_a_node_s_two_f
 
 def test_stage_2_regrows_its_boxes_only_after_a_first_answer_that_left_its_stage_1_start(monkeypatch):
     """Scenario 1 level 3 (rectangle): stage 2's first answer is within 2.5 % of its stage-1 start's t_f (0.4 %), so
-    its boxes are not regrown (one corridor); Scenario 2 level 1 from the lift at (1, 7): 24 % off, so they are, and
+    its boxes are not regrown (one corridor), nor the hospital's level 3's (2.3 %); Scenario 2 level 1 from the lift at (1, 7): 24 % off, so they are, and
     the rounds shorten J* (19.5 s after the first). Scenario 2 level 3 to the lift, a journey (5.2 % off): one round
     more, not two (54.7 s after the first, 52.7 s after the second)."""
     from pathlib import Path
 
     from planner_core.map.building import Mission, load_scenario
+    from planner_core.mission import prepare_mission
+    from planner_core.trajectory.floor_solve import solve_floor
     from planner_core.trajectory.ocp import solve as ocp_solve
 
     corridors = []
@@ -480,6 +482,13 @@ def test_stage_2_regrows_its_boxes_only_after_a_first_answer_that_left_its_stage
     )
     floor = plan_mission(one.building(), level_3, solver=RECTANGLE).floors[0]
     assert floor.status == "optimal" and floor.verification.passed and floor.stages[0].name == "stage-1 (disc)"
+    assert corridors.count("full") == 1
+    corridors.clear()
+    # The hospital's level 3: 2.3 % off, within 2.5 %, so one corridor too (a round there gained nothing).
+    hospital = load_scenario(scenarios / "hospital-upward.json")
+    task = next(t for t in prepare_mission(hospital.building(), hospital.mission, solver=RECTANGLE).floor_tasks if t.level == 3)
+    floor = solve_floor(task)
+    assert floor.status == "optimal" and floor.stages[0].name == "stage-1 (disc)"
     assert corridors.count("full") == 1
     corridors.clear()
     two = load_scenario(scenarios / "scenario-2.json")
