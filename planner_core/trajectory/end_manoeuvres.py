@@ -10,9 +10,10 @@ s of CPU). Such an end, when it has no room to turn, gets a route of the real bo
 between the pose and the first pose along the smoothed path, from ``MANOEUVRE_REACH_RADII``
 turning radii on, with ``MANOEUVRE_END_ROOM_RADII`` of room, facing along it; the leg's route is
 the start's manoeuvre, the path driven in the gear that fits more of its ends (forward on a tie),
-and the goal's manoeuvre. A start that faces against the path but a goal that fits neither gear
-(Scenario 2's level 2 from exit 3 to the lift at (1, 7)) is so backed along the path: driven
-forward, with a turn at the start, stage 1 converged to a 158.5 s trip; backed, 62.8 s.
+and the goal's manoeuvre. Scenario 2's level 2 from exit 3 to the lift at (1, 7) starts facing
+against the path, without room to turn, and ends facing across it, with room: driven forward, its
+route turned at the start and stage 1 from it converged to a 158.5 s trip; backed, the start fits
+and the goal needs no manoeuvre, so no route is made, and the guesses along the path give 62.8 s.
 """
 
 from __future__ import annotations
