@@ -9,11 +9,13 @@ s of CPU). Such an end, when it has no room to turn, gets a route of the real bo
 (:class:`~planner_core.trajectory.parking.ParkingRoutes`, searched in a window round the manoeuvre)
 between the pose and the first pose along the smoothed path, from ``MANOEUVRE_REACH_RADII``
 turning radii on, with ``MANOEUVRE_END_ROOM_RADII`` of room, facing along it; the leg's route is
-the start's manoeuvre, the path driven in the gear that fits more of its ends (forward on a tie),
-and the goal's manoeuvre. Scenario 2's level 2 from exit 3 to the lift at (1, 7) starts facing
-against the path, without room to turn, and ends facing across it, with room: driven forward, its
-route turned at the start and stage 1 from it converged to a 158.5 s trip; backed, the start fits
-and the goal needs no manoeuvre, so no route is made, and the guesses along the path give 62.8 s.
+the start's manoeuvre, the path driven forward, and the goal's manoeuvre. The path is backed
+instead where that needs fewer manoeuvres and fits every end that forward fits: Scenario 2's
+level 2 from exit 3 to the lift at (1, 7) starts facing against the path, without room to turn,
+and ends facing across it, with room. Driven forward, its route turned at the start, and stage 1
+from it converged to a 158.5 s trip; backed, no end needs a manoeuvre, so no route is made, and
+the guesses along the path give 62.8 s. Backing a leg that needs the same manoeuvres either way
+was slower: into an alcove from the open, 106.9 s against 69.9 s.
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ from planner_core.vehicle import VehicleProfile
 
 # A leg gets manoeuvres when, in either gear, an end's heading is more than this far from the
 # path's direction there (a turn the drive along the path cannot make on the spot); the path is then
-# driven in the gear that fits more ends, with a manoeuvre at each end that misfits it so.
+# driven (forward, or backed where that needs fewer manoeuvres), with a manoeuvre at each end that misfits it so.
 MANOEUVRE_MISFIT_RAD = 0.4 * math.pi
 # The manoeuvre ends at least this many least turning radii along the path (in steps of half a
 # radius further on while the body is not clear, or has no room), but always within the path's
@@ -54,7 +56,7 @@ class EndManoeuvres(RouteSource):
     """The leg's route with a manoeuvre at each end pose that faces away from the path (``path_xy``, smoothed as the
     warm start smooths it from ``m_points`` samples) and has no room to turn; none when neither does, or when a
     manoeuvre has no route. An end that faces away but has room gets none: the route starts (or ends) there on
-    the path's heading, and stage 1 turns the body while it drives.
+    the heading it drives the path with, and stage 1 turns the body while it drives.
 
     Searched when first asked for (the grid's size or stage 1), at most once. Not raced against the guess along the path:
     such a leg is made only when that guess misfits an end in either gear.
@@ -89,7 +91,7 @@ class EndManoeuvres(RouteSource):
         return True
 
     def _route(self) -> Route | None:
-        """The start's manoeuvre (if any), the path driven in the gear that fits more ends, the goal's manoeuvre (if any)."""
+        """The start's manoeuvre (if any), the path driven forward or backed, the goal's manoeuvre (if any)."""
         curve, arc, tangents = guide_curve(self.path_xy, self.m_points)
         radius_m = self.vehicle.min_turning_radius_m
         start_heading, goal_heading = self.start[2], self.goal[2]
@@ -98,14 +100,17 @@ class EndManoeuvres(RouteSource):
         if min(max(forward), max(backward)) <= MANOEUVRE_MISFIT_RAD:
             return None  # the path driven in one gear or the other fits both ends: hierarchical's guesses along it serve
         ends = (self.start, self.goal)
-        # The path is driven in the gear that fits more of its ends (forward on a tie).
-        gear = -1.0 if sum(m <= MANOEUVRE_MISFIT_RAD for m in backward) > sum(m <= MANOEUVRE_MISFIT_RAD for m in forward) else 1.0
-        misfits = forward if gear > 0 else backward
-        if gear < 0:
-            tangents = tangents + math.pi
-        turn_at_start, turn_at_goal = (
-            misfit > MANOEUVRE_MISFIT_RAD and not self._has_room_to_turn(end) for misfit, end in zip(misfits, ends)
+        rooms = [self._has_room_to_turn(end) for end in ends]
+        turns_forward, turns_backward = (
+            [misfit > MANOEUVRE_MISFIT_RAD and not room for misfit, room in zip(misfits, rooms)] for misfits in (forward, backward)
         )
+        # Backed only where that needs fewer manoeuvres and fits every end that forward fits.
+        fits_forward = [misfit <= MANOEUVRE_MISFIT_RAD for misfit in forward]
+        backed = sum(turns_backward) < sum(turns_forward) and all(b <= MANOEUVRE_MISFIT_RAD for b, f in zip(backward, fits_forward) if f)
+        gear = -1.0 if backed else 1.0
+        if backed:
+            tangents = tangents + math.pi
+        turn_at_start, turn_at_goal = turns_backward if backed else turns_forward
         if not (turn_at_start or turn_at_goal):
             return None  # in the open: stage 1 turns while it drives
         first, last = 0, len(curve) - 1

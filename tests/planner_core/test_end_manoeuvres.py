@@ -78,6 +78,7 @@ def test_a_start_facing_the_back_of_an_alcove_gets_a_manoeuvre_whose_body_stays_
     assert np.all(corners >= np.array(BOUNDS[:2]) - 1e-9) and np.all(corners <= np.array(BOUNDS[2:]) + 1e-9)
     # The manoeuvre backs out first.
     assert route.gears[0] == -1
+    assert _moves_in_its_gears(route)
     last_cusp = int(route.cusp_steps()[-1])
     # After the manoeuvre, forward along the path (within the smoothing) to the goal.
     assert np.all(route.gears[last_cusp:] == 1)
@@ -98,21 +99,41 @@ def test_no_manoeuvre_where_a_gear_fits_the_path_or_where_the_end_has_room_to_tu
     )
 
 
+def _moves_in_its_gears(route) -> bool:
+    """Whether every step of the route moves the way its heading and gear say (forward along it, or backed)."""
+    steps = np.diff(route.poses[:, :2], axis=0)
+    along = steps[:, 0] * np.cos(route.poses[:-1, 2]) + steps[:, 1] * np.sin(route.poses[:-1, 2])
+    moving = np.linalg.norm(steps, axis=1) > 1e-6
+    return bool(np.all(along[moving] * route.gears[moving] > 0))
+
+
 @needs_ompl
-def test_a_start_facing_against_the_path_backs_along_it_to_the_manoeuvre_into_an_alcove():
-    # From the east, facing east, the path leaving west: backed, the path fits the start; the goal in the
-    # alcove faces its east wall, across the way in, in either gear.
-    start = (*GOAL[:2], 0.0)
-    route = EndManoeuvres(PATH[::-1], start, (*START, 0.0), VEHICLE, FreeSpace(_parts(), BOUNDS), m_points=20).first()
+def test_a_start_backing_out_of_an_alcove_backs_along_the_path_to_the_manoeuvre_into_another():
+    # Facing the back of one alcove, the path leaving by its opening: backed, the path fits the start,
+    # driven forward it needs a turn there. The goal faces across the way into a second alcove: a
+    # manoeuvre in either gear. So the path is backed, with the goal's manoeuvre only.
+    second = {f"{name}-2": (a + 8.5, b, c + 8.5, d) for name, (a, b, c, d) in ALCOVE.items() if name.startswith("alcove")}
+    parts = [np.array([(a, b), (c, b), (c, d), (a, d)]) for a, b, c, d in [*ALCOVE.values(), *second.values()] if (a, b) != (9.0, 1.0)]
+    goal = (13.05, 4.25, 0.0)
+    path = np.array([START, (4.55, 2.6), (13.05, 2.6), goal[:2]])
+    space = FreeSpace(parts, BOUNDS)
+    route = EndManoeuvres(path, (*START, 0.5 * math.pi), goal, VEHICLE, space, m_points=20).first()
     assert route is not None and route.cusps >= 1
-    assert np.allclose(route.poses[0, :2], start[:2]) and np.allclose(route.poses[-1, :2], START)
+    assert np.allclose(route.poses[0, :2], START) and np.allclose(route.poses[-1, :2], goal[:2])
     assert math.isclose(math.remainder(route.poses[-1, 2], 2.0 * math.pi), 0.0, abs_tol=1e-9)
     first_cusp = int(route.cusp_steps()[0])
-    assert np.all(route.gears[:first_cusp] == -1)  # backed along the path, no turn at the start
-    assert shapely.LineString(PATH).distance(shapely.Point(route.poses[first_cusp, :2])) < 0.3  # on the path, at the alcove
-    polygons = [shapely.Polygon(part) for part in _parts()]
+    assert np.all(route.gears[:first_cusp] == -1)  # backed out and along the path
+    assert first_cusp > len(route.gears) // 2  # the only manoeuvre is the goal's
+    assert _moves_in_its_gears(route)
+    polygons = [shapely.Polygon(part) for part in parts]
     for corners in body_corners(VEHICLE, route.poses):
         assert all(shapely.Polygon(corners).intersection(polygon).area < 1e-6 for polygon in polygons)
+
+
+@needs_ompl
+def test_from_the_open_into_an_alcove_the_path_is_driven_forward_as_backing_needs_the_same_manoeuvre():
+    route = EndManoeuvres(PATH[::-1], (*GOAL[:2], 0.0), (*START, 0.0), VEHICLE, FreeSpace(_parts(), BOUNDS), m_points=20).first()
+    assert route is not None and route.gears[0] == 1 and _moves_in_its_gears(route)
 
 
 @needs_ompl

@@ -166,14 +166,18 @@ def test_the_parts_near_a_box_are_those_whose_bounding_boxes_meet_the_box_grown_
     rng = np.random.default_rng(seed)
     obstacles = _random_obstacles(rng, 12)
     space = FreeSpace(obstacles, (0.0, 0.0, 10.0, 6.0))
-    for _ in range(30):
+    for index in range(30):
         u_min, w_min = rng.uniform(-1.0, 0.0, 2)
-        box = Box(tuple(rng.uniform([1, 1], [9, 5])), float(rng.uniform(-math.pi, math.pi)), u_min, u_min + 1.0, w_min, w_min + 0.5)
+        # Every third a point (a seed of the origin alone), whose reach still turns with its frame.
+        size = (0.0, 0.0) if index % 3 == 0 else (1.0, 0.5)
+        box = Box(tuple(rng.uniform([1, 1], [9, 5])), float(rng.uniform(-math.pi, math.pi)), u_min, u_min + size[0], w_min, w_min + size[1])
         for reach_m in (0.0, 0.7, BOX_REACH_M):
-            grown = shapely.Polygon(box.corners()).buffer(reach_m, join_style="mitre")
-            expected = [
-                i for i, polygon in enumerate(space.polygons) if shapely.box(*polygon.bounds).intersects(shapely.box(*grown.bounds))
-            ]
+            grown = Box(box.origin, box.heading_rad, box.u_min - reach_m, box.u_max + reach_m, box.w_min - reach_m, box.w_max + reach_m)
+            if size[0]:
+                mitred = shapely.Polygon(box.corners()).buffer(reach_m, join_style="mitre")  # the grown box, as shapely grows it
+                assert shapely.Polygon(grown.corners()).symmetric_difference(mitred).area < 1e-9
+            envelope = shapely.box(*grown.corners().min(axis=0), *grown.corners().max(axis=0))
+            expected = [i for i, polygon in enumerate(space.polygons) if shapely.box(*polygon.bounds).intersects(envelope)]
             assert sorted(space.near(box, reach_m).tolist()) == expected
 
 
@@ -507,4 +511,4 @@ def test_stage_2_regrows_its_boxes_only_after_a_first_answer_that_left_its_stage
     )
     floor = plan_mission(two.building(), to_lift, solver=RECTANGLE).floors[0]
     assert floor.status == "optimal" and floor.verification.passed
-    assert corridors.count("full") == JOURNEY_BOX_ROUNDS and floor.j_star < 54.0
+    assert corridors.count("full") == 2 == JOURNEY_BOX_ROUNDS and floor.j_star < 54.0

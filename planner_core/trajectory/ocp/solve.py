@@ -38,13 +38,14 @@ SLOT_ROUNDS = 3
 # this often in all (a journey's at most JOURNEY_BOX_ROUNDS), while each round shortens t_f by more than this
 # fraction. On TPCAP the rounds shortened J* by up to 10 %; on a journey, a second round after a first
 # answer that left its start shortened Scenario 2's level 3 to the lift at (1, 7) by 3.8 % and the hospital's
-# level 1 by 3.3 %; a third gained 2.9-4.7 % more for 43 iterations more each (docs/benchmarks.md).
+# level 1 by 3.3 %; a third gained 2.8-4.7 % more for 43 iterations more each (docs/benchmarks.md).
 BOX_ROUNDS = 3
 JOURNEY_BOX_ROUNDS = 2
 BOX_ROUND_GAIN = 0.005
 # No round after a first one whose t_f is within this fraction of its start's (stage 1's optimum): on the paper's
 # floors and the hospital's such a first round (0.3-2.3 % off) was followed by rounds gaining 0-0.15 %; the rounds
-# that gained 4-15 % on TPCAP and Scenario 2 followed first rounds 3-52 % off.
+# that gained 4-15 % on TPCAP and Scenario 2 followed first rounds 3-52 % off; a journey's second round gained
+# 3.3-3.8 % after first rounds 5-23 % off.
 SETTLED_T_F_FRACTION = 0.025
 # A node's heading this close to a bound of its boxes' frames is held there (OcpStructure.reaching_rows).
 HEADING_BOUND_TOLERANCE_RAD = 1e-5
