@@ -100,13 +100,15 @@ class EndManoeuvres(RouteSource):
         if min(max(forward), max(backward)) <= MANOEUVRE_MISFIT_RAD:
             return None  # the path driven in one gear or the other fits both ends: hierarchical's guesses along it serve
         ends = (self.start, self.goal)
-        rooms = [self._has_room_to_turn(end) for end in ends]
+        # Room is looked for only at an end that some gear misfits.
+        rooms = [max(f, b) <= MANOEUVRE_MISFIT_RAD or self._has_room_to_turn(end) for f, b, end in zip(forward, backward, ends)]
         turns_forward, turns_backward = (
             [misfit > MANOEUVRE_MISFIT_RAD and not room for misfit, room in zip(misfits, rooms)] for misfits in (forward, backward)
         )
         # Backed only where that needs fewer manoeuvres and fits every end that forward fits.
-        fits_forward = [misfit <= MANOEUVRE_MISFIT_RAD for misfit in forward]
-        backed = sum(turns_backward) < sum(turns_forward) and all(b <= MANOEUVRE_MISFIT_RAD for b, f in zip(backward, fits_forward) if f)
+        backed = sum(turns_backward) < sum(turns_forward) and all(
+            b <= MANOEUVRE_MISFIT_RAD for f, b in zip(forward, backward) if f <= MANOEUVRE_MISFIT_RAD
+        )
         gear = -1.0 if backed else 1.0
         if backed:
             tangents = tangents + math.pi

@@ -176,7 +176,6 @@ class _StripEdges:
         d1 = b[:, 1] - a[:, 1]
         self.flat = d1 == 0
         self.d1 = np.where(self.flat, 1.0, d1)  # flat edges' steps are never divided by
-        self.count = len(a)
         # The latest strip's clipped ends: the two sides moving along axis 0 share a strip, and keep it once
         # the sides across have stopped (a fifth of the clips).
         self._strip: tuple[float, float] | None = None
@@ -207,8 +206,6 @@ class _StripEdges:
         the strip lies wholly on one side of a free box, so the nearest clipped end ahead of the side is
         where the side stops.
         """
-        if self.count == 0:
-            return math.inf
         ends = self.clipped_ends(low, high)
         if len(ends) == 0:
             return math.inf
